@@ -1,0 +1,14 @@
+//! weldsight's data on disk: calibration files, captures and their sidecars,
+//! datasets, laser-profile CSVs, and the capture simulator (FORMATS.md).
+
+pub mod calib;
+pub mod capture;
+pub mod dataset;
+mod error;
+pub mod profile_csv;
+pub mod sim;
+
+pub use error::DataError;
+
+/// Result type of this crate.
+pub type Result<T> = std::result::Result<T, DataError>;

@@ -1,0 +1,235 @@
+//! The capture simulator: physically grounded captures with ground truth,
+//! written in the public formats (FORMATS.md) so that every command reads them
+//! like users' files.
+//!
+//! Every random choice descends from the caller's seed: capture `i` draws from
+//! ChaCha8 stream `i + 1` of that seed, the sensor from stream 0, so a data
+//! set is identical whatever the number of threads.
+
+pub mod laser;
+pub mod noise;
+pub mod profile;
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use features::bead::{AcceptanceLimits, verdict};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+use crate::calib::save_calibration;
+use crate::capture::{Kind, Sidecar, save_jpeg, save_png8, save_sidecar};
+use crate::profile_csv::write_profile_csv;
+use crate::{DataError, Result};
+use laser::{BeadScene, Conditions, JointScene, Pose, Sensor, Surface, project_world, render, stripe_section_y};
+
+/// Name of the calibration file written beside simulated captures.
+pub const CALIBRATION_FILE: &str = "calib.toml";
+
+/// What to simulate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scene {
+    /// Laser stripe over a butt joint before welding.
+    ButtJoint,
+    /// Laser stripe over a finished bead (also writes the section's profile CSV).
+    Bead,
+    /// Laser-profiler sections of ground welds between bevelled plates (CSV only).
+    Profile,
+}
+
+/// A simulation request.
+#[derive(Debug, Clone)]
+pub struct SimRequest {
+    /// What to simulate.
+    pub scene: Scene,
+    /// How many captures.
+    pub count: usize,
+    /// Seed of everything.
+    pub seed: u64,
+    /// 0: the paper's conditions; 1: the harder domain.
+    pub shift: u8,
+    /// Output directory (created).
+    pub out: PathBuf,
+}
+
+/// What a simulation wrote.
+#[derive(Debug, Clone)]
+pub struct SimSummary {
+    /// Files of the captures (images, or CSVs for profiles), in order.
+    pub captures: Vec<PathBuf>,
+}
+
+fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(stream);
+    rng
+}
+
+/// Runs a simulation, writing captures, sidecars, `calib.toml` and `manifest.csv`.
+pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
+    if req.count == 0 {
+        return Err(DataError::Dataset { path: req.out.clone(), problem: "asked to simulate 0 captures".into() });
+    }
+    if req.shift > 1 {
+        return Err(DataError::Dataset {
+            path: req.out.clone(),
+            problem: format!("shift {} does not exist; expected 0 or 1", req.shift),
+        });
+    }
+    std::fs::create_dir_all(&req.out).map_err(|source| DataError::Io { path: req.out.clone(), source })?;
+    let sensor = Sensor::draw(&mut rng_for(req.seed, 0), req.shift);
+    if req.scene != Scene::Profile {
+        save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
+    }
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, Result<(PathBuf, String)>)>> = Mutex::new(Vec::with_capacity(req.count));
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(req.count);
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= req.count {
+                        break;
+                    }
+                    let r = write_one(req, &sensor, i);
+                    if let Ok(mut all) = results.lock() {
+                        all.push((i, r));
+                    }
+                }
+            });
+        }
+    });
+    let mut all = results
+        .into_inner()
+        .map_err(|_| DataError::Dataset { path: req.out.clone(), problem: "a simulation thread failed".into() })?;
+    all.sort_by_key(|(i, _)| *i);
+    let mut captures = Vec::with_capacity(all.len());
+    let mut manifest = String::from("path,label,split\n");
+    for (_, r) in all {
+        let (path, label) = r?;
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        manifest.push_str(&format!("{name},{label},train\n"));
+        captures.push(path);
+    }
+    let mpath = req.out.join("manifest.csv");
+    std::fs::write(&mpath, manifest).map_err(|source| DataError::Io { path: mpath, source })?;
+    Ok(SimSummary { captures })
+}
+
+fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, String)> {
+    let mut rng = rng_for(req.seed, i as u64 + 1);
+    let shift = req.shift;
+    let prefix = match req.scene {
+        Scene::ButtJoint => "joint",
+        Scene::Bead => "bead",
+        Scene::Profile => "profile",
+    };
+    let stem = format!("{prefix}_{i:05}");
+    if req.scene == Scene::Profile {
+        let p = profile::simulate_profile(&mut rng, shift);
+        let path = req.out.join(format!("{stem}.csv"));
+        write_profile_csv(&path, &p.points)?;
+        let t = &p.truth;
+        let label = verdict(t.width_mm, t.height_mm, &AcceptanceLimits::default()).0.as_str().to_string();
+        let sidecar = Sidecar {
+            kind: Kind::Bead,
+            calibration: None,
+            light: None,
+            sequence: Some(i as u64),
+            timestamp_us: None,
+            truth: Some(json!({
+                "width_mm": t.width_mm, "height_mm": t.height_mm,
+                "start_mm": t.start_mm, "end_mm": t.end_mm,
+            })),
+        };
+        save_sidecar(&path, &sidecar)?;
+        return Ok((path, label));
+    }
+    let pose = Pose::draw(&mut rng, sensor, shift);
+    let (w, h) = (sensor.camera.width as usize, sensor.camera.height as usize);
+    let cond = Conditions::draw(&mut rng, shift, w, h);
+    let (surface, truth, label, kind): (Box<dyn Surface>, serde_json::Value, String, Kind) = match req.scene {
+        Scene::ButtJoint => {
+            let joint = JointScene::draw(&mut rng, shift);
+            let y = stripe_section_y(&joint, sensor, &pose, joint.joint_x_mm);
+            let hj = joint.wall.height_at(joint.joint_x_mm, y);
+            let joint_px = project_world(sensor, &pose, joint.joint_x_mm, y, hj);
+            let truth = json!({
+                "misalignment_mm": joint.misalignment_mm,
+                "gap_mm": joint.gap_mm,
+                "label": joint.label(),
+                "joint_px": joint_px,
+            });
+            let label = joint.label().to_string();
+            (Box::new(joint), truth, label, Kind::ButtJoint)
+        }
+        Scene::Bead | Scene::Profile => {
+            let bead = BeadScene::draw(&mut rng, shift);
+            let y0 = stripe_section_y(&bead, sensor, &pose, bead.centre_x_mm);
+            let (_, _, _, crest0) = bead.section_truth(y0);
+            let y = stripe_section_y(&bead, sensor, &pose, crest0);
+            let (width, height, toes, crest) = bead.section_truth(y);
+            let hc = bead.height(crest, y).unwrap_or(0.0);
+            let px = |x: f64, hh: f64| project_world(sensor, &pose, x, stripe_section_y(&bead, sensor, &pose, x), hh);
+            let toes_px = [px(toes[0][0], toes[0][1]), px(toes[1][0], toes[1][1])];
+            let d = pose.standoff_mm;
+            let (v, _) = verdict(width, height, &AcceptanceLimits::default());
+            let truth = json!({
+                "width_mm": width,
+                "height_mm": height,
+                "toes_px": toes_px,
+                "crest_px": px(crest, hc),
+                "start_mm": [toes[0][0], d - toes[0][1]],
+                "end_mm": [toes[1][0], d - toes[1][1]],
+                "verdict": v.as_str(),
+            });
+            // The same section as a laser profiler exports it.
+            let step = if shift > 0 { 0.1 } else { 0.05 };
+            let noise = if shift > 0 { 0.02 } else { 0.008 };
+            let scan = profile::profiler_scan(
+                &|x| d - bead.height(x, y).unwrap_or(0.0),
+                -25.0,
+                25.0,
+                step,
+                noise,
+                0.01,
+                &mut rng,
+            );
+            write_profile_csv(&req.out.join(format!("{stem}.csv")), &scan)?;
+            (Box::new(bead), truth, v.as_str().to_string(), Kind::Bead)
+        }
+    };
+    let image = render(&mut rng, surface.as_ref(), sensor, &pose, &cond);
+    let gray = features::image::GrayImage::from_u8(image.width, image.height, &image.dn)
+        .map_err(|e| DataError::Encode { path: req.out.join(&stem), problem: e.to_string() })?;
+    let path = match cond.jpeg_quality {
+        Some(q) => {
+            let p = req.out.join(format!("{stem}.jpg"));
+            save_jpeg(&gray, &p, q)?;
+            p
+        }
+        None => {
+            let p = req.out.join(format!("{stem}.png"));
+            save_png8(&gray, &p)?;
+            p
+        }
+    };
+    let sidecar = Sidecar {
+        kind,
+        calibration: Some(CALIBRATION_FILE.into()),
+        light: Some("laser".into()),
+        sequence: Some(i as u64),
+        timestamp_us: None,
+        truth: Some(truth),
+    };
+    save_sidecar(&path, &sidecar)?;
+    Ok((path, label))
+}
+
+/// The directory a simulated capture's calibration lives in.
+pub fn calibration_of(dir: &Path) -> PathBuf {
+    dir.join(CALIBRATION_FILE)
+}

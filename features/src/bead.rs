@@ -1,0 +1,643 @@
+//! Weld-bead width and height from a laser stripe, and the LPG paper's
+//! acceptance rules (papers/lpg-vessel-cnn-cruz2020.txt §2.3).
+//!
+//! Two methods, both triangulated to millimetres in the weld's cross-section
+//! (see [`crate::section`]); width is the distance between the toes, height
+//! the largest distance of the bead above the line joining them, measured
+//! perpendicular to that line (FORMATS.md):
+//!
+//! - [`BeadMethod::Derivative`], the paper's, faithful: the one-pixel stripe
+//!   (Bradley–Roth, largest object), its second difference with step `h`
+//!   (Eq. 3); the minimum is the bead centre, the maxima on either side the
+//!   edges. The three feature points are triangulated.
+//! - [`BeadMethod::Robust`], weldsight's default: the sub-pixel ridge stripe
+//!   ([`crate::stripe::centre`]); a robust (Tukey) quadratic through the whole
+//!   section finds the bead as the region standing above the wall; each side's
+//!   base metal gets its own robust quadratic (a stepped or curved wall is
+//!   fine); each toe is a hinge fit — zero above the base before the toe, a
+//!   quadratic flank after it, the toe position scanned at 0.02 mm and refined
+//!   by a parabola through the residuals; the crest is the vertex of a
+//!   quadratic through the top of the bead, so one noisy point cannot set the
+//!   height.
+//!
+//! Contract: millimetres; `toes_px` and `crest_px` are `[u, v]` image points;
+//! a section without a bead above the base metal is a `NotFound` error.
+
+use crate::camera::{LaserPlane, Vec3};
+use crate::fit::{Polynomial, fit_polynomial, fit_polynomial_robust};
+use crate::image::{BradleyRoth, GrayImage};
+use crate::section::{SectionPoint, StripeGeometry, despike, project_to_section, stripe_direction, triangulate};
+use crate::signal::second_difference;
+use crate::stripe::one_pixel::{OnePixelScratch, paper_stripe};
+use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
+use crate::{FeatureError, Result};
+
+/// The paper's lower height limit (mm): below it the vessel is rejected.
+pub const MIN_HEIGHT_MM: f64 = 0.5;
+/// The paper's upper height limit (mm): above it a warning.
+pub const MAX_HEIGHT_MM: f64 = 1.5;
+/// The paper's lower width limit (mm).
+pub const MIN_WIDTH_MM: f64 = 7.0;
+/// The paper's upper width limit (mm).
+pub const MAX_WIDTH_MM: f64 = 9.0;
+/// Default step `h` (columns) of the paper's second difference.
+pub const DEFAULT_DERIVATIVE_STEP_PX: usize = 12;
+/// Span of base metal (mm) fitted on each side of the bead.
+pub const DEFAULT_BASE_SPAN_MM: f64 = 14.0;
+/// Smallest bead height (mm) the robust method accepts as a bead.
+pub const MIN_BEAD_HEIGHT_MM: f64 = 0.08;
+/// Width (mm) of the smoothing that locates the bead.
+const BEAD_SMOOTHING_MM: f64 = 1.0;
+/// The bead must stand this many noise scales above the wall.
+const BEAD_SIGNIFICANCE: f64 = 2.5;
+/// Step of the fine toe scan (mm).
+const TOE_SCAN_STEP_MM: f64 = 0.01;
+/// Step of the coarse toe scan (mm).
+const TOE_COARSE_STEP_MM: f64 = 0.1;
+/// Half-range of the toe scan around the first guess (mm).
+const TOE_SCAN_RANGE_MM: f64 = 1.2;
+/// Base metal kept before a toe in its hinge fit (mm).
+const HINGE_BASE_MM: f64 = 1.5;
+/// The flank is fitted up to this fraction of the bead height.
+const HINGE_FLANK_FRACTION: f64 = 0.55;
+/// Flank kept past the toe guess in its hinge fit (mm).
+const FLANK_SPAN_MM: f64 = 3.0;
+/// Points above this fraction of the peak height enter the crest fit.
+const CREST_FRACTION: f64 = 0.88;
+/// First toe guesses are where the bead falls below this fraction of its peak.
+const TOE_GUESS_FRACTION: f64 = 0.2;
+
+/// Which bead method runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BeadMethod {
+    /// weldsight's robust default.
+    #[default]
+    Robust,
+    /// The paper's second-derivative method, faithful.
+    Derivative,
+}
+
+/// Acceptance limits of the paper (configurable).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AcceptanceLimits {
+    /// Height interval `[min, max]` (mm).
+    pub height_mm: [f64; 2],
+    /// Width interval `[min, max]` (mm).
+    pub width_mm: [f64; 2],
+}
+
+impl Default for AcceptanceLimits {
+    fn default() -> Self {
+        Self { height_mm: [MIN_HEIGHT_MM, MAX_HEIGHT_MM], width_mm: [MIN_WIDTH_MM, MAX_WIDTH_MM] }
+    }
+}
+
+impl AcceptanceLimits {
+    /// Checks that each interval is finite and ordered.
+    pub fn validate(&self) -> Result<()> {
+        for (name, [lo, hi]) in [("height_mm", self.height_mm), ("width_mm", self.width_mm)] {
+            if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
+                return Err(FeatureError::param(
+                    if name == "height_mm" { "height_mm" } else { "width_mm" },
+                    format!("expected 0 <= min <= max, got [{lo}, {hi}]"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Outcome of the acceptance rules.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Within limits.
+    Accept,
+    /// Above an upper limit: acceptable, but the operator is warned.
+    Warn,
+    /// Below a lower limit: the vessel is defective.
+    Reject,
+}
+
+impl Verdict {
+    /// `accept`, `warn` or `reject`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Accept => "accept",
+            Self::Warn => "warn",
+            Self::Reject => "reject",
+        }
+    }
+}
+
+/// The paper's rules: below either lower limit rejects; otherwise above an
+/// upper limit warns; otherwise accepts. Returns the reasons, one per limit crossed.
+pub fn verdict(width_mm: f64, height_mm: f64, limits: &AcceptanceLimits) -> (Verdict, Vec<String>) {
+    let mut reject = Vec::new();
+    let mut warn = Vec::new();
+    let [hl, hh] = limits.height_mm;
+    let [wl, wh] = limits.width_mm;
+    if height_mm < hl {
+        reject.push(format!("height {height_mm:.3} mm < {hl} mm"));
+    }
+    if width_mm < wl {
+        reject.push(format!("width {width_mm:.3} mm < {wl} mm"));
+    }
+    if height_mm > hh {
+        warn.push(format!("height {height_mm:.3} mm > {hh} mm"));
+    }
+    if width_mm > wh {
+        warn.push(format!("width {width_mm:.3} mm > {wh} mm"));
+    }
+    if !reject.is_empty() {
+        reject.extend(warn);
+        (Verdict::Reject, reject)
+    } else if !warn.is_empty() {
+        (Verdict::Warn, warn)
+    } else {
+        (Verdict::Accept, Vec::new())
+    }
+}
+
+/// Parameters of [`measure_bead`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BeadParams {
+    /// Which method.
+    pub method: BeadMethod,
+    /// Stripe extraction of the robust method.
+    pub ridge: RidgeParams,
+    /// Threshold of the derivative method.
+    pub bradley_roth: BradleyRoth,
+    /// Step `h` of the derivative method (columns).
+    pub derivative_step_px: usize,
+    /// Span of base metal fitted on each side (mm).
+    pub base_span_mm: f64,
+}
+
+impl Default for BeadParams {
+    fn default() -> Self {
+        Self {
+            method: BeadMethod::Robust,
+            ridge: RidgeParams::default(),
+            bradley_roth: BradleyRoth::default(),
+            derivative_step_px: DEFAULT_DERIVATIVE_STEP_PX,
+            base_span_mm: DEFAULT_BASE_SPAN_MM,
+        }
+    }
+}
+
+impl BeadParams {
+    /// Checks every knob.
+    pub fn validate(&self) -> Result<()> {
+        self.ridge.validate()?;
+        self.bradley_roth.validate()?;
+        if !(1..=200).contains(&self.derivative_step_px) {
+            return Err(FeatureError::param(
+                "derivative_step_px",
+                format!("expected 1..=200, got {}", self.derivative_step_px),
+            ));
+        }
+        if !(self.base_span_mm > 1.0 && self.base_span_mm < 100.0) {
+            return Err(FeatureError::param(
+                "base_span_mm",
+                format!("expected (1, 100) mm, got {}", self.base_span_mm),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A measured bead.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BeadMeasurement {
+    /// Toe-to-toe distance in the cross-section (mm).
+    pub width_mm: f64,
+    /// Height above the toe line, perpendicular to it (mm).
+    pub height_mm: f64,
+    /// Left and right toe in the image `[u, v]`.
+    pub toes_px: [[f64; 2]; 2],
+    /// Crest in the image `[u, v]`.
+    pub crest_px: [f64; 2],
+    /// Left and right toe in the cross-section `[s, z]` (mm).
+    pub toes_mm: [[f64; 2]; 2],
+    /// Crest in the camera frame (mm).
+    pub crest_camera_mm: [f64; 3],
+    /// Columns of the stripe used.
+    pub stripe_points: usize,
+    /// Gaps in the stripe, `[first, last]` column.
+    pub gaps: Vec<[usize; 2]>,
+}
+
+/// Buffers reused across frames.
+#[derive(Debug, Clone, Default)]
+pub struct BeadScratch {
+    stripe: Stripe,
+    stripe_scratch: StripeScratch,
+    one_pixel: OnePixelScratch,
+    rows: Vec<Option<usize>>,
+    centres: Vec<Option<f64>>,
+    d2: Vec<Option<f64>>,
+    points: Vec<SectionPoint>,
+    xy: Vec<[f64; 2]>,
+    sh: Vec<[f64; 2]>,
+    side: Vec<[f64; 2]>,
+    weights: Vec<f64>,
+}
+
+impl BeadScratch {
+    /// Empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// Measures the bead in one capture.
+pub fn measure_bead(
+    img: &GrayImage,
+    geo: &StripeGeometry,
+    p: &BeadParams,
+    s: &mut BeadScratch,
+) -> Result<BeadMeasurement> {
+    p.validate()?;
+    geo.check_size(img.width(), img.height())?;
+    match p.method {
+        BeadMethod::Robust => {
+            extract_stripe(img, &p.ridge, &mut s.stripe_scratch, &mut s.stripe)?;
+            triangulate(&s.stripe.centres, geo, &mut s.points);
+            let gaps = s.stripe.gaps.clone();
+            let dir = section_axis(s)?;
+            robust(s, &dir, &geo.plane, p, gaps)
+        }
+        BeadMethod::Derivative => derivative(img, geo, p, s),
+    }
+}
+
+fn section_axis(s: &mut BeadScratch) -> Result<Vec3> {
+    if s.points.len() < 20 {
+        return Err(FeatureError::not_found(
+            "laser stripe",
+            format!("only {} stripe points triangulated", s.points.len()),
+        ));
+    }
+    let dir = stripe_direction(&s.points, &mut s.xy)
+        .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
+    project_to_section(&mut s.points, &dir);
+    Ok(dir)
+}
+
+/// Height-up section `(s, −z)` of the points.
+fn fill_section(points: &[SectionPoint], out: &mut Vec<[f64; 2]>) {
+    out.clear();
+    out.extend(points.iter().map(|q| [q.s, -q.z]));
+}
+
+fn robust(
+    s: &mut BeadScratch,
+    dir: &Vec3,
+    plane: &LaserPlane,
+    p: &BeadParams,
+    gaps: Vec<[usize; 2]>,
+) -> Result<BeadMeasurement> {
+    despike(&mut s.points);
+    fill_section(&s.points, &mut s.sh);
+    let pts = &s.sh;
+    let (wall, scale) = fit_polynomial_robust(pts, 2, &mut s.weights)
+        .ok_or_else(|| FeatureError::not_found("weld bead", "the section could not be fitted"))?;
+    // Height above the wall, smoothed over ~1 mm; the bead's crest is its maximum.
+    let above: Vec<f64> = pts.iter().map(|q| q[1] - wall.at(q[0])).collect();
+    let spacing = median_spacing(pts);
+    let half = ((BEAD_SMOOTHING_MM / 2.0 / spacing).round() as usize).clamp(2, 30);
+    let smooth = moving_average(&above, half);
+    let (imax, hmax) = smooth
+        .iter()
+        .copied()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .ok_or_else(|| FeatureError::not_found("weld bead", "empty section"))?;
+    if hmax < MIN_BEAD_HEIGHT_MM.max(BEAD_SIGNIFICANCE * scale) {
+        return Err(FeatureError::not_found(
+            "weld bead",
+            format!("nothing stands above the base metal (peak {hmax:.3} mm, noise {scale:.3} mm)"),
+        ));
+    }
+    let walk = |step: isize, h: &[f64], peak: f64| -> usize {
+        let mut i = imax as isize;
+        while i + step >= 0
+            && ((i + step) as usize) < h.len()
+            && h.get(i as usize).is_some_and(|&x| x > TOE_GUESS_FRACTION * peak)
+        {
+            i += step;
+        }
+        i.max(0) as usize
+    };
+    let (il, ir) = (walk(-1, &smooth, hmax), walk(1, &smooth, hmax));
+    let (sl0, sr0) = (pts.get(il).map_or(0.0, |q| q[0]), pts.get(ir).map_or(0.0, |q| q[0]));
+    let width0 = (sr0 - sl0).max(0.5);
+    // Each side's base metal, away from the bead.
+    let margin = 0.25 * width0;
+    let base_l = side_base(pts, sl0 - margin - p.base_span_mm, sl0 - margin, &mut s.side, &mut s.weights)?;
+    let base_r = side_base(pts, sr0 + margin, sr0 + margin + p.base_span_mm, &mut s.side, &mut s.weights)?;
+    let tl = hinge_toe(pts, &base_l, sl0, hmax, 1.0, &mut s.side)?;
+    let tr = hinge_toe(pts, &base_r, sr0, hmax, -1.0, &mut s.side)?;
+    let toe_l = [tl, base_l.at(tl)];
+    let toe_r = [tr, base_r.at(tr)];
+    let (height, crest) = crest_height(pts, toe_l, toe_r, &mut s.side)?;
+    let width = ((toe_r[0] - toe_l[0]).powi(2) + (toe_r[1] - toe_l[1]).powi(2)).sqrt();
+    finish(s, dir, plane, [toe_l, toe_r], crest, width, height, gaps)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    s: &BeadScratch,
+    dir: &Vec3,
+    plane: &LaserPlane,
+    toes: [[f64; 2]; 2],
+    crest: [f64; 2],
+    width: f64,
+    height: f64,
+    gaps: Vec<[usize; 2]>,
+) -> Result<BeadMeasurement> {
+    // Image positions: interpolate the columns of the section points.
+    let px = |sv: f64| -> [f64; 2] {
+        let pts = &s.points;
+        let i = pts.partition_point(|q| q.s < sv).clamp(1, pts.len().saturating_sub(1).max(1));
+        match (pts.get(i - 1), pts.get(i)) {
+            (Some(a), Some(b)) if (b.s - a.s).abs() > 1e-12 => {
+                let t = ((sv - a.s) / (b.s - a.s)).clamp(0.0, 1.0);
+                [a.u + t * (b.u - a.u), a.v + t * (b.v - a.v)]
+            }
+            (Some(a), _) => [a.u, a.v],
+            _ => [0.0, 0.0],
+        }
+    };
+    let crest_cam = section_to_camera_point(crest, dir, plane);
+    if !(width.is_finite() && height.is_finite()) {
+        return Err(FeatureError::not_found("weld bead", "the fit did not converge"));
+    }
+    Ok(BeadMeasurement {
+        width_mm: width,
+        height_mm: height,
+        toes_px: [px(toes[0][0]), px(toes[1][0])],
+        crest_px: px(crest[0]),
+        toes_mm: [[toes[0][0], -toes[0][1]], [toes[1][0], -toes[1][1]]],
+        crest_camera_mm: [crest_cam.x, crest_cam.y, crest_cam.z],
+        stripe_points: s.points.len(),
+        gaps,
+    })
+}
+
+fn section_to_camera_point(q: [f64; 2], dir: &Vec3, plane: &LaserPlane) -> Vec3 {
+    crate::section::section_to_camera(q[0], -q[1], dir, plane).unwrap_or_else(|| Vec3::new(q[0], 0.0, -q[1]))
+}
+
+fn median_spacing(pts: &[[f64; 2]]) -> f64 {
+    let mut d: Vec<f64> = pts.windows(2).map(|w| (w[1][0] - w[0][0]).abs()).collect();
+    if d.is_empty() {
+        return 0.1;
+    }
+    let mid = d.len() / 2;
+    d.select_nth_unstable_by(mid, f64::total_cmp);
+    d.get(mid).copied().unwrap_or(0.1).max(1e-3)
+}
+
+fn moving_average(x: &[f64], half: usize) -> Vec<f64> {
+    (0..x.len())
+        .map(|i| {
+            let lo = i.saturating_sub(half);
+            let hi = (i + half + 1).min(x.len());
+            let slice = x.get(lo..hi).unwrap_or(&[]);
+            slice.iter().sum::<f64>() / slice.len().max(1) as f64
+        })
+        .collect()
+}
+
+fn side_base(pts: &[[f64; 2]], lo: f64, hi: f64, side: &mut Vec<[f64; 2]>, w: &mut Vec<f64>) -> Result<Polynomial> {
+    side.clear();
+    side.extend(pts.iter().copied().filter(|q| q[0] >= lo && q[0] <= hi));
+    if side.len() < 8 {
+        return Err(FeatureError::not_found(
+            "base metal",
+            format!("fewer than 8 stripe points between {lo:.1} and {hi:.1} mm"),
+        ));
+    }
+    let span = side.last().map_or(0.0, |q| q[0]) - side.first().map_or(0.0, |q| q[0]);
+    // A curved wall needs the quadratic; a short span cannot support it.
+    let degree = if span > 6.0 { 2 } else { 1 };
+    fit_polynomial_robust(side, degree, w)
+        .map(|(f, _)| f)
+        .ok_or_else(|| FeatureError::not_found("base metal", "the base metal could not be fitted"))
+}
+
+/// Hinge fit of one toe: `e = 0` on the base side of `t`, `e = b1·d + b2·d²`
+/// on the bead side (`d` the distance past `t`). `sign` is +1 for the left
+/// toe (bead at larger s), −1 for the right.
+fn hinge_toe(
+    pts: &[[f64; 2]],
+    base: &Polynomial,
+    guess: f64,
+    hmax: f64,
+    sign: f64,
+    buf: &mut Vec<[f64; 2]>,
+) -> Result<f64> {
+    // (d, e) with d measured toward the bead from the guess.
+    buf.clear();
+    for q in pts {
+        let d = sign * (q[0] - guess);
+        let e = q[1] - base.at(q[0]);
+        if d >= -(HINGE_BASE_MM + TOE_SCAN_RANGE_MM)
+            && d <= TOE_SCAN_RANGE_MM + FLANK_SPAN_MM
+            && e < HINGE_FLANK_FRACTION * hmax
+        {
+            buf.push([d, e]);
+        }
+    }
+    if buf.len() < 8 {
+        return Err(FeatureError::not_found("weld toe", "too few stripe points near the toe"));
+    }
+    // Coarse scan over the whole range, then a fine one around the best.
+    let coarse = |t: f64| hinge_sse(buf, t);
+    let mut best = (f64::INFINITY, 0.0);
+    let steps = (2.0 * TOE_SCAN_RANGE_MM / TOE_COARSE_STEP_MM).round() as usize;
+    for k in 0..=steps {
+        let t = -TOE_SCAN_RANGE_MM + k as f64 * TOE_COARSE_STEP_MM;
+        let e = coarse(t);
+        if e < best.0 {
+            best = (e, t);
+        }
+    }
+    let fine_steps = (2.0 * TOE_COARSE_STEP_MM / TOE_SCAN_STEP_MM).round() as usize;
+    let t0 = best.1 - TOE_COARSE_STEP_MM;
+    let mut sse = [f64::INFINITY; 64];
+    let mut kbest = 0;
+    for k in 0..=fine_steps.min(sse.len() - 1) {
+        sse[k] = hinge_sse(buf, t0 + k as f64 * TOE_SCAN_STEP_MM);
+        if sse[k] < sse[kbest] {
+            kbest = k;
+        }
+    }
+    let mut t = t0 + kbest as f64 * TOE_SCAN_STEP_MM;
+    if kbest > 0 && kbest < fine_steps.min(sse.len() - 1) {
+        let (a, b, c) = (sse[kbest - 1], sse[kbest], sse[kbest + 1]);
+        let denom = a - 2.0 * b + c;
+        if denom > 0.0 {
+            t += TOE_SCAN_STEP_MM * (0.5 * (a - c) / denom).clamp(-0.5, 0.5);
+        }
+    }
+    Ok(guess + sign * t)
+}
+
+fn hinge_sse(buf: &[[f64; 2]], t: f64) -> f64 {
+    // Linear least squares for b1, b2 on points past t; zero model before it.
+    let (mut s11, mut s12, mut s22, mut r1, mut r2, mut base) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut ee = 0.0;
+    for &[d, e] in buf {
+        let x = d - t;
+        if x <= 0.0 {
+            base += e * e;
+        } else {
+            let x2 = x * x;
+            s11 += x2;
+            s12 += x2 * x;
+            s22 += x2 * x2;
+            r1 += x * e;
+            r2 += x2 * e;
+            ee += e * e;
+        }
+    }
+    let det = s11 * s22 - s12 * s12;
+    if det.abs() < 1e-18 {
+        return base + ee;
+    }
+    let b1 = (r1 * s22 - r2 * s12) / det;
+    let b2 = (s11 * r2 - s12 * r1) / det;
+    // A weld flank leaves the toe concave (b2 ≤ 0) and rising (b1 ≥ 0); a
+    // convex start is noise or blur before the real toe, so it gets the
+    // straight flank instead.
+    if b2 > 0.0 {
+        let b1 = (r1 / s11).max(0.0);
+        return base + (ee - b1 * r1).max(0.0);
+    }
+    // Residual sum of squares of the flank: Σe² − b·(Aᵀe).
+    base + (ee - b1 * r1 - b2 * r2).max(0.0)
+}
+
+/// Height above the toe line and the crest point, from a quadratic through the top.
+fn crest_height(pts: &[[f64; 2]], tl: [f64; 2], tr: [f64; 2], buf: &mut Vec<[f64; 2]>) -> Result<(f64, [f64; 2])> {
+    let (dx, dy) = (tr[0] - tl[0], tr[1] - tl[1]);
+    let len = (dx * dx + dy * dy).sqrt();
+    if !(len > 0.1) {
+        return Err(FeatureError::not_found("weld bead", "the toes coincide"));
+    }
+    // Distance above the chord, parametrised by the position along it.
+    buf.clear();
+    for q in pts {
+        let along = ((q[0] - tl[0]) * dx + (q[1] - tl[1]) * dy) / len;
+        if along > 0.0 && along < len {
+            buf.push([along, (dx * (q[1] - tl[1]) - dy * (q[0] - tl[0])) / len]);
+        }
+    }
+    let dist: Vec<f64> = buf.iter().map(|q| q[1]).collect();
+    let smooth = moving_average(&dist, 2);
+    let peak = smooth.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let top: Vec<[f64; 2]> =
+        buf.iter().zip(&smooth).filter(|(_, s)| **s >= CREST_FRACTION * peak).map(|(q, _)| *q).collect();
+    let (height, along) = match fit_polynomial(&top, None, 2) {
+        Some(f) if top.len() >= 7 && f.coeffs.get(2).is_some_and(|&c| c < 0.0) => {
+            let (c1, c2) = (f.coeffs.get(1).copied().unwrap_or(0.0), f.coeffs.get(2).copied().unwrap_or(-1.0));
+            let x = f.x0 - c1 / (2.0 * c2);
+            let (lo, hi) = (top.first().map_or(0.0, |q| q[0]), top.last().map_or(0.0, |q| q[0]));
+            if x >= lo && x <= hi { (f.at(x), x) } else { best_point(&top, &smooth, buf) }
+        }
+        _ => best_point(&top, &smooth, buf),
+    };
+    let crest = [tl[0] + dx / len * along - dy / len * height, tl[1] + dy / len * along + dx / len * height];
+    Ok((height, crest))
+}
+
+fn best_point(_top: &[[f64; 2]], smooth: &[f64], buf: &[[f64; 2]]) -> (f64, f64) {
+    let i = smooth.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i);
+    (smooth.get(i).copied().unwrap_or(0.0), buf.get(i).map_or(0.0, |q| q[0]))
+}
+
+fn derivative(img: &GrayImage, geo: &StripeGeometry, p: &BeadParams, s: &mut BeadScratch) -> Result<BeadMeasurement> {
+    paper_stripe(img, &p.bradley_roth, &mut s.one_pixel, &mut s.rows)?;
+    // Height-like profile in pixels: up is positive.
+    s.centres.clear();
+    s.centres.extend(s.rows.iter().map(|r| r.map(|v| -(v as f64))));
+    let h = p.derivative_step_px;
+    second_difference(&s.centres, h, &mut s.d2);
+    let (ic, _) =
+        s.d2.iter().enumerate().filter_map(|(i, d)| d.map(|d| (i, d))).min_by(|a, b| a.1.total_cmp(&b.1)).ok_or_else(
+            || FeatureError::not_found("weld bead", "the one-pixel stripe is shorter than the derivative stencil"),
+        )?;
+    let argmax = |range: std::ops::Range<usize>| {
+        s.d2.get(range.clone())
+            .unwrap_or(&[])
+            .iter()
+            .enumerate()
+            .filter_map(|(i, d)| d.map(|d| (i + range.start, d)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+    };
+    let il = argmax(0..ic).ok_or_else(|| FeatureError::not_found("weld bead edge", "no left edge"))?;
+    let ir = argmax(ic + 1..s.d2.len()).ok_or_else(|| FeatureError::not_found("weld bead edge", "no right edge"))?;
+    let rows: Vec<Option<f64>> = s.rows.iter().map(|r| r.map(|v| v as f64)).collect();
+    triangulate(&rows, geo, &mut s.points);
+    let dir = section_axis(s)?;
+    let at = |u: usize| -> Result<[f64; 2]> {
+        let v = s
+            .rows
+            .get(u)
+            .copied()
+            .flatten()
+            .ok_or_else(|| FeatureError::not_found("weld bead", "feature column has no stripe"))?;
+        let pnt = geo
+            .table
+            .triangulate(&geo.plane, u as f64, v as f64)
+            .ok_or_else(|| FeatureError::not_found("weld bead", "feature point does not triangulate"))?;
+        Ok([pnt.dot(&dir), -pnt.z])
+    };
+    let (tl, c, tr) = (at(il)?, at(ic)?, at(ir)?);
+    let (dx, dy) = (tr[0] - tl[0], tr[1] - tl[1]);
+    let width = (dx * dx + dy * dy).sqrt();
+    let height = if width > 0.0 { (dx * (c[1] - tl[1]) - dy * (c[0] - tl[0])) / width } else { 0.0 };
+    let mut m = finish(s, &dir, &geo.plane, [tl, tr], c, width, height, Vec::new())?;
+    let row = |u: usize| s.rows.get(u).copied().flatten().map_or(0.0, |v| v as f64);
+    m.toes_px = [[il as f64, row(il)], [ir as f64, row(ir)]];
+    m.crest_px = [ic as f64, row(ic)];
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn acceptance_rules_follow_the_paper() {
+        let l = AcceptanceLimits::default();
+        assert_eq!(verdict(8.0, 1.0, &l).0, Verdict::Accept);
+        assert_eq!(verdict(8.0, 1.6, &l).0, Verdict::Warn);
+        assert_eq!(verdict(9.5, 1.0, &l).0, Verdict::Warn);
+        assert_eq!(verdict(6.9, 1.0, &l).0, Verdict::Reject);
+        assert_eq!(verdict(8.0, 0.4, &l).0, Verdict::Reject);
+        // Below one limit and above another: rejected, both reasons given.
+        let (v, reasons) = verdict(9.5, 0.4, &l);
+        assert_eq!(v, Verdict::Reject);
+        assert_eq!(reasons.len(), 2);
+        assert!(AcceptanceLimits { height_mm: [1.0, 0.5], ..l }.validate().is_err());
+    }
+
+    #[test]
+    fn hinge_finds_a_kink_between_samples() {
+        // Base at 0 up to 3.37, then a concave flank 0.6·d − 0.05·d².
+        let pts: Vec<[f64; 2]> = (0..120)
+            .map(|i| {
+                let x = i as f64 * 0.1;
+                let d = x - 3.37;
+                [x, if d > 0.0 { 0.6 * d - 0.05 * d * d } else { 0.0 }]
+            })
+            .collect();
+        let base = Polynomial { x0: 0.0, coeffs: vec![0.0, 0.0] };
+        let t = hinge_toe(&pts, &base, 3.0, 2.0, 1.0, &mut Vec::new());
+        assert!(t.is_ok_and(|t| (t - 3.37).abs() < 2e-3));
+    }
+}

@@ -1,0 +1,323 @@
+//! Butt-joint misalignment and gap from a laser stripe, the geometric
+//! baseline of the LPG paper's pre-welding inspection (papers/lpg-vessel-cnn-cruz2020.txt
+//! §2.2: the paper classifies alignment with a CNN at a 1.0 mm threshold).
+//!
+//! Method (weldsight's): the sub-pixel ridge stripe is triangulated into the
+//! cross-section; the joint is the split of the section into two parts whose
+//! two quadratic least-squares fits leave the least residual (found in O(n)
+//! with prefix sums of moments), which lands in the stripe's gap at an open
+//! joint and at the step at a closed one. Each plate then gets a robust
+//! (Tukey) quadratic away from its rounded edge; each edge is located to a
+//! fraction of a column where the stripe's ridge response falls to half the
+//! plate's typical response. The misalignment is the difference of the two
+//! plate surfaces at the joint centre, along their mean normal; the gap is
+//! the distance between the edges along the stripe.
+//!
+//! Contract: millimetres; `misalignment_mm` positive when the plate at larger
+//! `u` is higher (closer to the camera), as in FORMATS.md; `gap_mm` ≥ 0.
+
+use crate::fit::{Polynomial, fit_polynomial_robust};
+use crate::image::GrayImage;
+use crate::section::{SectionPoint, StripeGeometry, despike, project_to_section, stripe_direction, triangulate};
+use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
+use crate::{FeatureError, Result};
+
+/// The paper's misalignment threshold (mm): at or above it the joint is misaligned.
+pub const MISALIGNMENT_THRESHOLD_MM: f64 = 1.0;
+/// Plate surface fitted on each side of the joint (mm).
+pub const DEFAULT_FIT_SPAN_MM: f64 = 20.0;
+/// Points this close to a plate edge (mm) are left out of its fit (edge rounding).
+pub const DEFAULT_EDGE_MARGIN_MM: f64 = 0.6;
+/// Fewest stripe points each plate must have.
+const MIN_POINTS_PER_PLATE: usize = 12;
+/// A stripe gap this close (columns) to the least-squares split is the joint.
+const SNAP_COLUMNS: f64 = 12.0;
+/// The edge is where the response falls to this fraction of the plate's typical response.
+const EDGE_RESPONSE_FRACTION: f32 = 0.5;
+
+/// The paper's two classes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointLabel {
+    /// |misalignment| below the threshold.
+    Aligned,
+    /// |misalignment| at or above the threshold.
+    Misaligned,
+}
+
+impl JointLabel {
+    /// The class for a misalignment and threshold.
+    pub fn from_misalignment(m: f64, threshold_mm: f64) -> Self {
+        if m.abs() < threshold_mm { Self::Aligned } else { Self::Misaligned }
+    }
+
+    /// `aligned` or `misaligned`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Aligned => "aligned",
+            Self::Misaligned => "misaligned",
+        }
+    }
+}
+
+/// Parameters of [`measure_joint`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointParams {
+    /// Stripe extraction.
+    pub ridge: RidgeParams,
+    /// Label threshold (mm).
+    pub threshold_mm: f64,
+    /// Plate span fitted on each side (mm).
+    pub fit_span_mm: f64,
+    /// Edge zone left out of the plate fits (mm).
+    pub edge_margin_mm: f64,
+}
+
+impl Default for JointParams {
+    fn default() -> Self {
+        Self {
+            ridge: RidgeParams::default(),
+            threshold_mm: MISALIGNMENT_THRESHOLD_MM,
+            fit_span_mm: DEFAULT_FIT_SPAN_MM,
+            edge_margin_mm: DEFAULT_EDGE_MARGIN_MM,
+        }
+    }
+}
+
+impl JointParams {
+    /// Checks every knob.
+    pub fn validate(&self) -> Result<()> {
+        self.ridge.validate()?;
+        for (name, x, lo, hi) in [
+            ("threshold_mm", self.threshold_mm, 0.0, 50.0),
+            ("fit_span_mm", self.fit_span_mm, 1.0, 200.0),
+            ("edge_margin_mm", self.edge_margin_mm, 0.0, 10.0),
+        ] {
+            if !(x > lo && x < hi) && !(name == "edge_margin_mm" && x == 0.0) {
+                return Err(FeatureError::param(
+                    match name {
+                        "threshold_mm" => "threshold_mm",
+                        "fit_span_mm" => "fit_span_mm",
+                        _ => "edge_margin_mm",
+                    },
+                    format!("expected ({lo}, {hi}), got {x}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A measured joint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointMeasurement {
+    /// Signed step between the plates (mm), + when the right plate is higher.
+    pub misalignment_mm: f64,
+    /// Root opening (mm).
+    pub gap_mm: f64,
+    /// The class at the threshold.
+    pub label: JointLabel,
+    /// Joint centre in the image `[u, v]`.
+    pub joint_px: [f64; 2],
+    /// Left and right plate edge in the cross-section `[s, z]` (mm).
+    pub edges_mm: [[f64; 2]; 2],
+    /// Robust residual scale of each plate fit (mm).
+    pub plate_noise_mm: [f64; 2],
+    /// Stripe points used.
+    pub stripe_points: usize,
+    /// Gaps in the stripe, `[first, last]` column.
+    pub gaps: Vec<[usize; 2]>,
+}
+
+/// Buffers reused across frames.
+#[derive(Debug, Clone, Default)]
+pub struct JointScratch {
+    stripe: Stripe,
+    stripe_scratch: StripeScratch,
+    points: Vec<SectionPoint>,
+    xy: Vec<[f64; 2]>,
+    side: Vec<[f64; 2]>,
+    weights: Vec<f64>,
+    moments: Vec<[f64; 9]>,
+}
+
+impl JointScratch {
+    /// Empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// Measures the joint in one capture.
+pub fn measure_joint(
+    img: &GrayImage,
+    geo: &StripeGeometry,
+    p: &JointParams,
+    s: &mut JointScratch,
+) -> Result<JointMeasurement> {
+    p.validate()?;
+    geo.check_size(img.width(), img.height())?;
+    extract_stripe(img, &p.ridge, &mut s.stripe_scratch, &mut s.stripe)?;
+    triangulate(&s.stripe.centres, geo, &mut s.points);
+    if s.points.len() < 2 * MIN_POINTS_PER_PLATE {
+        return Err(FeatureError::not_found(
+            "laser stripe",
+            format!("only {} stripe points triangulated", s.points.len()),
+        ));
+    }
+    let dir = stripe_direction(&s.points, &mut s.xy)
+        .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
+    project_to_section(&mut s.points, &dir);
+    despike(&mut s.points);
+    let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
+    let (left, right) = s.points.split_at(split + 1);
+    let (Some(last_l), Some(first_r)) = (left.last(), right.first()) else {
+        return Err(FeatureError::not_found("butt joint", "the stripe does not split into two plates"));
+    };
+    // Edges to a fraction of a column from the ridge response.
+    let open = first_r.u - last_l.u > 1.5;
+    let (edge_l, edge_r) = if open {
+        (edge(left, &s.stripe, -1.0), edge(right, &s.stripe, 1.0))
+    } else {
+        let mid = 0.5 * (last_l.s + first_r.s);
+        (mid, mid)
+    };
+    let joint_s = 0.5 * (edge_l + edge_r);
+    let margin = p.edge_margin_mm;
+    let (fl, nl) = plate(left, edge_l - p.fit_span_mm, edge_l - margin, &mut s.side, &mut s.weights)?;
+    let (fr, nr) = plate(right, edge_r + margin, edge_r + p.fit_span_mm, &mut s.side, &mut s.weights)?;
+    let slope = 0.5 * (fl.slope(joint_s) + fr.slope(joint_s));
+    let misalignment = (fr.at(joint_s) - fl.at(joint_s)) / (1.0 + slope * slope).sqrt();
+    let gap = ((edge_r - edge_l) * (1.0 + slope * slope).sqrt()).max(0.0);
+    if !(misalignment.is_finite() && gap.is_finite()) {
+        return Err(FeatureError::not_found("butt joint", "the plate fits did not converge"));
+    }
+    let joint_px = [0.5 * (last_l.u + first_r.u), 0.5 * (last_l.v + first_r.v)];
+    Ok(JointMeasurement {
+        misalignment_mm: misalignment,
+        gap_mm: gap,
+        label: JointLabel::from_misalignment(misalignment, p.threshold_mm),
+        joint_px,
+        edges_mm: [[edge_l, -fl.at(edge_l)], [edge_r, -fr.at(edge_r)]],
+        plate_noise_mm: [nl, nr],
+        stripe_points: s.points.len(),
+        gaps: s.stripe.gaps.clone(),
+    })
+}
+
+/// Index of the last point of the left plate: the split minimising the sum of
+/// the two sides' quadratic least-squares residuals.
+fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Result<usize> {
+    let n = points.len();
+    let s0 = points.iter().map(|q| q.s).sum::<f64>() / n as f64;
+    // Prefix sums of 1, x, x², x³, x⁴, y, xy, x²y, y² (x centred, y = height up).
+    m.clear();
+    m.push([0.0; 9]);
+    let mut acc = [0.0; 9];
+    for q in points {
+        let (x, y) = (q.s - s0, -q.z);
+        let x2 = x * x;
+        let terms = [1.0, x, x2, x2 * x, x2 * x2, y, x * y, x2 * y, y * y];
+        for (a, t) in acc.iter_mut().zip(terms) {
+            *a += t;
+        }
+        m.push(acc);
+    }
+    let total = acc;
+    let sse = |mo: [f64; 9]| -> f64 {
+        let a = nalgebra::Matrix3::new(mo[0], mo[1], mo[2], mo[1], mo[2], mo[3], mo[2], mo[3], mo[4]);
+        let b = nalgebra::Vector3::new(mo[5], mo[6], mo[7]);
+        match a.cholesky() {
+            Some(c) => (mo[8] - c.solve(&b).dot(&b)).max(0.0),
+            None => f64::INFINITY,
+        }
+    };
+    let mut best = (f64::INFINITY, None);
+    for i in MIN_POINTS_PER_PLATE - 1..n.saturating_sub(MIN_POINTS_PER_PLATE) {
+        let Some(left) = m.get(i + 1).copied() else { continue };
+        let mut right = [0.0; 9];
+        for (k, r) in right.iter_mut().enumerate() {
+            *r = total[k] - left[k];
+        }
+        let cost = sse(left) + sse(right);
+        if cost < best.0 {
+            best = (cost, Some(i));
+        }
+    }
+    best.1.ok_or_else(|| FeatureError::not_found("butt joint", "too few stripe points on one side"))
+}
+
+/// Moves the split into the widest stripe gap within [`SNAP_COLUMNS`] of it:
+/// the least-squares split can land a few columns off an open joint, where
+/// the rounded plate edges bend the stripe.
+fn snap_to_gap(points: &[SectionPoint], split: usize) -> usize {
+    let split_u = points.get(split).map_or(0.0, |q| q.u);
+    let mut best = (1.5, split);
+    for (i, pair) in points.windows(2).enumerate() {
+        let (a, b) = (pair[0].u, pair[1].u);
+        let missing = b - a;
+        let near = (a - split_u).abs().min((b - split_u).abs()) <= SNAP_COLUMNS;
+        if near && missing > best.0 {
+            best = (missing, i);
+        }
+    }
+    best.1
+}
+
+/// Edge of a plate along `s`: `dir` −1 for the left plate (edge at its end),
+/// +1 for the right (edge at its start).
+fn edge(plate: &[SectionPoint], stripe: &Stripe, dir: f64) -> f64 {
+    let resp = |u: f64| stripe.response.get(u.round() as usize).copied().unwrap_or(0.0);
+    // Typical response of the plate near its edge.
+    let near: Vec<f32> = if dir < 0.0 {
+        plate.iter().rev().take(40).map(|q| resp(q.u)).collect()
+    } else {
+        plate.iter().take(40).map(|q| resp(q.u)).collect()
+    };
+    let mut sorted = near.clone();
+    sorted.sort_by(f32::total_cmp);
+    let typical = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    let half = EDGE_RESPONSE_FRACTION * typical;
+    let ordered: Vec<&SectionPoint> = if dir < 0.0 { plate.iter().rev().collect() } else { plate.iter().collect() };
+    // Walk inward from the edge to the first point at or above half response.
+    let Some(k) = ordered.iter().position(|q| resp(q.u) >= half) else {
+        return ordered.first().map_or(0.0, |q| q.s);
+    };
+    let (Some(inner), outer) = (ordered.get(k), k.checked_sub(1).and_then(|j| ordered.get(j))) else {
+        return 0.0;
+    };
+    let r_in = resp(inner.u);
+    // The next column outward: the previous point walked, or the gap (zero response).
+    let (r_out, s_out) = match outer {
+        Some(o) => (resp(o.u), o.s),
+        None => {
+            let ds = ordered.get(k + 1).map_or(0.1, |q2| inner.s - q2.s);
+            (0.0, inner.s + ds)
+        }
+    };
+    let f = if r_in > r_out { f64::from((r_in - half) / (r_in - r_out)).clamp(0.0, 1.0) } else { 0.0 };
+    inner.s + (s_out - inner.s) * f
+}
+
+fn plate(
+    points: &[SectionPoint],
+    lo: f64,
+    hi: f64,
+    side: &mut Vec<[f64; 2]>,
+    w: &mut Vec<f64>,
+) -> Result<(Polynomial, f64)> {
+    side.clear();
+    side.extend(points.iter().filter(|q| q.s >= lo && q.s <= hi).map(|q| [q.s, -q.z]));
+    if side.len() < MIN_POINTS_PER_PLATE {
+        return Err(FeatureError::not_found(
+            "plate",
+            format!(
+                "only {} stripe points between {lo:.1} and {hi:.1} mm; the joint is too close to the image border",
+                side.len()
+            ),
+        ));
+    }
+    let span = side.last().map_or(0.0, |q| q[0]) - side.first().map_or(0.0, |q| q[0]);
+    let degree = if span > 8.0 { 2 } else { 1 };
+    fit_polynomial_robust(side, degree, w)
+        .ok_or_else(|| FeatureError::not_found("plate", "the plate could not be fitted"))
+}

@@ -1,0 +1,286 @@
+//! Least-squares fits: straight lines (ordinary and total least squares) and
+//! weighted polynomials, the building blocks of profile segmentation and of
+//! bead and joint measurement.
+//!
+//! Contract: inputs in any consistent unit; a fit that is under-determined or
+//! numerically singular returns `None`.
+
+/// A line `y = slope · x + intercept` from ordinary least squares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineFit {
+    /// dy/dx.
+    pub slope: f64,
+    /// y at x = 0.
+    pub intercept: f64,
+    /// Root-mean-square vertical residual.
+    pub rms: f64,
+}
+
+impl LineFit {
+    /// y on the line at `x`.
+    pub fn at(&self, x: f64) -> f64 {
+        self.slope * x + self.intercept
+    }
+
+    /// Perpendicular distance of `(x, y)` from the line, signed (+ above).
+    pub fn distance(&self, x: f64, y: f64) -> f64 {
+        (y - self.at(x)) / (1.0 + self.slope * self.slope).sqrt()
+    }
+}
+
+/// Ordinary least-squares line through `(x, y)` points; `None` for fewer than
+/// two distinct x.
+pub fn fit_line(points: &[[f64; 2]]) -> Option<LineFit> {
+    let n = points.len() as f64;
+    if points.len() < 2 {
+        return None;
+    }
+    let (mx, my) = points.iter().fold((0.0, 0.0), |(a, b), p| (a + p[0], b + p[1]));
+    let (mx, my) = (mx / n, my / n);
+    let (mut sxx, mut sxy) = (0.0, 0.0);
+    for p in points {
+        let dx = p[0] - mx;
+        sxx += dx * dx;
+        sxy += dx * (p[1] - my);
+    }
+    if !(sxx > 1e-300) {
+        return None;
+    }
+    let slope = sxy / sxx;
+    let intercept = my - slope * mx;
+    let ss: f64 = points.iter().map(|p| (p[1] - slope * p[0] - intercept).powi(2)).sum();
+    let fit = LineFit { slope, intercept, rms: (ss / n).sqrt() };
+    (fit.slope.is_finite() && fit.intercept.is_finite()).then_some(fit)
+}
+
+/// A line in normal form `n · p = c`, `|n| = 1`, from total least squares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NormalLine {
+    /// Unit normal.
+    pub normal: [f64; 2],
+    /// Offset.
+    pub c: f64,
+    /// Root-mean-square perpendicular residual.
+    pub rms: f64,
+}
+
+impl NormalLine {
+    /// Signed perpendicular distance of a point.
+    pub fn distance(&self, p: [f64; 2]) -> f64 {
+        self.normal[0] * p[0] + self.normal[1] * p[1] - self.c
+    }
+}
+
+/// Total least-squares (orthogonal) line; `None` for fewer than two distinct points.
+pub fn fit_line_total(points: &[[f64; 2]]) -> Option<NormalLine> {
+    if points.len() < 2 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let (mx, my) = points.iter().fold((0.0, 0.0), |(a, b), p| (a + p[0], b + p[1]));
+    let (mx, my) = (mx / n, my / n);
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let (dx, dy) = (p[0] - mx, p[1] - my);
+        sxx += dx * dx;
+        sxy += dx * dy;
+        syy += dy * dy;
+    }
+    if !(sxx + syy > 1e-300) {
+        return None;
+    }
+    // Direction of the largest eigenvector of the 2x2 scatter matrix.
+    let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let normal = [-theta.sin(), theta.cos()];
+    let c = normal[0] * mx + normal[1] * my;
+    let ss: f64 = points.iter().map(|p| (normal[0] * p[0] + normal[1] * p[1] - c).powi(2)).sum();
+    Some(NormalLine { normal, c, rms: (ss / n).sqrt() })
+}
+
+/// A polynomial `y = Σ c_k (x - x0)^k`, centred at `x0` for conditioning.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Polynomial {
+    /// Centre of the expansion.
+    pub x0: f64,
+    /// Coefficients, constant term first.
+    pub coeffs: Vec<f64>,
+}
+
+impl Polynomial {
+    /// Value at `x`.
+    pub fn at(&self, x: f64) -> f64 {
+        let t = x - self.x0;
+        self.coeffs.iter().rev().fold(0.0, |acc, &c| acc * t + c)
+    }
+
+    /// First derivative at `x`.
+    pub fn slope(&self, x: f64) -> f64 {
+        let t = x - self.x0;
+        self.coeffs.iter().enumerate().skip(1).rev().fold(0.0, |acc, (k, &c)| acc * t + k as f64 * c)
+    }
+}
+
+/// Highest degree [`fit_polynomial`] takes.
+pub const MAX_DEGREE: usize = 6;
+
+/// Weighted least-squares polynomial of `degree` (at most [`MAX_DEGREE`]);
+/// `weights` of the same length as `points` or `None` for all ones. `None`
+/// when under-determined or singular.
+///
+/// The normal equations of a polynomial are a Hankel matrix of power sums,
+/// so one pass accumulates `2·degree + 1` sums and a stack-allocated
+/// Cholesky solves them: no allocation, the per-frame path stays cheap.
+pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usize) -> Option<Polynomial> {
+    let m = degree + 1;
+    if degree > MAX_DEGREE || points.len() < m || weights.is_some_and(|w| w.len() != points.len()) {
+        return None;
+    }
+    let (mut sw, mut swx) = (0.0, 0.0);
+    for (i, p) in points.iter().enumerate() {
+        let w = weights.and_then(|w| w.get(i)).copied().unwrap_or(1.0);
+        if w > 0.0 {
+            sw += w;
+            swx += w * p[0];
+        }
+    }
+    if !(sw > 0.0) {
+        return None;
+    }
+    let x0 = swx / sw;
+    let scale = points.iter().map(|p| (p[0] - x0).abs()).fold(0.0, f64::max).max(1e-12);
+    const N: usize = MAX_DEGREE + 1;
+    let mut sums = [0.0f64; 2 * N - 1];
+    let mut rhs = [0.0f64; N];
+    for (i, p) in points.iter().enumerate() {
+        let w = weights.and_then(|w| w.get(i)).copied().unwrap_or(1.0);
+        if !(w > 0.0) {
+            continue;
+        }
+        let t = (p[0] - x0) / scale;
+        let mut tk = w;
+        for k in 0..2 * m - 1 {
+            sums[k] += tk;
+            if k < m {
+                rhs[k] += tk * p[1];
+            }
+            tk *= t;
+        }
+    }
+    // Cholesky of the m×m Hankel matrix A[a][b] = sums[a + b].
+    let mut l = [[0.0f64; N]; N];
+    for a in 0..m {
+        for b in 0..=a {
+            let mut v = sums[a + b];
+            for k in 0..b {
+                v -= l[a][k] * l[b][k];
+            }
+            if a == b {
+                if !(v > 1e-12 * sums[0].max(1e-300)) {
+                    return None;
+                }
+                l[a][a] = v.sqrt();
+            } else {
+                l[a][b] = v / l[b][b];
+            }
+        }
+    }
+    let mut y = [0.0f64; N];
+    for a in 0..m {
+        let mut v = rhs[a];
+        for k in 0..a {
+            v -= l[a][k] * y[k];
+        }
+        y[a] = v / l[a][a];
+    }
+    let mut c = [0.0f64; N];
+    for a in (0..m).rev() {
+        let mut v = y[a];
+        for k in a + 1..m {
+            v -= l[k][a] * c[k];
+        }
+        c[a] = v / l[a][a];
+    }
+    let coeffs: Vec<f64> = (0..m).map(|k| c[k] / scale.powi(k as i32)).collect();
+    coeffs.iter().all(|c| c.is_finite()).then_some(Polynomial { x0, coeffs })
+}
+
+/// Tukey biweight tuning constant (95 % efficiency under Gaussian noise).
+pub const TUKEY_C: f64 = 4.685;
+/// Most iterations of the reweighted fit.
+const IRLS_ITERATIONS: usize = 10;
+/// The reweighting stops when the fit moves less than this (relative to the scale).
+const IRLS_TOLERANCE: f64 = 1e-4;
+
+/// Robust polynomial by iteratively reweighted least squares with Tukey's
+/// biweight and a MAD scale; points far from the bulk (a bead over the base
+/// metal, spatter) get weight zero. Returns the fit and the robust residual
+/// scale. `scratch` is reused across calls.
+pub fn fit_polynomial_robust(points: &[[f64; 2]], degree: usize, scratch: &mut Vec<f64>) -> Option<(Polynomial, f64)> {
+    let n = points.len();
+    let mut fit = fit_polynomial(points, None, degree)?;
+    let mut scale = 0.0;
+    scratch.clear();
+    scratch.resize(2 * n, 0.0);
+    let (weights, resid) = scratch.split_at_mut(n);
+    for _ in 0..IRLS_ITERATIONS {
+        for (r, p) in resid.iter_mut().zip(points) {
+            *r = (p[1] - fit.at(p[0])).abs();
+        }
+        let mid = n / 2;
+        resid.select_nth_unstable_by(mid, f64::total_cmp);
+        scale = (1.4826 * resid.get(mid).copied().unwrap_or(0.0)).max(1e-9);
+        for (w, p) in weights.iter_mut().zip(points) {
+            let r = (p[1] - fit.at(p[0])) / (TUKEY_C * scale);
+            *w = if r.abs() < 1.0 { (1.0 - r * r).powi(2) } else { 0.0 };
+        }
+        let next = fit_polynomial(points, Some(weights), degree)?;
+        let moved =
+            points.iter().step_by((n / 16).max(1)).map(|p| (next.at(p[0]) - fit.at(p[0])).abs()).fold(0.0, f64::max);
+        fit = next;
+        if moved < IRLS_TOLERANCE * scale {
+            break;
+        }
+    }
+    Some((fit, scale))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_fits_recover_exact_lines() {
+        let pts: Vec<[f64; 2]> = (0..20).map(|i| [i as f64 * 0.5, 0.3 * i as f64 * 0.5 - 2.0]).collect();
+        let l = fit_line(&pts).unwrap_or(LineFit { slope: 0.0, intercept: 0.0, rms: 1.0 });
+        assert!((l.slope - 0.3).abs() < 1e-12 && (l.intercept + 2.0).abs() < 1e-12 && l.rms < 1e-12);
+        let t = fit_line_total(&pts).unwrap_or(NormalLine { normal: [0.0, 0.0], c: 0.0, rms: 1.0 });
+        assert!(pts.iter().all(|p| t.distance(*p).abs() < 1e-12));
+        assert!(fit_line(&[[1.0, 1.0], [1.0, 2.0]]).is_none());
+    }
+
+    #[test]
+    fn polynomial_fit_recovers_a_cubic() {
+        let f = |x: f64| 0.5 - 0.2 * x + 0.03 * x * x - 0.004 * x * x * x;
+        let pts: Vec<[f64; 2]> = (0..40).map(|i| [10.0 + i as f64 * 0.25, f(10.0 + i as f64 * 0.25)]).collect();
+        let p = fit_polynomial(&pts, None, 3);
+        assert!(p.is_some());
+        if let Some(p) = p {
+            for x in [10.0, 12.3, 19.0] {
+                assert!((p.at(x) - f(x)).abs() < 1e-9, "{x}");
+                let d = -0.2 + 0.06 * x - 0.012 * x * x;
+                assert!((p.slope(x) - d).abs() < 1e-8);
+            }
+        }
+        assert!(fit_polynomial(&pts[..3], None, 3).is_none());
+    }
+
+    #[test]
+    fn robust_fit_ignores_a_bump() {
+        let mut pts: Vec<[f64; 2]> = (0..200).map(|i| [i as f64 * 0.1, 0.01 * (i as f64 * 0.1) + 3.0]).collect();
+        for p in pts.iter_mut().skip(90).take(30) {
+            p[1] += 1.0;
+        }
+        let fit = fit_polynomial_robust(&pts, 1, &mut Vec::new());
+        assert!(fit.is_some_and(|(f, _)| (f.at(5.0) - 3.05).abs() < 1e-6 && (f.slope(5.0) - 0.01).abs() < 1e-6));
+    }
+}

@@ -1,0 +1,23 @@
+//! weldsight's pure algorithms: image in, measurements out, no file I/O.
+//!
+//! Modules follow OpenCV's imgproc grouping: [`image`] (grey images, integral
+//! image, Bradley–Roth threshold, connected components), [`stripe`] (laser line
+//! extraction), [`signal`] (finite differences), [`fit`] (least-squares lines,
+//! polynomials), [`camera`] (projection, distortion, triangulation, hand-eye),
+//! and one module per inspection method ([`bead`], [`butt_joint`], [`profile`]).
+
+pub mod bead;
+pub mod butt_joint;
+pub mod camera;
+mod error;
+pub mod fit;
+pub mod image;
+pub mod profile;
+pub mod section;
+pub mod signal;
+pub mod stripe;
+
+pub use error::FeatureError;
+
+/// Result type of this crate.
+pub type Result<T> = std::result::Result<T, FeatureError>;

@@ -1,0 +1,189 @@
+//! From a stripe in the image to the weld's cross-section in millimetres.
+//!
+//! Each stripe centre is triangulated on the laser plane (per-pixel ray
+//! table); the points are then expressed in the cross-section, the plane
+//! spanned by the stripe's direction on the workpiece and the optical axis
+//! (FORMATS.md, bead truth): `s` along the stripe (mm, increasing with the
+//! column), `z` along the optical axis (mm, larger = farther). A tilted laser
+//! plane cuts the bead obliquely; dropping the coordinate along the weld axis
+//! maps the in-plane distances into the cross-section.
+
+use crate::camera::{Calibration, LaserPlane, RayTable, RigidTransform, Vec3};
+use crate::fit::fit_line_total;
+use crate::{FeatureError, Result};
+
+/// The calibrated geometry of a single-stripe sensor, built once per calibration.
+#[derive(Debug, Clone)]
+pub struct StripeGeometry {
+    /// Rays of every pixel.
+    pub table: RayTable,
+    /// The laser plane.
+    pub plane: LaserPlane,
+    /// Hand-eye transform to the tool frame, when calibrated.
+    pub tool_from_camera: Option<RigidTransform>,
+}
+
+impl StripeGeometry {
+    /// Builds the ray table; needs a validated calibration with a laser plane.
+    pub fn new(cal: &Calibration) -> Result<Self> {
+        let plane = cal.main_plane()?.clone();
+        Ok(Self { table: RayTable::new(&cal.camera)?, plane, tool_from_camera: cal.tool_from_camera.clone() })
+    }
+
+    /// Checks that an image has the calibrated size.
+    pub fn check_size(&self, width: usize, height: usize) -> Result<()> {
+        if width != self.table.width() || height != self.table.height() {
+            return Err(FeatureError::Image {
+                width,
+                height,
+                problem: format!(
+                    "the calibration is for {}x{} images (camera.width, camera.height)",
+                    self.table.width(),
+                    self.table.height()
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One stripe point: image position, camera-frame point and cross-section coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SectionPoint {
+    /// Column (px).
+    pub u: f64,
+    /// Row (px).
+    pub v: f64,
+    /// Camera-frame point (mm).
+    pub p: Vec3,
+    /// Along the stripe in the cross-section (mm).
+    pub s: f64,
+    /// Along the optical axis (mm, larger = farther).
+    pub z: f64,
+}
+
+/// Triangulates stripe centres (one row per column) into `out`, ordered by column.
+pub fn triangulate(centres: &[Option<f64>], geo: &StripeGeometry, out: &mut Vec<SectionPoint>) {
+    out.clear();
+    for (u, c) in centres.iter().enumerate() {
+        let Some(v) = *c else { continue };
+        if let Some(p) = geo.table.triangulate(&geo.plane, u as f64, v) {
+            out.push(SectionPoint { u: u as f64, v, p, s: 0.0, z: p.z });
+        }
+    }
+}
+
+/// The stripe direction in the cross-section (unit, perpendicular to the
+/// optical axis, pointing toward larger columns), from a total least-squares
+/// line through the points' x–y coordinates.
+pub fn stripe_direction(points: &[SectionPoint], scratch: &mut Vec<[f64; 2]>) -> Option<Vec3> {
+    scratch.clear();
+    scratch.extend(points.iter().map(|q| [q.p.x, q.p.y]));
+    let line = fit_line_total(scratch)?;
+    let mut dir = Vec3::new(line.normal[1], -line.normal[0], 0.0);
+    if let (Some(a), Some(b)) = (points.first(), points.last()) {
+        if dir.dot(&(b.p - a.p)) < 0.0 {
+            dir = -dir;
+        }
+    }
+    Some(dir)
+}
+
+/// Fills `s` and `z` of every point for the cross-section along `dir`.
+pub fn project_to_section(points: &mut [SectionPoint], dir: &Vec3) {
+    for q in points.iter_mut() {
+        q.s = q.p.dot(dir);
+        q.z = q.p.z;
+    }
+}
+
+/// Half-window (points) of the running median that finds spikes.
+const DESPIKE_HALF: usize = 3;
+/// A point this far (mm) from its running median is a spike...
+const DESPIKE_MIN_MM: f64 = 0.3;
+/// ...or this many robust scales, whichever is larger.
+const DESPIKE_SIGMAS: f64 = 6.0;
+
+/// Drops stripe points that jump away from their neighbours (spatter, glare
+/// edges): farther from the running median than a floor and than a multiple
+/// of the median deviation.
+pub fn despike(points: &mut Vec<SectionPoint>) {
+    let n = points.len();
+    if n < 2 * DESPIKE_HALF + 1 {
+        return;
+    }
+    let mut win = [0.0f64; 2 * DESPIKE_HALF + 1];
+    let dev: Vec<f64> = (0..n)
+        .map(|i| {
+            let lo = i.saturating_sub(DESPIKE_HALF).min(n - win.len());
+            for (k, slot) in win.iter_mut().enumerate() {
+                *slot = points.get(lo + k).map_or(0.0, |q| q.z);
+            }
+            win.sort_by(f64::total_cmp);
+            points.get(i).map_or(0.0, |q| q.z) - win[DESPIKE_HALF]
+        })
+        .collect();
+    let mut abs: Vec<f64> = dev.iter().map(|d| d.abs()).collect();
+    let mid = abs.len() / 2;
+    abs.select_nth_unstable_by(mid, f64::total_cmp);
+    let limit = DESPIKE_MIN_MM.max(DESPIKE_SIGMAS * 1.4826 * abs.get(mid).copied().unwrap_or(0.0));
+    let mut i = 0;
+    points.retain(|_| {
+        let keep = dev.get(i).is_none_or(|d| d.abs() <= limit);
+        i += 1;
+        keep
+    });
+}
+
+/// A cross-section point `(s, z)` back to the camera frame, on the laser plane.
+pub fn section_to_camera(s: f64, z: f64, dir: &Vec3, plane: &LaserPlane) -> Option<Vec3> {
+    // p = s·dir + z·ẑ + w·axis, with the axis ⊥ dir, ẑ; choose w on the plane.
+    let zhat = Vec3::new(0.0, 0.0, 1.0);
+    let axis = zhat.cross(dir);
+    let n = plane.normal();
+    let base = dir * s + zhat * z;
+    let denom = n.dot(&axis);
+    if denom.abs() < 1e-12 {
+        return Some(base);
+    }
+    Some(base + axis * ((plane.d_mm - n.dot(&base)) / denom))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+
+    #[test]
+    fn a_flat_wall_maps_to_a_straight_section_at_its_depth() -> Result<()> {
+        let mut cal = Calibration {
+            mm_per_px: None,
+            camera: Camera { width: 64, height: 48, fx: 70.0, fy: 70.0, cx: 31.5, cy: 23.5, distortion: vec![-0.05] },
+            laser_planes: vec![LaserPlane { name: "main".into(), normal: [0.0, -0.866_025_4, 0.5], d_mm: 36.0 }],
+            tool_from_camera: None,
+        };
+        cal.validate()?;
+        let geo = StripeGeometry::new(&cal)?;
+        // The wall z = 72: the stripe is where the plane meets it, y = (0.5·72 − 36)/0.866 = 0.
+        let centres: Vec<Option<f64>> = (0..64)
+            .map(|u| {
+                let x = (u as f64 - 31.5) / 70.0;
+                // Undistorted (x, 0) distorts to (x·(1 + k1 x²), 0): the row is cy.
+                let _ = x;
+                Some(23.5)
+            })
+            .collect();
+        let mut pts = Vec::new();
+        triangulate(&centres, &geo, &mut pts);
+        let dir = stripe_direction(&pts, &mut Vec::new()).ok_or_else(|| FeatureError::param("dir", "none"))?;
+        project_to_section(&mut pts, &dir);
+        assert!((dir.x - 1.0).abs() < 1e-9);
+        for q in &pts {
+            assert!((q.z - 72.0).abs() < 1e-9, "{}", q.z);
+        }
+        let back = section_to_camera(pts[10].s, pts[10].z, &dir, &geo.plane)
+            .ok_or_else(|| FeatureError::param("p", "none"))?;
+        assert!((back - pts[10].p).norm() < 1e-9);
+        Ok(())
+    }
+}

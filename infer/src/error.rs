@@ -1,0 +1,33 @@
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+/// Everything that can go wrong while running a pipeline on a capture.
+#[derive(Debug, Error)]
+pub enum InferError {
+    /// Reading a capture, calibration or profile failed.
+    #[error(transparent)]
+    Data(#[from] data::DataError),
+    /// The method failed on the capture.
+    #[error(transparent)]
+    Feature(#[from] features::FeatureError),
+    /// No calibration could be found for a capture.
+    #[error("capture {path}: no calibration; pass --calib or give the capture a sidecar naming one")]
+    NoCalibration {
+        /// The capture.
+        path: PathBuf,
+    },
+    /// A calibration that cannot be used (the message names the file and field).
+    #[error("{0}")]
+    Calibration(String),
+    /// A capture whose sidecar says it is of another kind.
+    #[error("capture {path}: its sidecar says kind `{found}`, but it was measured as `{expected}`")]
+    WrongKind {
+        /// The capture.
+        path: PathBuf,
+        /// Kind asked for.
+        expected: &'static str,
+        /// Kind in the sidecar.
+        found: &'static str,
+    },
+}

@@ -1,0 +1,12 @@
+//! weldsight's runtime: the measurement pipelines a station runs on each
+//! capture (decode, calibration, method, decision) and the result records
+//! they print (FORMATS.md §4).
+
+mod error;
+pub mod measure;
+pub mod record;
+
+pub use error::InferError;
+
+/// Result type of this crate.
+pub type Result<T> = std::result::Result<T, InferError>;

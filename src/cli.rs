@@ -1,0 +1,370 @@
+//! Argument parsing and dispatch.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use data::capture::collect_captures;
+use data::sim::{Scene, SimRequest, simulate};
+use features::bead::{AcceptanceLimits, BeadMethod, BeadParams};
+use features::butt_joint::JointParams;
+use features::profile::{ProfileMethod, ProfileParams};
+use infer::measure::{PROFILE_COLUMNS, StripeStation, StripeTask, measure_profile};
+use infer::record::{Format, Record, write_records};
+
+use crate::evaluate::{EvalMethod, evaluate_dir};
+
+/// Exit status when some capture failed.
+pub const EXIT_FAILED: u8 = 1;
+/// Exit status for bad usage.
+pub const EXIT_USAGE: u8 = 2;
+
+/// A command line whose values are unusable (exit status 2, like clap's own errors).
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+fn usage(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::Error::new(UsageError(e.to_string()))
+}
+
+/// Vision-based weld inspection: laser-stripe bead and joint measurement,
+/// laser-profile segmentation, and a capture simulator with ground truth.
+#[derive(Debug, Parser)]
+#[command(name = "weldsight", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Simulate labelled captures with ground truth.
+    Simulate(SimulateArgs),
+    /// Measure captures or profiles.
+    #[command(subcommand)]
+    Measure(MeasureCommand),
+    /// Compare measurements with the truth in a directory.
+    #[command(subcommand)]
+    Evaluate(EvaluateCommand),
+    /// Simulate, measure and evaluate end to end.
+    Demo(DemoArgs),
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum SimKind {
+    /// Laser stripe over a butt joint before welding.
+    ButtJoint,
+    /// Laser stripe over a finished bead (plus its profile CSV).
+    Bead,
+    /// Laser-profiler sections of welds between bevelled plates.
+    Profile,
+}
+
+#[derive(Debug, Args)]
+struct SimulateArgs {
+    /// What to simulate.
+    kind: SimKind,
+    /// Number of captures.
+    #[arg(long, default_value_t = 100)]
+    count: usize,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Domain: 0 the paper's conditions, 1 harder (tilt, another camera, glare, spatter, JPEG).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=1))]
+    shift: u8,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default)]
+enum OutputFormat {
+    /// Aligned columns.
+    #[default]
+    Table,
+    /// JSON Lines.
+    Json,
+}
+
+impl From<OutputFormat> for Format {
+    fn from(f: OutputFormat) -> Self {
+        match f {
+            OutputFormat::Table => Format::Table,
+            OutputFormat::Json => Format::Json,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default, PartialEq, Eq)]
+enum StripeMethod {
+    /// weldsight's default: sub-pixel ridge stripe, robust base fits, hinge toes.
+    #[default]
+    Robust,
+    /// The LPG paper's second-derivative method on the one-pixel stripe.
+    Derivative,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default, PartialEq, Eq)]
+enum SegmentMethod {
+    /// weldsight's default: the paper's walks refined by hinge fits.
+    #[default]
+    Robust,
+    /// The grinding paper's least-squares segmentation as written.
+    Paper,
+}
+
+#[derive(Debug, Args)]
+struct StripeArgs {
+    /// Calibration file (TOML or JSON); optional when the captures' sidecars name one.
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t)]
+    format: OutputFormat,
+    /// Captures or directories of captures.
+    #[arg(required = true)]
+    inputs: Vec<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct LimitArgs {
+    /// Lower height limit (mm): below it, reject.
+    #[arg(long, default_value_t = features::bead::MIN_HEIGHT_MM)]
+    min_height: f64,
+    /// Upper height limit (mm): above it, warn.
+    #[arg(long, default_value_t = features::bead::MAX_HEIGHT_MM)]
+    max_height: f64,
+    /// Lower width limit (mm): below it, reject.
+    #[arg(long, default_value_t = features::bead::MIN_WIDTH_MM)]
+    min_width: f64,
+    /// Upper width limit (mm): above it, warn.
+    #[arg(long, default_value_t = features::bead::MAX_WIDTH_MM)]
+    max_width: f64,
+}
+
+impl LimitArgs {
+    fn limits(&self) -> Result<AcceptanceLimits> {
+        let l = AcceptanceLimits {
+            height_mm: [self.min_height, self.max_height],
+            width_mm: [self.min_width, self.max_width],
+        };
+        l.validate().map_err(usage)?;
+        Ok(l)
+    }
+}
+
+#[derive(Debug, Subcommand)]
+enum MeasureCommand {
+    /// Bead width and height, with the accept / warn / reject rules.
+    Bead {
+        #[command(flatten)]
+        stripe: StripeArgs,
+        /// Method.
+        #[arg(long, value_enum, default_value_t)]
+        method: StripeMethod,
+        #[command(flatten)]
+        limits: LimitArgs,
+    },
+    /// Butt-joint misalignment, gap and alignment label.
+    ButtJoint {
+        #[command(flatten)]
+        stripe: StripeArgs,
+        /// Misalignment at or above which the joint is misaligned (mm).
+        #[arg(long, default_value_t = features::butt_joint::MISALIGNMENT_THRESHOLD_MM)]
+        threshold: f64,
+    },
+    /// Weld start, end, width and height of laser-profile CSVs (x_mm,z_mm).
+    Profile {
+        /// Output format.
+        #[arg(long, value_enum, default_value_t)]
+        format: OutputFormat,
+        /// Method.
+        #[arg(long, value_enum, default_value_t)]
+        method: SegmentMethod,
+        /// The segmentation threshold d_s (mm).
+        #[arg(long, default_value_t = features::profile::DEFAULT_DS_MM)]
+        ds: f64,
+        /// Profile CSV files.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum EvaluateCommand {
+    /// Measure a simulated or labelled directory and compare with its truth.
+    Measure {
+        /// The directory (captures with sidecars, profile CSVs with sidecars).
+        dir: PathBuf,
+        /// Method for stripes (the profile method follows: robust, or paper for derivative).
+        #[arg(long, value_enum, default_value_t)]
+        method: StripeMethod,
+        /// Output format of the summary.
+        #[arg(long, value_enum, default_value_t)]
+        format: OutputFormat,
+    },
+}
+
+#[derive(Debug, Args)]
+struct DemoArgs {
+    /// Working directory of the demo.
+    #[arg(long, default_value = "demo-out")]
+    out: PathBuf,
+    /// Captures per simulated set.
+    #[arg(long, default_value_t = 200)]
+    count: usize,
+    /// Seed of the demo's data sets.
+    #[arg(long, default_value_t = 2026)]
+    seed: u64,
+}
+
+/// Runs a parsed command line and returns the exit status.
+pub fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Simulate(a) => {
+            let scene = match a.kind {
+                SimKind::ButtJoint => Scene::ButtJoint,
+                SimKind::Bead => Scene::Bead,
+                SimKind::Profile => Scene::Profile,
+            };
+            let req = SimRequest { scene, count: a.count, seed: a.seed, shift: a.shift, out: a.out.clone() };
+            let summary = simulate(&req)?;
+            println!("wrote {} captures to {}", summary.captures.len(), a.out.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Measure(MeasureCommand::Bead { stripe, method, limits }) => {
+            let params = BeadParams { method: bead_method(method), ..BeadParams::default() };
+            measure_stripes(StripeTask::Bead(params, limits.limits()?), &stripe)
+        }
+        Command::Measure(MeasureCommand::ButtJoint { stripe, threshold }) => {
+            let params = JointParams { threshold_mm: threshold, ..JointParams::default() };
+            params.validate().map_err(usage)?;
+            measure_stripes(StripeTask::Joint(params), &stripe)
+        }
+        Command::Measure(MeasureCommand::Profile { format, method, ds, files }) => {
+            let params = ProfileParams { method: profile_method(method), ds_mm: ds, ..ProfileParams::default() };
+            params.validate().map_err(usage)?;
+            let records: Vec<Record> = files.iter().map(|f| measure_profile(f, &params)).collect();
+            print_records(&records, format.into(), PROFILE_COLUMNS)
+        }
+        Command::Evaluate(EvaluateCommand::Measure { dir, method, format }) => {
+            let m = match method {
+                StripeMethod::Robust => EvalMethod::Robust,
+                StripeMethod::Derivative => EvalMethod::Paper,
+            };
+            let report = evaluate_dir(&dir, m)?;
+            let mut out = std::io::stdout().lock();
+            match format {
+                OutputFormat::Json => writeln!(out, "{}", serde_json::to_string(&report)?)?,
+                OutputFormat::Table => write!(out, "{}", report.table())?,
+            }
+            Ok(if report.failed() > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+        }
+        Command::Demo(a) => demo(&a),
+    }
+}
+
+fn bead_method(m: StripeMethod) -> BeadMethod {
+    match m {
+        StripeMethod::Robust => BeadMethod::Robust,
+        StripeMethod::Derivative => BeadMethod::Derivative,
+    }
+}
+
+fn profile_method(m: SegmentMethod) -> ProfileMethod {
+    match m {
+        SegmentMethod::Robust => ProfileMethod::Robust,
+        SegmentMethod::Paper => ProfileMethod::Paper,
+    }
+}
+
+fn measure_stripes(task: StripeTask, a: &StripeArgs) -> Result<ExitCode> {
+    let columns = task.columns();
+    let mut station = StripeStation::new(task, a.calib.as_deref());
+    let mut failed = false;
+    let mut out = std::io::stdout().lock();
+    let format: Format = a.format.into();
+    let mut table = Vec::new();
+    // A directory expands to its images; a path that cannot be read becomes
+    // an error line like any bad capture, and the batch goes on.
+    let mut items: Vec<std::result::Result<PathBuf, Record>> = Vec::new();
+    for input in &a.inputs {
+        if input.is_dir() {
+            match collect_captures(std::slice::from_ref(input)) {
+                Ok(paths) => items.extend(paths.into_iter().map(Ok)),
+                Err(e) => items.push(Err(Record::failed(input.display().to_string(), e))),
+            }
+        } else {
+            items.push(Ok(input.clone()));
+        }
+    }
+    for item in items {
+        let r = match item {
+            Ok(p) => station.measure(&p),
+            Err(r) => r,
+        };
+        failed |= !r.is_ok();
+        if format == Format::Json {
+            // Stream JSON Lines as they come: a station reads them live.
+            write_records(&mut out, std::slice::from_ref(&r), format, columns)?;
+        } else {
+            table.push(r);
+        }
+    }
+    if format == Format::Table {
+        write_records(&mut out, &table, format, columns)?;
+    }
+    Ok(if failed { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+}
+
+fn print_records(records: &[Record], format: Format, columns: &[&str]) -> Result<ExitCode> {
+    let mut out = std::io::stdout().lock();
+    write_records(&mut out, records, format, columns)?;
+    Ok(if records.iter().all(Record::is_ok) { ExitCode::SUCCESS } else { ExitCode::from(EXIT_FAILED) })
+}
+
+fn demo(a: &DemoArgs) -> Result<ExitCode> {
+    if a.count == 0 {
+        return Err(usage("--count must be at least 1"));
+    }
+    let sets = [
+        ("bead-shift0", Scene::Bead, 0u8),
+        ("bead-shift1", Scene::Bead, 1),
+        ("joint-shift0", Scene::ButtJoint, 0),
+        ("joint-shift1", Scene::ButtJoint, 1),
+        ("profile-shift0", Scene::Profile, 0),
+        ("profile-shift1", Scene::Profile, 1),
+    ];
+    let mut out = std::io::stdout().lock();
+    for (i, (name, scene, shift)) in sets.iter().enumerate() {
+        let dir = a.out.join(name);
+        let req =
+            SimRequest { scene: *scene, count: a.count, seed: a.seed + i as u64, shift: *shift, out: dir.clone() };
+        simulate(&req).with_context(|| format!("simulating {}", dir.display()))?;
+        writeln!(out, "== {name}: {} simulated captures in {}", a.count, dir.display())?;
+        let methods: &[EvalMethod] =
+            if *scene == Scene::ButtJoint { &[EvalMethod::Robust] } else { &[EvalMethod::Robust, EvalMethod::Paper] };
+        for &method in methods {
+            let report = evaluate_dir(&dir, method)?;
+            write!(out, "{}", report.table())?;
+        }
+        writeln!(out)?;
+    }
+    writeln!(out, "Measure one set yourself: weldsight measure bead {}", display(&a.out.join("bead-shift0")))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn display(p: &Path) -> String {
+    p.display().to_string()
+}
