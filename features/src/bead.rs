@@ -443,8 +443,7 @@ fn hinge_toe(
     for q in pts {
         let d = sign * (q[0] - guess);
         let e = q[1] - base.at(q[0]);
-        if d >= -(HINGE_BASE_MM + TOE_SCAN_RANGE_MM)
-            && d <= TOE_SCAN_RANGE_MM + FLANK_SPAN_MM
+        if (-(HINGE_BASE_MM + TOE_SCAN_RANGE_MM)..=TOE_SCAN_RANGE_MM + FLANK_SPAN_MM).contains(&d)
             && e < HINGE_FLANK_FRACTION * hmax
         {
             buf.push([d, e]);

@@ -87,21 +87,17 @@ impl JointParams {
     /// Checks every knob.
     pub fn validate(&self) -> Result<()> {
         self.ridge.validate()?;
-        for (name, x, lo, hi) in [
-            ("threshold_mm", self.threshold_mm, 0.0, 50.0),
-            ("fit_span_mm", self.fit_span_mm, 1.0, 200.0),
-            ("edge_margin_mm", self.edge_margin_mm, 0.0, 10.0),
-        ] {
-            if !(x > lo && x < hi) && !(name == "edge_margin_mm" && x == 0.0) {
-                return Err(FeatureError::param(
-                    match name {
-                        "threshold_mm" => "threshold_mm",
-                        "fit_span_mm" => "fit_span_mm",
-                        _ => "edge_margin_mm",
-                    },
-                    format!("expected ({lo}, {hi}), got {x}"),
-                ));
-            }
+        if !(self.threshold_mm > 0.0 && self.threshold_mm < 50.0) {
+            return Err(FeatureError::param("threshold_mm", format!("expected (0, 50) mm, got {}", self.threshold_mm)));
+        }
+        if !(self.fit_span_mm > 1.0 && self.fit_span_mm < 200.0) {
+            return Err(FeatureError::param("fit_span_mm", format!("expected (1, 200) mm, got {}", self.fit_span_mm)));
+        }
+        if !(self.edge_margin_mm >= 0.0 && self.edge_margin_mm < 10.0) {
+            return Err(FeatureError::param(
+                "edge_margin_mm",
+                format!("expected [0, 10) mm, got {}", self.edge_margin_mm),
+            ));
         }
         Ok(())
     }

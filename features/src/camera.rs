@@ -281,10 +281,10 @@ impl Calibration {
     /// Validates every field and normalises the plane normals.
     pub fn validate(&mut self) -> Result<()> {
         self.camera.validate()?;
-        if let Some(s) = self.mm_per_px {
-            if !(finite("mm_per_px", s)? > 0.0) {
-                return Err(FeatureError::calib("mm_per_px", format!("expected a scale > 0 mm/px, got {s}")));
-            }
+        if let Some(s) = self.mm_per_px
+            && !(finite("mm_per_px", s)? > 0.0)
+        {
+            return Err(FeatureError::calib("mm_per_px", format!("expected a scale > 0 mm/px, got {s}")));
         }
         for (i, plane) in self.laser_planes.iter_mut().enumerate() {
             plane.validate(i)?;

@@ -415,7 +415,7 @@ fn lmeds(pts: &[[f64; 2]]) -> Option<(f64, Line)> {
         for b in pts.iter().skip(i + 1) {
             k += 1;
             let dx = b[0] - a[0];
-            if k % stride != 0 || !(dx.abs() > 1e-12) {
+            if !k.is_multiple_of(stride) || !(dx.abs() > 1e-12) {
                 continue;
             }
             let slope = (b[1] - a[1]) / dx;
@@ -1466,15 +1466,8 @@ mod tests {
             (segment_profile(&pts, &ProfileParams::default())?, segment_profile(&rev, &ProfileParams::default())?);
         assert!((f.width_mm - r.width_mm).abs() < 1e-6 && (f.height_mm - r.height_mm).abs() < 1e-6);
         assert!((f.start_mm[0] - r.end_mm[0]).abs() < 1e-6 && (f.end_mm[0] - r.start_mm[0]).abs() < 1e-6);
-        assert!(r.first_index_order_ok());
+        assert!(r.a.last < r.b.first && (r.a.slope - f.b.slope).abs() < 1e-9);
         Ok(())
-    }
-
-    impl ProfileSegmentation {
-        /// Regions in input order: A first.
-        fn first_index_order_ok(&self) -> bool {
-            self.a.last < self.b.first
-        }
     }
 
     #[test]

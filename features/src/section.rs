@@ -81,10 +81,10 @@ pub fn stripe_direction(points: &[SectionPoint], scratch: &mut Vec<[f64; 2]>) ->
     scratch.extend(points.iter().map(|q| [q.p.x, q.p.y]));
     let line = fit_line_total(scratch)?;
     let mut dir = Vec3::new(line.normal[1], -line.normal[0], 0.0);
-    if let (Some(a), Some(b)) = (points.first(), points.last()) {
-        if dir.dot(&(b.p - a.p)) < 0.0 {
-            dir = -dir;
-        }
+    if let (Some(a), Some(b)) = (points.first(), points.last())
+        && dir.dot(&(b.p - a.p)) < 0.0
+    {
+        dir = -dir;
     }
     Some(dir)
 }

@@ -96,14 +96,14 @@ impl StripeStation {
     fn try_measure(&mut self, path: &Path) -> Result<Map<String, Value>> {
         let capture = load_capture(path)?;
         let expected = self.task.kind();
-        if let Some(sc) = &capture.sidecar {
-            if sc.kind != expected {
-                return Err(InferError::WrongKind {
-                    path: path.to_path_buf(),
-                    expected: expected.as_str(),
-                    found: sc.kind.as_str(),
-                });
-            }
+        if let Some(sc) = &capture.sidecar
+            && sc.kind != expected
+        {
+            return Err(InferError::WrongKind {
+                path: path.to_path_buf(),
+                expected: expected.as_str(),
+                found: sc.kind.as_str(),
+            });
         }
         let calib = match (&self.calib, &capture.sidecar) {
             (Some(c), _) => c.clone(),

@@ -318,7 +318,7 @@ impl Surface for BeadScene {
 }
 
 /// Per-capture pose of the camera relative to the wall.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Pose {
     /// World → nominal camera rotation, applied after the nominal axes swap.
     pub tilt: Rotation3<f64>,
@@ -473,23 +473,24 @@ pub fn render<R: Rng>(rng: &mut R, surface: &dyn Surface, sensor: &Sensor, pose:
                 let sq = plane.d_mm / denom;
                 let [xq, yq, hq] = pose.to_world(&(ray * sq));
                 let near = surface.height(xq, yq).is_none_or(|hs| (hq - hs).abs() < BAND_MM);
-                if sq > 0.0 && near {
-                    if let Some(p) = hit(surface, pose, &ray, sq) {
-                        let dist = plane.distance(&p);
-                        let sigma = cond.sheet_sigma_mm;
-                        if dist.abs() < SHEET_CUTOFF_SIGMAS * sigma {
-                            let [xw, yw, _] = pose.to_world(&p);
-                            let mut refl = surface.reflectance(xw, yw);
-                            for d in &cond.dropouts {
-                                if xw >= d[0] && xw <= d[1] {
-                                    refl *= d[2];
-                                }
+                if sq > 0.0
+                    && near
+                    && let Some(p) = hit(surface, pose, &ray, sq)
+                {
+                    let dist = plane.distance(&p);
+                    let sigma = cond.sheet_sigma_mm;
+                    if dist.abs() < SHEET_CUTOFF_SIGMAS * sigma {
+                        let [xw, yw, _] = pose.to_world(&p);
+                        let mut refl = surface.reflectance(xw, yw);
+                        for d in &cond.dropouts {
+                            if xw >= d[0] && xw <= d[1] {
+                                refl *= d[2];
                             }
-                            let s = f64::from(speck[v * w + u]);
-                            let speckled = 1.0 - cond.speckle_contrast + cond.speckle_contrast * s;
-                            let sheet = (-dist * dist / (2.0 * sigma * sigma)).exp();
-                            value += cond.stripe_peak_dn * refl * sheet * speckled;
                         }
+                        let s = f64::from(speck[v * w + u]);
+                        let speckled = 1.0 - cond.speckle_contrast + cond.speckle_contrast * s;
+                        let sheet = (-dist * dist / (2.0 * sigma * sigma)).exp();
+                        value += cond.stripe_peak_dn * refl * sheet * speckled;
                     }
                 }
             }

@@ -67,6 +67,9 @@ fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
     rng
 }
 
+/// One capture written by a worker: its index, and its path and label.
+type Written = (usize, Result<(PathBuf, String)>);
+
 /// Runs a simulation, writing captures, sidecars, `calib.toml` and `manifest.csv`.
 pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
     if req.count == 0 {
@@ -84,7 +87,7 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
         save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
     }
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(usize, Result<(PathBuf, String)>)>> = Mutex::new(Vec::with_capacity(req.count));
+    let results: Mutex<Vec<Written>> = Mutex::new(Vec::with_capacity(req.count));
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(req.count);
     std::thread::scope(|scope| {
         for _ in 0..threads {

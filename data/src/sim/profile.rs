@@ -368,3 +368,131 @@ fn corrupt<R: Rng>(points: &mut [Option<[f64; 2]>], pitch: f64, rng: &mut R) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use features::profile::{ProfileMethod, ProfileParams, segment_profile};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn profiler_scan_samples_with_noise_and_dropouts() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let pts = profiler_scan(&|x| 200.0 + 0.1 * x, 0.0, 10.0, 0.01, 0.02, 0.1, &mut rng);
+        assert_eq!(pts.len(), 1001);
+        let got: Vec<[f64; 2]> = pts.iter().flatten().copied().collect();
+        let lost = 1.0 - got.len() as f64 / pts.len() as f64;
+        assert!((lost - 0.1).abs() < 0.03, "dropout {lost}");
+        let res: Vec<f64> = got.iter().map(|q| q[1] - 200.0 - 0.1 * q[0]).collect();
+        let sd = (res.iter().map(|r| r * r).sum::<f64>() / res.len() as f64).sqrt();
+        assert!((sd - 0.02).abs() < 0.003, "noise {sd}");
+        assert!(pts.iter().enumerate().all(|(k, q)| q.is_none_or(|q| (q[0] - k as f64 * 0.01).abs() < 1e-9)));
+        assert!(profiler_scan(&|_| 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, &mut rng).is_empty());
+        assert!(profiler_scan(&|_| 1.0, 1.0, 0.0, 0.1, 0.0, 0.0, &mut rng).is_empty());
+        assert!(profiler_scan(&|_| f64::NAN, 0.0, 1.0, 0.1, 0.0, 0.0, &mut rng).iter().all(Option::is_none));
+    }
+
+    #[test]
+    fn simulated_profiles_are_seeded_and_physically_plausible() {
+        for shift in [0u8, 1] {
+            for seed in 0..50 {
+                let a = simulate_profile(&mut ChaCha8Rng::seed_from_u64(seed), shift);
+                let b = simulate_profile(&mut ChaCha8Rng::seed_from_u64(seed), shift);
+                assert_eq!(a, b);
+                let t = a.truth;
+                let d = ((t.end_mm[0] - t.start_mm[0]).powi(2) + (t.end_mm[1] - t.start_mm[1]).powi(2)).sqrt();
+                assert!((d - t.width_mm).abs() < 1e-9);
+                assert!((5.5..16.5).contains(&t.width_mm), "width {}", t.width_mm);
+                assert!((0.3..3.5).contains(&t.height_mm), "height {}", t.height_mm);
+                let pts: Vec<[f64; 2]> = a.points.iter().flatten().copied().collect();
+                assert!(pts.len() > 100);
+                assert!(pts.iter().all(|q| (175.0..225.0).contains(&q[1])));
+                assert!(pts.windows(2).all(|w| w.first().map(|q| q[0]) < w.get(1).map(|q| q[0])));
+                let (x0, x1) = (pts.first().map_or(0.0, |q| q[0]), pts.last().map_or(0.0, |q| q[0]));
+                assert!(x0 + 3.0 < t.start_mm[0] && t.end_mm[0] + 3.0 < x1);
+            }
+        }
+    }
+
+    /// Mean, median and maximum of absolute errors.
+    fn stats(mut v: Vec<f64>) -> [f64; 3] {
+        v.sort_by(f64::total_cmp);
+        let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+        [mean, v.get(v.len() / 2).copied().unwrap_or(f64::NAN), v.last().copied().unwrap_or(f64::NAN)]
+    }
+
+    /// One segmented profile: width and height errors and how many sides'
+    /// bevel decisions were wrong.
+    struct Outcome {
+        width: f64,
+        height: f64,
+        bevel_wrong: usize,
+    }
+
+    /// Outcomes of one method over `n` profiles of one shift: whether the scene
+    /// has both bevels, and the outcome (`None`: not segmented).
+    fn evaluate(shift: u8, n: u64, method: ProfileMethod) -> Vec<(bool, Option<Outcome>)> {
+        let p = ProfileParams { method, ..Default::default() };
+        (0..n)
+            .map(|i| {
+                let mut rng = ChaCha8Rng::seed_from_u64(10_000 * u64::from(shift) + i);
+                let scene = draw_scene(&mut rng.clone(), shift >= 1);
+                let sim = simulate_profile(&mut rng, shift);
+                let both = scene.bevel_a.is_some() && scene.bevel_b.is_some();
+                let outcome = segment_profile(&sim.points, &p).ok().map(|s| Outcome {
+                    width: (s.width_mm - sim.truth.width_mm).abs(),
+                    height: (s.height_mm - sim.truth.height_mm).abs(),
+                    bevel_wrong: usize::from(s.c.is_some() != scene.bevel_a.is_some())
+                        + usize::from(s.d.is_some() != scene.bevel_b.is_some()),
+                });
+                (both, outcome)
+            })
+            .collect()
+    }
+
+    fn report(label: &str, outcomes: &[&Outcome], n: usize) -> ([f64; 3], [f64; 3]) {
+        let w = stats(outcomes.iter().map(|o| o.width).collect());
+        let h = stats(outcomes.iter().map(|o| o.height).collect());
+        println!(
+            "{label}: {}/{n} segmented, width |err| mean {:.4} median {:.4} max {:.3} mm, \
+             height |err| mean {:.4} median {:.4} max {:.3} mm",
+            outcomes.len(),
+            w[0],
+            w[1],
+            w[2],
+            h[0],
+            h[1],
+            h[2]
+        );
+        (w, h)
+    }
+
+    #[test]
+    fn robust_segmentation_meets_the_accuracy_contract() {
+        const N: u64 = 300;
+        for shift in [0u8, 1] {
+            for method in [ProfileMethod::Robust, ProfileMethod::Paper] {
+                let all = evaluate(shift, N, method);
+                let ok: Vec<&Outcome> = all.iter().filter_map(|(_, o)| o.as_ref()).collect();
+                let (w, h) = report(&format!("shift {shift} {method:?}"), &ok, all.len());
+                let bevelled: Vec<&Outcome> = all.iter().filter(|(b, _)| *b).filter_map(|(_, o)| o.as_ref()).collect();
+                let n_bevelled = all.iter().filter(|(b, _)| *b).count();
+                report(&format!("shift {shift} {method:?}, both sides bevelled"), &bevelled, n_bevelled);
+                if method == ProfileMethod::Robust {
+                    let wrong: usize = ok.iter().map(|o| o.bevel_wrong).sum();
+                    println!(
+                        "shift {shift} Robust: bevel present/absent decided wrongly on {wrong}/{} sides",
+                        2 * ok.len()
+                    );
+                    assert!(ok.len() == all.len(), "shift {shift}: {} profiles not segmented", all.len() - ok.len());
+                    if shift == 0 {
+                        assert!(w[0] <= 0.1 && h[0] <= 0.05, "shift 0: width {w:?} height {h:?}");
+                    } else {
+                        assert!(w[0] <= 0.2 && h[0] <= 0.1, "shift 1: width {w:?} height {h:?}");
+                    }
+                }
+            }
+        }
+    }
+}

@@ -304,10 +304,10 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
             continue;
         }
         *resp = r as f32;
-        if let Some(centre) = centroid(data, w, h, u, row, half_window) {
-            if let Some(slot) = out.centres.get_mut(u) {
-                *slot = Some(centre);
-            }
+        if let Some(centre) = centroid(data, w, h, u, row, half_window)
+            && let Some(slot) = out.centres.get_mut(u)
+        {
+            *slot = Some(centre);
         }
     }
     out.typical_response = typical;
