@@ -46,6 +46,8 @@ pub const DEFAULT_DERIVATIVE_STEP_PX: usize = 12;
 pub const DEFAULT_BASE_SPAN_MM: f64 = 14.0;
 /// Smallest bead height (mm) the robust method accepts as a bead.
 pub const MIN_BEAD_HEIGHT_MM: f64 = 0.08;
+/// Sections with more points than this fit the wall on every other point.
+const WALL_FIT_SUBSAMPLE_ABOVE: usize = 300;
 /// Width (mm) of the smoothing that locates the bead.
 const BEAD_SMOOTHING_MM: f64 = 1.0;
 /// The bead must stand this many noise scales above the wall.
@@ -55,17 +57,21 @@ const TOE_SCAN_STEP_MM: f64 = 0.01;
 /// Step of the coarse toe scan (mm).
 const TOE_COARSE_STEP_MM: f64 = 0.1;
 /// Half-range of the toe scan around the first guess (mm).
-const TOE_SCAN_RANGE_MM: f64 = 1.2;
+const TOE_SCAN_RANGE_MM: f64 = 0.8;
 /// Base metal kept before a toe in its hinge fit (mm).
 const HINGE_BASE_MM: f64 = 1.5;
 /// The flank is fitted up to this fraction of the bead height.
-const HINGE_FLANK_FRACTION: f64 = 0.55;
+const HINGE_FLANK_FRACTION: f64 = 0.7;
 /// Flank kept past the toe guess in its hinge fit (mm).
 const FLANK_SPAN_MM: f64 = 3.0;
-/// Points above this fraction of the peak height enter the crest fit.
-const CREST_FRACTION: f64 = 0.88;
+/// Smallest half-window of the crest fit, as a fraction of the width.
+const CREST_MIN_FRACTION: f64 = 0.12;
+/// Largest half-window of the crest fit, as a fraction of the width.
+const CREST_MAX_FRACTION: f64 = 0.3;
+/// Growth of the crest window with the noise-to-height ratio.
+const CREST_NOISE_GAIN: f64 = 2.0;
 /// First toe guesses are where the bead falls below this fraction of its peak.
-const TOE_GUESS_FRACTION: f64 = 0.2;
+const TOE_GUESS_FRACTION: f64 = 0.3;
 
 /// Which bead method runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -300,7 +306,11 @@ fn robust(
     despike(&mut s.points);
     fill_section(&s.points, &mut s.sh);
     let pts = &s.sh;
-    let (wall, scale) = fit_polynomial_robust(pts, 2, &mut s.weights)
+    // The wall only locates the bead: every other point is plenty.
+    let stride = if pts.len() > WALL_FIT_SUBSAMPLE_ABOVE { 2 } else { 1 };
+    s.side.clear();
+    s.side.extend(pts.iter().step_by(stride).copied());
+    let (wall, scale) = fit_polynomial_robust(&s.side, 2, &mut s.weights)
         .ok_or_else(|| FeatureError::not_found("weld bead", "the section could not be fitted"))?;
     // Height above the wall, smoothed over ~1 mm; the bead's crest is its maximum.
     let above: Vec<f64> = pts.iter().map(|q| q[1] - wall.at(q[0])).collect();
@@ -334,13 +344,13 @@ fn robust(
     let width0 = (sr0 - sl0).max(0.5);
     // Each side's base metal, away from the bead.
     let margin = 0.25 * width0;
-    let base_l = side_base(pts, sl0 - margin - p.base_span_mm, sl0 - margin, &mut s.side, &mut s.weights)?;
-    let base_r = side_base(pts, sr0 + margin, sr0 + margin + p.base_span_mm, &mut s.side, &mut s.weights)?;
+    let (base_l, noise_l) = side_base(pts, sl0 - margin - p.base_span_mm, sl0 - margin, &mut s.side, &mut s.weights)?;
+    let (base_r, noise_r) = side_base(pts, sr0 + margin, sr0 + margin + p.base_span_mm, &mut s.side, &mut s.weights)?;
     let tl = hinge_toe(pts, &base_l, sl0, hmax, 1.0, &mut s.side)?;
     let tr = hinge_toe(pts, &base_r, sr0, hmax, -1.0, &mut s.side)?;
     let toe_l = [tl, base_l.at(tl)];
     let toe_r = [tr, base_r.at(tr)];
-    let (height, crest) = crest_height(pts, toe_l, toe_r, &mut s.side)?;
+    let (height, crest) = crest_height(pts, toe_l, toe_r, noise_l.max(noise_r), &mut s.side)?;
     let width = ((toe_r[0] - toe_l[0]).powi(2) + (toe_r[1] - toe_l[1]).powi(2)).sqrt();
     finish(s, dir, plane, [toe_l, toe_r], crest, width, height, gaps)
 }
@@ -410,7 +420,7 @@ fn moving_average(x: &[f64], half: usize) -> Vec<f64> {
         .collect()
 }
 
-fn side_base(pts: &[[f64; 2]], lo: f64, hi: f64, side: &mut Vec<[f64; 2]>, w: &mut Vec<f64>) -> Result<Polynomial> {
+fn side_base(pts: &[[f64; 2]], lo: f64, hi: f64, side: &mut Vec<[f64; 2]>, w: &mut Vec<f64>) -> Result<(Polynomial, f64)> {
     side.clear();
     side.extend(pts.iter().copied().filter(|q| q[0] >= lo && q[0] <= hi));
     if side.len() < 8 {
@@ -422,9 +432,7 @@ fn side_base(pts: &[[f64; 2]], lo: f64, hi: f64, side: &mut Vec<[f64; 2]>, w: &m
     let span = side.last().map_or(0.0, |q| q[0]) - side.first().map_or(0.0, |q| q[0]);
     // A curved wall needs the quadratic; a short span cannot support it.
     let degree = if span > 6.0 { 2 } else { 1 };
-    fit_polynomial_robust(side, degree, w)
-        .map(|(f, _)| f)
-        .ok_or_else(|| FeatureError::not_found("base metal", "the base metal could not be fitted"))
+    fit_polynomial_robust(side, degree, w).ok_or_else(|| FeatureError::not_found("base metal", "the base metal could not be fitted"))
 }
 
 /// Hinge fit of one toe: `e = 0` on the base side of `t`, `e = b1·d + b2·d²`
@@ -519,8 +527,12 @@ fn hinge_sse(buf: &[[f64; 2]], t: f64) -> f64 {
     base + (ee - b1 * r1 - b2 * r2).max(0.0)
 }
 
-/// Height above the toe line and the crest point, from a quadratic through the top.
-fn crest_height(pts: &[[f64; 2]], tl: [f64; 2], tr: [f64; 2], buf: &mut Vec<[f64; 2]>) -> Result<(f64, [f64; 2])> {
+/// Height above the toe line and the crest point: a quadratic fitted over a
+/// window of the chord centred on the smoothed peak. The window is chosen by
+/// position, not by height, so noise cannot select itself into the fit; it
+/// widens with the noise-to-height ratio (more averaging), from
+/// [`CREST_MIN_FRACTION`] to [`CREST_MAX_FRACTION`] of the width.
+fn crest_height(pts: &[[f64; 2]], tl: [f64; 2], tr: [f64; 2], noise: f64, buf: &mut Vec<[f64; 2]>) -> Result<(f64, [f64; 2])> {
     let (dx, dy) = (tr[0] - tl[0], tr[1] - tl[1]);
     let len = (dx * dx + dy * dy).sqrt();
     if !(len > 0.1) {
@@ -535,26 +547,29 @@ fn crest_height(pts: &[[f64; 2]], tl: [f64; 2], tr: [f64; 2], buf: &mut Vec<[f64
         }
     }
     let dist: Vec<f64> = buf.iter().map(|q| q[1]).collect();
-    let smooth = moving_average(&dist, 2);
-    let peak = smooth.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let top: Vec<[f64; 2]> =
-        buf.iter().zip(&smooth).filter(|(_, s)| **s >= CREST_FRACTION * peak).map(|(q, _)| *q).collect();
+    let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(buf)).round() as usize).clamp(2, 30);
+    let smooth = moving_average(&dist, half);
+    let (ipk, peak) = smooth
+        .iter()
+        .copied()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .ok_or_else(|| FeatureError::not_found("weld bead", "no bead points between the toes"))?;
+    let at_peak = buf.get(ipk).map_or(len / 2.0, |q| q[0]);
+    let frac = (CREST_MIN_FRACTION + CREST_NOISE_GAIN * noise / peak.max(1e-6)).clamp(CREST_MIN_FRACTION, CREST_MAX_FRACTION);
+    let window = frac * len;
+    let top: Vec<[f64; 2]> = buf.iter().copied().filter(|q| (q[0] - at_peak).abs() <= window).collect();
+    let fallback = (peak, at_peak);
     let (height, along) = match fit_polynomial(&top, None, 2) {
         Some(f) if top.len() >= 7 && f.coeffs.get(2).is_some_and(|&c| c < 0.0) => {
             let (c1, c2) = (f.coeffs.get(1).copied().unwrap_or(0.0), f.coeffs.get(2).copied().unwrap_or(-1.0));
-            let x = f.x0 - c1 / (2.0 * c2);
-            let (lo, hi) = (top.first().map_or(0.0, |q| q[0]), top.last().map_or(0.0, |q| q[0]));
-            if x >= lo && x <= hi { (f.at(x), x) } else { best_point(&top, &smooth, buf) }
+            let x = (f.x0 - c1 / (2.0 * c2)).clamp(at_peak - window, at_peak + window);
+            (f.at(x), x)
         }
-        _ => best_point(&top, &smooth, buf),
+        _ => fallback,
     };
     let crest = [tl[0] + dx / len * along - dy / len * height, tl[1] + dy / len * along + dx / len * height];
     Ok((height, crest))
-}
-
-fn best_point(_top: &[[f64; 2]], smooth: &[f64], buf: &[[f64; 2]]) -> (f64, f64) {
-    let i = smooth.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i);
-    (smooth.get(i).copied().unwrap_or(0.0), buf.get(i).map_or(0.0, |q| q[0]))
 }
 
 fn derivative(img: &GrayImage, geo: &StripeGeometry, p: &BeadParams, s: &mut BeadScratch) -> Result<BeadMeasurement> {

@@ -12,37 +12,53 @@
 //!
 //! Two methods ([`ProfileMethod`]):
 //! - `Paper`, the procedure as written: seed a line on the first
-//!   [`ProfileParams::seed_points`] points, walk on while `|d_i| < d_s`, refitting
-//!   the line by least squares on every accepted point, and end the region at the
-//!   first run of [`ProfileParams::break_run`] outliers; region C is seeded on the
-//!   next `seed_points` points and walked the same way, and its last point is the
-//!   weld start. B and D come the same way from the other end. The height is the
-//!   largest distance of a weld sample from the start–end line. C and D are always
-//!   reported: the paper assumes both bevels exist.
-//! - `Robust` (default): the same walks locate each side coarsely, with a
-//!   Theil–Sen seed, a threshold of at least [`COARSE_SIGMA_K`] times the noise
-//!   (estimated from second differences), and short excursions that return to the
-//!   line (spatter, [`BUMP_MAX_MM`]) skipped. Each side is then refined by a
-//!   continuous hinge (change-point) least-squares fit on a window from the plate to
-//!   the weld crest: plate line, an optional bevel line, then a cubic weld flank,
-//!   with sub-sample knots (grid over the samples, golden-section refinement) and
-//!   trimmed outliers. A bevel is kept only where it is significant (an F ratio of at
-//!   least [`BEVEL_F_MIN`]), at least [`MIN_BEVEL_MM`] long, and bends the way
-//!   material does: down from the plate into the chamfer, up from the chamfer into
-//!   the weld (each by at least [`MIN_KINK_DEG`]). The weld start/end are the last
-//!   knots, so both toes are located between samples. The height is the maximum of a
-//!   local polynomial fitted to the weld around its crest, in the frame of the
-//!   start–end line.
+//!   [`ProfileParams::seed_points`] points, walk on while `|d_i| < d_s`, the line
+//!   being the least-squares fit of the region's accepted points (refitted on each
+//!   one, our reading of Eq. 1), and end the region at the first run of
+//!   [`ProfileParams::break_run`] outliers; region C is seeded on the next
+//!   `seed_points` points and walked the same way, and its last point is the weld
+//!   start. B and D come the same way from the other end. The height is the largest
+//!   distance of a weld sample from the start–end line. C and D are always
+//!   reported: the paper assumes both bevels exist, and on a side without one it
+//!   takes the first part of the weld flank for the bevel.
+//! - `Robust` (default), for beads with or without bevels, noise, spikes,
+//!   dropouts, spatter and tilt:
+//!   1. Coarse regions: the same walk from both ends, seeded by a least-median-of-
+//!      squares line on the cleanest [`ROBUST_SEED_MM`] window near the end, with a
+//!      threshold of [`COARSE_SIGMA_K`] noise σ (σ from second differences; at least
+//!      [`COARSE_TAU_FLOOR_MM`], at most `d_s`); an outlier run toward the sensor
+//!      that returns to the line within [`BUMP_MAX_MM`] is spatter and is skipped.
+//!      Smaller bumps on the walked plates are found afterwards and left out of the
+//!      fits. The coarse crest is the point highest above the far-side hull of the
+//!      profile between the plates.
+//!   2. Each side, from its plate to the crest, gets a continuous hinge
+//!      (change-point) least-squares fit: plate line, an optional bevel line, then a
+//!      cubic weld flank that bends away from the sensor at the toe (a meniscus;
+//!      negative curvature terms are held at zero). Knots are searched over the
+//!      samples (a coarse grid of knot pairs for the bevel) and refined by golden
+//!      section, so the toes lie between samples; spikes are dropped before, and
+//!      outliers of the first fit ([`TRIM_K`] σ) before the knots are refined.
+//!   3. A side has a bevel only if the two-knot fit is significant (F ratio of at
+//!      least [`BEVEL_F_MIN`]), the bevel is at least [`MIN_BEVEL_MM`] long, and it
+//!      bends the way material does: down from the plate into the chamfer and up
+//!      from the chamfer into the weld, each by at least [`MIN_KINK_DEG`].
+//!   4. Start and end are the last knots on the fitted model; the height is the
+//!      maximum of a quadratic fitted to the weld within ±[`CREST_WINDOW_FRAC`] of
+//!      the width around its highest point, in the frame of the start–end line.
+//!
+//!   A and B (and C, D) are reported as fitted next to the weld.
 //!
 //! Contract: points are `(x_mm, z_mm)` in the order of the laser line (either
 //! direction of x), `z` the distance from the sensor, the weld bulging toward
-//! smaller `z`; `None` and non-finite points are skipped, never filled. Results are
-//! in mm in the same frame. On simulated profiles (`data::sim::profile`, noise σ up
-//! to 0.02 mm, pitch 0.05–0.2 mm) `Robust` gives a mean absolute width error below
-//! 0.1 mm and height error below 0.05 mm; on exact A-C-E-D-B or A-E-B profiles with a
-//! polynomial weld of degree ≤ 3 it is exact to 1e-3 mm. A profile with too few
-//! valid points, one without a weld (no region break, or no bulge) or with
-//! parameters out of range gives an error, never a sentinel.
+//! smaller `z`; `None` and non-finite points are skipped, never filled. Results
+//! are in mm in the same frame. On 300 simulated profiles per shift
+//! (`data::sim::profile`) `Robust` has mean absolute width / height errors of
+//! 0.018 / 0.008 mm at shift 0 (pitch 0.05–0.2 mm, σ ≤ 0.02 mm; the contract is
+//! ≤ 0.1 / 0.05 mm) and 0.08 / 0.025 mm at shift 1 (σ 0.03 mm, spikes, dropout
+//! runs, spatter); on exact A-C-E-D-B or A-E-B profiles with a parabolic cap it
+//! is exact to 1e-3 mm. A profile with too few valid points, without a weld (no
+//! region break, or nothing rising between the plates) or parameters out of range
+//! give an error, never a sentinel.
 
 use crate::fit::fit_line;
 use crate::fit::fit_polynomial;
@@ -73,6 +89,22 @@ pub const ROBUST_SEED_MM: f64 = 2.0;
 pub const SEED_SEARCH_MM: f64 = 2.0;
 /// Robust: step of the seed window search, mm.
 pub const SEED_STEP_MM: f64 = 0.5;
+/// Robust: pairs tried by the least-median-of-squares seed line.
+pub const LMEDS_PAIRS: usize = 400;
+/// Robust: seed points within this many robust σ of the LMedS line are refitted.
+pub const LMEDS_INLIER_K: f64 = 2.5;
+/// Robust: the walk threshold is this many noise σ (at most `d_s`).
+pub const COARSE_SIGMA_K: f64 = 5.0;
+/// Robust: smallest walk threshold, mm.
+pub const COARSE_TAU_FLOOR_MM: f64 = 0.03;
+
+/// Robust: longest outlier run (mm along x) that may be a local bump (spatter).
+pub const BUMP_MAX_MM: f64 = 1.5;
+/// Robust: inliers (mm along x) that must follow an outlier run for it to be a bump.
+pub const BUMP_RETURN_MM: f64 = 0.5;
+/// Robust: after a bump the points must stay on the plate line (no run of
+/// outliers beyond it; at most one point off a sub-threshold bump) this far, mm.
+pub const BUMP_CONFIRM_MM: f64 = 1.5;
 /// Robust: a bump below the walk threshold starts where points lie this many
 /// noise σ toward the sensor from the plate line (at least [`BUMP_FLOOR_MM`]).
 pub const BUMP_SIGMA_K: f64 = 3.0;
@@ -84,46 +116,41 @@ pub const BUMP_EDGE_SIGMA_K: f64 = 1.0;
 pub const BUMP_MIN_POINTS: usize = 2;
 /// Robust: samples that must follow a bump back on the plate line.
 pub const BUMP_RETURN_POINTS: usize = 3;
-/// Robust: after a bump the points must stay on the plate line (no run of
-/// outliers beyond it; at most one point off a sub-threshold bump) this far, mm.
-pub const BUMP_CONFIRM_MM: f64 = 1.5;
 /// Robust: a sub-threshold bump must end this far before the walk does, mm
 /// (nearer, it may be the rise of the weld that the walk overshot).
 pub const BUMP_GUARD_MM: f64 = 2.0;
 /// Robust: margin around a bump that is also left out of the fits, mm.
 pub const BUMP_MARGIN_MM: f64 = 0.2;
-/// Robust: pairs tried by the least-median-of-squares seed line.
-pub const LMEDS_PAIRS: usize = 400;
-/// Robust: seed points within this many robust σ of the LMedS line are refitted.
-pub const LMEDS_INLIER_K: f64 = 2.5;
-/// Robust: the walk threshold is this many noise σ (at most `d_s`).
-pub const COARSE_SIGMA_K: f64 = 5.0;
-/// Robust: smallest walk threshold, mm.
-pub const COARSE_TAU_FLOOR_MM: f64 = 0.03;
-/// Robust: longest outlier run (mm along x) that may be a local bump (spatter).
-pub const BUMP_MAX_MM: f64 = 1.5;
-/// Robust: inliers (mm along x) that must follow an outlier run for it to be a bump.
-pub const BUMP_RETURN_MM: f64 = 0.5;
+
 /// Robust: plate length before the coarse break that the refined fit uses, mm.
 pub const PLATE_WINDOW_MM: f64 = 8.0;
 /// Robust: fewest plate samples before the first knot.
 pub const MIN_PLATE_FIT_POINTS: usize = 5;
 /// Robust: polynomial degree of the weld flank in the hinge fit.
 pub const WELD_DEGREE: usize = 3;
-/// Robust: residuals of the first hinge fit beyond this many noise σ are trimmed.
-pub const TRIM_K: f64 = 5.0;
-/// Robust: residuals of the first hinge fit below this are never trimmed, mm.
-pub const TRIM_FLOOR_MM: f64 = 0.05;
 /// Robust: points farther than this many noise σ from their running median are spikes.
 pub const DESPIKE_SIGMA_K: f64 = 6.0;
 /// Robust: deviations from the running median below this are never spikes, mm.
 pub const DESPIKE_FLOOR_MM: f64 = 0.1;
+/// Robust: residuals of the first hinge fit beyond this many noise σ are trimmed.
+pub const TRIM_K: f64 = 5.0;
+/// Robust: residuals of the first hinge fit below this are never trimmed, mm.
+pub const TRIM_FLOOR_MM: f64 = 0.05;
 /// Robust: most samples in the coarse knot-pair search (the window is subsampled).
-pub const GRID_POINTS: usize = 120;
+pub const GRID_POINTS: usize = 80;
 /// Robust: most knot candidates per knot in the coarse knot-pair search.
-pub const GRID_KNOTS: usize = 40;
+pub const GRID_KNOTS: usize = 25;
+/// Robust: smallest x distance between the two knots during the search, mm.
+pub const MIN_KNOT_GAP_MM: f64 = 0.1;
+/// Robust: most knot candidates a scan evaluates before looking closer at the best.
+pub const SCAN_CANDIDATES: usize = 60;
+/// Robust: golden-section steps refining a knot or the crest.
+pub const GOLDEN_ITERS: usize = 20;
+/// Robust: rounds of coordinate descent refining the two knots.
+pub const MAX_DESCENT_ROUNDS: usize = 4;
 /// Robust: the refined knots stay within this distance of the first ones, mm.
 pub const REFINE_RADIUS_MM: f64 = 1.5;
+
 /// Robust: floor of the noise σ in significance tests, mm (exact data).
 pub const SIGMA_FLOOR_MM: f64 = 1e-3;
 /// Robust: a bevel must lower the residual variance by this F ratio (2 extra parameters).
@@ -134,20 +161,15 @@ pub const MIN_KINK_DEG: f64 = 3.0;
 pub const MIN_BEVEL_MM: f64 = 0.3;
 /// Robust: fewest samples on a bevel.
 pub const MIN_BEVEL_POINTS: usize = 2;
-/// Robust: smallest x distance between the two knots during the search, mm.
-pub const MIN_KNOT_GAP_MM: f64 = 0.1;
+
+/// Robust: half-length of the running medians (crest search, spike test), samples.
+pub const MEDIAN_HALF: usize = 2;
 /// Robust: half-width of the crest fit window, as a fraction of the weld width.
 pub const CREST_WINDOW_FRAC: f64 = 0.15;
 /// Robust: smallest half-width of the crest fit window, mm.
 pub const CREST_WINDOW_MIN_MM: f64 = 0.5;
 /// Robust: polynomial degree of the crest fit.
 pub const CREST_DEGREE: usize = 2;
-/// Robust: golden-section steps refining a knot or the crest.
-pub const GOLDEN_ITERS: usize = 32;
-/// Robust: rounds of coordinate descent refining the two knots.
-pub const MAX_DESCENT_ROUNDS: usize = 4;
-/// Robust: half-length of the running median used to find the crest, samples.
-pub const MEDIAN_HALF: usize = 2;
 
 /// How [`segment_profile`] segments the profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -367,9 +389,10 @@ fn median(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    if v.len() % 2 == 1 { v.get(m).copied() } else { Some((v.get(m - 1)? + v.get(m)?) / 2.0) }
+    let (m, odd) = (v.len() / 2, v.len() % 2 == 1);
+    let (low, mid, _) = v.select_nth_unstable_by(m, f64::total_cmp);
+    let mid = *mid;
+    if odd { Some(mid) } else { Some((low.iter().copied().fold(f64::NEG_INFINITY, f64::max) + mid) / 2.0) }
 }
 
 /// The robust seed: of the windows of [`ROBUST_SEED_MM`] (and at least
@@ -954,12 +977,25 @@ fn solve(a: &mut [[f64; MAX_BASIS]; MAX_BASIS], b: &mut [f64; MAX_BASIS], m: usi
 /// between the neighbours of the best candidate.
 fn minimize(cands: &[f64], lo: f64, hi: f64, f: &dyn Fn(f64) -> Option<f64>) -> Option<(f64, f64)> {
     let inside: Vec<f64> = cands.iter().copied().filter(|&t| t > lo && t < hi).collect();
+    // Every `stride`-th candidate first, then all of them next to the best.
+    let stride = inside.len().div_ceil(SCAN_CANDIDATES).max(1);
     let mut best: Option<(usize, f64, f64)> = None;
-    for (k, &t) in inside.iter().enumerate() {
-        if let Some(v) = f(t)
+    let try_at = |k: usize, best: &mut Option<(usize, f64, f64)>| {
+        if let Some(&t) = inside.get(k)
+            && let Some(v) = f(t)
             && best.is_none_or(|b| v < b.2)
         {
-            best = Some((k, t, v));
+            *best = Some((k, t, v));
+        }
+    };
+    for k in (0..inside.len()).step_by(stride) {
+        try_at(k, &mut best);
+    }
+    if stride > 1
+        && let Some((kb, _, _)) = best
+    {
+        for k in kb.saturating_sub(stride - 1)..(kb + stride).min(inside.len()) {
+            try_at(k, &mut best);
         }
     }
     let (mut a, mut b, t_best, v_best) = match best {
@@ -1290,8 +1326,8 @@ fn robust(pts: &[[f64; 2]], index: &[usize], p: &ProfileParams) -> Result<Profil
     if lb <= la + 1 {
         return Err(no_weld("the plates grown from both ends meet"));
     }
-    // Coarse crest: the (median-smoothed) point highest above the lower hull of
-    // the points between the plates (the hull runs along bevels and under the cap).
+    // Coarse crest: the (median-smoothed) point highest above the far-side hull of
+    // the points between the plates (the hull runs along the bevels and under the cap).
     let zs: Vec<f64> = pts.iter().map(|q| q[1]).collect();
     let zm = median_smooth(&zs);
     let between: Vec<[f64; 2]> = (la..=lb).filter_map(|k| Some([pts.get(k)?[0], *zm.get(k)?])).collect();

@@ -4,14 +4,17 @@
 //! weld cap, seen by a profiler at about 200 mm.
 //!
 //! The model is built in a work frame (`u` along the plates, `h` up, toward the
-//! sensor): plate A at `h = 0`, plate B at `h = t_B`, a straight bevel on either
-//! side going down from the plate edge toward the joint (a chamfer removes
-//! material), and a cap from toe to toe: a random bump (parabolic, flatter or
-//! more peaked, skewed) on the chord between the toes, with small ripples that
-//! fade at the toes, whose contact angle with the surface it meets lies in
-//! [`MIN_CONTACT_DEG`, `MAX_CONTACT_DEG`]. The workpiece may be slightly bent,
-//! the whole scene is tilted and placed at the sensor distance, and sampled by
-//! [`profiler_scan`] (z = distance from the sensor, larger is farther).
+//! sensor): plate A at `h = 0`, plate B at `h = t_B` (equal in 30 % of scenes,
+//! else within ±3 mm); on each side, with probability ½, a straight bevel of
+//! 10–45° and 1–6 mm going down from the plate edge toward the joint (a chamfer
+//! removes material); and a cap 6–16 mm wide (toe to toe) and 0.5–3 mm high: a
+//! concave bump on the chord between the toes (a meniscus) with its apex at
+//! 35–65 % of the width and flank exponents 1.5–4 (parabolic, flatter, more
+//! peaked, asymmetric), small ripples that fade toward the toes, and a contact
+//! angle with the surface it meets in [`MIN_CONTACT_DEG`, `MAX_CONTACT_DEG`].
+//! Visible plates are 4–12 mm; 30 % of workpieces are bent (radius 0.3–3 m). The
+//! scene is tilted, placed at 185–215 mm and sampled by [`profiler_scan`]
+//! (z = distance from the sensor, larger is farther) every 0.05–0.2 mm.
 //!
 //! Truth, exact from the noise-free model: start/end where the cap meets the
 //! bevel or plate, width their distance (Eq. 4), height the largest perpendicular
@@ -212,7 +215,8 @@ impl Scene {
 pub fn simulate_profile<R: Rng>(rng: &mut R, shift: u8) -> SimProfile {
     let hard = shift >= 1;
     let mut scene = draw_scene(rng, hard);
-    let tilt = rng.random_range(-1.0..1.0) * if hard { 8f64 } else { 3.0 }.to_radians();
+    let max_tilt_deg: f64 = if hard { 8.0 } else { 3.0 };
+    let tilt = rng.random_range(-1.0..1.0) * max_tilt_deg.to_radians();
     let z0 = rng.random_range(185.0..215.0);
     let x_off = rng.random_range(-5.0..5.0);
     let pitch = rng.random_range(0.05..0.2);
