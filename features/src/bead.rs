@@ -184,7 +184,7 @@ impl Default for BeadParams {
         Self {
             method: BeadMethod::Robust,
             ridge: RidgeParams::default(),
-            bradley_roth: BradleyRoth::default(),
+            bradley_roth: BradleyRoth { bright: true, ..BradleyRoth::default() },
             derivative_step_px: DEFAULT_DERIVATIVE_STEP_PX,
             base_span_mm: DEFAULT_BASE_SPAN_MM,
         }

@@ -142,11 +142,16 @@ pub struct BradleyRoth {
     /// Fraction below the window mean under which a pixel is background,
     /// in `[0, 1)`.
     pub t: f64,
+    /// Polarity. `false` is Bradley & Roth's rule for dark ink on bright
+    /// paper (background iff `t` below the mean); `true` is its mirror for a
+    /// bright laser line on dark steel (foreground iff `t` *above* the mean),
+    /// the reading that gives the LPG paper's Fig. 4(c), a white line on black.
+    pub bright: bool,
 }
 
 impl Default for BradleyRoth {
     fn default() -> Self {
-        Self { window: None, t: DEFAULT_T }
+        Self { window: None, t: DEFAULT_T, bright: false }
     }
 }
 
@@ -217,7 +222,7 @@ pub fn bradley_roth(
     let h = img.height();
     let s = checked_window(img, p)?;
     let half = s / 2;
-    let keep = 1.0 - p.t;
+    let keep = if p.bright { 1.0 + p.t } else { 1.0 - p.t };
     integral.compute(img);
     out.resize_for_overwrite(w, h);
     let rows = img.data().chunks_exact(w.max(1)).zip(out.data.chunks_exact_mut(w.max(1)));
@@ -287,7 +292,7 @@ pub fn bradley_roth_reference(img: &GrayImage, p: &BradleyRoth) -> Result<Binary
     let w = img.width();
     let h = img.height();
     let half = checked_window(img, p)? / 2;
-    let keep = 1.0 - p.t;
+    let keep = if p.bright { 1.0 + p.t } else { 1.0 - p.t };
     let mut out = BinaryImage::new();
     out.resize(w, h);
     for y in 0..h {
@@ -331,9 +336,10 @@ mod tests {
             img in image(),
             window in prop::option::of(1usize..40),
             t in prop_oneof![Just(0.0), Just(0.15), Just(0.5), 0.0f64..1.0],
+            bright in any::<bool>(),
         ) {
             let window = window.map(|s| s.min(img.width().max(img.height())));
-            let p = BradleyRoth { window, t };
+            let p = BradleyRoth { window, t, bright };
             let mut ii = IntegralImage::new();
             let mut out = BinaryImage::new();
             bradley_roth(&img, &p, &mut ii, &mut out)?;
@@ -345,7 +351,7 @@ mod tests {
 
         #[test]
         fn reused_buffers_give_the_same_result(a in image(), b in image()) {
-            let p = BradleyRoth { window: None, t: 0.1 };
+            let p = BradleyRoth { window: None, t: 0.1, bright: false };
             let mut ii = IntegralImage::new();
             let mut out = BinaryImage::new();
             bradley_roth(&a, &p, &mut ii, &mut out)?;
@@ -360,7 +366,7 @@ mod tests {
         let data = (0..w * h).map(|i| if (7..=8).contains(&(i / w)) { 50_000 } else { 2_000 }).collect();
         let img = GrayImage::new(w, h, data)?;
         let mut out = BinaryImage::new();
-        let p = BradleyRoth { window: Some(9), t: DEFAULT_T };
+        let p = BradleyRoth { window: Some(9), t: DEFAULT_T, bright: false };
         bradley_roth(&img, &p, &mut IntegralImage::new(), &mut out)?;
         for u in 0..w {
             assert_eq!(out.get(u, 7), Some(true));
@@ -388,11 +394,11 @@ mod tests {
         let mut ii = IntegralImage::new();
         let mut out = BinaryImage::new();
         for p in [
-            BradleyRoth { window: Some(0), t: 0.15 },
-            BradleyRoth { window: Some(9), t: 0.15 },
-            BradleyRoth { window: None, t: 1.0 },
-            BradleyRoth { window: None, t: -0.1 },
-            BradleyRoth { window: None, t: f64::NAN },
+            BradleyRoth { window: Some(0), t: 0.15, bright: false },
+            BradleyRoth { window: Some(9), t: 0.15, bright: false },
+            BradleyRoth { window: None, t: 1.0, bright: false },
+            BradleyRoth { window: None, t: -0.1, bright: false },
+            BradleyRoth { window: None, t: f64::NAN, bright: false },
         ] {
             let r = bradley_roth(&img, &p, &mut ii, &mut out);
             assert!(matches!(r, Err(FeatureError::Param { .. })), "{p:?} gave {r:?}");

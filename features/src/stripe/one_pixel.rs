@@ -171,7 +171,7 @@ mod tests {
         let img = band(w, h, 7, top)?;
         let mut scratch = OnePixelScratch::new();
         let mut out = Vec::new();
-        paper_stripe(&img, &BradleyRoth { window: Some(15), t: 0.15 }, &mut scratch, &mut out)?;
+        paper_stripe(&img, &BradleyRoth { window: Some(15), t: 0.15, bright: false }, &mut scratch, &mut out)?;
         assert_eq!(out.len(), w);
         for (u, row) in out.iter().enumerate() {
             assert_eq!(*row, Some(10 + u / 4 + 3), "column {u}");
@@ -195,7 +195,7 @@ mod tests {
         let img = band(w, h, 5, top)?;
         let mut scratch = OnePixelScratch::new();
         let mut out = Vec::new();
-        paper_stripe(&img, &BradleyRoth { window: Some(11), t: 0.15 }, &mut scratch, &mut out)?;
+        paper_stripe(&img, &BradleyRoth { window: Some(11), t: 0.15, bright: false }, &mut scratch, &mut out)?;
         for (u, row) in out.iter().enumerate() {
             let expected = if u < 35 { Some(12) } else { None };
             assert_eq!(*row, expected, "column {u}");
@@ -213,7 +213,7 @@ mod tests {
         let r = paper_stripe(&img, &BradleyRoth::default(), &mut OnePixelScratch::new(), &mut out);
         assert!(matches!(r, Err(FeatureError::NotFound { what: "laser stripe", .. })), "{r:?}");
         assert_eq!(out, vec![None; 32]);
-        let r = paper_stripe(&img, &BradleyRoth { window: Some(0), t: 0.15 }, &mut OnePixelScratch::new(), &mut out);
+        let r = paper_stripe(&img, &BradleyRoth { window: Some(0), t: 0.15, bright: false }, &mut OnePixelScratch::new(), &mut out);
         assert!(matches!(r, Err(FeatureError::Param { name: "window", .. })), "{r:?}");
         Ok(())
     }
