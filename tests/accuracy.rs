@@ -1,0 +1,103 @@
+//! Accuracy of the measurement pipelines against simulated truth, on small
+//! seeded sets (regression guards; the full-size figures come from
+//! `weldsight evaluate measure` on 500 captures and are in the README).
+
+use std::path::{Path, PathBuf};
+
+use data::capture::load_sidecar;
+use data::sim::{Scene, SimRequest, simulate};
+use features::bead::{AcceptanceLimits, BeadMethod, BeadParams};
+use features::butt_joint::JointParams;
+use infer::measure::{StripeStation, StripeTask};
+
+type TestResult = Result<(), Box<dyn std::error::Error>>;
+
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> Self {
+        Self(std::env::temp_dir().join(format!("weldsight-accuracy-{name}-{}", std::process::id())))
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn sim(scene: Scene, count: usize, seed: u64, shift: u8, dir: &Path) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
+    Ok(simulate(&SimRequest { scene, count, seed, shift, out: dir.to_path_buf() })?.captures)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// Relative width and height errors of the measured beads, and the count that failed.
+fn bead_errors(paths: &[PathBuf], method: BeadMethod) -> Result<(Vec<f64>, Vec<f64>, usize), Box<dyn std::error::Error>> {
+    let params = BeadParams { method, ..BeadParams::default() };
+    let mut station = StripeStation::new(StripeTask::Bead(params, AcceptanceLimits::default()), None);
+    let (mut w, mut h, mut failed) = (Vec::new(), Vec::new(), 0);
+    for p in paths {
+        let r = station.measure(p);
+        let truth = load_sidecar(p)?.and_then(|s| s.bead_truth()).ok_or("simulated capture without truth")?;
+        match (r.number("width_mm"), r.number("height_mm")) {
+            (Some(mw), Some(mh)) => {
+                w.push(((mw - truth.width_mm) / truth.width_mm).abs());
+                h.push(((mh - truth.height_mm) / truth.height_mm).abs());
+            }
+            _ => failed += 1,
+        }
+    }
+    Ok((w, h, failed))
+}
+
+#[test]
+fn robust_bead_method_is_accurate_at_shift_0() -> TestResult {
+    let dir = TempDir::new("bead0");
+    let paths = sim(Scene::Bead, 60, 424_242, 0, &dir.0)?;
+    let (w, h, failed) = bead_errors(&paths, BeadMethod::Robust)?;
+    assert_eq!(failed, 0, "every simulated bead is measured");
+    // The floors are 1.5 % and 2.0 % on 500 captures; 60 captures scatter more.
+    assert!(mean(&w) < 0.02, "mean relative width error {:.4}", mean(&w));
+    assert!(mean(&h) < 0.025, "mean relative height error {:.4}", mean(&h));
+    Ok(())
+}
+
+#[test]
+fn paper_derivative_method_runs_and_is_worse() -> TestResult {
+    let dir = TempDir::new("beadpaper");
+    let paths = sim(Scene::Bead, 30, 515_151, 0, &dir.0)?;
+    let (mut w, _, failed) = bead_errors(&paths, BeadMethod::Derivative)?;
+    let (robust_w, _, _) = bead_errors(&paths, BeadMethod::Robust)?;
+    assert!(failed <= 3, "{failed} of 30 failed");
+    // The faithful baseline locates most beads (median error well under a
+    // bead's width) but is far less accurate than the default.
+    assert!(median(&mut w) < 0.2, "median relative width error {:.3}", median(&mut w));
+    assert!(mean(&w) > mean(&robust_w));
+    Ok(())
+}
+
+#[test]
+fn joint_misalignment_and_labels_match_truth_at_shift_0() -> TestResult {
+    let dir = TempDir::new("joint0");
+    let paths = sim(Scene::ButtJoint, 60, 737_373, 0, &dir.0)?;
+    let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
+    let (mut errors, mut correct) = (Vec::new(), 0);
+    for p in &paths {
+        let r = station.measure(p);
+        let truth = load_sidecar(p)?.and_then(|s| s.joint_truth()).ok_or("simulated capture without truth")?;
+        let m = r.number("misalignment_mm").ok_or("joint not measured")?;
+        errors.push((m - truth.misalignment_mm).abs());
+        correct += usize::from(r.text("label") == Some(truth.label.as_str()));
+    }
+    assert!(mean(&errors) < 0.05, "misalignment MAE {:.4} mm", mean(&errors));
+    assert!(correct >= 58, "{correct} of 60 labels right");
+    Ok(())
+}
