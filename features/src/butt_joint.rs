@@ -3,9 +3,9 @@
 //! §2.2: the paper classifies alignment with a CNN at a 1.0 mm threshold).
 //!
 //! Method (weldsight's): the sub-pixel ridge stripe is triangulated into the
-//! cross-section; the joint is the split of the section into two parts whose
-//! two quadratic least-squares fits leave the least residual (found in O(n)
-//! with prefix sums of moments), which lands in the stripe's gap at an open
+//! cross-section; the joint is the split of the section where one quadratic
+//! wall plus a step leaves the least residual (found in O(n) with prefix sums
+//! of moments, on median-filtered heights), which lands in the stripe's gap at an open
 //! joint and at the step at a closed one. Each plate then gets a robust
 //! (Tukey) quadratic away from its rounded edge; each edge is located to a
 //! fraction of a column where the stripe's ridge response falls to half the
@@ -28,8 +28,15 @@ pub const MISALIGNMENT_THRESHOLD_MM: f64 = 1.0;
 pub const DEFAULT_FIT_SPAN_MM: f64 = 20.0;
 /// Points this close to a plate edge (mm) are left out of its fit (edge rounding).
 pub const DEFAULT_EDGE_MARGIN_MM: f64 = 0.6;
+/// Fewest stripe points on each side of a candidate joint (a plate seen over
+/// less than ~4 mm cannot be fitted).
+const MIN_SPLIT_POINTS: usize = 40;
 /// Fewest stripe points each plate must have.
 const MIN_POINTS_PER_PLATE: usize = 12;
+/// Reweighting iterations of the shared-wall step fit.
+const SHARED_FIT_ITERATIONS: usize = 6;
+/// Half-window (points) of the median filter applied before the split search.
+const SPLIT_MEDIAN_HALF: usize = 5;
 /// A stripe gap this close (columns) to the least-squares split is the joint.
 const SNAP_COLUMNS: f64 = 12.0;
 /// The edge is where the response falls to this fraction of the plate's typical response.
@@ -181,8 +188,14 @@ pub fn measure_joint(
     let margin = p.edge_margin_mm;
     let (fl, nl) = plate(left, edge_l - p.fit_span_mm, edge_l - margin, &mut s.side, &mut s.weights)?;
     let (fr, nr) = plate(right, edge_r + margin, edge_r + p.fit_span_mm, &mut s.side, &mut s.weights)?;
-    let slope = 0.5 * (fl.slope(joint_s) + fr.slope(joint_s));
-    let misalignment = (fr.at(joint_s) - fl.at(joint_s)) / (1.0 + slope * slope).sqrt();
+    // The step: one robust fit of both plates with a shared wall (offset,
+    // slope, curvature) and a step term, so neither plate's curvature is
+    // extrapolated on its own across the joint.
+    let (step, slope) = match shared_wall_step(left, right, [edge_l, edge_r], joint_s, p, &mut s.side, &mut s.weights) {
+        Some(r) => r,
+        None => (fr.at(joint_s) - fl.at(joint_s), 0.5 * (fl.slope(joint_s) + fr.slope(joint_s))),
+    };
+    let misalignment = step / (1.0 + slope * slope).sqrt();
     let gap = ((edge_r - edge_l) * (1.0 + slope * slope).sqrt()).max(0.0);
     if !(misalignment.is_finite() && gap.is_finite()) {
         return Err(FeatureError::not_found("butt joint", "the plate fits did not converge"));
@@ -200,8 +213,8 @@ pub fn measure_joint(
     })
 }
 
-/// Index of the last point of the left plate: the split minimising the sum of
-/// the two sides' quadratic least-squares residuals.
+/// Index of the last point of the left plate: the split where one quadratic
+/// wall plus a step leaves the least squared residual.
 fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Result<usize> {
     let n = points.len();
     let s0 = points.iter().map(|q| q.s).sum::<f64>() / n as f64;
@@ -209,8 +222,20 @@ fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Result<usize> {
     m.clear();
     m.push([0.0; 9]);
     let mut acc = [0.0; 9];
-    for q in points {
-        let (x, y) = (q.s - s0, -q.z);
+    // The heights are median-filtered first: a median keeps the step of the
+    // joint and removes short runs of glare or spatter that would otherwise
+    // dominate a least-squares cost.
+    for (i, q) in points.iter().enumerate() {
+        let lo = i.saturating_sub(SPLIT_MEDIAN_HALF).min(n.saturating_sub(2 * SPLIT_MEDIAN_HALF + 1));
+        let mut win = [0.0f64; 2 * SPLIT_MEDIAN_HALF + 1];
+        let mut len = 0;
+        for (slot, p) in win.iter_mut().zip(points.iter().skip(lo)) {
+            *slot = -p.z;
+            len += 1;
+        }
+        let win = &mut win[..len];
+        win.sort_by(f64::total_cmp);
+        let (x, y) = (q.s - s0, win.get(len / 2).copied().unwrap_or(-q.z));
         let x2 = x * x;
         let terms = [1.0, x, x2, x2 * x, x2 * x2, y, x * y, x2 * y, y * y];
         for (a, t) in acc.iter_mut().zip(terms) {
@@ -219,22 +244,21 @@ fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Result<usize> {
         m.push(acc);
     }
     let total = acc;
-    let sse = |mo: [f64; 9]| -> f64 {
-        let a = nalgebra::Matrix3::new(mo[0], mo[1], mo[2], mo[1], mo[2], mo[3], mo[2], mo[3], mo[4]);
-        let b = nalgebra::Vector3::new(mo[5], mo[6], mo[7]);
-        match a.cholesky() {
-            Some(c) => (mo[8] - c.solve(&b).dot(&b)).max(0.0),
-            None => f64::INFINITY,
-        }
-    };
+    // Cost of one wall (quadratic) plus a step after point i: the 4×4 normal
+    // equations come from the totals and the right part's sums of 1, x, x², y.
     let mut best = (f64::INFINITY, None);
-    for i in MIN_POINTS_PER_PLATE - 1..n.saturating_sub(MIN_POINTS_PER_PLATE) {
+    for i in MIN_SPLIT_POINTS - 1..n.saturating_sub(MIN_SPLIT_POINTS) {
         let Some(left) = m.get(i + 1).copied() else { continue };
-        let mut right = [0.0; 9];
-        for (k, r) in right.iter_mut().enumerate() {
-            *r = total[k] - left[k];
-        }
-        let cost = sse(left) + sse(right);
+        let r = |k: usize| total[k] - left[k];
+        let a = [
+            [total[0], total[1], total[2], r(0)],
+            [total[1], total[2], total[3], r(1)],
+            [total[2], total[3], total[4], r(2)],
+            [r(0), r(1), r(2), r(0)],
+        ];
+        let b = [total[5], total[6], total[7], r(5)];
+        let Some(beta) = solve4(a, b) else { continue };
+        let cost = total[8] - beta.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
         if cost < best.0 {
             best = (cost, Some(i));
         }
@@ -292,6 +316,102 @@ fn edge(plate: &[SectionPoint], stripe: &Stripe, dir: f64) -> f64 {
     };
     let f = if r_in > r_out { f64::from((r_in - half) / (r_in - r_out)).clamp(0.0, 1.0) } else { 0.0 };
     inner.s + (s_out - inner.s) * f
+}
+
+/// Robust least squares of `h = a + b·x + c·x² + m·[right plate]` (x from
+/// the joint); returns the step `m` and the wall's slope at the joint.
+#[allow(clippy::too_many_arguments)]
+fn shared_wall_step(
+    left: &[SectionPoint],
+    right: &[SectionPoint],
+    edges: [f64; 2],
+    joint_s: f64,
+    p: &JointParams,
+    rows: &mut Vec<[f64; 2]>,
+    w: &mut Vec<f64>,
+) -> Option<(f64, f64)> {
+    // Left-plate rows first, then the right plate's from index `split`.
+    rows.clear();
+    let in_left = |q: &&SectionPoint| q.s >= edges[0] - p.fit_span_mm && q.s <= edges[0] - p.edge_margin_mm;
+    let in_right = |q: &&SectionPoint| q.s >= edges[1] + p.edge_margin_mm && q.s <= edges[1] + p.fit_span_mm;
+    rows.extend(left.iter().filter(in_left).map(|q| [q.s - joint_s, -q.z]));
+    let split = rows.len();
+    rows.extend(right.iter().filter(in_right).map(|q| [q.s - joint_s, -q.z]));
+    if split < MIN_POINTS_PER_PLATE || rows.len() - split < MIN_POINTS_PER_PLATE {
+        return None;
+    }
+    let n = rows.len();
+    w.clear();
+    w.resize(2 * n, 1.0);
+    let (weights, resid) = w.split_at_mut(n);
+    let mut beta = [0.0f64; 4];
+    for _ in 0..SHARED_FIT_ITERATIONS {
+        let mut ata = [[0.0f64; 4]; 4];
+        let mut atb = [0.0f64; 4];
+        for (i, (r, wi)) in rows.iter().zip(weights.iter()).enumerate() {
+            let f = [1.0, r[0], r[0] * r[0], if i >= split { 1.0 } else { 0.0 }];
+            for a in 0..4 {
+                atb[a] += wi * f[a] * r[1];
+                for b in 0..4 {
+                    ata[a][b] += wi * f[a] * f[b];
+                }
+            }
+        }
+        beta = solve4(ata, atb)?;
+        for (i, (r, e)) in rows.iter().zip(resid.iter_mut()).enumerate() {
+            let step = if i >= split { beta[3] } else { 0.0 };
+            *e = r[1] - (beta[0] + beta[1] * r[0] + beta[2] * r[0] * r[0] + step);
+        }
+        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
+            *wi = e.abs();
+        }
+        let mid = n / 2;
+        weights.select_nth_unstable_by(mid, f64::total_cmp);
+        let scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(1e-6);
+        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
+            let t = e / (crate::fit::TUKEY_C * scale);
+            *wi = if t.abs() < 1.0 { (1.0 - t * t).powi(2) } else { 0.0 };
+        }
+    }
+    beta.iter().all(|b| b.is_finite()).then_some((beta[3], beta[1]))
+}
+
+/// Solves a symmetric positive-definite 4×4 system by Cholesky.
+fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
+    let mut l = [[0.0f64; 4]; 4];
+    for i in 0..4 {
+        for j in 0..=i {
+            let mut v = a[i][j];
+            for k in 0..j {
+                v -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if !(v > 1e-12) {
+                    return None;
+                }
+                l[i][i] = v.sqrt();
+            } else {
+                l[i][j] = v / l[j][j];
+            }
+        }
+    }
+    let mut y = [0.0f64; 4];
+    for i in 0..4 {
+        let mut v = b[i];
+        for k in 0..i {
+            v -= l[i][k] * y[k];
+        }
+        y[i] = v / l[i][i];
+    }
+    let mut x = [0.0f64; 4];
+    for i in (0..4).rev() {
+        let mut v = y[i];
+        for k in i + 1..4 {
+            v -= l[k][i] * x[k];
+        }
+        x[i] = v / l[i][i];
+    }
+    Some(x)
 }
 
 fn plate(

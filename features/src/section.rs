@@ -98,7 +98,7 @@ pub fn project_to_section(points: &mut [SectionPoint], dir: &Vec3) {
 }
 
 /// Half-window (points) of the running median that finds spikes.
-const DESPIKE_HALF: usize = 3;
+const DESPIKE_HALF: usize = 7;
 /// A point this far (mm) from its running median is a spike...
 const DESPIKE_MIN_MM: f64 = 0.3;
 /// ...or this many robust scales, whichever is larger.
