@@ -222,7 +222,7 @@ struct DemoArgs {
     #[arg(long, default_value = "demo-out")]
     out: PathBuf,
     /// Captures per simulated set.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 100)]
     count: usize,
     /// Seed of the demo's data sets.
     #[arg(long, default_value_t = 2026)]

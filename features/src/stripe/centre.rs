@@ -17,8 +17,8 @@
 //!    streak is no better than the stripe) and penalising jumps;
 //! 4. columns on the path whose response is below the threshold are gaps,
 //!    reported as such, never filled;
-//! 5. the sub-pixel centre is the background-subtracted grey centroid in a
-//!    window around the chosen row, re-centred once.
+//! 5. the sub-pixel centre is the grey centroid above a linear background in
+//!    a window of ±2.5 σ of the stripe around the chosen row, re-centred once.
 //!
 //! Contract: `centres[u]` is the stripe's row at column `u` in pixels (origin
 //! at the centre of the top-left pixel), `None` where the column has no
@@ -454,10 +454,13 @@ fn centroid(data: &[u16], w: usize, h: usize, u: usize, row: usize, half: usize)
         let lo = (c - half as isize).max(0) as usize;
         let hi = ((c + half as isize).max(0) as usize).min(h - 1);
         let at = |v: usize| data.get(v * w + u).map_or(0.0, |&x| f32::from(x));
-        let bg = at(lo).min(at(hi));
+        // A linear background between the window's ends: glare and
+        // vignetting gradients do not pull the centre toward the bright side.
+        let (b0, b1) = (at(lo), at(hi));
+        let slope = if hi > lo { (b1 - b0) / (hi - lo) as f32 } else { 0.0 };
         let (mut sw, mut swv) = (0.0f32, 0.0f32);
         for v in lo..=hi {
-            let x = (at(v) - bg).max(0.0);
+            let x = (at(v) - (b0 + slope * (v - lo) as f32)).max(0.0);
             sw += x;
             swv += x * (v - lo) as f32;
         }
