@@ -101,3 +101,29 @@ fn joint_misalignment_and_labels_match_truth_at_shift_0() -> TestResult {
     assert!(correct >= 58, "{correct} of 60 labels right");
     Ok(())
 }
+
+#[test]
+fn hand_eye_calibration_maps_the_crest_to_the_tool_frame() -> TestResult {
+    let dir = TempDir::new("handeye");
+    let paths = sim(Scene::Bead, 1, 99, 0, &dir.0)?;
+    let calib_path = dir.0.join(data::sim::CALIBRATION_FILE);
+    let mut cal = data::calib::load_calibration(&calib_path)?;
+    // A quarter turn about z and a shift: X_tool = R · X_cam + t.
+    cal.tool_from_camera = Some(features::camera::RigidTransform {
+        rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+        translation_mm: [10.0, -5.0, 120.0],
+    });
+    let tool_calib = dir.0.join("tool.toml");
+    data::calib::save_calibration(&cal, &tool_calib)?;
+    let params = BeadParams::default();
+    let mut station = StripeStation::new(StripeTask::Bead(params, AcceptanceLimits::default()), Some(&tool_calib));
+    let path = paths.first().ok_or("no capture")?;
+    let r = station.measure(path);
+    let cam: Vec<f64> = serde_json::from_value(r.fields.get("crest_camera_mm").cloned().ok_or("no camera point")?)?;
+    let tool: Vec<f64> = serde_json::from_value(r.fields.get("crest_tool_mm").cloned().ok_or("no tool point")?)?;
+    let expect = [-cam[1] + 10.0, cam[0] - 5.0, cam[2] + 120.0];
+    for (t, e) in tool.iter().zip(expect) {
+        assert!((t - e).abs() < 1e-9, "{tool:?} vs {expect:?}");
+    }
+    Ok(())
+}

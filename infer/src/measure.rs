@@ -125,15 +125,31 @@ impl StripeStation {
                 let m = measure_bead(&capture.image, geo, params, &mut self.bead)?;
                 let (v, reasons) = verdict(m.width_mm, m.height_mm, limits);
                 let elapsed = t.elapsed().as_micros() as u64;
-                Ok(bead_fields(&m, v.as_str(), &reasons, elapsed))
+                let mut f = bead_fields(&m, v.as_str(), &reasons, elapsed);
+                let [x, y, z] = m.crest_camera_mm;
+                add_point(&mut f, "crest", geo, &features::camera::Vec3::new(x, y, z));
+                Ok(f)
             }
             StripeTask::Joint(params) => {
                 let t = Instant::now();
                 let m = measure_joint(&capture.image, geo, params, &mut self.joint)?;
                 let elapsed = t.elapsed().as_micros() as u64;
-                Ok(joint_fields(&m, elapsed))
+                let mut f = joint_fields(&m, elapsed);
+                if let Some(p) = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]) {
+                    add_point(&mut f, "joint", geo, &p);
+                }
+                Ok(f)
             }
         }
+    }
+}
+
+/// Adds `<name>_camera_mm` and, with a hand-eye calibration, `<name>_tool_mm`.
+fn add_point(f: &mut Map<String, Value>, name: &str, geo: &StripeGeometry, p: &features::camera::Vec3) {
+    f.insert(format!("{name}_camera_mm"), json!([p.x, p.y, p.z]));
+    if let Some(t) = &geo.tool_from_camera {
+        let q = t.apply(p);
+        f.insert(format!("{name}_tool_mm"), json!([q.x, q.y, q.z]));
     }
 }
 

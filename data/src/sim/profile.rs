@@ -12,7 +12,9 @@
 //! 35–65 % of the width and flank exponents 1.5–4 (parabolic, flatter, more
 //! peaked, asymmetric), small ripples that fade toward the toes, and a contact
 //! angle with the surface it meets in [`MIN_CONTACT_DEG`, `MAX_CONTACT_DEG`].
-//! Visible plates are 4–12 mm; 30 % of workpieces are bent (radius 0.3–3 m). The
+//! Visible plates are 4–12 mm; 30 % of workpieces are bent (radius 0.3–3 m, either
+//! way) and 20 % are the outer wall of a vessel seen across a longitudinal seam
+//! (radius 100–200 mm, the base metal a convex arc across the profile). The
 //! scene is tilted, placed at 185–215 mm and sampled by [`profiler_scan`]
 //! (z = distance from the sensor, larger is farther) every 0.05–0.2 mm.
 //!
@@ -40,6 +42,15 @@ pub const SPIKE_RATE: f64 = 0.005;
 pub const DROPOUT_RUN_MIN_MM: f64 = 0.2;
 /// Shift 1: longest dropout run, mm.
 pub const DROPOUT_RUN_MAX_MM: f64 = 1.2;
+/// Fraction of workpieces that are bent plates (radius [`BENT_RADIUS_MM`]).
+pub const BENT_FRACTION: f64 = 0.3;
+/// Radius range of bent plates, mm.
+pub const BENT_RADIUS_MM: (f64, f64) = (300.0, 3000.0);
+/// Fraction of workpieces that are a vessel wall seen across a longitudinal seam
+/// (radius [`VESSEL_RADIUS_MM`], the wall curving across the profile).
+pub const VESSEL_FRACTION: f64 = 0.2;
+/// Radius range of the vessel walls, mm.
+pub const VESSEL_RADIUS_MM: (f64, f64) = (100.0, 200.0);
 /// Tries at drawing a cap that meets the contact-angle limits before the last draw is kept.
 const MAX_SHAPE_TRIES: usize = 1000;
 
@@ -136,7 +147,7 @@ struct Scene {
     rip_amp: f64,
     rip_len: f64,
     rip_phase: f64,
-    /// Bend: h += kappa · (u - bend_u)².
+    /// Bend (bent plates or vessel wall): h += kappa · (u - bend_u)².
     kappa: f64,
     bend_u: f64,
     /// Spatter bump: centre, height, σ.
@@ -294,9 +305,21 @@ fn draw_scene<R: Rng>(rng: &mut R, hard: bool) -> Scene {
         let e_u2 = width * width - dh * dh;
         let chord_cos = if e_u2 > 0.0 { e_u2.sqrt() / width } else { 0.0 };
         let rip_amp = if hard { rng.random_range(0.01..0.04) } else { rng.random_range(0.003..0.02) };
-        let bent = rng.random::<f64>() < 0.3;
-        let radius = rng.random_range(300.0..3000.0);
-        let kappa = if bent { rng.random_range(-1.0f64..1.0).signum() / (2.0 * radius) } else { 0.0 };
+        // One draw decides bent plates, a vessel wall or neither, so that the
+        // scenes that are neither are drawn as before the vessel walls were added.
+        let wall_draw = rng.random::<f64>();
+        let bent = wall_draw < BENT_FRACTION;
+        let vessel = wall_draw >= 1.0 - VESSEL_FRACTION;
+        let radius = rng.random_range(BENT_RADIUS_MM.0..BENT_RADIUS_MM.1);
+        let kappa = if bent {
+            rng.random_range(-1.0f64..1.0).signum() / (2.0 * radius)
+        } else if vessel {
+            // The same draw mapped onto the vessel radii; the outer wall bulges toward the sensor.
+            let t = (radius - BENT_RADIUS_MM.0) / (BENT_RADIUS_MM.1 - BENT_RADIUS_MM.0);
+            -1.0 / (2.0 * (VESSEL_RADIUS_MM.0 + t * (VESSEL_RADIUS_MM.1 - VESSEL_RADIUS_MM.0)))
+        } else {
+            0.0
+        };
         let scene = Scene {
             t_b,
             bevel_a,
