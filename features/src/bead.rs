@@ -247,6 +247,9 @@ pub struct BeadScratch {
     sh: Vec<[f64; 2]>,
     side: Vec<[f64; 2]>,
     weights: Vec<f64>,
+    above: Vec<f64>,
+    smooth: Vec<f64>,
+    top: Vec<[f64; 2]>,
 }
 
 impl BeadScratch {
@@ -303,7 +306,7 @@ fn robust(
     p: &BeadParams,
     gaps: Vec<[usize; 2]>,
 ) -> Result<BeadMeasurement> {
-    despike(&mut s.points);
+    despike(&mut s.points, &mut s.weights);
     fill_section(&s.points, &mut s.sh);
     let pts = &s.sh;
     // The wall only locates the bead: every other point is plenty.
@@ -313,10 +316,12 @@ fn robust(
     let (wall, scale) = fit_polynomial_robust(&s.side, 2, &mut s.weights)
         .ok_or_else(|| FeatureError::not_found("weld bead", "the section could not be fitted"))?;
     // Height above the wall, smoothed over ~1 mm; the bead's crest is its maximum.
-    let above: Vec<f64> = pts.iter().map(|q| q[1] - wall.at(q[0])).collect();
-    let spacing = median_spacing(pts);
+    s.above.clear();
+    s.above.extend(pts.iter().map(|q| q[1] - wall.at(q[0])));
+    let spacing = median_spacing(pts, &mut s.weights);
     let half = ((BEAD_SMOOTHING_MM / 2.0 / spacing).round() as usize).clamp(2, 30);
-    let smooth = moving_average(&above, half);
+    moving_average(&s.above, half, &mut s.smooth);
+    let smooth = &s.smooth;
     let (imax, hmax) = smooth
         .iter()
         .copied()
@@ -350,7 +355,15 @@ fn robust(
     let tr = hinge_toe(pts, &base_r, sr0, hmax, -1.0, &mut s.side)?;
     let toe_l = [tl, base_l.at(tl)];
     let toe_r = [tr, base_r.at(tr)];
-    let (height, crest) = crest_height(pts, toe_l, toe_r, noise_l.max(noise_r), &mut s.side)?;
+    let (height, crest) = crest_height(
+        pts,
+        toe_l,
+        toe_r,
+        noise_l.max(noise_r),
+        &mut s.side,
+        &mut s.top,
+        [&mut s.above, &mut s.smooth, &mut s.weights],
+    )?;
     let width = ((toe_r[0] - toe_l[0]).powi(2) + (toe_r[1] - toe_l[1]).powi(2)).sqrt();
     finish(s, dir, plane, [toe_l, toe_r], crest, width, height, gaps)
 }
@@ -399,8 +412,9 @@ fn section_to_camera_point(q: [f64; 2], dir: &Vec3, plane: &LaserPlane) -> Vec3 
     crate::section::section_to_camera(q[0], -q[1], dir, plane).unwrap_or_else(|| Vec3::new(q[0], 0.0, -q[1]))
 }
 
-fn median_spacing(pts: &[[f64; 2]]) -> f64 {
-    let mut d: Vec<f64> = pts.windows(2).map(|w| (w[1][0] - w[0][0]).abs()).collect();
+fn median_spacing(pts: &[[f64; 2]], d: &mut Vec<f64>) -> f64 {
+    d.clear();
+    d.extend(pts.windows(2).map(|w| (w[1][0] - w[0][0]).abs()));
     if d.is_empty() {
         return 0.1;
     }
@@ -409,15 +423,14 @@ fn median_spacing(pts: &[[f64; 2]]) -> f64 {
     d.get(mid).copied().unwrap_or(0.1).max(1e-3)
 }
 
-fn moving_average(x: &[f64], half: usize) -> Vec<f64> {
-    (0..x.len())
-        .map(|i| {
-            let lo = i.saturating_sub(half);
-            let hi = (i + half + 1).min(x.len());
-            let slice = x.get(lo..hi).unwrap_or(&[]);
-            slice.iter().sum::<f64>() / slice.len().max(1) as f64
-        })
-        .collect()
+fn moving_average(x: &[f64], half: usize, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend((0..x.len()).map(|i| {
+        let lo = i.saturating_sub(half);
+        let hi = (i + half + 1).min(x.len());
+        let slice = x.get(lo..hi).unwrap_or(&[]);
+        slice.iter().sum::<f64>() / slice.len().max(1) as f64
+    }));
 }
 
 fn side_base(pts: &[[f64; 2]], lo: f64, hi: f64, side: &mut Vec<[f64; 2]>, w: &mut Vec<f64>) -> Result<(Polynomial, f64)> {
@@ -532,7 +545,15 @@ fn hinge_sse(buf: &[[f64; 2]], t: f64) -> f64 {
 /// position, not by height, so noise cannot select itself into the fit; it
 /// widens with the noise-to-height ratio (more averaging), from
 /// [`CREST_MIN_FRACTION`] to [`CREST_MAX_FRACTION`] of the width.
-fn crest_height(pts: &[[f64; 2]], tl: [f64; 2], tr: [f64; 2], noise: f64, buf: &mut Vec<[f64; 2]>) -> Result<(f64, [f64; 2])> {
+fn crest_height(
+    pts: &[[f64; 2]],
+    tl: [f64; 2],
+    tr: [f64; 2],
+    noise: f64,
+    buf: &mut Vec<[f64; 2]>,
+    top: &mut Vec<[f64; 2]>,
+    bufs: [&mut Vec<f64>; 3],
+) -> Result<(f64, [f64; 2])> {
     let (dx, dy) = (tr[0] - tl[0], tr[1] - tl[1]);
     let len = (dx * dx + dy * dy).sqrt();
     if !(len > 0.1) {
@@ -546,9 +567,11 @@ fn crest_height(pts: &[[f64; 2]], tl: [f64; 2], tr: [f64; 2], noise: f64, buf: &
             buf.push([along, (dx * (q[1] - tl[1]) - dy * (q[0] - tl[0])) / len]);
         }
     }
-    let dist: Vec<f64> = buf.iter().map(|q| q[1]).collect();
-    let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(buf)).round() as usize).clamp(2, 30);
-    let smooth = moving_average(&dist, half);
+    let [dist, smooth, tmp] = bufs;
+    dist.clear();
+    dist.extend(buf.iter().map(|q| q[1]));
+    let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(buf, tmp)).round() as usize).clamp(2, 30);
+    moving_average(dist, half, smooth);
     let (ipk, peak) = smooth
         .iter()
         .copied()
@@ -558,9 +581,10 @@ fn crest_height(pts: &[[f64; 2]], tl: [f64; 2], tr: [f64; 2], noise: f64, buf: &
     let at_peak = buf.get(ipk).map_or(len / 2.0, |q| q[0]);
     let frac = (CREST_MIN_FRACTION + CREST_NOISE_GAIN * noise / peak.max(1e-6)).clamp(CREST_MIN_FRACTION, CREST_MAX_FRACTION);
     let window = frac * len;
-    let top: Vec<[f64; 2]> = buf.iter().copied().filter(|q| (q[0] - at_peak).abs() <= window).collect();
+    top.clear();
+    top.extend(buf.iter().copied().filter(|q| (q[0] - at_peak).abs() <= window));
     let fallback = (peak, at_peak);
-    let (height, along) = match fit_polynomial(&top, None, 2) {
+    let (height, along) = match fit_polynomial(top, None, 2) {
         Some(f) if top.len() >= 7 && f.coeffs.get(2).is_some_and(|&c| c < 0.0) => {
             let (c1, c2) = (f.coeffs.get(1).copied().unwrap_or(0.0), f.coeffs.get(2).copied().unwrap_or(-1.0));
             let x = (f.x0 - c1 / (2.0 * c2)).clamp(at_peak - window, at_peak + window);
@@ -594,8 +618,9 @@ fn derivative(img: &GrayImage, geo: &StripeGeometry, p: &BeadParams, s: &mut Bea
     };
     let il = argmax(0..ic).ok_or_else(|| FeatureError::not_found("weld bead edge", "no left edge"))?;
     let ir = argmax(ic + 1..s.d2.len()).ok_or_else(|| FeatureError::not_found("weld bead edge", "no right edge"))?;
-    let rows: Vec<Option<f64>> = s.rows.iter().map(|r| r.map(|v| v as f64)).collect();
-    triangulate(&rows, geo, &mut s.points);
+    s.centres.clear();
+    s.centres.extend(s.rows.iter().map(|r| r.map(|v| v as f64)));
+    triangulate(&s.centres, geo, &mut s.points);
     let dir = section_axis(s)?;
     let at = |u: usize| -> Result<[f64; 2]> {
         let v = s

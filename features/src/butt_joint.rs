@@ -39,6 +39,8 @@ const SHARED_FIT_ITERATIONS: usize = 6;
 const SPLIT_MEDIAN_HALF: usize = 5;
 /// A stripe gap this close (columns) to the least-squares split is the joint.
 const SNAP_COLUMNS: f64 = 12.0;
+/// Points near an edge whose median response is the plate's typical response.
+const EDGE_TYPICAL_POINTS: usize = 40;
 /// The edge is where the response falls to this fraction of the plate's typical response.
 const EDGE_RESPONSE_FRACTION: f32 = 0.5;
 
@@ -170,7 +172,7 @@ pub fn measure_joint(
     let dir = stripe_direction(&s.points, &mut s.xy)
         .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
     project_to_section(&mut s.points, &dir);
-    despike(&mut s.points);
+    despike(&mut s.points, &mut s.weights);
     let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
     let (left, right) = s.points.split_at(split + 1);
     let (Some(last_l), Some(first_r)) = (left.last(), right.first()) else {
@@ -287,22 +289,27 @@ fn snap_to_gap(points: &[SectionPoint], split: usize) -> usize {
 /// +1 for the right (edge at its start).
 fn edge(plate: &[SectionPoint], stripe: &Stripe, dir: f64) -> f64 {
     let resp = |u: f64| stripe.response.get(u.round() as usize).copied().unwrap_or(0.0);
-    // Typical response of the plate near its edge.
-    let near: Vec<f32> = if dir < 0.0 {
-        plate.iter().rev().take(40).map(|q| resp(q.u)).collect()
-    } else {
-        plate.iter().take(40).map(|q| resp(q.u)).collect()
-    };
-    let mut sorted = near.clone();
-    sorted.sort_by(f32::total_cmp);
-    let typical = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    // Points from the edge inward.
+    let n = plate.len();
+    let at = |k: usize| if dir < 0.0 { n.checked_sub(k + 1).and_then(|i| plate.get(i)) } else { plate.get(k) };
+    // Typical response of the plate near its edge: the median of 40 points.
+    let mut near = [0.0f32; EDGE_TYPICAL_POINTS];
+    let mut m = 0;
+    for (k, slot) in near.iter_mut().enumerate() {
+        if let Some(q) = at(k) {
+            *slot = resp(q.u);
+            m += 1;
+        }
+    }
+    let near = &mut near[..m];
+    near.sort_by(f32::total_cmp);
+    let typical = near.get(m / 2).copied().unwrap_or(0.0);
     let half = EDGE_RESPONSE_FRACTION * typical;
-    let ordered: Vec<&SectionPoint> = if dir < 0.0 { plate.iter().rev().collect() } else { plate.iter().collect() };
     // Walk inward from the edge to the first point at or above half response.
-    let Some(k) = ordered.iter().position(|q| resp(q.u) >= half) else {
-        return ordered.first().map_or(0.0, |q| q.s);
+    let Some(k) = (0..n).find(|&k| at(k).is_some_and(|q| resp(q.u) >= half)) else {
+        return at(0).map_or(0.0, |q| q.s);
     };
-    let (Some(inner), outer) = (ordered.get(k), k.checked_sub(1).and_then(|j| ordered.get(j))) else {
+    let (Some(inner), outer) = (at(k), k.checked_sub(1).and_then(at)) else {
         return 0.0;
     };
     let r_in = resp(inner.u);
@@ -310,7 +317,7 @@ fn edge(plate: &[SectionPoint], stripe: &Stripe, dir: f64) -> f64 {
     let (r_out, s_out) = match outer {
         Some(o) => (resp(o.u), o.s),
         None => {
-            let ds = ordered.get(k + 1).map_or(0.1, |q2| inner.s - q2.s);
+            let ds = at(k + 1).map_or(0.1, |q2| inner.s - q2.s);
             (0.0, inner.s + ds)
         }
     };

@@ -107,24 +107,27 @@ const DESPIKE_SIGMAS: f64 = 6.0;
 /// Drops stripe points that jump away from their neighbours (spatter, glare
 /// edges): farther from the running median than a floor and than a multiple
 /// of the median deviation.
-pub fn despike(points: &mut Vec<SectionPoint>) {
+pub fn despike(points: &mut Vec<SectionPoint>, scratch: &mut Vec<f64>) {
     let n = points.len();
     if n < 2 * DESPIKE_HALF + 1 {
         return;
     }
+    scratch.clear();
+    scratch.resize(2 * n, 0.0);
+    let (dev, abs) = scratch.split_at_mut(n);
     let mut win = [0.0f64; 2 * DESPIKE_HALF + 1];
-    let dev: Vec<f64> = (0..n)
-        .map(|i| {
-            let lo = i.saturating_sub(DESPIKE_HALF).min(n - win.len());
-            for (k, slot) in win.iter_mut().enumerate() {
-                *slot = points.get(lo + k).map_or(0.0, |q| q.z);
-            }
-            win.sort_by(f64::total_cmp);
-            points.get(i).map_or(0.0, |q| q.z) - win[DESPIKE_HALF]
-        })
-        .collect();
-    let mut abs: Vec<f64> = dev.iter().map(|d| d.abs()).collect();
-    let mid = abs.len() / 2;
+    for (i, d) in dev.iter_mut().enumerate() {
+        let lo = i.saturating_sub(DESPIKE_HALF).min(n - win.len());
+        for (k, slot) in win.iter_mut().enumerate() {
+            *slot = points.get(lo + k).map_or(0.0, |q| q.z);
+        }
+        win.sort_by(f64::total_cmp);
+        *d = points.get(i).map_or(0.0, |q| q.z) - win[DESPIKE_HALF];
+    }
+    for (a, d) in abs.iter_mut().zip(dev.iter()) {
+        *a = d.abs();
+    }
+    let mid = n / 2;
     abs.select_nth_unstable_by(mid, f64::total_cmp);
     let limit = DESPIKE_MIN_MM.max(DESPIKE_SIGMAS * 1.4826 * abs.get(mid).copied().unwrap_or(0.0));
     let mut i = 0;
