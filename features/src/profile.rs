@@ -22,7 +22,15 @@
 //!   reported: the paper assumes both bevels exist, and on a side without one it
 //!   takes the first part of the weld flank for the bevel.
 //! - `Robust` (default), for beads with or without bevels, noise, spikes,
-//!   dropouts, spatter and tilt:
+//!   dropouts, spatter, tilt and a curved base metal (a vessel wall):
+//!   0. Wall curvature: a first coarse walk (as in 1.) whose region lines gain a
+//!      curvature term once they span [`CURVE_MIN_SPAN_MM`] (at most
+//!      [`MAX_WALL_CURV`]); on its two plates (less [`CURVE_GUARD_MM`] next to the
+//!      breaks) one line per plate plus one shared curvature term is fitted by
+//!      trimmed least squares. If the curvature is significant ([`CURVE_T_MIN`]
+//!      standard errors) it is subtracted from the profile, steps 1–3 run on the
+//!      flattened profile, and toes, crest and lines are put back on the wall
+//!      (lines as their tangents where they meet the next region).
 //!   1. Coarse regions: the same walk from both ends, seeded by a least-median-of-
 //!      squares line on the cleanest [`ROBUST_SEED_MM`] window near the end, with a
 //!      threshold of [`COARSE_SIGMA_K`] noise σ (σ from second differences; at least
@@ -52,10 +60,12 @@
 //! direction of x), `z` the distance from the sensor, the weld bulging toward
 //! smaller `z`; `None` and non-finite points are skipped, never filled. Results
 //! are in mm in the same frame. On 300 simulated profiles per shift
-//! (`data::sim::profile`) `Robust` has mean absolute width / height errors of
-//! 0.018 / 0.008 mm at shift 0 (pitch 0.05–0.2 mm, σ ≤ 0.02 mm; the contract is
-//! ≤ 0.1 / 0.05 mm) and 0.08 / 0.025 mm at shift 1 (σ 0.03 mm, spikes, dropout
-//! runs, spatter); on exact A-C-E-D-B or A-E-B profiles with a parabolic cap it
+//! (`data::sim::profile`, 20 % of them on a vessel wall of radius 100–200 mm)
+//! `Robust` has mean absolute width / height errors of 0.019 / 0.009 mm at shift 0
+//! (pitch 0.05–0.2 mm, σ ≤ 0.02 mm; the contract is ≤ 0.1 / 0.05 mm) and
+//! 0.07 / 0.025 mm at shift 1 (σ 0.03 mm, spikes, dropout runs, spatter); on the
+//! bead sections of `weldsight simulate bead` (vessel wall of radius 140–160 mm)
+//! 0.011 / 0.002 mm at shift 0 and 0.03 / 0.006 mm at shift 1; on exact A-C-E-D-B or A-E-B profiles with a parabolic cap it
 //! is exact to 1e-3 mm. A profile with too few valid points, without a weld (no
 //! region break, or nothing rising between the plates) or parameters out of range
 //! give an error, never a sentinel.
@@ -91,12 +101,34 @@ pub const SEED_SEARCH_MM: f64 = 2.0;
 pub const SEED_STEP_MM: f64 = 0.5;
 /// Robust: pairs tried by the least-median-of-squares seed line.
 pub const LMEDS_PAIRS: usize = 400;
+/// Robust: the LMedS median is taken over at most this many points, evenly spread.
+pub const LMEDS_EVAL_POINTS: usize = 100;
 /// Robust: seed points within this many robust σ of the LMedS line are refitted.
 pub const LMEDS_INLIER_K: f64 = 2.5;
 /// Robust: the walk threshold is this many noise σ (at most `d_s`).
 pub const COARSE_SIGMA_K: f64 = 5.0;
 /// Robust: smallest walk threshold, mm.
 pub const COARSE_TAU_FLOOR_MM: f64 = 0.03;
+
+/// Robust: the first coarse walk adds a curvature term to a region's line once
+/// the region spans this length, mm (shorter, a line follows a wall of radius
+/// 100 mm to within 0.01 mm).
+pub const CURVE_MIN_SPAN_MM: f64 = 4.0;
+/// Robust: fewest points of a region before the walk fits its curvature.
+pub const CURVE_MIN_POINTS: usize = 10;
+/// Robust: largest wall curvature term `|z''| / 2 = 1 / (2R)` (R ≥ 80 mm), 1/mm.
+pub const MAX_WALL_CURV: f64 = 1.0 / 160.0;
+/// Robust: plate length next to a coarse break left out of the wall fit, mm.
+pub const CURVE_GUARD_MM: f64 = 1.0;
+/// Robust: a plate enters the wall fit when it spans at least this, mm.
+pub const CURVE_PLATE_MIN_MM: f64 = 2.0;
+/// Robust: residuals of the wall fit beyond this many noise σ are trimmed.
+pub const CURVE_TRIM_K: f64 = 4.0;
+/// Robust: rounds of trimming and refitting the wall fit.
+pub const CURVE_TRIM_ROUNDS: usize = 3;
+/// Robust: the wall curvature is used when it is at least this many standard
+/// errors from zero.
+pub const CURVE_T_MIN: f64 = 4.0;
 
 /// Robust: longest outlier run (mm along x) that may be a local bump (spatter).
 pub const BUMP_MAX_MM: f64 = 1.5;
@@ -330,25 +362,41 @@ impl ProfileSegmentation {
     }
 }
 
-/// `z = slope · x + intercept`.
+/// `z = slope · x + intercept + curv · (x − xc)²`: a line, or a line plus a
+/// curvature term (the coarse walk on a curved wall).
 #[derive(Debug, Clone, Copy)]
 struct Line {
     slope: f64,
     intercept: f64,
+    curv: f64,
+    xc: f64,
 }
 
 impl Line {
+    fn straight(slope: f64, intercept: f64) -> Self {
+        Self { slope, intercept, curv: 0.0, xc: 0.0 }
+    }
+
     fn at(&self, x: f64) -> f64 {
-        self.slope * x + self.intercept
+        self.slope * x + self.intercept + self.curv * (x - self.xc).powi(2)
     }
 
     /// The same line seen with x mirrored (x' = -x).
     fn mirrored(self) -> Self {
-        Self { slope: -self.slope, ..self }
+        Self { slope: -self.slope, xc: -self.xc, ..self }
+    }
+
+    /// The straight line `self` plus the wall term `curv · (x − xc)²`, as its
+    /// tangent at `x`.
+    fn bent_tangent(self, curv: f64, xc: f64, x: f64) -> Self {
+        let slope = self.slope + 2.0 * curv * (x - xc);
+        let z = self.at(x) + curv * (x - xc).powi(2);
+        Self::straight(slope, z - slope * x)
     }
 }
 
-/// Running least-squares line, centred on its first point for conditioning.
+/// Running least-squares line (optionally plus a curvature term), centred on
+/// its first point for conditioning.
 struct Running {
     x0: f64,
     z0: f64,
@@ -357,11 +405,30 @@ struct Running {
     sz: f64,
     sxx: f64,
     sxz: f64,
+    /// Whether a curvature term is fitted once the region is long enough.
+    curved: bool,
+    sx3: f64,
+    sx4: f64,
+    sxxz: f64,
+    span: f64,
 }
 
 impl Running {
-    fn new(origin: [f64; 2]) -> Self {
-        Self { x0: origin[0], z0: origin[1], n: 0.0, sx: 0.0, sz: 0.0, sxx: 0.0, sxz: 0.0 }
+    fn new(origin: [f64; 2], curved: bool) -> Self {
+        Self {
+            x0: origin[0],
+            z0: origin[1],
+            n: 0.0,
+            sx: 0.0,
+            sz: 0.0,
+            sxx: 0.0,
+            sxz: 0.0,
+            curved,
+            sx3: 0.0,
+            sx4: 0.0,
+            sxxz: 0.0,
+            span: 0.0,
+        }
     }
 
     fn add(&mut self, q: [f64; 2]) {
@@ -371,17 +438,44 @@ impl Running {
         self.sz += z;
         self.sxx += x * x;
         self.sxz += x * z;
+        if self.curved {
+            self.sx3 += x * x * x;
+            self.sx4 += x * x * x * x;
+            self.sxxz += x * x * z;
+            self.span = self.span.max(x.abs());
+        }
     }
 
-    fn line(&self) -> Option<Line> {
+    /// The line of `z − curv · x²` (centred x).
+    fn line_with(&self, curv: f64) -> Option<Line> {
         let den = self.n * self.sxx - self.sx * self.sx;
         if self.n < 2.0 || !(den > 1e-300) {
             return None;
         }
-        let slope = (self.n * self.sxz - self.sx * self.sz) / den;
-        let a = (self.sz - slope * self.sx) / self.n;
-        let line = Line { slope, intercept: self.z0 + a - slope * self.x0 };
-        (line.slope.is_finite() && line.intercept.is_finite()).then_some(line)
+        let (sz, sxz) = (self.sz - curv * self.sxx, self.sxz - curv * self.sx3);
+        let slope = (self.n * sxz - self.sx * sz) / den;
+        let a = (sz - slope * self.sx) / self.n;
+        let line = Line { slope, intercept: self.z0 + a - slope * self.x0, curv, xc: self.x0 };
+        (line.slope.is_finite() && line.intercept.is_finite() && curv.is_finite()).then_some(line)
+    }
+
+    fn line(&self) -> Option<Line> {
+        if !(self.curved && self.span >= CURVE_MIN_SPAN_MM && self.n >= CURVE_MIN_POINTS as f64) {
+            return self.line_with(0.0);
+        }
+        let mut a = [[0.0; MAX_BASIS]; MAX_BASIS];
+        let mut b = [0.0; MAX_BASIS];
+        let m = [[self.n, self.sx, self.sxx], [self.sx, self.sxx, self.sx3], [self.sxx, self.sx3, self.sx4]];
+        for (row, mr) in a.iter_mut().zip(m) {
+            for (v, mv) in row.iter_mut().zip(mr) {
+                *v = mv;
+            }
+        }
+        b[0] = self.sz;
+        b[1] = self.sxz;
+        b[2] = self.sxxz;
+        let curv = solve(&mut a, &mut b, 3).map_or(0.0, |c| c[2]).clamp(-MAX_WALL_CURV, MAX_WALL_CURV);
+        self.line_with(curv).or_else(|| self.line_with(0.0))
     }
 }
 
@@ -426,11 +520,13 @@ fn robust_seed(pts: &[[f64; 2]], start: usize, seed_points: usize) -> Option<(us
 
 /// Least-median-of-squares line (breakdown 50 %): of the lines through pairs of
 /// points (at most [`LMEDS_PAIRS`] pairs, evenly spread), the one with the
-/// smallest median squared residual, then refitted by least squares on the
-/// points within [`LMEDS_INLIER_K`] robust σ of it.
+/// smallest median squared residual (over at most [`LMEDS_EVAL_POINTS`] points),
+/// then refitted by least squares on the points within [`LMEDS_INLIER_K`] robust
+/// σ of it.
 fn lmeds(pts: &[[f64; 2]]) -> Option<(f64, Line)> {
     let n = pts.len();
     let stride = (n * n / 2).div_ceil(LMEDS_PAIRS).max(1);
+    let eval_step = n.div_ceil(LMEDS_EVAL_POINTS).max(1);
     let mut res = Vec::with_capacity(n);
     let mut best: Option<(f64, Line)> = None;
     let mut k = 0usize;
@@ -442,9 +538,9 @@ fn lmeds(pts: &[[f64; 2]]) -> Option<(f64, Line)> {
                 continue;
             }
             let slope = (b[1] - a[1]) / dx;
-            let line = Line { slope, intercept: a[1] - slope * a[0] };
+            let line = Line::straight(slope, a[1] - slope * a[0]);
             res.clear();
-            res.extend(pts.iter().map(|q| (q[1] - line.at(q[0])).powi(2)));
+            res.extend(pts.iter().step_by(eval_step).map(|q| (q[1] - line.at(q[0])).powi(2)));
             if let Some(m) = median(&mut res)
                 && best.is_none_or(|b| m < b.0)
             {
@@ -454,7 +550,7 @@ fn lmeds(pts: &[[f64; 2]]) -> Option<(f64, Line)> {
     }
     let (med, line) = best?;
     let thr = LMEDS_INLIER_K * 1.482_6 * med.sqrt();
-    let mut run = Running::new(*pts.first()?);
+    let mut run = Running::new(*pts.first()?, false);
     for q in pts {
         if (q[1] - line.at(q[0])).abs() <= thr {
             run.add(*q);
@@ -512,17 +608,19 @@ struct Walk {
 /// Grows a region from `start`: seed line on `seed_points` points, then on while
 /// `|d_i| < tau`, refitting on every inlier, until `break_run` outliers in a row.
 /// Robust: a robust seed ([`robust_seed`]) and bumps skipped ([`bump_return`]).
-fn walk(pts: &[[f64; 2]], start: usize, p: &ProfileParams, tau: f64, robust: bool) -> Result<Walk> {
+/// `curved` (robust only): the region's model gains a curvature term once it spans
+/// [`CURVE_MIN_SPAN_MM`] (a curved wall).
+fn walk(pts: &[[f64; 2]], start: usize, p: &ProfileParams, tau: f64, robust: bool, curved: bool) -> Result<Walk> {
     let too_few = || FeatureError::not_found("weld", "too few points left for a region seed");
     if !robust {
         let seed = pts.get(start..start + p.seed_points).ok_or_else(too_few)?;
         let line = fit_line(seed)
-            .map(|l| Line { slope: l.slope, intercept: l.intercept })
+            .map(|l| Line::straight(l.slope, l.intercept))
             .ok_or_else(|| FeatureError::not_found("weld", "seed points of a region are degenerate"))?;
-        return Ok(grow(pts, start, start + p.seed_points, line, p, tau, false));
+        return Ok(grow(pts, start, start + p.seed_points, line, p, tau, false, false));
     }
     let (seed_start, seed_end, line0) = robust_seed(pts, start, p.seed_points).ok_or_else(too_few)?;
-    Ok(grow(pts, seed_start, seed_end, line0, p, tau, true))
+    Ok(grow(pts, seed_start, seed_end, line0, p, tau, true, curved))
 }
 
 /// One region growth: the seed `pts[seed_start..seed_end]` (robust: its inliers
@@ -535,9 +633,10 @@ fn grow(
     p: &ProfileParams,
     tau: f64,
     robust: bool,
+    curved: bool,
 ) -> Walk {
     let seed = pts.get(seed_start..seed_end).unwrap_or(&[]);
-    let mut run = Running::new(seed.first().copied().unwrap_or([0.0, 0.0]));
+    let mut run = Running::new(seed.first().copied().unwrap_or([0.0, 0.0]), curved);
     let mut last = seed_start;
     for (k, q) in seed.iter().enumerate() {
         if !robust || (q[1] - line0.at(q[0])).abs() < tau {
@@ -702,10 +801,10 @@ fn paper(pts: &[[f64; 2]], index: &[usize], p: &ProfileParams) -> Result<Profile
     let n = pts.len();
     let rev: Vec<[f64; 2]> = pts.iter().rev().copied().collect();
     let flat = || no_weld("plane A/B covers the whole profile (no region break)");
-    let a = walk(pts, 0, p, p.ds_mm, false)?;
-    let c = walk(pts, a.brk.ok_or_else(flat)?, p, p.ds_mm, false)?;
-    let b = walk(&rev, 0, p, p.ds_mm, false)?;
-    let d = walk(&rev, b.brk.ok_or_else(flat)?, p, p.ds_mm, false)?;
+    let a = walk(pts, 0, p, p.ds_mm, false, false)?;
+    let c = walk(pts, a.brk.ok_or_else(flat)?, p, p.ds_mm, false, false)?;
+    let b = walk(&rev, 0, p, p.ds_mm, false, false)?;
+    let d = walk(&rev, b.brk.ok_or_else(flat)?, p, p.ds_mm, false, false)?;
     if c.brk.is_none() || d.brk.is_none() {
         return Err(no_weld("bevel C/D covers the rest of the profile (no weld break)"));
     }
@@ -887,7 +986,7 @@ impl<'a> Window<'a> {
         let mut cols = [0usize; MAX_BASIS];
         let mut m = 2;
         let rest = self.pts.iter().zip(&wt.w).skip(k0);
-        for (q, &wi) in rest.clone() {
+        for (q, &wi) in rest {
             if !(wi > 0.0) {
                 continue;
             }
@@ -917,6 +1016,7 @@ impl<'a> Window<'a> {
         if m <= 2 || used < m + 1 {
             return None;
         }
+        let atb0 = atb;
         let sol = solve(&mut ata, &mut atb, m)?;
         let mut coef = [0.0; MAX_BASIS];
         for (v, &k) in sol.iter().zip(cols.iter()).take(m) {
@@ -924,12 +1024,10 @@ impl<'a> Window<'a> {
                 *cf = *v;
             }
         }
-        let mut h = Hinge { coef, sse: 0.0, t1, t2 };
-        let (c0, c1) = (coef[0], coef[1]);
-        let plate = c[5] - 2.0 * (c0 * c[3] + c1 * c[4]) + c0 * c0 * c[0] + 2.0 * c0 * c1 * c[1] + c1 * c1 * c[2];
-        let weld: f64 =
-            rest.filter(|(_, wi)| **wi > 0.0).map(|(q, wi)| wi * (q[1] - self.eval(&h, q[0])).powi(2)).sum();
-        h.sse = plate.max(0.0) + weld;
+        // The residual sum of squares of the least-squares solution: Σwz² − solᵀ·Aᵀz.
+        let zz = wt.cum.last().map_or(0.0, |t| t[5]);
+        let fitted: f64 = sol.iter().zip(atb0.iter()).take(m).map(|(a, b)| a * b).sum();
+        let h = Hinge { coef, sse: (zz - fitted).max(0.0), t1, t2 };
         h.sse.is_finite().then_some(h)
     }
 
@@ -1192,12 +1290,12 @@ fn fit_side(pts: &[[f64; 2]], bumps: &[f64], sigma: f64) -> Option<Side> {
 fn side_of(win: &Window, h: &Hinge) -> Side {
     let slope = win.slopes(h).0;
     let z0 = win.eval(h, win.xr);
-    let plate = Line { slope, intercept: z0 - slope * win.xr };
+    let plate = Line::straight(slope, z0 - slope * win.xr);
     let toe = [h.t2, win.eval(h, h.t2)];
     let bevel = h.t1.map(|t1| {
         let z1 = win.eval(h, t1);
         let sc = (toe[1] - z1) / (toe[0] - t1);
-        (t1, Line { slope: sc, intercept: z1 - sc * t1 })
+        (t1, Line::straight(sc, z1 - sc * t1))
     });
     Side { toe, plate, bevel }
 }
@@ -1311,16 +1409,150 @@ fn hull_at(hull: &[[f64; 2]], x: f64) -> Option<f64> {
     })
 }
 
-/// The robust method (module doc).
-fn robust(pts: &[[f64; 2]], index: &[usize], p: &ProfileParams) -> Result<ProfileSegmentation> {
+/// The wall under the weld, `z += curv · (x − xc)²`: from the plates of a first
+/// coarse walk whose regions may curve, a least-squares fit of one line per plate
+/// plus a curvature term shared by both (trimmed of outliers); `None` when the
+/// walk fails or the curvature is not significant ([`CURVE_T_MIN`]).
+fn wall_curvature(pts: &[[f64; 2]], p: &ProfileParams, tau: f64, sigma: f64) -> Option<(f64, f64)> {
     let n = pts.len();
+    let mir: Vec<[f64; 2]> = pts.iter().rev().map(|q| [-q[0], q[1]]).collect();
+    let wa = walk(pts, 0, p, tau, true, true).ok()?;
+    let wb = walk(&mir, 0, p, tau, true, true).ok()?;
+    let (la, lb) = (wa.last, n.checked_sub(1 + wb.last)?);
+    if lb <= la + 1 {
+        return None;
+    }
+    let (x_first, x_last) = (pts.first()?[0], pts.last()?[0]);
+    let (xa, xb) = (pts.get(la)?[0] - CURVE_GUARD_MM, pts.get(lb)?[0] + CURVE_GUARD_MM);
+    let use_a = xa - x_first >= CURVE_PLATE_MIN_MM;
+    let use_b = x_last - xb >= CURVE_PLATE_MIN_MM;
+    if !((use_a && xa - x_first >= CURVE_MIN_SPAN_MM) || (use_b && x_last - xb >= CURVE_MIN_SPAN_MM)) {
+        return None;
+    }
+    let xc = 0.5 * (x_first + x_last);
+    let scale = (0.5 * (x_last - x_first)).max(1e-6);
+    // Columns: [A, A·x, B, B·x, x²], the unused plate's left out.
+    let rows: Vec<([f64; 5], f64)> = pts
+        .iter()
+        .filter_map(|q| {
+            let x = (q[0] - xc) / scale;
+            let side = if use_a && q[0] <= xa && q[0] >= x_first {
+                0
+            } else if use_b && q[0] >= xb {
+                1
+            } else {
+                return None;
+            };
+            let mut r = [0.0; 5];
+            let (c0, c1) = if side == 0 { (0, 1) } else { (2, 3) };
+            if let Some(v) = r.get_mut(c0) {
+                *v = 1.0;
+            }
+            if let Some(v) = r.get_mut(c1) {
+                *v = x;
+            }
+            r[4] = x * x;
+            Some((r, q[1] - pts.get(la).map_or(0.0, |a| a[1])))
+        })
+        .collect();
+    let cols: Vec<usize> = [(0, use_a), (1, use_a), (2, use_b), (3, use_b), (4, true)]
+        .iter()
+        .filter_map(|&(c, u)| u.then_some(c))
+        .collect();
+    let m = cols.len();
+    let mut w = vec![1.0; rows.len()];
+    let thr = CURVE_TRIM_K * sigma.max(SIGMA_FLOOR_MM);
+    let mut result = None;
+    for _ in 0..=CURVE_TRIM_ROUNDS {
+        let mut ata = [[0.0; MAX_BASIS]; MAX_BASIS];
+        let mut atb = [0.0; MAX_BASIS];
+        let mut used = 0usize;
+        for ((r, z), &wi) in rows.iter().zip(&w) {
+            if !(wi > 0.0) {
+                continue;
+            }
+            used += 1;
+            for (i, &ci) in cols.iter().enumerate() {
+                let ri = r.get(ci).copied().unwrap_or(0.0);
+                if let Some(v) = atb.get_mut(i) {
+                    *v += ri * z;
+                }
+                for (j, &cj) in cols.iter().enumerate() {
+                    if let Some(v) = ata.get_mut(i).and_then(|row| row.get_mut(j)) {
+                        *v += ri * r.get(cj).copied().unwrap_or(0.0);
+                    }
+                }
+            }
+        }
+        if used < m + CURVE_MIN_POINTS {
+            return None;
+        }
+        let mut unit = [0.0; MAX_BASIS];
+        if let Some(u) = unit.get_mut(m - 1) {
+            *u = 1.0;
+        }
+        let mut ata2 = ata;
+        let sol = solve(&mut ata, &mut atb, m)?;
+        let inv = solve(&mut ata2, &mut unit, m)?;
+        let at = |r: &[f64; 5]| {
+            cols.iter()
+                .enumerate()
+                .map(|(i, &c)| sol.get(i).copied().unwrap_or(0.0) * r.get(c).copied().unwrap_or(0.0))
+                .sum::<f64>()
+        };
+        let res: Vec<f64> = rows.iter().map(|(r, z)| z - at(r)).collect();
+        let sse: f64 = res.iter().zip(&w).map(|(e, wi)| wi * e * e).sum();
+        let var = (sse / (used - m) as f64).max(SIGMA_FLOOR_MM * SIGMA_FLOOR_MM);
+        let c = sol.get(m - 1).copied().unwrap_or(0.0);
+        let se = (var * inv.get(m - 1).copied().unwrap_or(0.0).max(0.0)).sqrt();
+        result = Some((c / (scale * scale), c.abs() >= CURVE_T_MIN * se));
+        let mut changed = false;
+        for (e, wi) in res.iter().zip(w.iter_mut()) {
+            let nw = if e.abs() > thr { 0.0 } else { 1.0 };
+            changed |= nw != *wi;
+            *wi = nw;
+        }
+        if !changed {
+            break;
+        }
+    }
+    let (curv, significant) = result?;
+    (significant && curv.is_finite()).then_some((curv.clamp(-MAX_WALL_CURV, MAX_WALL_CURV), xc))
+}
+
+/// The robust method (module doc): the wall curvature, if any, is taken out of
+/// the profile before the segmentation and put back into the results.
+fn robust(pts: &[[f64; 2]], index: &[usize], p: &ProfileParams) -> Result<ProfileSegmentation> {
     let sigma = noise_sigma(pts);
     let tau = (COARSE_SIGMA_K * sigma).max(COARSE_TAU_FLOOR_MM).min(p.ds_mm);
+    match wall_curvature(pts, p, tau, sigma) {
+        Some((curv, xc)) => {
+            let flat: Vec<[f64; 2]> = pts.iter().map(|q| [q[0], q[1] - curv * (q[0] - xc).powi(2)]).collect();
+            robust_flat(pts, &flat, index, p, sigma, tau, (curv, xc))
+        }
+        None => robust_flat(pts, pts, index, p, sigma, tau, (0.0, 0.0)),
+    }
+}
+
+/// The robust segmentation of `pts` = `orig` less the wall term
+/// `wall.0 · (x − wall.1)²`; results in the frame of `orig`.
+fn robust_flat(
+    orig: &[[f64; 2]],
+    pts: &[[f64; 2]],
+    index: &[usize],
+    p: &ProfileParams,
+    sigma: f64,
+    tau: f64,
+    wall: (f64, f64),
+) -> Result<ProfileSegmentation> {
+    let n = pts.len();
+    let (curv, xc) = wall;
+    let bend = |q: [f64; 2]| [q[0], q[1] + curv * (q[0] - xc).powi(2)];
     // Right side in its own frame: reversed order, x mirrored, so x grows toward the weld.
     let mir: Vec<[f64; 2]> = pts.iter().rev().map(|q| [-q[0], q[1]]).collect();
     let flat = || no_weld("plane A/B covers the whole profile (no region break)");
-    let wa = walk(pts, 0, p, tau, true)?;
-    let wb = walk(&mir, 0, p, tau, true)?;
+    let wa = walk(pts, 0, p, tau, true, false)?;
+    let wb = walk(&mir, 0, p, tau, true, false)?;
     let (ba, bb) = (wa.brk.ok_or_else(flat)?, wb.brk.ok_or_else(flat)?);
     let (la, lb) = (wa.last, n - 1 - wb.last);
     if lb <= la + 1 {
@@ -1357,8 +1589,8 @@ fn robust(pts: &[[f64; 2]], index: &[usize], p: &ProfileParams) -> Result<Profil
         .get(sb..=n - 1 - crest)
         .and_then(|w| fit_side(w, wm.get(sb..=n - 1 - crest)?, sigma))
         .ok_or_else(|| no_weld("the hinge fit of the end side failed"))?;
-    let start = left.toe;
-    let end = [-right.toe[0], right.toe[1]];
+    let start = bend(left.toe);
+    let end = bend([-right.toe[0], right.toe[1]]);
     if !(end[0] > start[0]) {
         return Err(no_weld("the weld toes found from both ends cross"));
     }
@@ -1366,20 +1598,31 @@ fn robust(pts: &[[f64; 2]], index: &[usize], p: &ProfileParams) -> Result<Profil
     if inside < MIN_WELD_POINTS {
         return Err(no_weld(format!("{inside} points between the toes, need {MIN_WELD_POINTS}")));
     }
-    let (height, crest_mm) = crest_fit(pts, start, end).ok_or_else(|| no_weld("the crest fit failed"))?;
+    let (height, crest_mm) = crest_fit(orig, start, end).ok_or_else(|| no_weld("the crest fit failed"))?;
     if !(height > 0.0) {
         return Err(no_weld("the weld does not rise above the start–end line"));
     }
     let width = ((end[0] - start[0]).powi(2) + (end[1] - start[1]).powi(2)).sqrt();
     let first_after = |x: f64| pts.iter().position(|q| q[0] > x);
     let last_before = |x: f64| pts.iter().rposition(|q| q[0] < x);
+    // Lines on a curved wall: their tangents where they meet the next region.
     let a_end = left.bevel.map_or(start[0], |b| b.0);
-    let a = region(index, 0, last_before(a_end).unwrap_or(0), left.plate);
-    let c = left.bevel.and_then(|(t1, line)| Some(region(index, first_after(t1)?, last_before(start[0])?, line)));
+    let a = region(index, 0, last_before(a_end).unwrap_or(0), left.plate.bent_tangent(curv, xc, a_end));
+    let c = left.bevel.and_then(|(t1, line)| {
+        Some(region(
+            index,
+            first_after(t1)?,
+            last_before(start[0])?,
+            line.bent_tangent(curv, xc, 0.5 * (t1 + start[0])),
+        ))
+    });
     let right_bevel = right.bevel.map(|(t, line)| (-t, line.mirrored()));
     let b_start = right_bevel.map_or(end[0], |b| b.0);
-    let b = region(index, first_after(b_start).unwrap_or(n - 1), n - 1, right.plate.mirrored());
-    let d = right_bevel.and_then(|(t1, line)| Some(region(index, first_after(end[0])?, last_before(t1)?, line)));
+    let b_line = right.plate.mirrored().bent_tangent(curv, xc, b_start);
+    let b = region(index, first_after(b_start).unwrap_or(n - 1), n - 1, b_line);
+    let d = right_bevel.and_then(|(t1, line)| {
+        Some(region(index, first_after(end[0])?, last_before(t1)?, line.bent_tangent(curv, xc, 0.5 * (t1 + end[0]))))
+    });
     Ok(ProfileSegmentation { start_mm: start, end_mm: end, width_mm: width, height_mm: height, a, c, d, b, crest_mm })
 }
 

@@ -18,7 +18,7 @@
 //! 4. columns on the path whose response is below the threshold are gaps,
 //!    reported as such, never filled;
 //! 5. the sub-pixel centre is the grey centroid above a linear background in
-//!    a window of ±2.5 σ of the stripe around the chosen row, re-centred once.
+//!    a window of ±3 σ of the stripe around the chosen row, re-centred once.
 //!
 //! Contract: `centres[u]` is the stripe's row at column `u` in pixels (origin
 //! at the centre of the top-left pixel), `None` where the column has no
@@ -341,11 +341,11 @@ const NONE: u8 = 2;
 /// Columns sampled to estimate the stripe's width.
 const WIDTH_SAMPLE_STEP: usize = 8;
 /// The centroid spans ± this many σ of the stripe's cross-section.
-const CENTROID_SIGMAS: f32 = 2.5;
+const CENTROID_SIGMAS: f32 = 3.0;
 /// Largest centroid half-window (rows).
 const MAX_CENTROID_HALF_WINDOW: usize = 20;
 
-/// The centroid half-window for this frame: ± 2.5 σ of the stripe's median
+/// The centroid half-window for this frame: ± 3 σ of the stripe's median
 /// cross-section (σ from the full width at half maximum), at least the
 /// parameter's value, so a wide, dim stripe is not truncated.
 fn centroid_window(data: &[u16], w: usize, h: usize, s: &mut StripeScratch, threshold: f32, p: &RidgeParams) -> usize {
