@@ -48,6 +48,12 @@ pub const DEFAULT_BASE_SPAN_MM: f64 = 14.0;
 pub const MIN_BEAD_HEIGHT_MM: f64 = 0.08;
 /// Sections with more points than this fit the wall on every other point.
 const WALL_FIT_SUBSAMPLE_ABOVE: usize = 300;
+/// A bump narrower than this (mm, at the toe-guess level) is not a bead.
+const MIN_BEAD_WIDTH_MM: f64 = 3.0;
+/// Narrow bumps dropped before the search gives up.
+const MAX_NARROW_REJECTS: usize = 3;
+/// Points dropped on each side of a narrow bump.
+const NARROW_MARGIN_POINTS: usize = 3;
 /// Width (mm) of the smoothing that locates the bead.
 const BEAD_SMOOTHING_MM: f64 = 1.0;
 /// The bead must stand this many noise scales above the wall.
@@ -307,45 +313,60 @@ fn robust(
     gaps: Vec<[usize; 2]>,
 ) -> Result<BeadMeasurement> {
     despike(&mut s.points, &mut s.weights);
-    fill_section(&s.points, &mut s.sh);
-    let pts = &s.sh;
-    // The wall only locates the bead: every other point is plenty.
-    let stride = if pts.len() > WALL_FIT_SUBSAMPLE_ABOVE { 2 } else { 1 };
-    s.side.clear();
-    s.side.extend(pts.iter().step_by(stride).copied());
-    let (wall, scale) = fit_polynomial_robust(&s.side, 2, &mut s.weights)
-        .ok_or_else(|| FeatureError::not_found("weld bead", "the section could not be fitted"))?;
-    // Height above the wall, smoothed over ~1 mm; the bead's crest is its maximum.
-    s.above.clear();
-    s.above.extend(pts.iter().map(|q| q[1] - wall.at(q[0])));
-    let spacing = median_spacing(pts, &mut s.weights);
-    let half = ((BEAD_SMOOTHING_MM / 2.0 / spacing).round() as usize).clamp(2, 30);
-    moving_average(&s.above, half, &mut s.smooth);
-    let smooth = &s.smooth;
-    let (imax, hmax) = smooth
-        .iter()
-        .copied()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .ok_or_else(|| FeatureError::not_found("weld bead", "empty section"))?;
-    if hmax < MIN_BEAD_HEIGHT_MM.max(BEAD_SIGNIFICANCE * scale) {
-        return Err(FeatureError::not_found(
-            "weld bead",
-            format!("nothing stands above the base metal (peak {hmax:.3} mm, noise {scale:.3} mm)"),
-        ));
-    }
-    let walk = |step: isize, h: &[f64], peak: f64| -> usize {
-        let mut i = imax as isize;
-        while i + step >= 0
-            && ((i + step) as usize) < h.len()
-            && h.get(i as usize).is_some_and(|&x| x > TOE_GUESS_FRACTION * peak)
-        {
-            i += step;
+    // Locate the bead; a bump narrower than any bead (a spatter streak or a
+    // glare edge the stripe followed) is dropped and the search repeated.
+    let mut attempt = 0;
+    let (sl0, sr0, hmax) = loop {
+        fill_section(&s.points, &mut s.sh);
+        let pts = &s.sh;
+        // The wall only locates the bead: every other point is plenty.
+        let stride = if pts.len() > WALL_FIT_SUBSAMPLE_ABOVE { 2 } else { 1 };
+        s.side.clear();
+        s.side.extend(pts.iter().step_by(stride).copied());
+        let (wall, scale) = fit_polynomial_robust(&s.side, 2, &mut s.weights)
+            .ok_or_else(|| FeatureError::not_found("weld bead", "the section could not be fitted"))?;
+        // Height above the wall, smoothed over ~1 mm; the bead's crest is its maximum.
+        s.above.clear();
+        s.above.extend(pts.iter().map(|q| q[1] - wall.at(q[0])));
+        let spacing = median_spacing(pts, &mut s.weights);
+        let half = ((BEAD_SMOOTHING_MM / 2.0 / spacing).round() as usize).clamp(2, 30);
+        moving_average(&s.above, half, &mut s.smooth);
+        let smooth = &s.smooth;
+        let (imax, hmax) = smooth
+            .iter()
+            .copied()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .ok_or_else(|| FeatureError::not_found("weld bead", "empty section"))?;
+        if hmax < MIN_BEAD_HEIGHT_MM.max(BEAD_SIGNIFICANCE * scale) {
+            return Err(FeatureError::not_found(
+                "weld bead",
+                format!("nothing stands above the base metal (peak {hmax:.3} mm, noise {scale:.3} mm)"),
+            ));
         }
-        i.max(0) as usize
+        let walk = |step: isize| -> usize {
+            let mut i = imax as isize;
+            while i + step >= 0
+                && ((i + step) as usize) < smooth.len()
+                && smooth.get(i as usize).is_some_and(|&x| x > TOE_GUESS_FRACTION * hmax)
+            {
+                i += step;
+            }
+            i.max(0) as usize
+        };
+        let (il, ir) = (walk(-1), walk(1));
+        let (sl0, sr0) = (pts.get(il).map_or(0.0, |q| q[0]), pts.get(ir).map_or(0.0, |q| q[0]));
+        if sr0 - sl0 >= MIN_BEAD_WIDTH_MM || attempt >= MAX_NARROW_REJECTS {
+            break (sl0, sr0, hmax);
+        }
+        let (lo, hi) = (il.saturating_sub(NARROW_MARGIN_POINTS), (ir + NARROW_MARGIN_POINTS).min(s.points.len().saturating_sub(1)));
+        if lo > hi {
+            break (sl0, sr0, hmax);
+        }
+        s.points.drain(lo..=hi);
+        attempt += 1;
     };
-    let (il, ir) = (walk(-1, &smooth, hmax), walk(1, &smooth, hmax));
-    let (sl0, sr0) = (pts.get(il).map_or(0.0, |q| q[0]), pts.get(ir).map_or(0.0, |q| q[0]));
+    let pts = &s.sh;
     let width0 = (sr0 - sl0).max(0.5);
     // Each side's base metal, away from the bead.
     let margin = 0.25 * width0;

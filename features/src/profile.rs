@@ -1738,6 +1738,33 @@ mod tests {
     }
 
     #[test]
+    fn weld_on_a_curved_wall_is_segmented() -> Result<()> {
+        // The A-E-B cap on a wall of radius 150 mm (crown at x = 5) over ±25 mm:
+        // toes at x = ±3 on the arc.
+        let wall = |x: f64| -(150.0 - (150.0f64 * 150.0 - (x - 5.0).powi(2)).sqrt());
+        let h = |x: f64| aeb(x) + wall(x);
+        let (zs, ze) = (200.0 - wall(-3.0), 200.0 - wall(3.0));
+        let width = (36.0 + (ze - zs).powi(2)).sqrt();
+        // The cap plus the sag of the arc under it, perpendicular to the chord.
+        let height = (0..=6000)
+            .map(|k| {
+                let x = -3.0 + k as f64 * 0.001;
+                (6.0 * (h(x) - h(-3.0)) - (zs - ze) * (x + 3.0)) / width
+            })
+            .fold(0.0, f64::max);
+        let mut noise = Noise(11);
+        let mut pts = scan(&h, -25.0, 25.0, 0.05, 0.0);
+        for q in pts.iter_mut().flatten() {
+            q[1] += noise.gauss(0.008);
+        }
+        let seg = segment_profile(&pts, &ProfileParams::default())?;
+        assert!((seg.width_mm - width).abs() < 0.05, "width {} vs {width}", seg.width_mm);
+        assert!((seg.height_mm - height).abs() < 0.02, "height {} vs {height}", seg.height_mm);
+        assert!(seg.c.is_none() && seg.d.is_none(), "{seg:?}");
+        Ok(())
+    }
+
+    #[test]
     fn reversed_scan_direction_gives_the_same_weld() -> Result<()> {
         let pts = scan(&acedb, -10.0, 10.0, 0.1, 0.0);
         let rev: Vec<Option<[f64; 2]>> = pts.iter().rev().copied().collect();
