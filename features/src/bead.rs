@@ -71,7 +71,7 @@ const HINGE_FLANK_FRACTION: f64 = 0.7;
 /// Flank kept past the toe guess in its hinge fit (mm).
 const FLANK_SPAN_MM: f64 = 3.0;
 /// Smallest half-window of the crest fit, as a fraction of the width.
-const CREST_MIN_FRACTION: f64 = 0.12;
+const CREST_MIN_FRACTION: f64 = 0.18;
 /// Largest half-window of the crest fit, as a fraction of the width.
 const CREST_MAX_FRACTION: f64 = 0.3;
 /// Growth of the crest window with the noise-to-height ratio.

@@ -23,14 +23,15 @@
 //!   takes the first part of the weld flank for the bevel.
 //! - `Robust` (default), for beads with or without bevels, noise, spikes,
 //!   dropouts, spatter, tilt and a curved base metal (a vessel wall):
-//!   0. Wall curvature: a first coarse walk (as in 1.) whose region lines gain a
-//!      curvature term once they span [`CURVE_MIN_SPAN_MM`] (at most
-//!      [`MAX_WALL_CURV`]); on its two plates (less [`CURVE_GUARD_MM`] next to the
-//!      breaks) one line per plate plus one shared curvature term is fitted by
-//!      trimmed least squares. If the curvature is significant ([`CURVE_T_MIN`]
-//!      standard errors) it is subtracted from the profile, steps 1–3 run on the
-//!      flattened profile, and toes, crest and lines are put back on the wall
-//!      (lines as their tangents where they meet the next region).
+//!   First the wall curvature: a first coarse walk (as in 1.) whose region lines
+//!   gain a curvature term once they span [`CURVE_MIN_SPAN_MM`] (at most
+//!   [`MAX_WALL_CURV`]); on its two plates (less [`CURVE_GUARD_MM`] next to the
+//!   breaks) one line per plate plus one shared curvature term is fitted by
+//!   trimmed least squares. If the curvature is significant ([`CURVE_T_MIN`]
+//!   standard errors) it is subtracted from the profile, steps 1–3 run on the
+//!   flattened profile, and toes, crest and lines are put back on the wall (lines
+//!   as their tangents where they meet the next region).
+//!
 //!   1. Coarse regions: the same walk from both ends, seeded by a least-median-of-
 //!      squares line on the cleanest [`ROBUST_SEED_MM`] window near the end, with a
 //!      threshold of [`COARSE_SIGMA_K`] noise σ (σ from second differences; at least
@@ -617,18 +618,17 @@ fn walk(pts: &[[f64; 2]], start: usize, p: &ProfileParams, tau: f64, robust: boo
         let line = fit_line(seed)
             .map(|l| Line::straight(l.slope, l.intercept))
             .ok_or_else(|| FeatureError::not_found("weld", "seed points of a region are degenerate"))?;
-        return Ok(grow(pts, start, start + p.seed_points, line, p, tau, false, false));
+        return Ok(grow(pts, (start, start + p.seed_points), line, p, tau, false, false));
     }
     let (seed_start, seed_end, line0) = robust_seed(pts, start, p.seed_points).ok_or_else(too_few)?;
-    Ok(grow(pts, seed_start, seed_end, line0, p, tau, true, curved))
+    Ok(grow(pts, (seed_start, seed_end), line0, p, tau, true, curved))
 }
 
 /// One region growth: the seed `pts[seed_start..seed_end]` (robust: its inliers
 /// of `line0`), then the walk from `seed_end`.
 fn grow(
     pts: &[[f64; 2]],
-    seed_start: usize,
-    seed_end: usize,
+    (seed_start, seed_end): (usize, usize),
     line0: Line,
     p: &ProfileParams,
     tau: f64,

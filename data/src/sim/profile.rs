@@ -459,7 +459,7 @@ mod tests {
 
     /// Outcomes of one method over `n` profiles of one shift: whether the scene
     /// has both bevels, and the outcome (`None`: not segmented).
-    fn evaluate(shift: u8, n: u64, method: ProfileMethod) -> Vec<(bool, Option<Outcome>)> {
+    fn evaluate(shift: u8, n: u64, method: ProfileMethod) -> Vec<(bool, bool, Option<Outcome>)> {
         let p = ProfileParams { method, ..Default::default() };
         (0..n)
             .map(|i| {
@@ -467,13 +467,14 @@ mod tests {
                 let scene = draw_scene(&mut rng.clone(), shift >= 1);
                 let sim = simulate_profile(&mut rng, shift);
                 let both = scene.bevel_a.is_some() && scene.bevel_b.is_some();
+                let vessel = scene.kappa <= -1.0 / (2.0 * VESSEL_RADIUS_MM.1) + 1e-12;
                 let outcome = segment_profile(&sim.points, &p).ok().map(|s| Outcome {
                     width: (s.width_mm - sim.truth.width_mm).abs(),
                     height: (s.height_mm - sim.truth.height_mm).abs(),
                     bevel_wrong: usize::from(s.c.is_some() != scene.bevel_a.is_some())
                         + usize::from(s.d.is_some() != scene.bevel_b.is_some()),
                 });
-                (both, outcome)
+                (both, vessel, outcome)
             })
             .collect()
     }
@@ -501,11 +502,16 @@ mod tests {
         for shift in [0u8, 1] {
             for method in [ProfileMethod::Robust, ProfileMethod::Paper] {
                 let all = evaluate(shift, N, method);
-                let ok: Vec<&Outcome> = all.iter().filter_map(|(_, o)| o.as_ref()).collect();
+                let ok: Vec<&Outcome> = all.iter().filter_map(|(_, _, o)| o.as_ref()).collect();
                 let (w, h) = report(&format!("shift {shift} {method:?}"), &ok, all.len());
-                let bevelled: Vec<&Outcome> = all.iter().filter(|(b, _)| *b).filter_map(|(_, o)| o.as_ref()).collect();
-                let n_bevelled = all.iter().filter(|(b, _)| *b).count();
+                let bevelled: Vec<&Outcome> =
+                    all.iter().filter(|(b, _, _)| *b).filter_map(|(_, _, o)| o.as_ref()).collect();
+                let n_bevelled = all.iter().filter(|(b, _, _)| *b).count();
                 report(&format!("shift {shift} {method:?}, both sides bevelled"), &bevelled, n_bevelled);
+                let vessel: Vec<&Outcome> =
+                    all.iter().filter(|(_, v, _)| *v).filter_map(|(_, _, o)| o.as_ref()).collect();
+                let n_vessel = all.iter().filter(|(_, v, _)| *v).count();
+                let (vw, vh) = report(&format!("shift {shift} {method:?}, vessel wall"), &vessel, n_vessel);
                 if method == ProfileMethod::Robust {
                     let wrong: usize = ok.iter().map(|o| o.bevel_wrong).sum();
                     println!(
@@ -513,10 +519,14 @@ mod tests {
                         2 * ok.len()
                     );
                     assert!(ok.len() == all.len(), "shift {shift}: {} profiles not segmented", all.len() - ok.len());
+                    // The same contract on all scenes and on the vessel walls alone.
+                    assert!(n_vessel > 0, "shift {shift}: no vessel wall drawn");
                     if shift == 0 {
                         assert!(w[0] <= 0.1 && h[0] <= 0.05, "shift 0: width {w:?} height {h:?}");
+                        assert!(vw[0] <= 0.1 && vh[0] <= 0.05, "shift 0 vessel: width {vw:?} height {vh:?}");
                     } else {
                         assert!(w[0] <= 0.2 && h[0] <= 0.1, "shift 1: width {w:?} height {h:?}");
+                        assert!(vw[0] <= 0.2 && vh[0] <= 0.1, "shift 1 vessel: width {vw:?} height {vh:?}");
                     }
                 }
             }
