@@ -46,8 +46,8 @@ pub const DEFAULT_DERIVATIVE_STEP_PX: usize = 12;
 pub const DEFAULT_BASE_SPAN_MM: f64 = 14.0;
 /// Smallest bead height (mm) the robust method accepts as a bead.
 pub const MIN_BEAD_HEIGHT_MM: f64 = 0.08;
-/// Sections with more points than this fit the wall on every other point.
-const WALL_FIT_SUBSAMPLE_ABOVE: usize = 300;
+/// The wall that locates the bead is fitted on about this many points.
+const WALL_FIT_POINTS: usize = 200;
 /// A bump narrower than this (mm, at the toe-guess level) is not a bead.
 const MIN_BEAD_WIDTH_MM: f64 = 3.0;
 /// Narrow bumps dropped before the search gives up.
@@ -319,8 +319,8 @@ fn robust(
     let (sl0, sr0, hmax) = loop {
         fill_section(&s.points, &mut s.sh);
         let pts = &s.sh;
-        // The wall only locates the bead: every other point is plenty.
-        let stride = if pts.len() > WALL_FIT_SUBSAMPLE_ABOVE { 2 } else { 1 };
+        // The wall only locates the bead: a subsample is plenty.
+        let stride = (pts.len() / WALL_FIT_POINTS).max(1);
         s.side.clear();
         s.side.extend(pts.iter().step_by(stride).copied());
         let (wall, scale) = fit_polynomial_robust(&s.side, 2, &mut s.weights)
@@ -359,7 +359,10 @@ fn robust(
         if sr0 - sl0 >= MIN_BEAD_WIDTH_MM || attempt >= MAX_NARROW_REJECTS {
             break (sl0, sr0, hmax);
         }
-        let (lo, hi) = (il.saturating_sub(NARROW_MARGIN_POINTS), (ir + NARROW_MARGIN_POINTS).min(s.points.len().saturating_sub(1)));
+        let (lo, hi) = (
+            il.saturating_sub(NARROW_MARGIN_POINTS),
+            (ir + NARROW_MARGIN_POINTS).min(s.points.len().saturating_sub(1)),
+        );
         if lo > hi {
             break (sl0, sr0, hmax);
         }
@@ -454,7 +457,13 @@ fn moving_average(x: &[f64], half: usize, out: &mut Vec<f64>) {
     }));
 }
 
-fn side_base(pts: &[[f64; 2]], lo: f64, hi: f64, side: &mut Vec<[f64; 2]>, w: &mut Vec<f64>) -> Result<(Polynomial, f64)> {
+fn side_base(
+    pts: &[[f64; 2]],
+    lo: f64,
+    hi: f64,
+    side: &mut Vec<[f64; 2]>,
+    w: &mut Vec<f64>,
+) -> Result<(Polynomial, f64)> {
     side.clear();
     side.extend(pts.iter().copied().filter(|q| q[0] >= lo && q[0] <= hi));
     if side.len() < 8 {
@@ -466,7 +475,8 @@ fn side_base(pts: &[[f64; 2]], lo: f64, hi: f64, side: &mut Vec<[f64; 2]>, w: &m
     let span = side.last().map_or(0.0, |q| q[0]) - side.first().map_or(0.0, |q| q[0]);
     // A curved wall needs the quadratic; a short span cannot support it.
     let degree = if span > 6.0 { 2 } else { 1 };
-    fit_polynomial_robust(side, degree, w).ok_or_else(|| FeatureError::not_found("base metal", "the base metal could not be fitted"))
+    fit_polynomial_robust(side, degree, w)
+        .ok_or_else(|| FeatureError::not_found("base metal", "the base metal could not be fitted"))
 }
 
 /// Hinge fit of one toe: `e = 0` on the base side of `t`, `e = b1·d + b2·d²`
@@ -600,7 +610,8 @@ fn crest_height(
         .max_by(|a, b| a.1.total_cmp(&b.1))
         .ok_or_else(|| FeatureError::not_found("weld bead", "no bead points between the toes"))?;
     let at_peak = buf.get(ipk).map_or(len / 2.0, |q| q[0]);
-    let frac = (CREST_MIN_FRACTION + CREST_NOISE_GAIN * noise / peak.max(1e-6)).clamp(CREST_MIN_FRACTION, CREST_MAX_FRACTION);
+    let frac =
+        (CREST_MIN_FRACTION + CREST_NOISE_GAIN * noise / peak.max(1e-6)).clamp(CREST_MIN_FRACTION, CREST_MAX_FRACTION);
     let window = frac * len;
     top.clear();
     top.extend(buf.iter().copied().filter(|q| (q[0] - at_peak).abs() <= window));

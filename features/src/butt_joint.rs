@@ -5,7 +5,7 @@
 //! Method (weldsight's): the sub-pixel ridge stripe is triangulated into the
 //! cross-section; the joint is the split of the section where one quadratic
 //! wall plus a step leaves the least residual (found in O(n) with prefix sums
-//! of moments, on median-filtered heights), which lands in the stripe's gap at an open
+//! of moments, after the despiking of [`crate::section::despike`]), which lands in the stripe's gap at an open
 //! joint and at the step at a closed one. Each plate then gets a robust
 //! (Tukey) quadratic away from its rounded edge; each edge is located to a
 //! fraction of a column where the stripe's ridge response falls to half the
@@ -35,8 +35,6 @@ const MIN_SPLIT_POINTS: usize = 40;
 const MIN_POINTS_PER_PLATE: usize = 12;
 /// Reweighting iterations of the shared-wall step fit.
 const SHARED_FIT_ITERATIONS: usize = 6;
-/// Half-window (points) of the median filter applied before the split search.
-const SPLIT_MEDIAN_HALF: usize = 5;
 /// A stripe gap this close (columns) to the least-squares split is the joint.
 const SNAP_COLUMNS: f64 = 12.0;
 /// Points near an edge whose median response is the plate's typical response.
@@ -188,15 +186,24 @@ pub fn measure_joint(
     };
     let joint_s = 0.5 * (edge_l + edge_r);
     let margin = p.edge_margin_mm;
-    let (fl, nl) = plate(left, edge_l - p.fit_span_mm, edge_l - margin, &mut s.side, &mut s.weights)?;
-    let (fr, nr) = plate(right, edge_r + margin, edge_r + p.fit_span_mm, &mut s.side, &mut s.weights)?;
     // The step: one robust fit of both plates with a shared wall (offset,
     // slope, curvature) and a step term, so neither plate's curvature is
-    // extrapolated on its own across the joint.
-    let (step, slope) = match shared_wall_step(left, right, [edge_l, edge_r], joint_s, p, &mut s.side, &mut s.weights) {
-        Some(r) => r,
-        None => (fr.at(joint_s) - fl.at(joint_s), 0.5 * (fl.slope(joint_s) + fr.slope(joint_s))),
-    };
+    // extrapolated on its own across the joint. Two separate plate fits are
+    // the fallback when one side is too short for it.
+    let (step, slope, heights, noise) =
+        match shared_wall_step(left, right, [edge_l, edge_r], joint_s, p, &mut s.side, &mut s.weights) {
+            Some((beta, scale)) => {
+                let wall = |x: f64| beta[0] + beta[1] * x + beta[2] * x * x;
+                let (xl, xr) = (edge_l - joint_s, edge_r - joint_s);
+                (beta[3], beta[1], [wall(xl), wall(xr) + beta[3]], [scale, scale])
+            }
+            None => {
+                let (fl, nl) = plate(left, edge_l - p.fit_span_mm, edge_l - margin, &mut s.side, &mut s.weights)?;
+                let (fr, nr) = plate(right, edge_r + margin, edge_r + p.fit_span_mm, &mut s.side, &mut s.weights)?;
+                let step = fr.at(joint_s) - fl.at(joint_s);
+                (step, 0.5 * (fl.slope(joint_s) + fr.slope(joint_s)), [fl.at(edge_l), fr.at(edge_r)], [nl, nr])
+            }
+        };
     let misalignment = step / (1.0 + slope * slope).sqrt();
     let gap = ((edge_r - edge_l) * (1.0 + slope * slope).sqrt()).max(0.0);
     if !(misalignment.is_finite() && gap.is_finite()) {
@@ -208,8 +215,8 @@ pub fn measure_joint(
         gap_mm: gap,
         label: JointLabel::from_misalignment(misalignment, p.threshold_mm),
         joint_px,
-        edges_mm: [[edge_l, -fl.at(edge_l)], [edge_r, -fr.at(edge_r)]],
-        plate_noise_mm: [nl, nr],
+        edges_mm: [[edge_l, -heights[0]], [edge_r, -heights[1]]],
+        plate_noise_mm: noise,
         stripe_points: s.points.len(),
         gaps: s.stripe.gaps.clone(),
     })
@@ -224,20 +231,8 @@ fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Result<usize> {
     m.clear();
     m.push([0.0; 9]);
     let mut acc = [0.0; 9];
-    // The heights are median-filtered first: a median keeps the step of the
-    // joint and removes short runs of glare or spatter that would otherwise
-    // dominate a least-squares cost.
-    for (i, q) in points.iter().enumerate() {
-        let lo = i.saturating_sub(SPLIT_MEDIAN_HALF).min(n.saturating_sub(2 * SPLIT_MEDIAN_HALF + 1));
-        let mut win = [0.0f64; 2 * SPLIT_MEDIAN_HALF + 1];
-        let mut len = 0;
-        for (slot, p) in win.iter_mut().zip(points.iter().skip(lo)) {
-            *slot = -p.z;
-            len += 1;
-        }
-        let win = &mut win[..len];
-        win.sort_by(f64::total_cmp);
-        let (x, y) = (q.s - s0, win.get(len / 2).copied().unwrap_or(-q.z));
+    for q in points {
+        let (x, y) = (q.s - s0, -q.z);
         let x2 = x * x;
         let terms = [1.0, x, x2, x2 * x, x2 * x2, y, x * y, x2 * y, y * y];
         for (a, t) in acc.iter_mut().zip(terms) {
@@ -326,7 +321,7 @@ fn edge(plate: &[SectionPoint], stripe: &Stripe, dir: f64) -> f64 {
 }
 
 /// Robust least squares of `h = a + b·x + c·x² + m·[right plate]` (x from
-/// the joint); returns the step `m` and the wall's slope at the joint.
+/// the joint); returns `[a, b, c, m]` and the robust residual scale.
 #[allow(clippy::too_many_arguments)]
 fn shared_wall_step(
     left: &[SectionPoint],
@@ -336,7 +331,7 @@ fn shared_wall_step(
     p: &JointParams,
     rows: &mut Vec<[f64; 2]>,
     w: &mut Vec<f64>,
-) -> Option<(f64, f64)> {
+) -> Option<([f64; 4], f64)> {
     // Left-plate rows first, then the right plate's from index `split`.
     rows.clear();
     let in_left = |q: &&SectionPoint| q.s >= edges[0] - p.fit_span_mm && q.s <= edges[0] - p.edge_margin_mm;
@@ -352,6 +347,7 @@ fn shared_wall_step(
     w.resize(2 * n, 1.0);
     let (weights, resid) = w.split_at_mut(n);
     let mut beta = [0.0f64; 4];
+    let mut scale = 0.0;
     for _ in 0..SHARED_FIT_ITERATIONS {
         let mut ata = [[0.0f64; 4]; 4];
         let mut atb = [0.0f64; 4];
@@ -374,13 +370,13 @@ fn shared_wall_step(
         }
         let mid = n / 2;
         weights.select_nth_unstable_by(mid, f64::total_cmp);
-        let scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(1e-6);
+        scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(1e-6);
         for (wi, e) in weights.iter_mut().zip(resid.iter()) {
             let t = e / (crate::fit::TUKEY_C * scale);
             *wi = if t.abs() < 1.0 { (1.0 - t * t).powi(2) } else { 0.0 };
         }
     }
-    beta.iter().all(|b| b.is_finite()).then_some((beta[3], beta[1]))
+    beta.iter().all(|b| b.is_finite()).then_some((beta, scale))
 }
 
 /// Solves a symmetric positive-definite 4×4 system by Cholesky.

@@ -353,6 +353,14 @@ impl RayTable {
         if !(u >= 0.0 && v >= 0.0) {
             return None;
         }
+        // Stripe centres sit on whole columns: interpolate along the column only.
+        if u.fract() == 0.0 && v <= (self.height - 1) as f64 && (u as usize) < self.width {
+            let (col, v0) = (u as usize, (v.floor() as usize).min(self.height.saturating_sub(2)));
+            let fv = v - v0 as f64;
+            let a = self.xy.get(v0 * self.width + col)?;
+            let b = self.xy.get((v0 + 1).min(self.height - 1) * self.width + col)?;
+            return Some(Vec3::new(a[0] + (b[0] - a[0]) * fv, a[1] + (b[1] - a[1]) * fv, 1.0));
+        }
         let (w, h) = (self.width, self.height);
         let u0 = (u.floor() as usize).min(w.saturating_sub(2));
         let v0 = (v.floor() as usize).min(h.saturating_sub(2));

@@ -207,7 +207,7 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
 /// Tukey biweight tuning constant (95 % efficiency under Gaussian noise).
 pub const TUKEY_C: f64 = 4.685;
 /// Most iterations of the reweighted fit.
-const IRLS_ITERATIONS: usize = 10;
+const IRLS_ITERATIONS: usize = 6;
 /// The reweighting stops when the fit moves less than this (relative to the scale).
 const IRLS_TOLERANCE: f64 = 1e-4;
 

@@ -115,14 +115,28 @@ pub fn despike(points: &mut Vec<SectionPoint>, scratch: &mut Vec<f64>) {
     scratch.clear();
     scratch.resize(2 * n, 0.0);
     let (dev, abs) = scratch.split_at_mut(n);
-    let mut win = [0.0f64; 2 * DESPIKE_HALF + 1];
+    // Running median of 2·DESPIKE_HALF + 1 points, kept as a sorted sliding
+    // window (integer keys, 0.1 µm): one removal and one insertion per step.
+    const W: usize = 2 * DESPIKE_HALF + 1;
+    let key = |i: usize| points.get(i).map_or(0, |q| (q.z * 1e4).round() as i64);
+    let mut win = [0i64; W];
+    for (k, slot) in win.iter_mut().enumerate() {
+        *slot = key(k);
+    }
+    win.sort_unstable();
+    let mut lo = 0;
     for (i, d) in dev.iter_mut().enumerate() {
-        let lo = i.saturating_sub(DESPIKE_HALF).min(n - win.len());
-        for (k, slot) in win.iter_mut().enumerate() {
-            *slot = points.get(lo + k).map_or(0.0, |q| q.z);
+        let want = i.saturating_sub(DESPIKE_HALF).min(n - W);
+        while lo < want {
+            let (out, inc) = (key(lo), key(lo + W));
+            let pos = win.partition_point(|&x| x < out).min(W - 1);
+            win.copy_within(pos + 1.., pos);
+            let at = win[..W - 1].partition_point(|&x| x < inc);
+            win.copy_within(at..W - 1, at + 1);
+            win[at] = inc;
+            lo += 1;
         }
-        win.sort_by(f64::total_cmp);
-        *d = points.get(i).map_or(0.0, |q| q.z) - win[DESPIKE_HALF];
+        *d = points.get(i).map_or(0.0, |q| q.z) - win[DESPIKE_HALF] as f64 * 1e-4;
     }
     for (a, d) in abs.iter_mut().zip(dev.iter()) {
         *a = d.abs();
@@ -156,6 +170,24 @@ pub fn section_to_camera(s: f64, z: f64, dir: &Vec3, plane: &LaserPlane) -> Opti
 mod tests {
     use super::*;
     use crate::camera::Camera;
+
+    #[test]
+    fn despike_drops_spikes_and_runs_up_to_the_window_and_keeps_steps() {
+        let mk = |i: usize, z: f64| SectionPoint { u: i as f64, v: 0.0, p: Vec3::zeros(), s: i as f64 * 0.1, z };
+        // A step of 1 mm at 100, a single spike at 40, a run of 5 spikes at 150.
+        let mut pts: Vec<SectionPoint> = (0..200)
+            .map(|i| {
+                let base = if i < 100 { 70.0 } else { 69.0 } + 0.001 * ((i * 7919) % 13) as f64;
+                let spike = i == 40 || (150..155).contains(&i);
+                mk(i, if spike { base - 2.0 } else { base })
+            })
+            .collect();
+        despike(&mut pts, &mut Vec::new());
+        let kept: Vec<usize> = pts.iter().map(|q| q.u as usize).collect();
+        assert_eq!(pts.len(), 194, "{kept:?}");
+        assert!(!kept.contains(&40) && !(150..155).any(|i| kept.contains(&i)));
+        assert!(kept.contains(&99) && kept.contains(&100));
+    }
 
     #[test]
     fn a_flat_wall_maps_to_a_straight_section_at_its_depth() -> Result<()> {

@@ -449,7 +449,11 @@ fn viterbi(s: &mut StripeScratch, w: usize, typical: f32, threshold: f32, p: &Ri
 /// Background-subtracted grey centroid of column `u` around `row`, re-centred once.
 fn centroid(data: &[u16], w: usize, h: usize, u: usize, row: usize, half: usize) -> Option<f64> {
     let mut centre = row as f32;
-    for _ in 0..2 {
+    for pass in 0..2 {
+        // The second pass re-centres the window only when the first moved it.
+        if pass == 1 && (centre - row as f32).abs() < 0.5 {
+            break;
+        }
         let c = centre.round() as isize;
         let lo = (c - half as isize).max(0) as usize;
         let hi = ((c + half as isize).max(0) as usize).min(h - 1);

@@ -213,7 +213,12 @@ mod tests {
         let r = paper_stripe(&img, &BradleyRoth::default(), &mut OnePixelScratch::new(), &mut out);
         assert!(matches!(r, Err(FeatureError::NotFound { what: "laser stripe", .. })), "{r:?}");
         assert_eq!(out, vec![None; 32]);
-        let r = paper_stripe(&img, &BradleyRoth { window: Some(0), t: 0.15, bright: false }, &mut OnePixelScratch::new(), &mut out);
+        let r = paper_stripe(
+            &img,
+            &BradleyRoth { window: Some(0), t: 0.15, bright: false },
+            &mut OnePixelScratch::new(),
+            &mut out,
+        );
         assert!(matches!(r, Err(FeatureError::Param { name: "window", .. })), "{r:?}");
         Ok(())
     }
