@@ -26,7 +26,13 @@ impl Drop for TempDir {
     }
 }
 
-fn sim(scene: Scene, count: usize, seed: u64, shift: u8, dir: &Path) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
+fn sim(
+    scene: Scene,
+    count: usize,
+    seed: u64,
+    shift: u8,
+    dir: &Path,
+) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
     Ok(simulate(&SimRequest { scene, count, seed, shift, out: dir.to_path_buf() })?.captures)
 }
 
@@ -40,7 +46,10 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Relative width and height errors of the measured beads, and the count that failed.
-fn bead_errors(paths: &[PathBuf], method: BeadMethod) -> Result<(Vec<f64>, Vec<f64>, usize), Box<dyn std::error::Error>> {
+fn bead_errors(
+    paths: &[PathBuf],
+    method: BeadMethod,
+) -> Result<(Vec<f64>, Vec<f64>, usize), Box<dyn std::error::Error>> {
     let params = BeadParams { method, ..BeadParams::default() };
     let mut station = StripeStation::new(StripeTask::Bead(params, AcceptanceLimits::default()), None);
     let (mut w, mut h, mut failed) = (Vec::new(), Vec::new(), 0);
