@@ -11,6 +11,8 @@ use features::butt_joint::JointParams;
 use infer::measure::{StripeStation, StripeTask};
 
 type TestResult = Result<(), Box<dyn std::error::Error>>;
+/// Relative width errors, relative height errors, and the count of failures.
+type BeadErrors = (Vec<f64>, Vec<f64>, usize);
 
 struct TempDir(PathBuf);
 
@@ -46,10 +48,7 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Relative width and height errors of the measured beads, and the count that failed.
-fn bead_errors(
-    paths: &[PathBuf],
-    method: BeadMethod,
-) -> Result<(Vec<f64>, Vec<f64>, usize), Box<dyn std::error::Error>> {
+fn bead_errors(paths: &[PathBuf], method: BeadMethod) -> Result<BeadErrors, Box<dyn std::error::Error>> {
     let params = BeadParams { method, ..BeadParams::default() };
     let mut station = StripeStation::new(StripeTask::Bead(params, AcceptanceLimits::default()), None);
     let (mut w, mut h, mut failed) = (Vec::new(), Vec::new(), 0);
