@@ -68,6 +68,12 @@ const TOE_SCAN_RANGE_MM: f64 = 0.8;
 const HINGE_BASE_MM: f64 = 1.5;
 /// The flank is fitted up to this fraction of the bead height.
 const HINGE_FLANK_FRACTION: f64 = 0.7;
+/// A stripe gap wider than this (mm) next to a toe leaves the toe unmeasured.
+const MAX_TOE_GAP_MM: f64 = 1.0;
+/// The toe's gap check reaches this far onto the base metal (mm)...
+const TOE_GAP_BASE_MM: f64 = 0.3;
+/// ...and this far up the flank (mm).
+const TOE_GAP_FLANK_MM: f64 = 1.5;
 /// Flank kept past the toe guess in its hinge fit (mm).
 const FLANK_SPAN_MM: f64 = 3.0;
 /// Smallest half-window of the crest fit, as a fraction of the width.
@@ -533,7 +539,32 @@ fn hinge_toe(
             t += TOE_SCAN_STEP_MM * (0.5 * (a - c) / denom).clamp(-0.5, 0.5);
         }
     }
-    Ok(guess + sign * t)
+    let toe = guess + sign * t;
+    // A toe next to a gap of the stripe (a dropout, glare) is not measured:
+    // the kink is not in the data, and a guess is not a measurement. The
+    // stretch checked runs from a little on the base side to well up the flank.
+    let (lo, hi) = if sign > 0.0 {
+        (toe - TOE_GAP_BASE_MM, toe + TOE_GAP_FLANK_MM)
+    } else {
+        (toe - TOE_GAP_FLANK_MM, toe + TOE_GAP_BASE_MM)
+    };
+    let first = pts.partition_point(|q| q[0] < lo).saturating_sub(1);
+    let widest = pts
+        .iter()
+        .skip(first)
+        .take_while(|q| q[0] <= hi)
+        .zip(pts.iter().skip(first + 1))
+        .map(|(a, b)| (b[0] - a[0], a[0], b[0]))
+        .max_by(|x, y| x.0.total_cmp(&y.0));
+    if let Some((gap, a, b)) = widest
+        && gap > MAX_TOE_GAP_MM
+    {
+        return Err(FeatureError::not_found(
+            "weld toe",
+            format!("the stripe has a {gap:.1} mm gap at the toe ({a:.1} to {b:.1} mm along the stripe)"),
+        ));
+    }
+    Ok(toe)
 }
 
 fn hinge_sse(buf: &[[f64; 2]], t: f64) -> f64 {
@@ -695,6 +726,22 @@ mod tests {
         assert_eq!(v, Verdict::Reject);
         assert_eq!(reasons.len(), 2);
         assert!(AcceptanceLimits { height_mm: [1.0, 0.5], ..l }.validate().is_err());
+    }
+
+    #[test]
+    fn a_toe_inside_a_stripe_gap_is_not_measured() {
+        // The same kink, but the stripe is missing from 2.8 to 4.6 mm.
+        let pts: Vec<[f64; 2]> = (0..120)
+            .map(|i| i as f64 * 0.1)
+            .filter(|x| !(2.8..4.6).contains(x))
+            .map(|x| {
+                let d = x - 3.37;
+                [x, if d > 0.0 { 0.6 * d - 0.05 * d * d } else { 0.0 }]
+            })
+            .collect();
+        let base = Polynomial { x0: 0.0, coeffs: vec![0.0, 0.0] };
+        let t = hinge_toe(&pts, &base, 3.0, 2.0, 1.0, &mut Vec::new());
+        assert!(matches!(&t, Err(FeatureError::NotFound { what: "weld toe", .. })), "{t:?}");
     }
 
     #[test]
