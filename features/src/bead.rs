@@ -49,7 +49,7 @@ pub const MIN_BEAD_HEIGHT_MM: f64 = 0.08;
 /// The wall that locates the bead is fitted on about this many points.
 const WALL_FIT_POINTS: usize = 200;
 /// A bump narrower than this (mm, at the toe-guess level) is not a bead.
-const MIN_BEAD_WIDTH_MM: f64 = 3.0;
+const MIN_BEAD_WIDTH_MM: f64 = 4.0;
 /// Narrow bumps dropped before the search gives up.
 const MAX_NARROW_REJECTS: usize = 3;
 /// Points dropped on each side of a narrow bump.
