@@ -76,6 +76,8 @@ const TOE_GAP_BASE_MM: f64 = 0.3;
 const TOE_GAP_FLANK_MM: f64 = 1.5;
 /// Flank kept past the toe guess in its hinge fit (mm).
 const FLANK_SPAN_MM: f64 = 3.0;
+/// The crest is located on the chord between this fraction and its complement.
+const CREST_LOCATE_SPAN: f64 = 0.2;
 /// Smallest half-window of the crest fit, as a fraction of the width.
 const CREST_MIN_FRACTION: f64 = 0.18;
 /// Largest half-window of the crest fit, as a fraction of the width.
@@ -640,7 +642,20 @@ fn crest_height(
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(&b.1))
         .ok_or_else(|| FeatureError::not_found("weld bead", "no bead points between the toes"))?;
-    let at_peak = buf.get(ipk).map_or(len / 2.0, |q| q[0]);
+    // Where the crest is: the vertex of a quadratic over the middle of the
+    // chord, which noise moves far less than it moves the highest point.
+    let smoothed_peak = buf.get(ipk).map_or(len / 2.0, |q| q[0]);
+    top.clear();
+    top.extend(
+        buf.iter().copied().filter(|q| q[0] >= CREST_LOCATE_SPAN * len && q[0] <= (1.0 - CREST_LOCATE_SPAN) * len),
+    );
+    let at_peak = match fit_polynomial(top, None, 2) {
+        Some(f) if top.len() >= 7 && f.coeffs.get(2).is_some_and(|&c| c < 0.0) => {
+            let (c1, c2) = (f.coeffs.get(1).copied().unwrap_or(0.0), f.coeffs.get(2).copied().unwrap_or(-1.0));
+            (f.x0 - c1 / (2.0 * c2)).clamp(CREST_LOCATE_SPAN * len, (1.0 - CREST_LOCATE_SPAN) * len)
+        }
+        _ => smoothed_peak,
+    };
     let frac =
         (CREST_MIN_FRACTION + CREST_NOISE_GAIN * noise / peak.max(1e-6)).clamp(CREST_MIN_FRACTION, CREST_MAX_FRACTION);
     let window = frac * len;
