@@ -78,6 +78,8 @@ const TOE_GAP_FLANK_MM: f64 = 1.5;
 const FLANK_SPAN_MM: f64 = 3.0;
 /// The crest is located on the chord between this fraction and its complement.
 const CREST_LOCATE_SPAN: f64 = 0.2;
+/// Fewest points a crest quadratic is fitted to.
+const CREST_MIN_POINTS: usize = 7;
 /// Smallest half-window of the crest fit, as a fraction of the width.
 const CREST_MIN_FRACTION: f64 = 0.18;
 /// Largest half-window of the crest fit, as a fraction of the width.
@@ -336,16 +338,9 @@ fn robust(
         // Height above the wall, smoothed over ~1 mm; the bead's crest is its maximum.
         s.above.clear();
         s.above.extend(pts.iter().map(|q| q[1] - wall.at(q[0])));
-        let spacing = median_spacing(pts, &mut s.weights);
-        let half = ((BEAD_SMOOTHING_MM / 2.0 / spacing).round() as usize).clamp(2, 30);
-        moving_average(&s.above, half, &mut s.smooth);
-        let smooth = &s.smooth;
-        let (imax, hmax) = smooth
-            .iter()
-            .copied()
-            .enumerate()
-            .max_by(|a, b| a.1.total_cmp(&b.1))
+        let (imax, hmax) = smoothed_peak(pts, &s.above, &mut s.weights, &mut s.smooth)
             .ok_or_else(|| FeatureError::not_found("weld bead", "empty section"))?;
+        let smooth = &s.smooth;
         if hmax < MIN_BEAD_HEIGHT_MM.max(BEAD_SIGNIFICANCE * scale) {
             return Err(FeatureError::not_found(
                 "weld bead",
@@ -453,6 +448,24 @@ fn median_spacing(pts: &[[f64; 2]], d: &mut Vec<f64>) -> f64 {
     let mid = d.len() / 2;
     d.select_nth_unstable_by(mid, f64::total_cmp);
     d.get(mid).copied().unwrap_or(0.1).max(1e-3)
+}
+
+/// The maximum of `ys` smoothed over [`BEAD_SMOOTHING_MM`] along the points'
+/// first coordinate: its index and value; the smoothed values end in `smooth`.
+fn smoothed_peak(pts: &[[f64; 2]], ys: &[f64], spacing: &mut Vec<f64>, smooth: &mut Vec<f64>) -> Option<(usize, f64)> {
+    let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(pts, spacing)).round() as usize).clamp(2, 30);
+    moving_average(ys, half, smooth);
+    smooth.iter().copied().enumerate().max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// A downward quadratic through at least [`CREST_MIN_POINTS`] points, and its vertex.
+fn crest_fit(pts: &[[f64; 2]]) -> Option<(Polynomial, f64)> {
+    if pts.len() < CREST_MIN_POINTS {
+        return None;
+    }
+    let f = fit_polynomial(pts, None, 2)?;
+    let x = f.concave_vertex()?;
+    Some((f, x))
 }
 
 fn moving_average(x: &[f64], half: usize, out: &mut Vec<f64>) {
@@ -634,13 +647,7 @@ fn crest_height(
     let [dist, smooth, tmp] = bufs;
     dist.clear();
     dist.extend(buf.iter().map(|q| q[1]));
-    let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(buf, tmp)).round() as usize).clamp(2, 30);
-    moving_average(dist, half, smooth);
-    let (ipk, peak) = smooth
-        .iter()
-        .copied()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(&b.1))
+    let (ipk, peak) = smoothed_peak(buf, dist, tmp, smooth)
         .ok_or_else(|| FeatureError::not_found("weld bead", "no bead points between the toes"))?;
     // Where the crest is: the vertex of a quadratic over the middle of the
     // chord, which noise moves far less than it moves the highest point.
@@ -649,27 +656,17 @@ fn crest_height(
     top.extend(
         buf.iter().copied().filter(|q| q[0] >= CREST_LOCATE_SPAN * len && q[0] <= (1.0 - CREST_LOCATE_SPAN) * len),
     );
-    let at_peak = match fit_polynomial(top, None, 2) {
-        Some(f) if top.len() >= 7 && f.coeffs.get(2).is_some_and(|&c| c < 0.0) => {
-            let (c1, c2) = (f.coeffs.get(1).copied().unwrap_or(0.0), f.coeffs.get(2).copied().unwrap_or(-1.0));
-            (f.x0 - c1 / (2.0 * c2)).clamp(CREST_LOCATE_SPAN * len, (1.0 - CREST_LOCATE_SPAN) * len)
-        }
-        _ => smoothed_peak,
-    };
+    let at_peak = crest_fit(top)
+        .map_or(smoothed_peak, |(_, x)| x.clamp(CREST_LOCATE_SPAN * len, (1.0 - CREST_LOCATE_SPAN) * len));
     let frac =
         (CREST_MIN_FRACTION + CREST_NOISE_GAIN * noise / peak.max(1e-6)).clamp(CREST_MIN_FRACTION, CREST_MAX_FRACTION);
     let window = frac * len;
     top.clear();
     top.extend(buf.iter().copied().filter(|q| (q[0] - at_peak).abs() <= window));
-    let fallback = (peak, at_peak);
-    let (height, along) = match fit_polynomial(top, None, 2) {
-        Some(f) if top.len() >= 7 && f.coeffs.get(2).is_some_and(|&c| c < 0.0) => {
-            let (c1, c2) = (f.coeffs.get(1).copied().unwrap_or(0.0), f.coeffs.get(2).copied().unwrap_or(-1.0));
-            let x = (f.x0 - c1 / (2.0 * c2)).clamp(at_peak - window, at_peak + window);
-            (f.at(x), x)
-        }
-        _ => fallback,
-    };
+    let (height, along) = crest_fit(top).map_or((peak, at_peak), |(f, x)| {
+        let x = x.clamp(at_peak - window, at_peak + window);
+        (f.at(x), x)
+    });
     let crest = [tl[0] + dx / len * along - dy / len * height, tl[1] + dy / len * along + dx / len * height];
     Ok((height, crest))
 }

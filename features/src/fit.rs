@@ -113,6 +113,15 @@ impl Polynomial {
         self.coeffs.iter().rev().fold(0.0, |acc, &c| acc * t + c)
     }
 
+    /// The vertex `x` of a quadratic that opens downward (`None` for other
+    /// degrees or an upward or flat parabola).
+    pub fn concave_vertex(&self) -> Option<f64> {
+        match self.coeffs.as_slice() {
+            [_, c1, c2] if *c2 < 0.0 => Some(self.x0 - c1 / (2.0 * c2)),
+            _ => None,
+        }
+    }
+
     /// First derivative at `x`.
     pub fn slope(&self, x: f64) -> f64 {
         let t = x - self.x0;
@@ -272,6 +281,14 @@ mod tests {
             }
         }
         assert!(fit_polynomial(&pts[..3], None, 3).is_none());
+    }
+
+    #[test]
+    fn concave_vertex_of_a_downward_parabola() {
+        let p = Polynomial { x0: 1.0, coeffs: vec![2.0, 0.6, -0.3] };
+        assert!(p.concave_vertex().is_some_and(|x| (x - 2.0).abs() < 1e-12));
+        assert!(Polynomial { x0: 0.0, coeffs: vec![0.0, 1.0, 0.2] }.concave_vertex().is_none());
+        assert!(Polynomial { x0: 0.0, coeffs: vec![0.0, 1.0] }.concave_vertex().is_none());
     }
 
     #[test]

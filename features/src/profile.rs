@@ -480,6 +480,18 @@ impl Running {
     }
 }
 
+/// Hard trimming: weight 0 for residuals beyond `thr`, 1 otherwise. Returns
+/// whether any weight changed, i.e. whether the fit needs another round.
+fn trim_weights(res: &[f64], thr: f64, w: &mut [f64]) -> bool {
+    let mut changed = false;
+    for (r, wi) in res.iter().zip(w.iter_mut()) {
+        let nw = if r.abs() > thr { 0.0 } else { 1.0 };
+        changed |= nw != *wi;
+        *wi = nw;
+    }
+    changed
+}
+
 fn median(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
@@ -1344,13 +1356,7 @@ fn crest_fit(pts: &[[f64; 2]], p1: [f64; 2], p2: [f64; 2]) -> Option<(f64, [f64;
             let res: Vec<f64> = local.iter().map(|q| q[1] - poly.at(q[0])).collect();
             let mut abs: Vec<f64> = res.iter().map(|r| r.abs()).collect();
             let thr = (TRIM_K * 1.482_6 * median(&mut abs).unwrap_or(0.0)).max(TRIM_FLOOR_MM);
-            let mut changed = false;
-            for (r, wi) in res.iter().zip(w.iter_mut()) {
-                let nw = if r.abs() > thr { 0.0 } else { 1.0 };
-                changed |= nw != *wi;
-                *wi = nw;
-            }
-            if !changed {
+            if !trim_weights(&res, thr, &mut w) {
                 break;
             }
             poly = fit_polynomial(&local, Some(&w), CREST_DEGREE)?;
@@ -1506,13 +1512,7 @@ fn wall_curvature(pts: &[[f64; 2]], p: &ProfileParams, tau: f64, sigma: f64) -> 
         let c = sol.get(m - 1).copied().unwrap_or(0.0);
         let se = (var * inv.get(m - 1).copied().unwrap_or(0.0).max(0.0)).sqrt();
         result = Some((c / (scale * scale), c.abs() >= CURVE_T_MIN * se));
-        let mut changed = false;
-        for (e, wi) in res.iter().zip(w.iter_mut()) {
-            let nw = if e.abs() > thr { 0.0 } else { 1.0 };
-            changed |= nw != *wi;
-            *wi = nw;
-        }
-        if !changed {
+        if !trim_weights(&res, thr, &mut w) {
             break;
         }
     }
