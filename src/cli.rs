@@ -68,6 +68,8 @@ enum SimKind {
     Bead,
     /// Laser-profiler sections of welds between bevelled plates.
     Profile,
+    /// A strobed narrow-butt stream (USLS and cross-laser frames alternating, 1600x1200).
+    NarrowButt,
 }
 
 #[derive(Debug, Args)]
@@ -86,6 +88,9 @@ struct SimulateArgs {
     /// Domain: 0 the paper's conditions, 1 harder (tilt, another camera, glare, spatter, JPEG).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=1))]
     shift: u8,
+    /// Frames of a stream (narrow-butt); overrides --count.
+    #[arg(long)]
+    frames: Option<usize>,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default)]
@@ -237,8 +242,15 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 SimKind::ButtJoint => Scene::ButtJoint,
                 SimKind::Bead => Scene::Bead,
                 SimKind::Profile => Scene::Profile,
+                SimKind::NarrowButt => Scene::NarrowButt,
             };
-            let req = SimRequest { scene, count: a.count, seed: a.seed, shift: a.shift, out: a.out.clone() };
+            let req = SimRequest {
+                scene,
+                count: a.frames.unwrap_or(a.count),
+                seed: a.seed,
+                shift: a.shift,
+                out: a.out.clone(),
+            };
             let summary = simulate(&req)?;
             println!("wrote {} captures to {}", summary.captures.len(), a.out.display());
             Ok(ExitCode::SUCCESS)

@@ -7,6 +7,7 @@
 //! set is identical whatever the number of threads.
 
 pub mod laser;
+pub mod narrow_butt;
 pub mod noise;
 pub mod profile;
 
@@ -37,6 +38,8 @@ pub enum Scene {
     Bead,
     /// Laser-profiler sections of ground welds between bevelled plates (CSV only).
     Profile,
+    /// A strobed narrow-butt stream: USLS and cross-laser frames alternating.
+    NarrowButt,
 }
 
 /// A simulation request.
@@ -82,6 +85,9 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
         });
     }
     std::fs::create_dir_all(&req.out).map_err(|source| DataError::Io { path: req.out.clone(), source })?;
+    if req.scene == Scene::NarrowButt {
+        return narrow_butt::simulate_stream(req);
+    }
     let sensor = Sensor::draw(&mut rng_for(req.seed, 0), req.shift);
     if req.scene != Scene::Profile {
         save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
@@ -129,6 +135,7 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
         Scene::ButtJoint => "joint",
         Scene::Bead => "bead",
         Scene::Profile => "profile",
+        Scene::NarrowButt => "nb",
     };
     let stem = format!("{prefix}_{i:05}");
     if req.scene == Scene::Profile {
@@ -169,7 +176,7 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
             let label = joint.label().to_string();
             (Box::new(joint), truth, label, Kind::ButtJoint)
         }
-        Scene::Bead | Scene::Profile => {
+        Scene::Bead | Scene::Profile | Scene::NarrowButt => {
             let bead = BeadScene::draw(&mut rng, shift);
             let y0 = stripe_section_y(&bead, sensor, &pose, bead.centre_x_mm);
             let (_, _, _, crest0) = bead.section_truth(y0);

@@ -5,7 +5,9 @@
 //! by ×257 on load, so one type serves both depths without losing precision.
 
 mod components;
+pub mod edges;
 mod integral;
+pub mod morphology;
 mod threshold;
 
 pub use components::{Components, label_components, largest_component};
