@@ -12,6 +12,7 @@ pub mod camera;
 mod error;
 pub mod fit;
 pub mod image;
+pub mod narrow_butt;
 pub mod profile;
 pub mod section;
 pub mod signal;

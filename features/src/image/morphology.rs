@@ -11,7 +11,7 @@
 //! whatever `r`, into caller-owned buffers. Checked against imageproc's
 //! `close` and a plain reference in property tests.
 
-use super::BinaryImage;
+use super::{BinaryImage, Components, label_components};
 
 /// Scratch of the separable passes, reused across frames.
 #[derive(Debug, Clone, Default)]
@@ -117,6 +117,59 @@ pub fn close_square(src: &BinaryImage, r: usize, s: &mut MorphScratch, out: &mut
     s.mid = mid;
 }
 
+/// Scratch of [`fill_holes`].
+#[derive(Debug, Clone, Default)]
+pub struct HoleScratch {
+    thick: BinaryImage,
+    inv: BinaryImage,
+    holes: BinaryImage,
+    comps: Components,
+    touches: Vec<bool>,
+    morph: MorphScratch,
+}
+
+/// Fills the holes of `bin` in place: background regions that do not touch
+/// the image border become foreground. The labelling is 8-connected, under
+/// which background leaks through the diagonal steps of a one-pixel ring, so
+/// holes are found in the foreground dilated by one pixel and then grown
+/// back by one pixel (never past the dilated ring).
+pub fn fill_holes(bin: &mut BinaryImage, s: &mut HoleScratch) {
+    let (w, h) = (bin.width(), bin.height());
+    dilate_square(bin, 1, &mut s.morph, &mut s.thick);
+    s.inv.resize(w, h);
+    for (d, &x) in s.inv.data_mut().iter_mut().zip(s.thick.data()) {
+        *d = u8::from(x == 0);
+    }
+    label_components(&s.inv, &mut s.comps);
+    s.touches.clear();
+    s.touches.resize(s.comps.count() + 1, false);
+    let labels = s.comps.labels();
+    let touches = &mut s.touches;
+    let mut mark = |i: usize| {
+        if let Some(&l) = labels.get(i)
+            && let Some(t) = touches.get_mut(l as usize)
+        {
+            *t = true;
+        }
+    };
+    for u in 0..w {
+        mark(u);
+        mark(h.saturating_sub(1) * w + u);
+    }
+    for v in 0..h {
+        mark(v * w);
+        mark(v * w + w.saturating_sub(1));
+    }
+    s.holes.resize(w, h);
+    for (d, &l) in s.holes.data_mut().iter_mut().zip(labels) {
+        *d = u8::from(l != 0 && s.touches.get(l as usize) == Some(&false));
+    }
+    dilate_square(&s.holes, 1, &mut s.morph, &mut s.thick);
+    for (d, &x) in bin.data_mut().iter_mut().zip(s.thick.data()) {
+        *d |= x;
+    }
+}
+
 /// Plain closing by direct neighbourhood tests, O(N·r²): the reference.
 pub fn close_square_reference(src: &BinaryImage, r: usize) -> BinaryImage {
     let (w, h) = (src.width(), src.height());
@@ -149,6 +202,32 @@ mod tests {
     fn binary(w: usize, h: usize, bits: &[bool]) -> Result<BinaryImage, TestCaseError> {
         BinaryImage::from_vec(w, h, bits.iter().map(|&b| u8::from(b)).collect())
             .map_err(|e| TestCaseError::fail(e.to_string()))
+    }
+
+    #[test]
+    fn holes_are_filled_but_open_bays_are_not() -> Result<(), TestCaseError> {
+        // A ring (hole inside) and a U open to the bottom border.
+        let (w, h) = (20, 10);
+        let mut bits = vec![false; w * h];
+        for v in 1..6 {
+            for u in 1..6 {
+                bits[v * w + u] = v == 1 || v == 5 || u == 1 || u == 5;
+            }
+            for u in 10..16 {
+                bits[v * w + u] = u == 10 || u == 15 || v == 1;
+            }
+        }
+        for v in 6..10 {
+            bits[v * w + 10] = true;
+            bits[v * w + 15] = true;
+        }
+        let mut b = binary(w, h, &bits)?;
+        fill_holes(&mut b, &mut HoleScratch::default());
+        prop_assert_eq!(b.get(3, 3), Some(true));
+        prop_assert_eq!(b.get(2, 2), Some(true));
+        prop_assert_eq!(b.get(7, 3), Some(false));
+        prop_assert_eq!(b.get(12, 4), Some(false));
+        Ok(())
     }
 
     proptest! {

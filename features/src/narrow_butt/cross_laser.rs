@@ -1,0 +1,548 @@
+//! The cross-line laser frame of Zeng et al. (2016) §3 (Fig. 14): the two
+//! longest lines by a Hough transform (spatter is short and gets few votes),
+//! sub-pixel stripe points, triangulation with the two calibrated light
+//! planes (Eq. 3–7), the workpiece plane as the eigenvector of the points'
+//! covariance with the smallest eigenvalue (Eq. 10–15), and the groove
+//! centre's 3-D point on that plane (Eq. 16).
+//!
+//! Hough input: every [`CrossLaserParams::scan_step`]-th row and column is
+//! scanned for runs of bright pixels no longer than
+//! [`CrossLaserParams::max_run_px`]; each run's centre votes (θ in 1°
+//! bins, ρ in 2 px bins). The second line must differ from the first by at
+//! least [`MIN_CROSS_ANGLE_DEG`]. Stripe points: along each line, the
+//! intensity centroid above the window's minimum across a window of
+//! ±[`CrossLaserParams::window_px`], skipping the crossing and windows whose
+//! peak is below the threshold (the groove, gaps). Each line is matched to
+//! the light plane whose stripe direction (the plane's trace on a fronto-
+//! parallel surface) is closest. With `robust` (default), points farther
+//! than [`OUTLIER_SIGMAS`] robust sigmas from the first plane are dropped and
+//! the plane refitted, which removes spatter caught in a stripe window.
+//!
+//! Contract: planes `normal · X = d_mm` in the camera frame with `d_mm > 0`
+//! and a unit normal; the fit's `rms_mm` is the RMS point-to-plane distance.
+//! Fewer than two lines, or a calibration without two planes, is an error
+//! that says which is missing. Buffers are reused across frames.
+
+use nalgebra::{Matrix3, SymmetricEigen};
+
+use crate::camera::{LaserPlane, RayTable, Vec3};
+use crate::image::GrayImage;
+use crate::{FeatureError, Result};
+
+/// Bright threshold of the stripes, fraction of full scale.
+pub const THRESHOLD: f64 = 0.35;
+/// Rows and columns scanned for Hough votes.
+pub const SCAN_STEP: usize = 4;
+/// Runs longer than this (px) lie along a stripe, not across it.
+pub const MAX_RUN_PX: usize = 60;
+/// Half-window (px) across a stripe for its centroid.
+pub const WINDOW_PX: usize = 16;
+/// The two stripes of a cross differ by at least this angle.
+pub const MIN_CROSS_ANGLE_DEG: f64 = 30.0;
+/// A line needs at least this many votes (≈ 40 scanned crossings) to be a stripe.
+pub const MIN_VOTES: u32 = 40;
+/// Robust refit: points beyond this many robust sigmas (1.4826·MAD) are dropped.
+pub const OUTLIER_SIGMAS: f64 = 4.0;
+/// Robust refit: never drop points closer than this to the plane (mm).
+const OUTLIER_FLOOR_MM: f64 = 0.01;
+/// Hough angle bins (1°).
+const THETA_BINS: usize = 180;
+/// Hough distance bin (px).
+const RHO_STEP: f64 = 2.0;
+/// Points nearer the other line than this (px, beyond the window) are the crossing.
+const CROSSING_MARGIN_PX: f64 = 6.0;
+/// Each line needs this many stripe points.
+pub const MIN_POINTS_PER_LINE: usize = 20;
+
+/// Parameters; `Default` gives the documented constants.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossLaserParams {
+    /// Bright threshold, fraction of full scale, (0, 1).
+    pub threshold: f64,
+    /// Scan step (px, ≥ 1).
+    pub scan_step: usize,
+    /// Longest run across a stripe (px, ≥ 1).
+    pub max_run_px: usize,
+    /// Centroid half-window (px, ≥ 1).
+    pub window_px: usize,
+    /// Least votes of a stripe.
+    pub min_votes: u32,
+    /// Drop outliers and refit (weldsight's default); `false` is the paper's single fit.
+    pub robust: bool,
+}
+
+impl Default for CrossLaserParams {
+    fn default() -> Self {
+        Self {
+            threshold: THRESHOLD,
+            scan_step: SCAN_STEP,
+            max_run_px: MAX_RUN_PX,
+            window_px: WINDOW_PX,
+            min_votes: MIN_VOTES,
+            robust: true,
+        }
+    }
+}
+
+impl CrossLaserParams {
+    /// Checks every field; errors name it.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.threshold > 0.0 && self.threshold < 1.0) {
+            return Err(FeatureError::param("threshold", format!("expected (0, 1), got {}", self.threshold)));
+        }
+        for (name, v) in [("scan_step", self.scan_step), ("max_run_px", self.max_run_px), ("window_px", self.window_px)]
+        {
+            if v == 0 {
+                return Err(FeatureError::param(name, "expected at least 1 px"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One stripe: its Hough line `u cos θ + v sin θ = ρ` and its sub-pixel points.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StripeLine {
+    /// Line angle θ (radians, [0, π)).
+    pub theta: f64,
+    /// Line distance ρ (px).
+    pub rho: f64,
+    /// Hough votes.
+    pub votes: u32,
+    /// Index of the calibrated light plane it was matched to.
+    pub plane: usize,
+    /// Sub-pixel stripe points `(u, v)`.
+    pub points: Vec<[f64; 2]>,
+}
+
+/// The workpiece plane `normal · X = d_mm`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfacePlane {
+    /// Unit normal, camera frame, pointing away from the camera.
+    pub normal: Vec3,
+    /// Distance from the camera centre (mm, > 0).
+    pub d_mm: f64,
+    /// RMS distance of the points used (mm).
+    pub rms_mm: f64,
+    /// Points used.
+    pub points: usize,
+}
+
+impl SurfacePlane {
+    /// Angle between two planes' normals (degrees, sign-insensitive).
+    pub fn angle_deg(&self, other: &Vec3) -> f64 {
+        let c = (self.normal.dot(other) / other.norm().max(1e-300)).abs().min(1.0);
+        c.acos().to_degrees()
+    }
+}
+
+/// The result of one laser frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CrossLaser {
+    /// The two stripes (fewer when not found).
+    pub lines: Vec<StripeLine>,
+    /// Triangulated points of both stripes.
+    pub points: Vec<Vec3>,
+    /// The workpiece plane.
+    pub plane: Option<SurfacePlane>,
+}
+
+/// Buffers of [`measure_cross_laser`].
+#[derive(Debug, Clone, Default)]
+pub struct CrossLaserScratch {
+    acc: Vec<u32>,
+    votes: Vec<[f32; 2]>,
+    trig: Vec<[f64; 2]>,
+    resid: Vec<f64>,
+    keep: Vec<Vec3>,
+}
+
+impl CrossLaserScratch {
+    /// Empty scratch.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// Least-squares plane of `points` (Eq. 10–15): the normal is the
+/// eigenvector of the covariance with the smallest eigenvalue, `d = n·Ḡ`,
+/// oriented so that `d > 0`. `None` for fewer than 3 points or collinear ones.
+pub fn fit_plane(points: &[Vec3]) -> Option<SurfacePlane> {
+    if points.len() < 3 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let mean = points.iter().fold(Vec3::zeros(), |a, p| a + p) / n;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p - mean;
+        cov += d * d.transpose();
+    }
+    cov /= n;
+    let eig = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let (lo, mid) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
+    // Collinear points: two vanishing eigenvalues.
+    if !(mid > 1e-12) {
+        return None;
+    }
+    let mut normal: Vec3 = eig.eigenvectors.column(order[0]).into_owned();
+    normal /= normal.norm();
+    let mut d = normal.dot(&mean);
+    if d < 0.0 {
+        normal = -normal;
+        d = -d;
+    }
+    Some(SurfacePlane { normal, d_mm: d, rms_mm: lo.max(0.0).sqrt(), points: points.len() })
+}
+
+/// The groove centre's 3-D point (Eq. 16): the ray of pixel `(u, v)` on the plane.
+pub fn groove_point(plane: &SurfacePlane, rays: &RayTable, u: f64, v: f64) -> Option<Vec3> {
+    let lp = LaserPlane {
+        name: "surface".into(),
+        normal: [plane.normal.x, plane.normal.y, plane.normal.z],
+        d_mm: plane.d_mm,
+    };
+    rays.triangulate(&lp, u, v)
+}
+
+/// Image direction angle (mod π) of a light plane's stripe on a surface
+/// facing the camera: the plane's trace on `z = const`, direction `n × ẑ`.
+fn stripe_direction(p: &LaserPlane) -> f64 {
+    let n = p.normal();
+    n.x.atan2(-n.y).rem_euclid(std::f64::consts::PI)
+}
+
+fn angle_diff(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(std::f64::consts::PI);
+    d.min(std::f64::consts::PI - d)
+}
+
+/// Measures a cross-laser frame into `out`: lines, points, plane.
+pub fn measure_cross_laser(
+    img: &GrayImage,
+    planes: &[LaserPlane],
+    rays: &RayTable,
+    p: &CrossLaserParams,
+    s: &mut CrossLaserScratch,
+    out: &mut CrossLaser,
+) -> Result<()> {
+    p.validate()?;
+    out.lines.clear();
+    out.points.clear();
+    out.plane = None;
+    if planes.len() < 2 {
+        return Err(FeatureError::calib(
+            "laser_planes",
+            format!("the cross-line laser needs 2 light planes, the calibration has {}", planes.len()),
+        ));
+    }
+    let (w, h) = (img.width(), img.height());
+    if rays.width() != w || rays.height() != h {
+        return Err(FeatureError::Image {
+            width: w,
+            height: h,
+            problem: format!("the calibration's camera is {}x{}", rays.width(), rays.height()),
+        });
+    }
+    let thr = (p.threshold * 65535.0) as u16;
+    collect_votes(img, thr, p, &mut s.votes);
+    let lines = hough_two(&s.votes, w, h, p.min_votes, &mut s.acc, &mut s.trig);
+    for &(theta, rho, votes) in &lines {
+        out.lines.push(StripeLine { theta, rho, votes, plane: 0, points: Vec::new() });
+    }
+    if out.lines.len() < 2 {
+        return Err(FeatureError::not_found(
+            "cross-laser stripes",
+            format!("found {} of the 2 stripes (a line needs {} Hough votes)", out.lines.len(), p.min_votes),
+        ));
+    }
+    // Match lines to planes by direction.
+    let (d0, d1) = (stripe_direction(&planes[0]), stripe_direction(&planes[1]));
+    let dir = |l: &StripeLine| (l.theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
+    let (a, b) = (dir(&out.lines[0]), dir(&out.lines[1]));
+    if angle_diff(a, d0) + angle_diff(b, d1) <= angle_diff(a, d1) + angle_diff(b, d0) {
+        out.lines[0].plane = 0;
+        out.lines[1].plane = 1;
+    } else {
+        out.lines[0].plane = 1;
+        out.lines[1].plane = 0;
+    }
+    let other = [(out.lines[1].theta, out.lines[1].rho), (out.lines[0].theta, out.lines[0].rho)];
+    for (k, line) in out.lines.iter_mut().enumerate() {
+        let mut buf = std::mem::take(&mut line.points);
+        stripe_points(img, (line.theta, line.rho), other[k], thr, p.window_px, &mut buf);
+        line.points = buf;
+        if line.points.len() < MIN_POINTS_PER_LINE {
+            return Err(FeatureError::not_found(
+                "cross-laser stripe points",
+                format!("stripe {} has {} points, expected at least {MIN_POINTS_PER_LINE}", k + 1, line.points.len()),
+            ));
+        }
+        let plane = planes.get(line.plane).ok_or_else(|| FeatureError::calib("laser_planes", "missing plane"))?;
+        for &[u, v] in &line.points {
+            if let Some(x) = rays.triangulate(plane, u, v) {
+                out.points.push(x);
+            }
+        }
+    }
+    let mut plane = fit_plane(&out.points)
+        .ok_or_else(|| FeatureError::not_found("workpiece plane", "the stripe points are collinear"))?;
+    if p.robust {
+        s.resid.clear();
+        s.resid.extend(out.points.iter().map(|x| (plane.normal.dot(x) - plane.d_mm).abs()));
+        let mut sorted = s.resid.clone();
+        sorted.sort_by(f64::total_cmp);
+        let mad = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        let limit = (OUTLIER_SIGMAS * 1.4826 * mad).max(OUTLIER_FLOOR_MM);
+        s.keep.clear();
+        s.keep.extend(out.points.iter().zip(&s.resid).filter(|(_, r)| **r <= limit).map(|(x, _)| *x));
+        if s.keep.len() < out.points.len()
+            && let Some(refit) = fit_plane(&s.keep)
+        {
+            plane = refit;
+        }
+    }
+    out.plane = Some(plane);
+    Ok(())
+}
+
+/// Centres of short bright runs along every `scan_step`-th row and column.
+fn collect_votes(img: &GrayImage, thr: u16, p: &CrossLaserParams, out: &mut Vec<[f32; 2]>) {
+    out.clear();
+    let (w, h) = (img.width(), img.height());
+    let data = img.data();
+    let push_runs = |len: usize, at: &dyn Fn(usize) -> u16, place: &mut dyn FnMut(f64)| {
+        let mut start: Option<usize> = None;
+        for i in 0..=len {
+            let on = i < len && at(i) >= thr;
+            match (on, start) {
+                (true, None) => start = Some(i),
+                (false, Some(s0)) => {
+                    if i - s0 <= p.max_run_px {
+                        place((s0 + i - 1) as f64 / 2.0);
+                    }
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+    };
+    for v in (0..h).step_by(p.scan_step) {
+        let Some(row) = img.row(v) else { continue };
+        push_runs(w, &|u| row.get(u).copied().unwrap_or(0), &mut |u| out.push([u as f32, v as f32]));
+    }
+    for u in (0..w).step_by(p.scan_step) {
+        push_runs(h, &|v| data.get(v * w + u).copied().unwrap_or(0), &mut |v| out.push([u as f32, v as f32]));
+    }
+}
+
+/// The two strongest Hough lines at least [`MIN_CROSS_ANGLE_DEG`] apart.
+fn hough_two(
+    pts: &[[f32; 2]],
+    w: usize,
+    h: usize,
+    min_votes: u32,
+    acc: &mut Vec<u32>,
+    trig: &mut Vec<[f64; 2]>,
+) -> Vec<(f64, f64, u32)> {
+    let diag = ((w * w + h * h) as f64).sqrt();
+    let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
+    acc.clear();
+    acc.resize(THETA_BINS * nrho, 0);
+    trig.clear();
+    trig.extend((0..THETA_BINS).map(|t| {
+        let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
+        [th.cos(), th.sin()]
+    }));
+    for &[u, v] in pts {
+        let (u, v) = (f64::from(u), f64::from(v));
+        for (t, &[c, s]) in trig.iter().enumerate() {
+            let r = ((u * c + v * s + diag) / RHO_STEP).round() as usize;
+            if let Some(a) = acc.get_mut(t * nrho + r) {
+                *a += 1;
+            }
+        }
+    }
+    let best = |acc: &[u32], skip: Option<usize>| {
+        let mut b: Option<(usize, usize, u32)> = None;
+        for t in 0..THETA_BINS {
+            if let Some(t0) = skip {
+                let d = t.abs_diff(t0).min(THETA_BINS - t.abs_diff(t0));
+                if (d as f64) < MIN_CROSS_ANGLE_DEG * THETA_BINS as f64 / 180.0 {
+                    continue;
+                }
+            }
+            for r in 0..nrho {
+                let a = acc.get(t * nrho + r).copied().unwrap_or(0);
+                if b.is_none_or(|(_, _, bv)| a > bv) {
+                    b = Some((t, r, a));
+                }
+            }
+        }
+        b.filter(|&(_, _, a)| a >= min_votes)
+    };
+    let to_line = |(t, r, a): (usize, usize, u32)| {
+        (t as f64 * std::f64::consts::PI / THETA_BINS as f64, r as f64 * RHO_STEP - diag, a)
+    };
+    let mut out = Vec::with_capacity(2);
+    if let Some(first) = best(acc, None) {
+        out.push(to_line(first));
+        if let Some(second) = best(acc, Some(first.0)) {
+            out.push(to_line(second));
+        }
+    }
+    out
+}
+
+/// Sub-pixel points along one line: centroids across it, skipping the crossing.
+fn stripe_points(img: &GrayImage, line: (f64, f64), other: (f64, f64), thr: u16, win: usize, buf: &mut Vec<[f64; 2]>) {
+    buf.clear();
+    let (w, h) = (img.width(), img.height());
+    let (c, s) = (line.0.cos(), line.0.sin());
+    let rho = line.1;
+    let (oc, os) = (other.0.cos(), other.0.sin());
+    let data = img.data();
+    let horizontal = s.abs() >= c.abs();
+    let n = if horizontal { w } else { h };
+    let m = if horizontal { h } else { w };
+    for i in 0..n {
+        let x = i as f64;
+        // Position across the stripe at this column (horizontal) or row.
+        let y0 = if horizontal { (rho - x * c) / s } else { (rho - x * s) / c };
+        let (u_at, v_at) = if horizontal { (x, y0) } else { (y0, x) };
+        if (u_at * oc + v_at * os - other.1).abs() < win as f64 + CROSSING_MARGIN_PX {
+            continue;
+        }
+        let lo = y0.round() as isize - win as isize;
+        let hi = y0.round() as isize + win as isize;
+        if lo < 0 || hi >= m as isize {
+            continue;
+        }
+        let pix = |j: usize| {
+            let idx = if horizontal { j * w + i } else { i * w + j };
+            data.get(idx).copied().unwrap_or(0)
+        };
+        let (lo, hi) = (lo as usize, hi as usize);
+        let (mut mn, mut mx) = (u16::MAX, 0u16);
+        for j in lo..=hi {
+            let q = pix(j);
+            mn = mn.min(q);
+            mx = mx.max(q);
+        }
+        if mx < thr {
+            continue;
+        }
+        let (mut sw, mut swy) = (0.0, 0.0);
+        for j in lo..=hi {
+            let wgt = f64::from(pix(j) - mn);
+            sw += wgt;
+            swy += wgt * j as f64;
+        }
+        if sw > 0.0 {
+            let y = swy / sw;
+            buf.push(if horizontal { [x, y] } else { [y, x] });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+    #[test]
+    fn plane_fit_recovers_a_known_plane() -> TestResult {
+        let n = Vec3::new(0.1, -0.2, 0.97).normalize();
+        let d = 35.0;
+        let (e1, e2) = (n.cross(&Vec3::x()).normalize(), n.cross(&n.cross(&Vec3::x())).normalize());
+        let pts: Vec<Vec3> = (0..50)
+            .map(|i| {
+                let (a, b) = ((i % 7) as f64 - 3.0, (i / 7) as f64 - 3.0);
+                n * d + e1 * a + e2 * b + n * (if i % 2 == 0 { 1e-4 } else { -1e-4 })
+            })
+            .collect();
+        let p = fit_plane(&pts).ok_or("no fit")?;
+        assert!(p.angle_deg(&n) < 1e-3 && (p.d_mm - d).abs() < 1e-6, "{p:?}");
+        assert!((p.rms_mm - 1e-4).abs() < 1e-6);
+        let line: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f64, 0.0, 30.0)).collect();
+        assert!(fit_plane(&line).is_none());
+        Ok(())
+    }
+
+    /// A synthetic cross: the camera looks at the plane z = 35 mm; each light
+    /// plane's stripe is rendered at the pixels whose 3-D point lies on it.
+    #[test]
+    fn a_rendered_cross_gives_the_plane_and_one_stripe_is_an_error() -> TestResult {
+        let cam = Camera { width: 400, height: 300, fx: 700.0, fy: 700.0, cx: 199.5, cy: 149.5, distortion: vec![] };
+        let rays = RayTable::new(&cam)?;
+        let surface = Vec3::new(0.05, -0.08, 1.0).normalize();
+        let sd = 35.0;
+        let mk = |n: Vec3, name: &str| {
+            let n = n.normalize();
+            let src = Vec3::new(-10.0, -10.0, 0.0);
+            LaserPlane { name: name.into(), normal: [n.x, n.y, n.z], d_mm: n.dot(&src) }
+        };
+        let through = Vec3::new(0.0, 0.0, 35.0);
+        let src = Vec3::new(-10.0, -10.0, 0.0);
+        let planes = vec![mk(Vec3::x().cross(&(through - src)), "a"), mk(Vec3::y().cross(&(through - src)), "b")];
+        let render = |which: &[usize]| -> Result<GrayImage> {
+            let mut px = Vec::with_capacity(400 * 300);
+            for v in 0..300 {
+                for u in 0..400 {
+                    let ray = rays.ray(u as f64, v as f64).unwrap_or_else(Vec3::z);
+                    let x = ray * (sd / surface.dot(&ray));
+                    let mut val = 0.03;
+                    for &k in which {
+                        let d = planes[k].distance(&x) / 0.05;
+                        val += (-0.5 * d * d).exp();
+                    }
+                    px.push((val.min(1.0) * 65535.0) as u16);
+                }
+            }
+            GrayImage::new(400, 300, px)
+        };
+        let img = render(&[0, 1])?;
+        let mut out = CrossLaser::default();
+        measure_cross_laser(
+            &img,
+            &planes,
+            &rays,
+            &CrossLaserParams::default(),
+            &mut CrossLaserScratch::new(),
+            &mut out,
+        )?;
+        let p = out.plane.ok_or("no plane")?;
+        assert!(p.angle_deg(&surface) < 0.05, "normal off by {}°", p.angle_deg(&surface));
+        assert!((p.d_mm - sd).abs() < 0.01, "d {}", p.d_mm);
+        let one = render(&[0])?;
+        let e = measure_cross_laser(
+            &one,
+            &planes,
+            &rays,
+            &CrossLaserParams::default(),
+            &mut CrossLaserScratch::new(),
+            &mut out,
+        )
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+        assert!(e.contains("found 1 of the 2 stripes"), "{e}");
+        let e = measure_cross_laser(
+            &img,
+            &planes[..1],
+            &rays,
+            &CrossLaserParams::default(),
+            &mut CrossLaserScratch::new(),
+            &mut out,
+        )
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+        assert!(e.contains("needs 2 light planes"), "{e}");
+        Ok(())
+    }
+}
