@@ -58,6 +58,15 @@ enum Command {
     Evaluate(EvaluateCommand),
     /// Simulate, measure and evaluate end to end.
     Demo(DemoArgs),
+    /// Track a seam over a stream of frames.
+    #[command(subcommand)]
+    Track(TrackCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum TrackCommand {
+    /// Narrow-butt groove, workpiece plane and 3-D groove point from a strobed USLS / cross-laser stream.
+    NarrowButt(crate::narrow_butt::NarrowButtArgs),
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -219,6 +228,8 @@ enum EvaluateCommand {
         #[arg(long, value_enum, default_value_t)]
         format: OutputFormat,
     },
+    /// Track a simulated narrow-butt stream and compare with its truth.
+    NarrowButt(crate::narrow_butt::NarrowButtArgs),
 }
 
 #[derive(Debug, Args)]
@@ -283,6 +294,8 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(if report.failed() > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
         }
+        Command::Evaluate(EvaluateCommand::NarrowButt(a)) => crate::narrow_butt::evaluate(&a),
+        Command::Track(TrackCommand::NarrowButt(a)) => crate::narrow_butt::track(&a),
         Command::Demo(a) => demo(&a),
     }
 }

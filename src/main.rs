@@ -2,6 +2,7 @@
 
 mod cli;
 mod evaluate;
+mod narrow_butt;
 
 use std::process::ExitCode;
 

@@ -16,7 +16,9 @@
 //! the light plane whose stripe direction (the plane's trace on a fronto-
 //! parallel surface) is closest. With `robust` (default), points farther
 //! than [`OUTLIER_SIGMAS`] robust sigmas from the first plane are dropped and
-//! the plane refitted, which removes spatter caught in a stripe window.
+//! the plane refitted, which removes spatter caught in a stripe window, and
+//! cross-sections narrower than [`TRUNCATED_WIDTH`] of the line's median
+//! (a stripe cut lengthwise by the groove) are dropped first.
 //!
 //! Contract: planes `normal · X = d_mm` in the camera frame with `d_mm > 0`
 //! and a unit normal; the fit's `rms_mm` is the RMS point-to-plane distance.
@@ -51,6 +53,9 @@ const THETA_BINS: usize = 180;
 const RHO_STEP: f64 = 2.0;
 /// Points nearer the other line than this (px, beyond the window) are the crossing.
 const CROSSING_MARGIN_PX: f64 = 6.0;
+/// Robust: a stripe cross-section narrower than this fraction of the line's
+/// median core width is truncated (by the groove or a gap) and dropped.
+pub const TRUNCATED_WIDTH: f64 = 0.75;
 /// Each line needs this many stripe points.
 pub const MIN_POINTS_PER_LINE: usize = 20;
 
@@ -155,6 +160,9 @@ pub struct CrossLaserScratch {
     trig: Vec<[f64; 2]>,
     resid: Vec<f64>,
     keep: Vec<Vec3>,
+    widths: Vec<f64>,
+    sorted: Vec<f64>,
+    line3: Vec<Vec3>,
 }
 
 impl CrossLaserScratch {
@@ -197,6 +205,39 @@ pub fn fit_plane(points: &[Vec3]) -> Option<SurfacePlane> {
     Some(SurfacePlane { normal, d_mm: d, rms_mm: lo.max(0.0).sqrt(), points: points.len() })
 }
 
+/// Drops the points of one stripe farther from their 3-D line (the light
+/// plane's trace on the surface) than [`OUTLIER_SIGMAS`] robust sigmas.
+fn trim_to_line(pts: &mut Vec<Vec3>, resid: &mut Vec<f64>, sorted: &mut Vec<f64>) {
+    if pts.len() < 3 {
+        return;
+    }
+    let n = pts.len() as f64;
+    let mean = pts.iter().fold(Vec3::zeros(), |a, p| a + p) / n;
+    let mut cov = Matrix3::zeros();
+    for p in pts.iter() {
+        let d = p - mean;
+        cov += d * d.transpose();
+    }
+    let eig = SymmetricEigen::new(cov);
+    let k = eig.eigenvalues.imax();
+    let dir: Vec3 = eig.eigenvectors.column(k).into_owned();
+    resid.clear();
+    resid.extend(pts.iter().map(|p| {
+        let d = p - mean;
+        (d - dir * d.dot(&dir)).norm()
+    }));
+    sorted.clear();
+    sorted.extend_from_slice(resid);
+    sorted.sort_by(f64::total_cmp);
+    let mad = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    let limit = (OUTLIER_SIGMAS * 1.4826 * mad).max(LINE_FLOOR_MM);
+    let mut keep = resid.iter().map(|&r| r <= limit);
+    pts.retain(|_| keep.next().unwrap_or(false));
+}
+
+/// Robust line trim: never drop points closer than this to the stripe's line (mm).
+const LINE_FLOOR_MM: f64 = 0.003;
+
 /// The groove centre's 3-D point (Eq. 16): the ray of pixel `(u, v)` on the plane.
 pub fn groove_point(plane: &SurfacePlane, rays: &RayTable, u: f64, v: f64) -> Option<Vec3> {
     let lp = LaserPlane {
@@ -219,12 +260,40 @@ fn angle_diff(a: f64, b: f64) -> f64 {
     d.min(std::f64::consts::PI - d)
 }
 
-/// Measures a cross-laser frame into `out`: lines, points, plane.
+/// The groove of the neighbouring USLS frame, whose edges cut the stripes:
+/// centre column per image row and half-width (px).
+#[derive(Debug, Clone, Copy)]
+pub struct GrooveBand<'a> {
+    /// Centre per row (`None`: unknown there).
+    pub centres: &'a [Option<f64>],
+    /// Half the groove width (px).
+    pub half_width_px: f64,
+}
+
+impl GrooveBand<'_> {
+    /// Whether a stripe point at `(u, v)` with a core half-width `reach` touches the groove.
+    fn cuts(&self, u: f64, v: f64, reach: f64) -> bool {
+        let row = v.round();
+        row >= 0.0
+            && self
+                .centres
+                .get(row as usize)
+                .copied()
+                .flatten()
+                .is_some_and(|c| (u - c).abs() < self.half_width_px + reach)
+    }
+}
+
+/// Measures a cross-laser frame into `out`: lines, points, plane. With
+/// `groove` (the neighbouring USLS frame's groove), stripe points whose
+/// window reaches the groove are left out: the groove cuts the stripe there
+/// and the centroid moves to the side that is left.
 pub fn measure_cross_laser(
     img: &GrayImage,
     planes: &[LaserPlane],
     rays: &RayTable,
     p: &CrossLaserParams,
+    groove: Option<GrooveBand<'_>>,
     s: &mut CrossLaserScratch,
     out: &mut CrossLaser,
 ) -> Result<()> {
@@ -272,29 +341,55 @@ pub fn measure_cross_laser(
     let other = [(out.lines[1].theta, out.lines[1].rho), (out.lines[0].theta, out.lines[0].rho)];
     for (k, line) in out.lines.iter_mut().enumerate() {
         let mut buf = std::mem::take(&mut line.points);
-        stripe_points(img, (line.theta, line.rho), other[k], thr, p.window_px, &mut buf);
+        stripe_points(img, (line.theta, line.rho), other[k], thr, p.window_px, &mut buf, &mut s.widths);
+        if p.robust {
+            // A stripe cut by the groove or a gap is narrower than the rest,
+            // and its centroid is pulled to the side that is left.
+            s.sorted.clear();
+            s.sorted.extend_from_slice(&s.widths);
+            s.sorted.sort_by(f64::total_cmp);
+            let median = s.sorted.get(s.sorted.len() / 2).copied().unwrap_or(0.0);
+            let mut keep = s.widths.iter().map(|&wd| wd >= TRUNCATED_WIDTH * median);
+            buf.retain(|_| keep.next().unwrap_or(false));
+        }
+        if let Some(g) = groove {
+            buf.retain(|&[u, v]| !g.cuts(u, v, p.window_px as f64));
+        }
         line.points = buf;
         if line.points.len() < MIN_POINTS_PER_LINE {
             return Err(FeatureError::not_found(
                 "cross-laser stripe points",
-                format!("stripe {} has {} points, expected at least {MIN_POINTS_PER_LINE}", k + 1, line.points.len()),
+                format!(
+                    "stripe {} has {} points clear of the crossing{}, expected at least {MIN_POINTS_PER_LINE}",
+                    k + 1,
+                    line.points.len(),
+                    if groove.is_some() { " and the groove" } else { "" }
+                ),
             ));
         }
         let plane = planes.get(line.plane).ok_or_else(|| FeatureError::calib("laser_planes", "missing plane"))?;
+        s.line3.clear();
         for &[u, v] in &line.points {
             if let Some(x) = rays.triangulate(plane, u, v) {
-                out.points.push(x);
+                s.line3.push(x);
             }
         }
+        if p.robust {
+            for _ in 0..2 {
+                trim_to_line(&mut s.line3, &mut s.resid, &mut s.sorted);
+            }
+        }
+        out.points.extend_from_slice(&s.line3);
     }
     let mut plane = fit_plane(&out.points)
         .ok_or_else(|| FeatureError::not_found("workpiece plane", "the stripe points are collinear"))?;
     if p.robust {
         s.resid.clear();
         s.resid.extend(out.points.iter().map(|x| (plane.normal.dot(x) - plane.d_mm).abs()));
-        let mut sorted = s.resid.clone();
-        sorted.sort_by(f64::total_cmp);
-        let mad = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+        s.sorted.clear();
+        s.sorted.extend_from_slice(&s.resid);
+        s.sorted.sort_by(f64::total_cmp);
+        let mad = s.sorted.get(s.sorted.len() / 2).copied().unwrap_or(0.0);
         let limit = (OUTLIER_SIGMAS * 1.4826 * mad).max(OUTLIER_FLOOR_MM);
         s.keep.clear();
         s.keep.extend(out.points.iter().zip(&s.resid).filter(|(_, r)| **r <= limit).map(|(x, _)| *x));
@@ -397,8 +492,17 @@ fn hough_two(
 }
 
 /// Sub-pixel points along one line: centroids across it, skipping the crossing.
-fn stripe_points(img: &GrayImage, line: (f64, f64), other: (f64, f64), thr: u16, win: usize, buf: &mut Vec<[f64; 2]>) {
+fn stripe_points(
+    img: &GrayImage,
+    line: (f64, f64),
+    other: (f64, f64),
+    thr: u16,
+    win: usize,
+    buf: &mut Vec<[f64; 2]>,
+    widths: &mut Vec<f64>,
+) {
     buf.clear();
+    widths.clear();
     let (w, h) = (img.width(), img.height());
     let (c, s) = (line.0.cos(), line.0.sin());
     let rho = line.1;
@@ -415,34 +519,51 @@ fn stripe_points(img: &GrayImage, line: (f64, f64), other: (f64, f64), thr: u16,
         if (u_at * oc + v_at * os - other.1).abs() < win as f64 + CROSSING_MARGIN_PX {
             continue;
         }
-        let lo = y0.round() as isize - win as isize;
-        let hi = y0.round() as isize + win as isize;
-        if lo < 0 || hi >= m as isize {
-            continue;
-        }
         let pix = |j: usize| {
             let idx = if horizontal { j * w + i } else { i * w + j };
             data.get(idx).copied().unwrap_or(0)
         };
-        let (lo, hi) = (lo as usize, hi as usize);
-        let (mut mn, mut mx) = (u16::MAX, 0u16);
-        for j in lo..=hi {
-            let q = pix(j);
-            mn = mn.min(q);
-            mx = mx.max(q);
+        // Centroid of the core (above half the window's range), re-centred
+        // once so that a Hough line a few pixels off does not truncate the
+        // stripe on one side.
+        let mut centre = y0;
+        let mut found = None;
+        for _ in 0..2 {
+            let lo = centre.round() as isize - win as isize;
+            let hi = centre.round() as isize + win as isize;
+            if lo < 0 || hi >= m as isize {
+                found = None;
+                break;
+            }
+            let (lo, hi) = (lo as usize, hi as usize);
+            let (mut mn, mut mx) = (u16::MAX, 0u16);
+            for j in lo..=hi {
+                let q = pix(j);
+                mn = mn.min(q);
+                mx = mx.max(q);
+            }
+            if mx < thr {
+                found = None;
+                break;
+            }
+            let half = f64::from(mn) + 0.5 * f64::from(mx - mn);
+            let (mut sw, mut swy, mut above) = (0.0, 0.0, 0usize);
+            for j in lo..=hi {
+                let wgt = (f64::from(pix(j)) - half).max(0.0);
+                sw += wgt;
+                swy += wgt * j as f64;
+                above += usize::from(wgt > 0.0);
+            }
+            if !(sw > 0.0) {
+                found = None;
+                break;
+            }
+            centre = swy / sw;
+            found = Some((centre, above as f64));
         }
-        if mx < thr {
-            continue;
-        }
-        let (mut sw, mut swy) = (0.0, 0.0);
-        for j in lo..=hi {
-            let wgt = f64::from(pix(j) - mn);
-            sw += wgt;
-            swy += wgt * j as f64;
-        }
-        if sw > 0.0 {
-            let y = swy / sw;
+        if let Some((y, width)) = found {
             buf.push(if horizontal { [x, y] } else { [y, x] });
+            widths.push(width);
         }
     }
 }

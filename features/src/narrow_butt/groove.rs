@@ -53,6 +53,13 @@ pub const CANNY_HIGH: f32 = 100.0;
 const EDGE_MARGIN_PX: usize = 6;
 /// Pixels on each side beyond the margin that give a side's base level.
 const BASE_PX: usize = 8;
+/// Robust: half-window (rows) of the running median that screens the trace.
+pub const TRACE_WINDOW_ROWS: usize = 15;
+/// Robust: half-window (rows) of the running median of the width: long,
+/// since a spatter streak along one edge narrows the groove over many rows.
+pub const WIDTH_WINDOW_ROWS: usize = 100;
+/// Robust: a centre (or width) this far (px) from the running median is dropped.
+pub const TRACE_OUTLIER_PX: f64 = 1.5;
 /// A row whose base-to-floor contrast is below this (fraction of full scale) has no centre.
 pub const MIN_CONTRAST: f64 = 0.12;
 
@@ -205,6 +212,8 @@ pub struct GrooveTracker {
     perim: Vec<usize>,
     rows: Vec<(usize, usize)>,
     hist: Vec<u32>,
+    window: Vec<f64>,
+    keep: Vec<bool>,
 }
 
 impl GrooveTracker {
@@ -319,6 +328,9 @@ impl GrooveTracker {
         };
         out.region = best;
         self.centres(crop_ref(&self.crop_img)?, roi, best.label, out);
+        if p.method == GrooveMethod::Robust {
+            drop_trace_outliers(out, roi, &mut self.window, &mut self.keep);
+        }
         out.separation = separation(crop_ref(&self.crop_img)?, &self.comps, best.label);
         let mid = ih / 2;
         let found = out.centres.iter().filter(|c| c.is_some()).count();
@@ -412,6 +424,48 @@ impl GrooveTracker {
                 if let Some(slot) = out.widths_px.get_mut(iv) {
                     *slot = Some(width);
                 }
+            }
+        }
+    }
+}
+
+/// Rows whose centre is farther than [`TRACE_OUTLIER_PX`] from the running
+/// median of the trace (±[`TRACE_WINDOW_ROWS`]), or whose width is as far
+/// from the running median width (±[`WIDTH_WINDOW_ROWS`]), lose their
+/// centre: a scratch or spatter touching the groove moves the crossings there.
+fn drop_trace_outliers(out: &mut Groove, roi: Roi, window: &mut Vec<f64>, keep: &mut Vec<bool>) {
+    let rows = roi.v0..roi.v0 + roi.h;
+    keep.clear();
+    for v in rows.clone() {
+        let Some(c) = out.centre_at(v) else {
+            keep.push(false);
+            continue;
+        };
+        window.clear();
+        let lo = v.saturating_sub(TRACE_WINDOW_ROWS).max(roi.v0);
+        let hi = (v + TRACE_WINDOW_ROWS).min(roi.v0 + roi.h - 1);
+        window.extend((lo..=hi).filter_map(|r| out.centre_at(r)));
+        let k = window.len() / 2;
+        let med = if window.is_empty() { c } else { *window.select_nth_unstable_by(k, f64::total_cmp).1 };
+        let ok_centre = (c - med).abs() <= TRACE_OUTLIER_PX;
+        window.clear();
+        let lo = v.saturating_sub(WIDTH_WINDOW_ROWS).max(roi.v0);
+        let hi = (v + WIDTH_WINDOW_ROWS).min(roi.v0 + roi.h - 1);
+        window.extend((lo..=hi).filter_map(|r| out.width_at(r)));
+        let k = window.len() / 2;
+        let ok_width = match (out.width_at(v), window.is_empty()) {
+            (Some(wd), false) => (wd - *window.select_nth_unstable_by(k, f64::total_cmp).1).abs() <= TRACE_OUTLIER_PX,
+            _ => true,
+        };
+        keep.push(ok_centre && ok_width);
+    }
+    for (v, &k) in rows.zip(keep.iter()) {
+        if !k {
+            if let Some(c) = out.centres.get_mut(v) {
+                *c = None;
+            }
+            if let Some(w) = out.widths_px.get_mut(v) {
+                *w = None;
             }
         }
     }

@@ -8,6 +8,7 @@ pub mod cross_laser;
 pub mod groove;
 
 pub use cross_laser::{
-    CrossLaser, CrossLaserParams, CrossLaserScratch, SurfacePlane, fit_plane, groove_point, measure_cross_laser,
+    CrossLaser, CrossLaserParams, CrossLaserScratch, GrooveBand, SurfacePlane, fit_plane, groove_point,
+    measure_cross_laser,
 };
 pub use groove::{Groove, GrooveMethod, GrooveParams, GrooveTracker, Region, Roi};

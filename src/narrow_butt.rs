@@ -1,0 +1,81 @@
+//! `weldsight track narrow-butt` and `weldsight evaluate narrow-butt`: argument
+//! types and the calls into `infer::narrow_butt`.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::{Args, ValueEnum};
+use features::narrow_butt::{CrossLaserParams, GrooveMethod, GrooveParams};
+use infer::narrow_butt::{COLUMNS, StreamOptions, stream_accuracy, track_stream};
+use infer::record::{Format, write_records};
+
+use crate::cli::EXIT_FAILED;
+
+/// Which chain runs on the frames.
+#[derive(Debug, Clone, Copy, ValueEnum, Default, PartialEq, Eq)]
+pub enum NarrowButtMethod {
+    /// weldsight's default: dark threshold, span rule, sub-pixel groove edges, robust plane refit.
+    #[default]
+    Robust,
+    /// The paper's chain: Canny, closing, minimum APR, region centre, single plane fit.
+    Paper,
+}
+
+/// Arguments of `track narrow-butt`.
+#[derive(Debug, Args)]
+pub struct NarrowButtArgs {
+    /// Calibration (two laser planes, tool_from_camera); optional when the frames' sidecars name one.
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
+    /// Stage displacements, CSV `sequence,lx_mm,ly_mm`, for the 3-D groove path (Eq. 23).
+    #[arg(long)]
+    pub stage: Option<PathBuf>,
+    /// Method.
+    #[arg(long, value_enum, default_value_t)]
+    pub method: NarrowButtMethod,
+    /// Output: `table` or `json` (JSON Lines).
+    #[arg(long, default_value = "table", value_parser = ["table", "json"])]
+    pub format: String,
+    /// Directory of the stream's frames (USLS and laser, alternating).
+    pub frames_dir: PathBuf,
+}
+
+impl NarrowButtArgs {
+    fn options(&self) -> StreamOptions {
+        let groove = GrooveParams {
+            method: match self.method {
+                NarrowButtMethod::Robust => GrooveMethod::Robust,
+                NarrowButtMethod::Paper => GrooveMethod::Paper,
+            },
+            ..GrooveParams::default()
+        };
+        let laser = CrossLaserParams { robust: self.method == NarrowButtMethod::Robust, ..CrossLaserParams::default() };
+        StreamOptions { groove, laser, calib: self.calib.clone(), stage: self.stage.clone() }
+    }
+
+    fn format(&self) -> Format {
+        if self.format == "json" { Format::Json } else { Format::Table }
+    }
+}
+
+/// Runs `track narrow-butt`: one record per frame; exit 1 when a frame failed.
+pub fn track(a: &NarrowButtArgs) -> Result<ExitCode> {
+    let records = track_stream(&a.frames_dir, &a.options())?;
+    let mut out = std::io::stdout().lock();
+    write_records(&mut out, &records, a.format(), COLUMNS)?;
+    Ok(if records.iter().all(|r| r.is_ok()) { ExitCode::SUCCESS } else { ExitCode::from(EXIT_FAILED) })
+}
+
+/// Runs `evaluate narrow-butt`: accuracy against the sidecars' truth.
+pub fn evaluate(a: &NarrowButtArgs) -> Result<ExitCode> {
+    let (_, acc) = stream_accuracy(&a.frames_dir, &a.options())?;
+    let mut out = std::io::stdout().lock();
+    if a.format() == Format::Json {
+        writeln!(out, "{}", serde_json::to_string(&acc)?)?;
+    } else {
+        write!(out, "{}", acc.table())?;
+    }
+    Ok(if acc.failed > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+}
