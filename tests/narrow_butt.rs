@@ -154,7 +154,8 @@ fn bad_frames_give_clear_records_and_the_stream_goes_on() -> TestResult {
     one.laser_planes.truncate(1);
     let one_path = dir.join("one-plane.toml");
     save_calibration(&one, &one_path)?;
-    let o = weldsight().args(["track", "narrow-butt", "--format", "json", "--calib"]).arg(&one_path).arg(&good).output()?;
+    let o =
+        weldsight().args(["track", "narrow-butt", "--format", "json", "--calib"]).arg(&one_path).arg(&good).output()?;
     assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
     for l in json_lines(&o)? {
         if l["light"] == "usls" {

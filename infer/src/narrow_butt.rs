@@ -135,7 +135,7 @@ fn frames_of(dir: &Path) -> Result<Vec<std::result::Result<Frame, Record>>> {
         let frame = match load_sidecar(&path) {
             Err(e) => Err(Record::failed(name, e)),
             Ok(None) => Ok(Frame {
-                light: if i % 2 == 0 { Light::Usls } else { Light::Laser },
+                light: if i.is_multiple_of(2) { Light::Usls } else { Light::Laser },
                 sequence: i as u64,
                 calib: None,
                 path,
@@ -144,7 +144,7 @@ fn frames_of(dir: &Path) -> Result<Vec<std::result::Result<Frame, Record>>> {
                 let light = match s.light.as_deref() {
                     Some("usls") => Ok(Light::Usls),
                     Some("laser") => Ok(Light::Laser),
-                    None => Ok(if i % 2 == 0 { Light::Usls } else { Light::Laser }),
+                    None => Ok(if i.is_multiple_of(2) { Light::Usls } else { Light::Laser }),
                     Some(other) => Err(format!(
                         "capture {name}: sidecar `light` is `{other}`; a narrow-butt stream expects `usls` or `laser`"
                     )),

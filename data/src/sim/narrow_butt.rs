@@ -437,7 +437,7 @@ fn render_frame<R: Rng>(
     }
     let mut cov = vec![0.0f32; w * h];
     coverage(&offsets, w, h, wp.width_mm / 2.0, &mut cov);
-    let usls = i % 2 == 0;
+    let usls = i.is_multiple_of(2);
     let welding = i >= wp.arc_from;
     let mut img = vec![0.0f32; w * h];
     let grain = uniform(rng, 1.0, 1.8);
@@ -498,7 +498,7 @@ fn truth_of(sensor: &NarrowButtSensor, wp: &Workpiece, i: usize) -> serde_json::
     let cam = &sensor.camera;
     let n = pose.normal;
     let plane = json!({ "surface_normal": [n.x, n.y, n.z], "surface_d_mm": pose.d });
-    if i % 2 == 1 {
+    if !i.is_multiple_of(2) {
         return plane;
     }
     let offset_at = |u: f64, v: f64| cam.ray(u, v).and_then(|r| pose.hit(&r)).map(|p| pose.offset(&p));
@@ -597,7 +597,7 @@ pub fn simulate_stream(req: &SimRequest) -> Result<SimSummary> {
 }
 
 fn light_of(i: usize) -> &'static str {
-    if i % 2 == 0 { "usls" } else { "laser" }
+    if i.is_multiple_of(2) { "usls" } else { "laser" }
 }
 
 fn write_frame(

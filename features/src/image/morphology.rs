@@ -6,9 +6,10 @@
 //! pixel lies within the square; erosion clears it when any background pixel
 //! of the image does (pixels outside the image count as neither, as in
 //! imageproc). Written here because imageproc's distance-transform closing
-//! costs 10–17 ms at 1600×1200 (DEPENDENCIES.md): this one is separable, each
-//! pass a sliding count along rows then down columns, O(1) per pixel
-//! whatever `r`, into caller-owned buffers. Checked against imageproc's
+//! costs 10–17 ms at 1600×1200 (DEPENDENCIES.md): this one packs rows into
+//! 64-pixel words and is separable — shifted ORs along the row, ORs of
+//! `2r+1` rows down the columns — so a pass costs O(r) word operations per
+//! 64 pixels, into caller-owned buffers. Checked against imageproc's
 //! `close` and a plain reference in property tests.
 
 use super::{BinaryImage, Components, label_components};
@@ -16,9 +17,10 @@ use super::{BinaryImage, Components, label_components};
 /// Scratch of the separable passes, reused across frames.
 #[derive(Debug, Clone, Default)]
 pub struct MorphScratch {
-    tmp: BinaryImage,
     mid: BinaryImage,
-    counts: Vec<u32>,
+    a: Vec<u64>,
+    b: Vec<u64>,
+    row: Vec<u64>,
 }
 
 impl MorphScratch {
@@ -28,85 +30,128 @@ impl MorphScratch {
     }
 }
 
-/// One separable pass: `out[v][u]` is set iff the count of `want` pixels in
-/// the window (rows or columns `±r`) is non-zero (`any`) or, for `any ==
-/// false`, iff it is zero — i.e. dilation of `want = 1` or erosion by
-/// looking for `want = 0`.
-fn pass_rows(src: &BinaryImage, r: usize, dilate: bool, out: &mut BinaryImage) {
+/// Bit 7 of every byte.
+const HIGH_BITS: u64 = 0x8080_8080_8080_8080;
+/// Bits 0..=6 of every byte.
+const LOW_BITS: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+/// Gathers bit 0 of byte `k` into bit `56 + k`.
+const GATHER: u64 = 0x0102_0408_1020_4080;
+
+/// Packs a binary image into rows of 64-pixel words (bit `u % 64` of word
+/// `u / 64`), `invert` complementing the in-image pixels; bits past the
+/// row's end are 0.
+fn pack(src: &BinaryImage, invert: bool, words: usize, out: &mut Vec<u64>) {
     let (w, h) = (src.width(), src.height());
+    out.clear();
+    out.resize(words * h, 0);
+    if w == 0 {
+        return;
+    }
+    for (row, dst) in src.data().chunks_exact(w).zip(out.chunks_exact_mut(words.max(1))) {
+        for (chunk, word) in row.chunks(64).zip(dst.iter_mut()) {
+            let mut m = 0u64;
+            let mut bytes = chunk.chunks_exact(8);
+            for (k, c) in bytes.by_ref().enumerate() {
+                if let Ok(a) = <[u8; 8]>::try_from(c) {
+                    let x = u64::from_le_bytes(a);
+                    let nonzero = (((x & LOW_BITS) + LOW_BITS) | x) & HIGH_BITS;
+                    m |= ((nonzero >> 7).wrapping_mul(GATHER) >> 56) << (8 * k);
+                }
+            }
+            let base = chunk.len() - bytes.remainder().len();
+            for (k, &b) in bytes.remainder().iter().enumerate() {
+                m |= u64::from(b != 0) << (base + k);
+            }
+            let valid = if chunk.len() == 64 { u64::MAX } else { (1u64 << chunk.len()) - 1 };
+            *word = if invert { !m & valid } else { m };
+        }
+    }
+}
+
+/// Unpacks rows of words into `out` (1 = foreground), `invert` complementing.
+fn unpack(bits: &[u64], words: usize, w: usize, h: usize, invert: bool, out: &mut BinaryImage) {
     out.resize_for_overwrite(w, h);
     if w == 0 {
         return;
     }
-    for (srow, drow) in src.data().chunks_exact(w).zip(out.data_mut().chunks_exact_mut(w)) {
-        let hit = |b: u8| if dilate { b != 0 } else { b == 0 };
-        let mut c: usize = srow.iter().take(r + 1).filter(|&&b| hit(b)).count();
-        for u in 0..w {
-            if let Some(d) = drow.get_mut(u) {
-                *d = u8::from(if dilate { c > 0 } else { c == 0 });
-            }
-            if let Some(&b) = srow.get(u + r + 1)
-                && hit(b)
-            {
-                c += 1;
-            }
-            if u >= r
-                && let Some(&b) = srow.get(u - r)
-                && hit(b)
-            {
-                c -= 1;
+    for (dst, src) in out.data_mut().chunks_exact_mut(w).zip(bits.chunks_exact(words.max(1))) {
+        for (chunk, &word) in dst.chunks_mut(64).zip(src) {
+            let word = if invert { !word } else { word };
+            for (k, d) in chunk.iter_mut().enumerate() {
+                *d = ((word >> k) & 1) as u8;
             }
         }
     }
 }
 
-fn pass_cols(src: &BinaryImage, r: usize, dilate: bool, counts: &mut Vec<u32>, out: &mut BinaryImage) {
-    let (w, h) = (src.width(), src.height());
-    out.resize_for_overwrite(w, h);
-    if w == 0 {
+/// Horizontal dilation by `r` of packed rows, in place (uses `tmp`).
+fn dilate_rows_bits(bits: &mut [u64], words: usize, r: usize, tmp: &mut Vec<u64>) {
+    if r == 0 || words == 0 {
         return;
     }
-    counts.clear();
-    counts.resize(w, 0);
-    let flag = |b: u8| u32::from(if dilate { b != 0 } else { b == 0 });
-    for v in 0..=r.min(h.saturating_sub(1)) {
-        if let Some(row) = src.row(v) {
-            for (c, &b) in counts.iter_mut().zip(row) {
-                *c += flag(b);
+    for row in bits.chunks_exact_mut(words) {
+        tmp.clear();
+        tmp.extend_from_slice(row);
+        // One-sided shifts by 1..=r in each direction, across word borders.
+        for k in 1..=r.min(63) {
+            for i in 0..words {
+                let x = tmp.get(i).copied().unwrap_or(0);
+                let prev = if i > 0 { tmp.get(i - 1).copied().unwrap_or(0) } else { 0 };
+                let next = tmp.get(i + 1).copied().unwrap_or(0);
+                let right = (x << k) | (prev >> (64 - k));
+                let left = (x >> k) | (next << (64 - k));
+                if let Some(o) = row.get_mut(i) {
+                    *o |= right | left;
+                }
             }
         }
+        if r > 63 {
+            // Wider than a word: fall back to repeated radius-63 steps.
+            let rest = r - 63;
+            let mut once = row.to_vec();
+            dilate_rows_bits(&mut once, words, rest, tmp);
+            row.copy_from_slice(&once);
+        }
     }
+}
+
+/// Vertical dilation by `r` of packed rows into `out`.
+fn dilate_cols_bits(bits: &[u64], words: usize, h: usize, r: usize, out: &mut Vec<u64>) {
+    out.clear();
+    out.resize(words * h, 0);
     for v in 0..h {
-        if let Some(drow) = out.data_mut().get_mut(v * w..(v + 1) * w) {
-            for (d, &c) in drow.iter_mut().zip(counts.iter()) {
-                *d = u8::from(if dilate { c > 0 } else { c == 0 });
-            }
-        }
-        if let Some(row) = src.row(v + r + 1) {
-            for (c, &b) in counts.iter_mut().zip(row) {
-                *c += flag(b);
-            }
-        }
-        if v >= r
-            && let Some(row) = src.row(v - r)
-        {
-            for (c, &b) in counts.iter_mut().zip(row) {
-                *c -= flag(b);
+        let (lo, hi) = (v.saturating_sub(r), (v + r).min(h.saturating_sub(1)));
+        let Some(dst) = out.get_mut(v * words..(v + 1) * words) else { continue };
+        for vv in lo..=hi {
+            if let Some(src) = bits.get(vv * words..(vv + 1) * words) {
+                for (d, &s) in dst.iter_mut().zip(src) {
+                    *d |= s;
+                }
             }
         }
     }
+}
+
+/// Square dilation of `src` (complemented first when `invert`) into `out`
+/// (complemented back when `invert`): erosion is the complement of the
+/// dilation of the complement, pixels outside the image counting as neither.
+fn square_pass(src: &BinaryImage, r: usize, invert: bool, s: &mut MorphScratch, out: &mut BinaryImage) {
+    let (w, h) = (src.width(), src.height());
+    let words = w.div_ceil(64);
+    pack(src, invert, words, &mut s.a);
+    dilate_rows_bits(&mut s.a, words, r, &mut s.row);
+    dilate_cols_bits(&s.a, words, h, r, &mut s.b);
+    unpack(&s.b, words, w, h, invert, out);
 }
 
 /// Dilation by the `(2r+1)²` square into `out`.
 pub fn dilate_square(src: &BinaryImage, r: usize, s: &mut MorphScratch, out: &mut BinaryImage) {
-    pass_rows(src, r, true, &mut s.tmp);
-    pass_cols(&s.tmp, r, true, &mut s.counts, out);
+    square_pass(src, r, false, s, out);
 }
 
 /// Erosion by the `(2r+1)²` square into `out`.
 pub fn erode_square(src: &BinaryImage, r: usize, s: &mut MorphScratch, out: &mut BinaryImage) {
-    pass_rows(src, r, false, &mut s.tmp);
-    pass_cols(&s.tmp, r, false, &mut s.counts, out);
+    square_pass(src, r, true, s, out);
 }
 
 /// Closing (dilation, then erosion) by the `(2r+1)²` square into `out`.
@@ -237,7 +282,15 @@ mod tests {
                 (Just(w), Just(h), proptest::collection::vec(proptest::bool::weighted(0.3), w * h))
             }),
             r in 0usize..6,
+            wide in proptest::bool::weighted(0.2),
         ) {
+            // Also rows longer than a word and radii beyond a word's reach.
+            let (w, h, bits, r) = if wide {
+                let w2 = w + 130;
+                let mut b2 = vec![false; w2 * h];
+                for v in 0..h { for u in 0..w { b2[v * w2 + u + 65] = bits[v * w + u]; } }
+                (w2, h, b2, r * 14)
+            } else { (w, h, bits, r) };
             let src = binary(w, h, &bits)?;
             let mut s = MorphScratch::new();
             let mut out = BinaryImage::new();
@@ -245,7 +298,7 @@ mod tests {
             let reference = close_square_reference(&src, r);
             prop_assert_eq!(out.data(), reference.data());
             // imageproc caps distances at w + h: below that its closing is exact.
-            if w + h <= r {
+            if w + h <= r || r > 255 {
                 return Ok(());
             }
             let img = image::GrayImage::from_raw(w as u32, h as u32, bits.iter().map(|&b| if b { 255 } else { 0 }).collect())

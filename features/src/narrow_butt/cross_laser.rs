@@ -454,7 +454,9 @@ fn hough_two(
     for &[u, v] in pts {
         let (u, v) = (f64::from(u), f64::from(v));
         for (t, &[c, s]) in trig.iter().enumerate() {
-            let r = ((u * c + v * s + diag) / RHO_STEP).round() as usize;
+            // `+ 0.5` and truncation: the argument is positive, and `round`
+            // is a library call on baseline x86-64.
+            let r = ((u * c + v * s + diag) / RHO_STEP + 0.5) as usize;
             if let Some(a) = acc.get_mut(t * nrho + r) {
                 *a += 1;
             }
@@ -462,18 +464,17 @@ fn hough_two(
     }
     let best = |acc: &[u32], skip: Option<usize>| {
         let mut b: Option<(usize, usize, u32)> = None;
-        for t in 0..THETA_BINS {
+        for (t, cells) in acc.chunks_exact(nrho.max(1)).enumerate() {
             if let Some(t0) = skip {
                 let d = t.abs_diff(t0).min(THETA_BINS - t.abs_diff(t0));
                 if (d as f64) < MIN_CROSS_ANGLE_DEG * THETA_BINS as f64 / 180.0 {
                     continue;
                 }
             }
-            for r in 0..nrho {
-                let a = acc.get(t * nrho + r).copied().unwrap_or(0);
-                if b.is_none_or(|(_, _, bv)| a > bv) {
-                    b = Some((t, r, a));
-                }
+            let top = cells.iter().copied().max().unwrap_or(0);
+            if b.is_none_or(|(_, _, bv)| top > bv) {
+                let r = cells.iter().position(|&a| a == top).unwrap_or(0);
+                b = Some((t, r, top));
             }
         }
         b.filter(|&(_, _, a)| a >= min_votes)
@@ -633,6 +634,7 @@ mod tests {
             &planes,
             &rays,
             &CrossLaserParams::default(),
+            None,
             &mut CrossLaserScratch::new(),
             &mut out,
         )?;
@@ -645,6 +647,7 @@ mod tests {
             &planes,
             &rays,
             &CrossLaserParams::default(),
+            None,
             &mut CrossLaserScratch::new(),
             &mut out,
         )
@@ -657,6 +660,7 @@ mod tests {
             &planes[..1],
             &rays,
             &CrossLaserParams::default(),
+            None,
             &mut CrossLaserScratch::new(),
             &mut out,
         )

@@ -49,15 +49,14 @@ pub const MIN_SPAN: f64 = 0.6;
 pub const CANNY_LOW: f32 = 40.0;
 /// High Canny threshold.
 pub const CANNY_HIGH: f32 = 100.0;
+/// Robust: the row quartile is taken over every this-many pixels.
+const QUARTILE_STEP: usize = 4;
 /// Search margin (px) beyond the region's span in a row for the grey crossings.
 const EDGE_MARGIN_PX: usize = 6;
 /// Pixels on each side beyond the margin that give a side's base level.
 const BASE_PX: usize = 8;
 /// Robust: half-window (rows) of the running median that screens the trace.
 pub const TRACE_WINDOW_ROWS: usize = 15;
-/// Robust: half-window (rows) of the running median of the width: long,
-/// since a spatter streak along one edge narrows the groove over many rows.
-pub const WIDTH_WINDOW_ROWS: usize = 100;
 /// Robust: a centre (or width) this far (px) from the running median is dropped.
 pub const TRACE_OUTLIER_PX: f64 = 1.5;
 /// A row whose base-to-floor contrast is below this (fraction of full scale) has no centre.
@@ -208,7 +207,7 @@ pub struct GrooveTracker {
     holes: HoleScratch,
     canny: CannyScratch,
     morph: MorphScratch,
-    area: Vec<usize>,
+    slot: Vec<bool>,
     perim: Vec<usize>,
     rows: Vec<(usize, usize)>,
     hist: Vec<u32>,
@@ -288,23 +287,33 @@ impl GrooveTracker {
             }
         }
         label_components(&self.closed, &mut self.comps);
-        self.region_stats(roi);
-        // The largest regions above the area threshold, then the minimum APR.
-        for l in 1..self.area.len() {
-            let area = self.area.get(l).copied().unwrap_or(0);
-            if area < p.min_area_px {
-                continue;
+        // The largest regions above the area threshold (sizes come with the
+        // labelling), then their shape figures, then the minimum APR.
+        for l in 1..=self.comps.count() {
+            let area = self.comps.size(u32::try_from(l).unwrap_or(u32::MAX));
+            if area >= p.min_area_px {
+                out.candidates.push(Region {
+                    label: u32::try_from(l).unwrap_or(u32::MAX),
+                    area,
+                    perimeter: 0,
+                    rows: (0, 0),
+                });
             }
-            let r = Region {
-                label: u32::try_from(l).unwrap_or(u32::MAX),
-                area,
-                perimeter: self.perim.get(l).copied().unwrap_or(0),
-                rows: self.rows.get(l).copied().unwrap_or((0, 0)),
-            };
-            out.candidates.push(r);
         }
         out.candidates.sort_by(|a, b| b.area.cmp(&a.area).then(a.label.cmp(&b.label)));
         out.candidates.truncate(p.max_regions);
+        self.slot.clear();
+        self.slot.resize(self.comps.count() + 1, false);
+        for r in &out.candidates {
+            if let Some(f) = self.slot.get_mut(r.label as usize) {
+                *f = true;
+            }
+        }
+        self.region_stats(roi);
+        for r in &mut out.candidates {
+            r.perimeter = self.perim.get(r.label as usize).copied().unwrap_or(0);
+            r.rows = self.rows.get(r.label as usize).copied().unwrap_or((0, 0));
+        }
         let min_rows = (p.min_span * roi.h as f64).ceil() as usize;
         let best = out
             .candidates
@@ -362,11 +371,10 @@ impl GrooveTracker {
         Ok(())
     }
 
-    /// Area, boundary length and row span of every label.
+    /// Boundary length and row span of the labels flagged in `self.slot`
+    /// (the candidates); other labels are skipped at the cost of one compare.
     fn region_stats(&mut self, roi: Roi) {
         let n = self.comps.count() + 1;
-        self.area.clear();
-        self.area.resize(n, 0);
         self.perim.clear();
         self.perim.resize(n, 0);
         self.rows.clear();
@@ -375,10 +383,13 @@ impl GrooveTracker {
         let labels = self.comps.labels();
         for v in 0..h {
             let Some(row) = labels.get(v * w..(v + 1) * w) else { continue };
+            if row.iter().all(|&l| l == 0) {
+                continue;
+            }
             let up = if v > 0 { labels.get((v - 1) * w..v * w) } else { None };
             let down = labels.get((v + 1) * w..(v + 2) * w);
             for (u, &l) in row.iter().enumerate() {
-                if l == 0 {
+                if l == 0 || !self.slot.get(l as usize).copied().unwrap_or(false) {
                     continue;
                 }
                 let li = l as usize;
@@ -388,9 +399,6 @@ impl GrooveTracker {
                     || row.get(u + 1) != Some(&l)
                     || up.and_then(|r| r.get(u)) != Some(&l)
                     || down.and_then(|r| r.get(u)) != Some(&l);
-                if let Some(a) = self.area.get_mut(li) {
-                    *a += 1;
-                }
                 if edge && let Some(p) = self.perim.get_mut(li) {
                     *p += 1;
                 }
@@ -431,10 +439,15 @@ impl GrooveTracker {
 
 /// Rows whose centre is farther than [`TRACE_OUTLIER_PX`] from the running
 /// median of the trace (±[`TRACE_WINDOW_ROWS`]), or whose width is as far
-/// from the running median width (±[`WIDTH_WINDOW_ROWS`]), lose their
+/// from the median width of the whole trace (a spatter streak along one edge
+/// narrows the groove over many rows), lose their
 /// centre: a scratch or spatter touching the groove moves the crossings there.
 fn drop_trace_outliers(out: &mut Groove, roi: Roi, window: &mut Vec<f64>, keep: &mut Vec<bool>) {
     let rows = roi.v0..roi.v0 + roi.h;
+    window.clear();
+    window.extend(rows.clone().filter_map(|r| out.width_at(r)));
+    let k = window.len() / 2;
+    let median_width = (!window.is_empty()).then(|| *window.select_nth_unstable_by(k, f64::total_cmp).1);
     keep.clear();
     for v in rows.clone() {
         let Some(c) = out.centre_at(v) else {
@@ -448,13 +461,8 @@ fn drop_trace_outliers(out: &mut Groove, roi: Roi, window: &mut Vec<f64>, keep: 
         let k = window.len() / 2;
         let med = if window.is_empty() { c } else { *window.select_nth_unstable_by(k, f64::total_cmp).1 };
         let ok_centre = (c - med).abs() <= TRACE_OUTLIER_PX;
-        window.clear();
-        let lo = v.saturating_sub(WIDTH_WINDOW_ROWS).max(roi.v0);
-        let hi = (v + WIDTH_WINDOW_ROWS).min(roi.v0 + roi.h - 1);
-        window.extend((lo..=hi).filter_map(|r| out.width_at(r)));
-        let k = window.len() / 2;
-        let ok_width = match (out.width_at(v), window.is_empty()) {
-            (Some(wd), false) => (wd - *window.select_nth_unstable_by(k, f64::total_cmp).1).abs() <= TRACE_OUTLIER_PX,
+        let ok_width = match (out.width_at(v), median_width) {
+            (Some(wd), Some(m)) => (wd - m).abs() <= TRACE_OUTLIER_PX,
             _ => true,
         };
         keep.push(ok_centre && ok_width);
@@ -485,12 +493,13 @@ fn dark_mask(img: &GrayImage, fraction: f64, hist: &mut Vec<u32>, out: &mut Bina
     for v in 0..h {
         let Some(row) = img.row(v) else { continue };
         hist.iter_mut().for_each(|c| *c = 0);
-        for &x in row {
+        // Every 4th pixel is plenty for a quartile.
+        for &x in row.iter().step_by(QUARTILE_STEP) {
             if let Some(c) = hist.get_mut(usize::from(x >> 8)) {
                 *c += 1;
             }
         }
-        let target = (w * 3 / 4) as u32;
+        let target = (w.div_ceil(QUARTILE_STEP) * 3 / 4) as u32;
         let mut acc = 0u32;
         let mut q = 255usize;
         for (i, &c) in hist.iter().enumerate() {
@@ -555,26 +564,37 @@ fn subpixel_crossings(row: &[u16], lo: usize, hi: usize) -> Option<(f64, f64)> {
         }
     }
     let (xl, xr) = (xl?, xr?);
-    (xr > xl).then(|| (0.5 * (xl + xr), xr - xl))
+    (xr > xl).then_some((0.5 * (xl + xr), xr - xl))
 }
 
 /// Separation degree J = |μ₁ − μ₂| / √(σ₁² + σ₂²) of the base metal (every
 /// pixel of the ROI outside the groove region) and the groove region.
 fn separation(img: &GrayImage, comps: &Components, label: u32) -> f64 {
-    let (mut s, mut ss, mut n) = ([0.0f64; 2], [0.0f64; 2], [0usize; 2]);
-    for (&x, &l) in img.data().iter().zip(comps.labels()) {
-        let k = usize::from(l == label);
-        let x = f64::from(x) / 257.0;
-        if let (Some(a), Some(b), Some(c)) = (s.get_mut(k), ss.get_mut(k), n.get_mut(k)) {
-            *a += x;
-            *b += x * x;
-            *c += 1;
+    // Integer sums of 8-bit values: exact, and vectorisable.
+    let (mut s, mut ss, mut n) = ([0u64; 2], [0u64; 2], [0u64; 2]);
+    for (px, lb) in img.data().chunks(4096).zip(comps.labels().chunks(4096)) {
+        let (mut s1, mut ss1, mut n1) = (0u64, 0u64, 0u64);
+        let (mut s0, mut ss0) = (0u64, 0u64);
+        for (&x, &l) in px.iter().zip(lb) {
+            let x = u64::from(x >> 8);
+            let g = u64::from(l == label);
+            s1 += x * g;
+            ss1 += x * x * g;
+            n1 += g;
+            s0 += x;
+            ss0 += x * x;
         }
+        s[1] += s1;
+        ss[1] += ss1;
+        n[1] += n1;
+        s[0] += s0 - s1;
+        ss[0] += ss0 - ss1;
+        n[0] += px.len() as u64 - n1;
     }
     let stats = |k: usize| {
         let nn = n[k].max(1) as f64;
-        let m = s[k] / nn;
-        (m, (ss[k] / nn - m * m).max(0.0))
+        let m = s[k] as f64 / nn;
+        (m, (ss[k] as f64 / nn - m * m).max(0.0))
     };
     let ((m1, v1), (m2, v2)) = (stats(0), stats(1));
     let den = (v1 + v2).sqrt();
