@@ -386,6 +386,7 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
         }
         writeln!(out)?;
     }
+    crate::narrow_butt::demo(&a.out, a.count, a.seed, &mut out)?;
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", display(&a.out.join("bead-shift0")))?;
     Ok(ExitCode::SUCCESS)
 }

@@ -2,11 +2,12 @@
 //! types and the calls into `infer::narrow_butt`.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
+use data::sim::{Scene, SimRequest, simulate};
 use features::narrow_butt::{CrossLaserParams, GrooveMethod, GrooveParams};
 use infer::narrow_butt::{COLUMNS, StreamOptions, stream_accuracy, track_stream};
 use infer::record::{Format, write_records};
@@ -78,4 +79,44 @@ pub fn evaluate(a: &NarrowButtArgs) -> Result<ExitCode> {
         write!(out, "{}", acc.table())?;
     }
     Ok(if acc.failed > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+}
+
+/// Frames of a demo stream: two per `--count`, at least 4 and at most 40
+/// (1600×1200 frames are large).
+fn demo_frames(count: usize) -> usize {
+    (2 * count).clamp(4, 40)
+}
+
+/// The demo's narrow-butt part: a stream at shift 0 and one at shift 1,
+/// tracked and compared with the truth by both methods.
+pub fn demo(root: &Path, count: usize, seed: u64, out: &mut dyn Write) -> Result<()> {
+    for (k, shift) in [0u8, 1].into_iter().enumerate() {
+        let name = format!("narrow-butt-shift{shift}");
+        let dir = root.join(&name);
+        let frames = demo_frames(count);
+        let req = SimRequest {
+            scene: Scene::NarrowButt,
+            count: frames,
+            seed: seed + 100 + k as u64,
+            shift,
+            out: dir.clone(),
+        };
+        simulate(&req).with_context(|| format!("simulating {}", dir.display()))?;
+        writeln!(out, "== {name}: {frames} simulated frames (USLS and cross laser) in {}", dir.display())?;
+        for (label, method) in [("robust", NarrowButtMethod::Robust), ("paper", NarrowButtMethod::Paper)] {
+            let args =
+                NarrowButtArgs { calib: None, stage: None, method, format: "table".into(), frames_dir: dir.clone() };
+            let (_, acc) = stream_accuracy(&dir, &args.options())?;
+            writeln!(out, "-- method {label}")?;
+            write!(out, "{}", acc.table())?;
+        }
+        writeln!(out)?;
+    }
+    writeln!(
+        out,
+        "Track a stream yourself: weldsight track narrow-butt {} --stage {}",
+        root.join("narrow-butt-shift0").display(),
+        root.join("narrow-butt-shift0").join(data::sim::narrow_butt::STAGE_FILE).display()
+    )?;
+    Ok(())
 }

@@ -36,6 +36,8 @@ use serde_json::{Map, Value, json};
 use crate::record::Record;
 use crate::{InferError, Result};
 
+/// Rows on each side of a row missing its centre that give it one by a local quadratic fit.
+const NEAR_ROWS: usize = 150;
 /// Rows above and below the middle row that give the groove's direction for its width.
 const DIRECTION_ROWS: usize = 40;
 
@@ -280,14 +282,17 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
                 Ok(()) => {
                     let elapsed = start.elapsed().as_micros() as u64;
                     let mid = img.height() / 2;
-                    let Some(u_mid) = groove.centre_at(mid) else {
-                        records.push(Record::failed(name, "USLS frame: groove not found at the middle row"));
+                    let Some(u_mid) = groove.centre_near(mid, NEAR_ROWS) else {
+                        records.push(Record::failed(
+                            name,
+                            format!("USLS frame: groove not found within {NEAR_ROWS} rows of the middle row"),
+                        ));
                         continue;
                     };
-                    let row = |v: usize| groove.centre_at(v);
+                    let row = |v: usize| groove.centre_near(v, NEAR_ROWS);
                     let gf = GrooveFrame {
                         u_mid,
-                        width_px: groove.width_at(mid),
+                        width_px: groove.width_near(mid, NEAR_ROWS),
                         edge_rows: [row(mid.saturating_sub(DIRECTION_ROWS)), row(mid + DIRECTION_ROWS)],
                         separation: groove.separation,
                         apr: groove.region.apr(),

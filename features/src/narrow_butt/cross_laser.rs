@@ -7,7 +7,8 @@
 //!
 //! Hough input: every [`CrossLaserParams::scan_step`]-th row and column is
 //! scanned for runs of bright pixels no longer than
-//! [`CrossLaserParams::max_run_px`]; each run's centre votes (θ in 1°
+//! [`CrossLaserParams::max_run_px`] and dark again on both sides (a ridge,
+//! not the edge of a glare field); each run's centre votes (θ in 1°
 //! bins, ρ in 2 px bins). The second line must differ from the first by at
 //! least [`MIN_CROSS_ANGLE_DEG`]. Stripe points: along each line, the
 //! intensity centroid above the window's minimum across a window of
@@ -31,12 +32,16 @@ use crate::camera::{LaserPlane, RayTable, Vec3};
 use crate::image::GrayImage;
 use crate::{FeatureError, Result};
 
-/// Bright threshold of the stripes, fraction of full scale.
-pub const THRESHOLD: f64 = 0.35;
+/// A stripe is brighter than its scan line's median by this fraction of full scale.
+pub const THRESHOLD: f64 = 0.3;
+/// Voting threshold ceiling (full scale): a saturated stripe still votes on a bright line.
+const RIDGE_CEILING: u16 = 62_000;
 /// Rows and columns scanned for Hough votes.
 pub const SCAN_STEP: usize = 4;
 /// Runs longer than this (px) lie along a stripe, not across it.
 pub const MAX_RUN_PX: usize = 60;
+/// A voting run must be below the threshold this far (px, or its own length) on both sides.
+const RIDGE_GAP_PX: usize = 8;
 /// Half-window (px) across a stripe for its centroid.
 pub const WINDOW_PX: usize = 16;
 /// The two stripes of a cross differ by at least this angle.
@@ -56,13 +61,20 @@ const CROSSING_MARGIN_PX: f64 = 6.0;
 /// Robust: a stripe cross-section narrower than this fraction of the line's
 /// median core width is truncated (by the groove or a gap) and dropped.
 pub const TRUNCATED_WIDTH: f64 = 0.75;
+/// Each stripe's points must cover this length of the surface (mm): two
+/// short stubs do not fix a plane.
+pub const MIN_STRIPE_EXTENT_MM: f64 = 2.0;
+/// The points of both stripes must spread this far (mm) across their main
+/// direction, or they fix no plane.
+pub const MIN_SPREAD_MM: f64 = 1.0;
 /// Each line needs this many stripe points.
 pub const MIN_POINTS_PER_LINE: usize = 20;
 
 /// Parameters; `Default` gives the documented constants.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CrossLaserParams {
-    /// Bright threshold, fraction of full scale, (0, 1).
+    /// Contrast of a stripe over its scan line's median, fraction of full scale, (0, 1);
+    /// also the least peak of a stripe cross-section.
     pub threshold: f64,
     /// Scan step (px, ≥ 1).
     pub scan_step: usize,
@@ -131,6 +143,9 @@ pub struct SurfacePlane {
     pub rms_mm: f64,
     /// Points used.
     pub points: usize,
+    /// Spread of the points across their main direction (mm, √ of the
+    /// middle eigenvalue): small when they nearly lie on one line.
+    pub spread_mm: f64,
 }
 
 impl SurfacePlane {
@@ -202,7 +217,7 @@ pub fn fit_plane(points: &[Vec3]) -> Option<SurfacePlane> {
         normal = -normal;
         d = -d;
     }
-    Some(SurfacePlane { normal, d_mm: d, rms_mm: lo.max(0.0).sqrt(), points: points.len() })
+    Some(SurfacePlane { normal, d_mm: d, rms_mm: lo.max(0.0).sqrt(), points: points.len(), spread_mm: mid.sqrt() })
 }
 
 /// Drops the points of one stripe farther from their 3-D line (the light
@@ -316,7 +331,7 @@ pub fn measure_cross_laser(
         });
     }
     let thr = (p.threshold * 65535.0) as u16;
-    collect_votes(img, thr, p, &mut s.votes);
+    collect_votes(img, p, &mut s.votes);
     let lines = hough_two(&s.votes, w, h, p.min_votes, &mut s.acc, &mut s.trig);
     for &(theta, rho, votes) in &lines {
         out.lines.push(StripeLine { theta, rho, votes, plane: 0, points: Vec::new() });
@@ -379,6 +394,27 @@ pub fn measure_cross_laser(
                 trim_to_line(&mut s.line3, &mut s.resid, &mut s.sorted);
             }
         }
+        if s.line3.len() < MIN_POINTS_PER_LINE {
+            return Err(FeatureError::not_found(
+                "cross-laser stripe points",
+                format!(
+                    "stripe {} keeps {} triangulated points, expected at least {MIN_POINTS_PER_LINE}",
+                    k + 1,
+                    s.line3.len()
+                ),
+            ));
+        }
+        let (a, b) = (s.line3.first().copied(), s.line3.last().copied());
+        let extent = a.zip(b).map_or(0.0, |(a, b)| (a - b).norm());
+        if extent < MIN_STRIPE_EXTENT_MM {
+            return Err(FeatureError::not_found(
+                "cross-laser stripe points",
+                format!(
+                    "stripe {} covers {extent:.2} mm of the surface, expected at least {MIN_STRIPE_EXTENT_MM} mm",
+                    k + 1
+                ),
+            ));
+        }
         out.points.extend_from_slice(&s.line3);
     }
     let mut plane = fit_plane(&out.points)
@@ -399,23 +435,62 @@ pub fn measure_cross_laser(
             plane = refit;
         }
     }
+    if plane.spread_mm < MIN_SPREAD_MM {
+        return Err(FeatureError::not_found(
+            "workpiece plane",
+            format!(
+                "the stripe points spread {:.2} mm across their line, expected at least {MIN_SPREAD_MM} mm (one stripe is mostly hidden)",
+                plane.spread_mm
+            ),
+        ));
+    }
     out.plane = Some(plane);
     Ok(())
 }
 
-/// Centres of short bright runs along every `scan_step`-th row and column.
-fn collect_votes(img: &GrayImage, thr: u16, p: &CrossLaserParams, out: &mut Vec<[f32; 2]>) {
+/// Median (high byte) of every 4th value of a scan line, at full scale.
+fn line_median(len: usize, at: &dyn Fn(usize) -> u16, hist: &mut [u32; 256]) -> u32 {
+    hist.iter_mut().for_each(|h| *h = 0);
+    let mut n = 0u32;
+    for i in (0..len).step_by(4) {
+        if let Some(h) = hist.get_mut(usize::from(at(i) >> 8)) {
+            *h += 1;
+        }
+        n += 1;
+    }
+    let mut acc = 0u32;
+    for (b, &h) in hist.iter().enumerate() {
+        acc += h;
+        if 2 * acc > n {
+            return (b as u32) << 8;
+        }
+    }
+    0
+}
+
+/// Centres of short bright runs along every `scan_step`-th row and column:
+/// brighter than the scan line's median by `threshold` (full scale), no
+/// longer than `max_run_px`, and dark again on both sides.
+fn collect_votes(img: &GrayImage, p: &CrossLaserParams, out: &mut Vec<[f32; 2]>) {
     out.clear();
     let (w, h) = (img.width(), img.height());
     let data = img.data();
-    let push_runs = |len: usize, at: &dyn Fn(usize) -> u16, place: &mut dyn FnMut(f64)| {
+    let contrast = (p.threshold * 65535.0) as u32;
+    let mut hist = [0u32; 256];
+    let mut push_runs = |len: usize, at: &dyn Fn(usize) -> u16, place: &mut dyn FnMut(f64)| {
+        let thr = (line_median(len, at, &mut hist) + contrast).min(u32::from(RIDGE_CEILING));
         let mut start: Option<usize> = None;
         for i in 0..=len {
-            let on = i < len && at(i) >= thr;
+            let on = i < len && u32::from(at(i)) >= thr;
             match (on, start) {
                 (true, None) => start = Some(i),
                 (false, Some(s0)) => {
-                    if i - s0 <= p.max_run_px {
+                    // A stripe is a ridge: dark again on both sides. The edge
+                    // of a glare field or a bright region is a step and does
+                    // not vote.
+                    let gap = (i - s0).max(RIDGE_GAP_PX);
+                    let dark = |j: Option<usize>| j.is_some_and(|j| j < len && u32::from(at(j)) < thr);
+                    if i - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(i - 1 + gap)) {
                         place((s0 + i - 1) as f64 / 2.0);
                     }
                     start = None;

@@ -37,8 +37,11 @@ pub const ROI_FRACTION: f64 = 0.5;
 pub const MAX_REGIONS: usize = 5;
 /// Regions smaller than this (pixels) are isolated noise (the paper's area threshold).
 pub const MIN_AREA_PX: usize = 600;
-/// Closing radius of the paper's chain: joins groove edges up to 2r px apart (≈ 0.25 mm at 12.5 µm/px).
-pub const CLOSE_RADIUS_PX: usize = 10;
+/// Closing radius of the paper's chain (the paper does not state it): joins
+/// groove edges up to 2r px apart, 0.5 mm at 12.5 µm/px. Wider grooves stay
+/// two edge lines; a radius for 0.8 mm (34 px) merges the groove with the
+/// stains and scratches around it on the simulated plates.
+pub const CLOSE_RADIUS_PX: usize = 20;
 /// Closing radius of the robust chain (heals spatter and noise breaks).
 pub const ROBUST_CLOSE_RADIUS_PX: usize = 2;
 /// Robust: a pixel is dark below this fraction of its row's upper quartile.
@@ -59,6 +62,8 @@ const BASE_PX: usize = 8;
 pub const TRACE_WINDOW_ROWS: usize = 15;
 /// Robust: a centre (or width) this far (px) from the running median is dropped.
 pub const TRACE_OUTLIER_PX: f64 = 1.5;
+/// [`Groove::centre_near`] needs this many rows with a centre on each side.
+pub const MIN_NEAR_ROWS: usize = 8;
 /// A row whose base-to-floor contrast is below this (fraction of full scale) has no centre.
 pub const MIN_CONTRAST: f64 = 0.12;
 
@@ -191,6 +196,32 @@ impl Groove {
     /// Width at row `v` (px), if found.
     pub fn width_at(&self, v: usize) -> Option<f64> {
         self.widths_px.get(v).copied().flatten()
+    }
+
+    /// Centre at row `v`, or, where that row has none (spatter, a dropped
+    /// outlier), the least-squares quadratic through the centres within
+    /// `±half_window` rows evaluated at `v`, when at least
+    /// [`MIN_NEAR_ROWS`] rows on each side have one.
+    pub fn centre_near(&self, v: usize, half_window: usize) -> Option<f64> {
+        self.centre_at(v).or_else(|| self.near_fit(v, half_window, &self.centres))
+    }
+
+    /// Width at row `v`, or the local fit of the widths as [`Groove::centre_near`].
+    pub fn width_near(&self, v: usize, half_window: usize) -> Option<f64> {
+        self.width_at(v).or_else(|| self.near_fit(v, half_window, &self.widths_px))
+    }
+
+    fn near_fit(&self, v: usize, half_window: usize, values: &[Option<f64>]) -> Option<f64> {
+        let lo = v.saturating_sub(half_window);
+        let pts: Vec<[f64; 2]> =
+            (lo..=v + half_window).filter_map(|r| values.get(r).copied().flatten().map(|c| [r as f64, c])).collect();
+        let below = pts.iter().filter(|p| p[0] < v as f64).count();
+        if below < MIN_NEAR_ROWS || pts.len() - below < MIN_NEAR_ROWS {
+            return None;
+        }
+        // Rows relative to v keep the normal equations well conditioned.
+        let rel: Vec<[f64; 2]> = pts.iter().map(|p| [p[0] - v as f64, p[1]]).collect();
+        crate::fit::fit_polynomial(&rel, None, 2).map(|q| q.at(0.0))
     }
 }
 
@@ -346,7 +377,7 @@ impl GrooveTracker {
         if found == 0 {
             return Err(FeatureError::not_found("groove", "the groove region has no row with a usable contrast"));
         }
-        self.last_u = out.centre_at(mid).or_else(|| {
+        self.last_u = out.centre_near(mid, roi.h / 4).or_else(|| {
             let (s, n) = out.centres.iter().flatten().fold((0.0, 0usize), |(s, n), &c| (s + c, n + 1));
             (n > 0).then(|| s / n as f64)
         });
