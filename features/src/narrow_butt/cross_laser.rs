@@ -170,7 +170,7 @@ pub struct CrossLaser {
 /// Buffers of [`measure_cross_laser`].
 #[derive(Debug, Clone, Default)]
 pub struct CrossLaserScratch {
-    acc: Vec<u32>,
+    acc: Vec<u16>,
     votes: Vec<[f32; 2]>,
     trig: Vec<[f64; 2]>,
     resid: Vec<f64>,
@@ -178,6 +178,10 @@ pub struct CrossLaserScratch {
     widths: Vec<f64>,
     sorted: Vec<f64>,
     line3: Vec<Vec3>,
+    cols: Vec<usize>,
+    col_hist: Vec<u32>,
+    col_thr: Vec<u32>,
+    col_start: Vec<Option<usize>>,
 }
 
 impl CrossLaserScratch {
@@ -243,11 +247,19 @@ fn trim_to_line(pts: &mut Vec<Vec3>, resid: &mut Vec<f64>, sorted: &mut Vec<f64>
     }));
     sorted.clear();
     sorted.extend_from_slice(resid);
-    sorted.sort_by(f64::total_cmp);
-    let mad = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    let mad = median_of(sorted);
     let limit = (OUTLIER_SIGMAS * 1.4826 * mad).max(LINE_FLOOR_MM);
     let mut keep = resid.iter().map(|&r| r <= limit);
     pts.retain(|_| keep.next().unwrap_or(false));
+}
+
+/// The upper median of `v` (reordered), 0 when empty; O(n).
+fn median_of(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let k = v.len() / 2;
+    *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// Robust line trim: never drop points closer than this to the stripe's line (mm).
@@ -331,7 +343,7 @@ pub fn measure_cross_laser(
         });
     }
     let thr = (p.threshold * 65535.0) as u16;
-    collect_votes(img, p, &mut s.votes);
+    collect_votes(img, p, s);
     let lines = hough_two(&s.votes, w, h, p.min_votes, &mut s.acc, &mut s.trig);
     for &(theta, rho, votes) in &lines {
         out.lines.push(StripeLine { theta, rho, votes, plane: 0, points: Vec::new() });
@@ -362,8 +374,7 @@ pub fn measure_cross_laser(
             // and its centroid is pulled to the side that is left.
             s.sorted.clear();
             s.sorted.extend_from_slice(&s.widths);
-            s.sorted.sort_by(f64::total_cmp);
-            let median = s.sorted.get(s.sorted.len() / 2).copied().unwrap_or(0.0);
+            let median = median_of(&mut s.sorted);
             let mut keep = s.widths.iter().map(|&wd| wd >= TRUNCATED_WIDTH * median);
             buf.retain(|_| keep.next().unwrap_or(false));
         }
@@ -424,8 +435,7 @@ pub fn measure_cross_laser(
         s.resid.extend(out.points.iter().map(|x| (plane.normal.dot(x) - plane.d_mm).abs()));
         s.sorted.clear();
         s.sorted.extend_from_slice(&s.resid);
-        s.sorted.sort_by(f64::total_cmp);
-        let mad = s.sorted.get(s.sorted.len() / 2).copied().unwrap_or(0.0);
+        let mad = median_of(&mut s.sorted);
         let limit = (OUTLIER_SIGMAS * 1.4826 * mad).max(OUTLIER_FLOOR_MM);
         s.keep.clear();
         s.keep.extend(out.points.iter().zip(&s.resid).filter(|(_, r)| **r <= limit).map(|(x, _)| *x));
@@ -471,10 +481,10 @@ fn line_median(len: usize, at: &dyn Fn(usize) -> u16, hist: &mut [u32; 256]) -> 
 /// Centres of short bright runs along every `scan_step`-th row and column:
 /// brighter than the scan line's median by `threshold` (full scale), no
 /// longer than `max_run_px`, and dark again on both sides.
-fn collect_votes(img: &GrayImage, p: &CrossLaserParams, out: &mut Vec<[f32; 2]>) {
+fn collect_votes(img: &GrayImage, p: &CrossLaserParams, s: &mut CrossLaserScratch) {
+    let out = &mut s.votes;
     out.clear();
     let (w, h) = (img.width(), img.height());
-    let data = img.data();
     let contrast = (p.threshold * 65535.0) as u32;
     let mut hist = [0u32; 256];
     let mut push_runs = |len: usize, at: &dyn Fn(usize) -> u16, place: &mut dyn FnMut(f64)| {
@@ -503,8 +513,72 @@ fn collect_votes(img: &GrayImage, p: &CrossLaserParams, out: &mut Vec<[f32; 2]>)
         let Some(row) = img.row(v) else { continue };
         push_runs(w, &|u| row.get(u).copied().unwrap_or(0), &mut |u| out.push([u as f32, v as f32]));
     }
-    for u in (0..w).step_by(p.scan_step) {
-        push_runs(h, &|v| data.get(v * w + u).copied().unwrap_or(0), &mut |v| out.push([u as f32, v as f32]));
+    // Columns: scanned row by row for all of them at once (a column walk
+    // would touch a new cache line per pixel), then each run checked.
+    s.cols.clear();
+    s.cols.extend((0..w).step_by(p.scan_step));
+    s_cols(img, p, contrast, s);
+}
+
+/// The column half of [`collect_votes`], row-major, into `s.votes`.
+fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLaserScratch) {
+    let (w, h) = (img.width(), img.height());
+    let data = img.data();
+    let cols = &s.cols;
+    let out = &mut s.votes;
+    let n = cols.len();
+    // Per-column medians from every 4th row.
+    let hist = &mut s.col_hist;
+    hist.clear();
+    hist.resize(n * 256, 0);
+    let mut count = 0u32;
+    for v in (0..h).step_by(4) {
+        let Some(row) = img.row(v) else { continue };
+        for (j, &u) in cols.iter().enumerate() {
+            let b = usize::from(row.get(u).copied().unwrap_or(0) >> 8);
+            if let Some(c) = hist.get_mut(j * 256 + b) {
+                *c += 1;
+            }
+        }
+        count += 1;
+    }
+    let thr = &mut s.col_thr;
+    thr.clear();
+    thr.extend((0..n).map(|j| {
+        let mut acc = 0u32;
+        let mut m = 0u32;
+        for (b, &c) in hist.get(j * 256..(j + 1) * 256).unwrap_or(&[]).iter().enumerate() {
+            acc += c;
+            if 2 * acc > count {
+                m = (b as u32) << 8;
+                break;
+            }
+        }
+        (m + contrast).min(u32::from(RIDGE_CEILING))
+    }));
+    let start = &mut s.col_start;
+    start.clear();
+    start.resize(n, None);
+    let at = |u: usize, v: usize| u32::from(data.get(v * w + u).copied().unwrap_or(0));
+    for v in 0..=h {
+        let row = img.row(v);
+        for (j, &u) in cols.iter().enumerate() {
+            let t = thr.get(j).copied().unwrap_or(u32::MAX);
+            let on = row.and_then(|r| r.get(u)).is_some_and(|&x| u32::from(x) >= t);
+            let Some(st) = start.get_mut(j) else { continue };
+            match (on, *st) {
+                (true, None) => *st = Some(v),
+                (false, Some(s0)) => {
+                    let gap = (v - s0).max(RIDGE_GAP_PX);
+                    let dark = |k: Option<usize>| k.is_some_and(|k| k < h && at(u, k) < t);
+                    if v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
+                        out.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
+                    }
+                    *st = None;
+                }
+                _ => {}
+            }
+        }
     }
 }
 
@@ -514,7 +588,7 @@ fn hough_two(
     w: usize,
     h: usize,
     min_votes: u32,
-    acc: &mut Vec<u32>,
+    acc: &mut Vec<u16>,
     trig: &mut Vec<[f64; 2]>,
 ) -> Vec<(f64, f64, u32)> {
     let diag = ((w * w + h * h) as f64).sqrt();
@@ -533,11 +607,11 @@ fn hough_two(
             // is a library call on baseline x86-64.
             let r = ((u * c + v * s + diag) / RHO_STEP + 0.5) as usize;
             if let Some(a) = acc.get_mut(t * nrho + r) {
-                *a += 1;
+                *a = a.saturating_add(1);
             }
         }
     }
-    let best = |acc: &[u32], skip: Option<usize>| {
+    let best = |acc: &[u16], skip: Option<usize>| {
         let mut b: Option<(usize, usize, u32)> = None;
         for (t, cells) in acc.chunks_exact(nrho.max(1)).enumerate() {
             if let Some(t0) = skip {
@@ -546,9 +620,10 @@ fn hough_two(
                     continue;
                 }
             }
-            let top = cells.iter().copied().max().unwrap_or(0);
+            let top16 = cells.iter().copied().max().unwrap_or(0);
+            let top = u32::from(top16);
             if b.is_none_or(|(_, _, bv)| top > bv) {
-                let r = cells.iter().position(|&a| a == top).unwrap_or(0);
+                let r = cells.iter().position(|&a| a == top16).unwrap_or(0);
                 b = Some((t, r, top));
             }
         }
