@@ -345,7 +345,7 @@ pub fn measure_cross_laser(
     let thr = (p.threshold * 65535.0) as u16;
     collect_votes(img, p, s);
     let lines = hough_two(&s.votes, w, h, p.min_votes, &mut s.acc, &mut s.trig);
-    for &(theta, rho, votes) in &lines {
+    for &(theta, rho, votes) in lines.iter().flatten() {
         out.lines.push(StripeLine { theta, rho, votes, plane: 0, points: Vec::new() });
     }
     if out.lines.len() < 2 {
@@ -590,7 +590,7 @@ fn hough_two(
     min_votes: u32,
     acc: &mut Vec<u16>,
     trig: &mut Vec<[f64; 2]>,
-) -> Vec<(f64, f64, u32)> {
+) -> [Option<(f64, f64, u32)>; 2] {
     let diag = ((w * w + h * h) as f64).sqrt();
     let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
     acc.clear();
@@ -632,14 +632,9 @@ fn hough_two(
     let to_line = |(t, r, a): (usize, usize, u32)| {
         (t as f64 * std::f64::consts::PI / THETA_BINS as f64, r as f64 * RHO_STEP - diag, a)
     };
-    let mut out = Vec::with_capacity(2);
-    if let Some(first) = best(acc, None) {
-        out.push(to_line(first));
-        if let Some(second) = best(acc, Some(first.0)) {
-            out.push(to_line(second));
-        }
-    }
-    out
+    let first = best(acc, None);
+    let second = first.and_then(|f| best(acc, Some(f.0)));
+    [first.map(to_line), second.map(to_line)]
 }
 
 /// Sub-pixel points along one line: centroids across it, skipping the crossing.
