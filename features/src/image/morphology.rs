@@ -17,7 +17,6 @@ use super::{BinaryImage, Components, label_components};
 /// Scratch of the separable passes, reused across frames.
 #[derive(Debug, Clone, Default)]
 pub struct MorphScratch {
-    mid: BinaryImage,
     a: Vec<u64>,
     b: Vec<u64>,
     row: Vec<u64>,
@@ -154,12 +153,25 @@ pub fn erode_square(src: &BinaryImage, r: usize, s: &mut MorphScratch, out: &mut
     square_pass(src, r, true, s, out);
 }
 
-/// Closing (dilation, then erosion) by the `(2r+1)²` square into `out`.
+/// Closing (dilation, then erosion) by the `(2r+1)²` square into `out`;
+/// the image stays packed between the two.
 pub fn close_square(src: &BinaryImage, r: usize, s: &mut MorphScratch, out: &mut BinaryImage) {
-    let mut mid = std::mem::take(&mut s.mid);
-    dilate_square(src, r, s, &mut mid);
-    erode_square(&mid, r, s, out);
-    s.mid = mid;
+    let (w, h) = (src.width(), src.height());
+    let words = w.div_ceil(64);
+    pack(src, false, words, &mut s.a);
+    dilate_rows_bits(&mut s.a, words, r, &mut s.row);
+    dilate_cols_bits(&s.a, words, h, r, &mut s.b);
+    // Erosion: dilate the in-image complement, complement back on unpacking.
+    let tail = w % 64;
+    for row in s.b.chunks_exact_mut(words.max(1)) {
+        for (i, x) in row.iter_mut().enumerate() {
+            let valid = if i + 1 == words && tail != 0 { (1u64 << tail) - 1 } else { u64::MAX };
+            *x = !*x & valid;
+        }
+    }
+    dilate_rows_bits(&mut s.b, words, r, &mut s.row);
+    dilate_cols_bits(&s.b, words, h, r, &mut s.a);
+    unpack(&s.a, words, w, h, true, out);
 }
 
 /// Scratch of [`fill_holes`].
