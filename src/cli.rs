@@ -56,8 +56,38 @@ enum Command {
     /// Compare measurements with the truth in a directory.
     #[command(subcommand)]
     Evaluate(EvaluateCommand),
+    /// Track seams over a stream of frames.
+    #[command(subcommand)]
+    Track(TrackCommand),
     /// Simulate, measure and evaluate end to end.
     Demo(DemoArgs),
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default, PartialEq, Eq)]
+enum MultipassMethodArg {
+    /// weldsight's default: sub-pixel stripe and borders, gap-aware candidates.
+    #[default]
+    Robust,
+    /// Zeng et al.'s steps as written.
+    Paper,
+}
+
+#[derive(Debug, Subcommand)]
+enum TrackCommand {
+    /// Multi-pass bead borders from strobed L1 / L2 / L3 frames (one record per frame set).
+    Multipass {
+        /// Calibration file (TOML or JSON) with the laser plane.
+        #[arg(long)]
+        calib: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t)]
+        format: OutputFormat,
+        /// Method.
+        #[arg(long, value_enum, default_value_t)]
+        method: MultipassMethodArg,
+        /// Directory of frames with sidecars (`light`, `sequence`).
+        frames_dir: PathBuf,
+    },
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -68,6 +98,8 @@ enum SimKind {
     Bead,
     /// Laser-profiler sections of welds between bevelled plates.
     Profile,
+    /// Strobed L1 / L2 / L3 frames of a multi-pass weld (one stream; see --frames).
+    Multipass,
 }
 
 #[derive(Debug, Args)]
@@ -77,6 +109,9 @@ struct SimulateArgs {
     /// Number of captures.
     #[arg(long, default_value_t = 100)]
     count: usize,
+    /// Frames of a multipass stream (strobed L1, L2, L3; replaces --count).
+    #[arg(long)]
+    frames: Option<usize>,
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -237,8 +272,10 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 SimKind::ButtJoint => Scene::ButtJoint,
                 SimKind::Bead => Scene::Bead,
                 SimKind::Profile => Scene::Profile,
+                SimKind::Multipass => Scene::Multipass,
             };
-            let req = SimRequest { scene, count: a.count, seed: a.seed, shift: a.shift, out: a.out.clone() };
+            let count = if scene == Scene::Multipass { a.frames.unwrap_or(30) } else { a.count };
+            let req = SimRequest { scene, count, seed: a.seed, shift: a.shift, out: a.out.clone() };
             let summary = simulate(&req)?;
             println!("wrote {} captures to {}", summary.captures.len(), a.out.display());
             Ok(ExitCode::SUCCESS)
@@ -270,6 +307,15 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 OutputFormat::Table => write!(out, "{}", report.table())?,
             }
             Ok(if report.failed() > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+        }
+        Command::Track(TrackCommand::Multipass { calib, format, method, frames_dir }) => {
+            let method = match method {
+                MultipassMethodArg::Robust => features::multipass::MultipassMethod::Robust,
+                MultipassMethodArg::Paper => features::multipass::MultipassMethod::Paper,
+            };
+            let params = features::multipass::MultipassParams { method, ..Default::default() };
+            let records = infer::multipass::track_dir(&frames_dir, &calib, params)?;
+            print_records(&records, format.into(), infer::multipass::COLUMNS)
         }
         Command::Demo(a) => demo(&a),
     }

@@ -14,6 +14,7 @@ pub mod fit;
 pub mod image;
 pub mod profile;
 pub mod section;
+pub mod multipass;
 pub mod signal;
 pub mod stripe;
 

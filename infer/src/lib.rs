@@ -4,6 +4,7 @@
 
 mod error;
 pub mod measure;
+pub mod multipass;
 pub mod record;
 
 pub use error::InferError;

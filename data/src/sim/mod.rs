@@ -7,6 +7,7 @@
 //! set is identical whatever the number of threads.
 
 pub mod laser;
+pub mod multipass;
 pub mod noise;
 pub mod profile;
 
@@ -37,6 +38,8 @@ pub enum Scene {
     Bead,
     /// Laser-profiler sections of ground welds between bevelled plates (CSV only).
     Profile,
+    /// Strobed L1 / L2 / L3 frames of a multi-pass weld (one stream of `count` frames).
+    Multipass,
 }
 
 /// A simulation request.
@@ -61,7 +64,7 @@ pub struct SimSummary {
     pub captures: Vec<PathBuf>,
 }
 
-fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
+pub(crate) fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(stream);
     rng
@@ -82,6 +85,9 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
         });
     }
     std::fs::create_dir_all(&req.out).map_err(|source| DataError::Io { path: req.out.clone(), source })?;
+    if req.scene == Scene::Multipass {
+        return multipass::simulate_stream(req);
+    }
     let sensor = Sensor::draw(&mut rng_for(req.seed, 0), req.shift);
     if req.scene != Scene::Profile {
         save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
@@ -129,6 +135,7 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
         Scene::ButtJoint => "joint",
         Scene::Bead => "bead",
         Scene::Profile => "profile",
+        Scene::Multipass => "multipass",
     };
     let stem = format!("{prefix}_{i:05}");
     if req.scene == Scene::Profile {
@@ -203,6 +210,12 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
             );
             write_profile_csv(&req.out.join(format!("{stem}.csv")), &scan)?;
             (Box::new(bead), truth, v.as_str().to_string(), Kind::Bead)
+        }
+        Scene::Multipass => {
+            return Err(DataError::Dataset {
+                path: req.out.clone(),
+                problem: "multipass frames are written as one stream".into(),
+            });
         }
     };
     let image = render(&mut rng, surface.as_ref(), sensor, &pose, &cond);

@@ -3,6 +3,19 @@
 //!
 //! Contract: a sample whose stencil reaches a missing value or the border is
 //! `None`, never extrapolated.
+//!
+//! Submodules hold the 1-D kernels of the multi-pass method
+//! (papers/multipass-fusion-zeng.txt §5–7): [`fft`] (radix-2 FFT and FFT
+//! convolution), [`fir`] (window-design FIR low-pass, Hamming), [`savgol`]
+//! (Savitzky–Golay derivative filters), [`peaks`] (local maxima, thresholds,
+//! non-maximum suppression, confidence intervals) and [`rank`] (the N largest
+//! values of a row).
+
+pub mod fft;
+pub mod fir;
+pub mod peaks;
+pub mod rank;
+pub mod savgol;
 
 /// Central first difference with step `h` samples.
 pub fn first_difference(f: &[Option<f64>], h: usize, out: &mut Vec<Option<f64>>) {

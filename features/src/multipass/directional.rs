@@ -1,0 +1,172 @@
+//! The directional-light branch (papers/multipass-fusion-zeng.txt §5, §7 step
+//! 2): the absolute difference K = |L1 − L2|, its Sobel gradient, the N = 50
+//! largest gradient points of each row, their count per column, a 101-tap
+//! Hamming FIR low-pass (cut-off 0.01), peaks above 10 % of the maximum, NMS
+//! at 50 px, and each peak's confidence interval where the curve stays at or
+//! above 50 % of the peak.
+//!
+//! Contract: the gradient magnitude is `|Gx| + |Gy|` of the 3×3 Sobel
+//! kernels (the L1 norm: integer, and it ranks points like the L2 norm to
+//! within a factor √2); the first and last rows and columns have no gradient.
+//! [`sobel_row`] is checked against [`sobel_reference`] in a proptest.
+
+use crate::signal::fft::FftConvolver;
+use crate::signal::peaks::{interval_above, local_maxima, non_maximum_suppression};
+use crate::signal::rank::TopN;
+
+/// A peak of the directional curve with its confidence interval (columns).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DirectionalPeak {
+    /// Column of the peak.
+    pub u: usize,
+    /// Filtered count at the peak.
+    pub value: f64,
+    /// First column of the interval.
+    pub lo: usize,
+    /// Last column of the interval.
+    pub hi: usize,
+}
+
+/// `out[i] = |a[i] − b[i]|`.
+pub fn abs_difference(a: &[u16], b: &[u16], out: &mut [u16]) {
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = x.abs_diff(y);
+    }
+}
+
+/// Sobel `|Gx| + |Gy|` of row `r` (1 ≤ r < h − 1) of a `w`-wide image into `out` (`w` values, ends 0).
+pub fn sobel_row(img: &[u16], w: usize, r: usize, out: &mut [u32]) {
+    out.iter_mut().for_each(|o| *o = 0);
+    let (Some(up), Some(mid), Some(dn)) = (
+        r.checked_sub(1).and_then(|p| img.get(p * w..(p + 1) * w)),
+        img.get(r * w..(r + 1) * w),
+        img.get((r + 1) * w..(r + 2) * w),
+    ) else {
+        return;
+    };
+    if w < 3 || out.len() < w {
+        return;
+    }
+    let n = w - 2;
+    let o = &mut out[1..w - 1];
+    let (ul, uc, ur) = (&up[..n], &up[1..n + 1], &up[2..]);
+    let (ml, mr) = (&mid[..n], &mid[2..]);
+    let (dl, dc, dr) = (&dn[..n], &dn[1..n + 1], &dn[2..]);
+    for i in 0..n {
+        let gx = (i32::from(ur[i]) + 2 * i32::from(mr[i]) + i32::from(dr[i]))
+            - (i32::from(ul[i]) + 2 * i32::from(ml[i]) + i32::from(dl[i]));
+        let gy = (i32::from(dl[i]) + 2 * i32::from(dc[i]) + i32::from(dr[i]))
+            - (i32::from(ul[i]) + 2 * i32::from(uc[i]) + i32::from(ur[i]));
+        o[i] = gx.unsigned_abs() + gy.unsigned_abs();
+    }
+}
+
+/// The plain reference Sobel at one pixel (0 on the image border).
+pub fn sobel_reference(img: &[u16], w: usize, h: usize, u: usize, v: usize) -> u32 {
+    if u == 0 || v == 0 || u + 1 >= w || v + 1 >= h {
+        return 0;
+    }
+    let p = |du: isize, dv: isize| {
+        i32::from(img.get((v as isize + dv) as usize * w + (u as isize + du) as usize).copied().unwrap_or(0))
+    };
+    let gx = p(1, -1) + 2 * p(1, 0) + p(1, 1) - p(-1, -1) - 2 * p(-1, 0) - p(-1, 1);
+    let gy = p(-1, 1) + 2 * p(0, 1) + p(1, 1) - p(-1, -1) - 2 * p(0, -1) - p(1, -1);
+    gx.unsigned_abs() + gy.unsigned_abs()
+}
+
+/// Scratch and plans of the directional branch for one frame width.
+#[derive(Debug, Clone)]
+pub struct Directional {
+    pub(crate) grad: Vec<u32>,
+    pub(crate) counts: Vec<u32>,
+    pub(crate) curve: Vec<f64>,
+    /// The filtered column counts of the last frame set (Fig. 13).
+    pub filtered: Vec<f64>,
+    maxima: Vec<usize>,
+    items: Vec<(f64, f64)>,
+    topn: TopN,
+    fir: FftConvolver,
+}
+
+impl Directional {
+    /// Scratch for frames `width` wide, with the FIR taps `fir`.
+    pub fn new(width: usize, fir: &[f64]) -> crate::Result<Self> {
+        Ok(Self {
+            grad: vec![0; width],
+            counts: vec![0; width],
+            curve: vec![0.0; width],
+            filtered: vec![0.0; width],
+            maxima: Vec::with_capacity(width / 2),
+            items: Vec::with_capacity(width / 2),
+            topn: TopN::default(),
+            fir: FftConvolver::new(fir, width)?,
+        })
+    }
+
+    /// Column counts of the `top_n` largest Sobel points of each row of `k`.
+    pub fn count_columns(&mut self, k: &[u16], w: usize, h: usize, top_n: usize) {
+        self.counts.iter_mut().for_each(|c| *c = 0);
+        for r in 1..h.saturating_sub(1) {
+            sobel_row(k, w, r, &mut self.grad);
+            // The border columns carry no gradient: rank the interior only.
+            let n = self.grad.len();
+            if n >= 2 {
+                self.topn.accumulate(&self.grad[1..n - 1], top_n, &mut self.counts[1..n - 1]);
+            }
+        }
+    }
+
+    /// Filters the counts and finds the valid peaks with their intervals.
+    pub fn peaks(
+        &mut self,
+        peak_fraction: f64,
+        nms_px: f64,
+        interval_fraction: f64,
+        out: &mut Vec<DirectionalPeak>,
+    ) -> crate::Result<()> {
+        out.clear();
+        for (c, &n) in self.curve.iter_mut().zip(&self.counts) {
+            *c = f64::from(n);
+        }
+        self.fir.convolve(&self.curve, &mut self.filtered)?;
+        local_maxima(&self.filtered, &mut self.maxima);
+        let top = self.maxima.iter().filter_map(|&i| self.filtered.get(i).copied()).fold(0.0, f64::max);
+        self.items.clear();
+        for &i in &self.maxima {
+            let v = self.filtered.get(i).copied().unwrap_or(0.0);
+            if v >= peak_fraction * top && v > 0.0 {
+                self.items.push((i as f64, v));
+            }
+        }
+        non_maximum_suppression(&mut self.items, nms_px);
+        for &(u, value) in &self.items {
+            let u = u as usize;
+            if let Some((lo, hi)) = interval_above(&self.filtered, u, interval_fraction) {
+                out.push(DirectionalPeak { u, value, lo, hi });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn sobel_row_equals_the_reference(
+            w in 3usize..40, h in 3usize..12, seed in any::<u64>()
+        ) {
+            let img: Vec<u16> = (0..w * h).map(|i| (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407) >> 48) as u16).collect();
+            let mut row = vec![0u32; w];
+            for v in 1..h - 1 {
+                sobel_row(&img, w, v, &mut row);
+                for u in 0..w {
+                    prop_assert_eq!(row[u], sobel_reference(&img, w, h, u, v));
+                }
+            }
+        }
+    }
+}

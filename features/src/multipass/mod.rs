@@ -1,0 +1,410 @@
+//! Bead borders of multi-layer / multi-pass welds by fusing directional and
+//! structured light (Zeng et al., papers/multipass-fusion-zeng.txt): arc and
+//! spatter removal over adjacent frames ([`denoise`], Eq. 1–2), the
+//! directional-light branch ([`directional`], §5), the structured-light
+//! branch ([`structured`], §6), their fusion ([`fusion`], §7 steps 4–5) and
+//! the 3-D borders by light-plane triangulation through a per-pixel ray table
+//! (§7, Eq. 3–6). The two branches run on two threads.
+//!
+//! Numeric contract (the floors, checked on simulated streams in
+//! `tests/multipass.rs`): at shift 0 the 3-D border error is at most 0.15 mm
+//! and its median at most 0.05 mm, recall ≥ 99 %, false borders ≤ 1 %.
+//! Frames of another size than the calibration, or a set where more than
+//! [`MAX_SATURATED_FRACTION`] of a denoised image is saturated, are refused
+//! with an error that names them.
+//!
+//! [`MultipassMethod::Paper`] is the paper as written. The default
+//! [`MultipassMethod::Robust`] differs where the paper's steps lose accuracy
+//! on harder frames: the stripe row is the run's intensity centroid instead
+//! of its middle, the border column is the parabolic vertex of the second
+//! derivative instead of its whole-column maximum, and filter windows that
+//! bridge more than [`MAX_BRIDGED_COLUMNS`] missing stripe columns give no
+//! candidates.
+
+pub mod denoise;
+pub mod directional;
+pub mod fusion;
+pub mod structured;
+
+use std::time::Instant;
+
+use crate::camera::{Calibration, LaserPlane, RayTable};
+use crate::image::GrayImage;
+use crate::signal::fir::lowpass_hamming;
+use crate::signal::savgol::savgol_coefficients;
+use crate::{FeatureError, Result};
+use directional::{DirectionalPeak, Directional, abs_difference};
+use structured::{Candidate, Structured};
+
+/// The paper's N: gradient points kept per row (§5).
+pub const TOP_N: usize = 50;
+/// The paper's FIR length (§5).
+pub const FIR_TAPS: usize = 101;
+/// The paper's FIR cut-off, relative to Nyquist (§5).
+pub const FIR_CUTOFF: f64 = 0.01;
+/// Peaks below this fraction of the highest are dropped (§5).
+pub const PEAK_FRACTION: f64 = 0.10;
+/// NMS distance of peaks and of the fused borders (px, §5, §7).
+pub const NMS_PX: f64 = 50.0;
+/// Confidence intervals: where the curve stays at or above this fraction of the peak (§7).
+pub const INTERVAL_FRACTION: f64 = 0.5;
+/// Stripe threshold as a fraction of the image maximum (§6).
+pub const STRIPE_THRESHOLD: f64 = 0.30;
+/// Savitzky–Golay window and order (§6).
+pub const SAVGOL_WINDOW: usize = 101;
+/// Savitzky–Golay polynomial order (§6).
+pub const SAVGOL_ORDER: usize = 3;
+/// A denoised image with more saturated pixels than this fraction is refused.
+pub const MAX_SATURATED_FRACTION: f64 = 0.25;
+/// Robust method: most bridged (stripe-less) columns a filter window may hold.
+pub const MAX_BRIDGED_COLUMNS: usize = 20;
+/// Grey value counted as saturated (full scale of 8-bit frames at 16 bits).
+pub const SATURATED: u16 = 65_000;
+/// A pass whose mean height is this much above the lowest pass is an upper-layer pass (mm).
+pub const LAYER_STEP_MM: f64 = 0.6;
+
+/// Which variant of the method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MultipassMethod {
+    /// weldsight's default: sub-pixel stripe and borders, gap-aware candidates.
+    #[default]
+    Robust,
+    /// The paper's steps as written.
+    Paper,
+}
+
+/// Parameters; the defaults are the paper's values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MultipassParams {
+    /// Variant.
+    pub method: MultipassMethod,
+    /// Gradient points per row (50).
+    pub top_n: usize,
+    /// FIR taps (101, odd).
+    pub fir_taps: usize,
+    /// FIR cut-off relative to Nyquist (0.01).
+    pub fir_cutoff: f64,
+    /// Peak threshold as a fraction of the highest peak (0.10).
+    pub peak_fraction: f64,
+    /// NMS distance (50 px).
+    pub nms_px: f64,
+    /// Confidence-interval level (0.5).
+    pub interval_fraction: f64,
+    /// Stripe threshold as a fraction of the maximum (0.30).
+    pub stripe_threshold: f64,
+    /// Savitzky–Golay window (101, odd).
+    pub savgol_window: usize,
+    /// Savitzky–Golay order (3).
+    pub savgol_order: usize,
+}
+
+impl Default for MultipassParams {
+    fn default() -> Self {
+        Self {
+            method: MultipassMethod::default(),
+            top_n: TOP_N,
+            fir_taps: FIR_TAPS,
+            fir_cutoff: FIR_CUTOFF,
+            peak_fraction: PEAK_FRACTION,
+            nms_px: NMS_PX,
+            interval_fraction: INTERVAL_FRACTION,
+            stripe_threshold: STRIPE_THRESHOLD,
+            savgol_window: SAVGOL_WINDOW,
+            savgol_order: SAVGOL_ORDER,
+        }
+    }
+}
+
+impl MultipassParams {
+    /// Checks every value; the error names the parameter and the valid range.
+    pub fn validate(&self) -> Result<()> {
+        if self.top_n == 0 {
+            return Err(FeatureError::param("top_n", "must be at least 1"));
+        }
+        for (name, v) in [
+            ("peak_fraction", self.peak_fraction),
+            ("interval_fraction", self.interval_fraction),
+            ("stripe_threshold", self.stripe_threshold),
+        ] {
+            if !(v > 0.0 && v < 1.0) {
+                return Err(FeatureError::param(name, format!("{v}; expected 0 < value < 1")));
+            }
+        }
+        if !(self.nms_px >= 1.0) {
+            return Err(FeatureError::param("nms_px", format!("{}; expected at least 1 px", self.nms_px)));
+        }
+        lowpass_hamming(self.fir_taps, self.fir_cutoff)?;
+        if self.savgol_order < 2 {
+            return Err(FeatureError::param("savgol_order", "a second derivative needs order >= 2"));
+        }
+        savgol_coefficients(self.savgol_window, self.savgol_order, 2)?;
+        Ok(())
+    }
+}
+
+/// One frame set: the last three frames of each light, oldest first.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameSet<'a> {
+    /// Left directional light, t−2, t−1, t.
+    pub l1: [&'a GrayImage; 3],
+    /// Right directional light.
+    pub l2: [&'a GrayImage; 3],
+    /// Laser.
+    pub l3: [&'a GrayImage; 3],
+}
+
+/// Time of each step (µs), as the paper reports them (§8).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTimes {
+    /// Denoising of the three lights (both threads' work added).
+    pub denoise_us: f64,
+    /// Directional branch after denoising.
+    pub directional_us: f64,
+    /// Structured branch after denoising.
+    pub structured_us: f64,
+    /// Fusion, NMS and triangulation.
+    pub fusion_us: f64,
+}
+
+/// The borders of one frame set.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Borders {
+    /// Border columns, left to right.
+    pub u_px: Vec<f64>,
+    /// Stripe rows at the borders.
+    pub v_px: Vec<f64>,
+    /// 3-D points in the camera frame (mm); `None` where the ray misses the plane.
+    pub mm: Vec<Option<[f64; 3]>>,
+    /// Per pass between consecutive borders: 1 when it sits higher (upper layer), else 0.
+    pub layer_hint: Vec<u8>,
+    /// Per pass: mean height above the lowest pass (mm).
+    pub pass_height_mm: Vec<f64>,
+    /// Step times.
+    pub times: StepTimes,
+}
+
+/// The detector of one calibration: plans, ray table and every buffer.
+#[derive(Debug, Clone)]
+pub struct MultipassDetector {
+    params: MultipassParams,
+    width: usize,
+    height: usize,
+    rays: RayTable,
+    plane: LaserPlane,
+    sign: f64,
+    l1: Vec<u16>,
+    l2: Vec<u16>,
+    l3: Vec<u16>,
+    k: Vec<u16>,
+    dir: Directional,
+    st: Structured,
+    peaks: Vec<DirectionalPeak>,
+    cands: Vec<Candidate>,
+    fused: Vec<(f64, f64)>,
+}
+
+fn saturated_fraction(img: &[u16]) -> f64 {
+    img.iter().filter(|&&p| p >= SATURATED).count() as f64 / img.len().max(1) as f64
+}
+
+impl MultipassDetector {
+    /// Builds the detector for `calib` (its camera size and main laser plane).
+    pub fn new(calib: &Calibration, params: MultipassParams) -> Result<Self> {
+        params.validate()?;
+        let rays = RayTable::new(&calib.camera)?;
+        let plane = calib.main_plane()?.clone();
+        let (width, height) = (rays.width(), rays.height());
+        if width < params.savgol_window.max(params.fir_taps) || height < 3 {
+            return Err(FeatureError::Image {
+                width,
+                height,
+                problem: format!("too small for {}-point filters", params.savgol_window.max(params.fir_taps)),
+            });
+        }
+        // Sign: a border is a valley of the surface, i.e. a local maximum of
+        // depth; the stripe's row moves with depth by dv/dz.
+        let (cu, cv) = (calib.camera.cx.clamp(0.0, (width - 1) as f64), calib.camera.cy.clamp(20.0, (height - 21) as f64));
+        let za = rays.triangulate(&plane, cu.round(), cv - 20.0).map(|p| p.z);
+        let zb = rays.triangulate(&plane, cu.round(), cv + 20.0).map(|p| p.z);
+        let (Some(za), Some(zb)) = (za, zb) else {
+            return Err(FeatureError::calib("laser_planes[0]", "the laser plane does not cross the image centre"));
+        };
+        // z'' < 0 at a border; v'' = (dv/dz) z''; positive peaks need sign = −sign(dv/dz).
+        let sign = if zb > za { -1.0 } else { 1.0 };
+        let fir = lowpass_hamming(params.fir_taps, params.fir_cutoff)?;
+        let sg = savgol_coefficients(params.savgol_window, params.savgol_order, 2)?;
+        let n = width * height;
+        Ok(Self {
+            dir: Directional::new(width, &fir)?,
+            st: Structured::new(width, &sg)?,
+            params,
+            width,
+            height,
+            rays,
+            plane,
+            sign,
+            l1: vec![0; n],
+            l2: vec![0; n],
+            l3: vec![0; n],
+            k: vec![0; n],
+            peaks: Vec::with_capacity(64),
+            cands: Vec::with_capacity(256),
+            fused: Vec::with_capacity(64),
+        })
+    }
+
+    /// Frame size the detector expects.
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    /// The filtered column counts (Fig. 13) and the signed second derivative (Fig. 16) of the last set.
+    pub fn curves(&self) -> (&[f64], &[f64]) {
+        (&self.dir.filtered, &self.st.d2)
+    }
+
+    /// The denoised L1, L2 and L3 of the last set.
+    pub fn denoised(&self) -> [&[u16]; 3] {
+        [&self.l1, &self.l2, &self.l3]
+    }
+
+    /// Detects the borders of one frame set into `out`.
+    pub fn detect(&mut self, set: &FrameSet<'_>, out: &mut Borders) -> Result<()> {
+        let (w, h) = (self.width, self.height);
+        for (name, frames) in [("L1", &set.l1), ("L2", &set.l2), ("L3", &set.l3)] {
+            for (i, f) in frames.iter().enumerate() {
+                if f.width() != w || f.height() != h {
+                    return Err(FeatureError::Image {
+                        width: f.width(),
+                        height: f.height(),
+                        problem: format!("{name} frame t-{} differs from the calibration's {w}x{h}", 2 - i),
+                    });
+                }
+            }
+        }
+        let p = self.params.clone();
+        let robust = p.method == MultipassMethod::Robust;
+        let (l1, l2, l3, k) = (&mut self.l1, &mut self.l2, &mut self.l3, &mut self.k);
+        let (dir, st) = (&mut self.dir, &mut self.st);
+        let (peaks, cands) = (&mut self.peaks, &mut self.cands);
+        let sign = self.sign;
+        let (dres, sres) = std::thread::scope(|s| {
+            let structured = s.spawn(move || -> Result<(f64, f64)> {
+                let t0 = Instant::now();
+                let [a, b, c] = set.l3;
+                let peak = denoise::minimum_of_three(a.data(), b.data(), c.data(), l3);
+                let t1 = Instant::now();
+                let sat = saturated_fraction(l3);
+                if sat > MAX_SATURATED_FRACTION {
+                    return Err(FeatureError::Image {
+                        width: w,
+                        height: h,
+                        problem: format!(
+                            "{:.0} % of the denoised L3 image is saturated (arc light?); expected at most {:.0} %",
+                            100.0 * sat,
+                            100.0 * MAX_SATURATED_FRACTION
+                        ),
+                    });
+                }
+                if peak == 0 {
+                    return Err(FeatureError::not_found("laser stripe", "the denoised L3 image is black"));
+                }
+                let thr = (p.stripe_threshold * f64::from(peak)).ceil().max(1.0) as u16;
+                st.thin(l3, w, h, thr, robust);
+                let gap = if robust { MAX_BRIDGED_COLUMNS } else { usize::MAX };
+                st.candidates(sign, gap, robust, cands)?;
+                Ok((t1.duration_since(t0).as_secs_f64() * 1e6, t1.elapsed().as_secs_f64() * 1e6))
+            });
+            let directional = (|| -> Result<(f64, f64)> {
+                let t0 = Instant::now();
+                let [a, b, c] = set.l1;
+                denoise::max_of_pairwise_minima(a.data(), b.data(), c.data(), l1);
+                let [a, b, c] = set.l2;
+                denoise::max_of_pairwise_minima(a.data(), b.data(), c.data(), l2);
+                let t1 = Instant::now();
+                for (name, img) in [("L1", &*l1), ("L2", &*l2)] {
+                    let sat = saturated_fraction(img);
+                    if sat > MAX_SATURATED_FRACTION {
+                        return Err(FeatureError::Image {
+                            width: w,
+                            height: h,
+                            problem: format!(
+                                "{:.0} % of the denoised {name} image is saturated (arc light?); expected at most {:.0} %",
+                                100.0 * sat,
+                                100.0 * MAX_SATURATED_FRACTION
+                            ),
+                        });
+                    }
+                }
+                abs_difference(l1, l2, k);
+                dir.count_columns(k, w, h, p.top_n);
+                dir.peaks(p.peak_fraction, p.nms_px, p.interval_fraction, peaks)?;
+                Ok((t1.duration_since(t0).as_secs_f64() * 1e6, t1.elapsed().as_secs_f64() * 1e6))
+            })();
+            let sres = structured.join().unwrap_or_else(|_| {
+                Err(FeatureError::Image { width: w, height: h, problem: "the structured-light thread failed".into() })
+            });
+            (directional, sres)
+        });
+        let (d_den, d_run) = dres?;
+        let (s_den, s_run) = sres?;
+        let t0 = Instant::now();
+        fusion::fuse(&self.peaks, &self.cands, p.nms_px, &mut self.fused);
+        out.u_px.clear();
+        out.v_px.clear();
+        out.mm.clear();
+        for &(u, _) in &self.fused {
+            let Some(v) = self.st.row_at(u) else {
+                continue;
+            };
+            out.u_px.push(u);
+            out.v_px.push(v);
+            out.mm.push(self.rays.triangulate(&self.plane, u, v).map(|q| [q.x, q.y, q.z]));
+        }
+        self.layers(out);
+        out.times = StepTimes {
+            denoise_us: d_den + s_den,
+            directional_us: d_run,
+            structured_us: s_run,
+            fusion_us: t0.elapsed().as_secs_f64() * 1e6,
+        };
+        if out.u_px.is_empty() {
+            return Err(FeatureError::not_found(
+                "bead border",
+                format!(
+                    "{} directional peaks, {} stripe candidates, none agree",
+                    self.peaks.len(),
+                    self.cands.len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Layer hint: each pass's mean height along the stripe relative to the lowest pass.
+    fn layers(&self, out: &mut Borders) {
+        out.layer_hint.clear();
+        out.pass_height_mm.clear();
+        let n = self.plane.normal();
+        // Height toward the camera: minus the depth along the optical axis.
+        let mut means = Vec::with_capacity(out.u_px.len());
+        for pair in out.u_px.windows(2) {
+            let (a, b) = (pair[0].ceil() as usize, pair[1].floor() as usize);
+            let (mut s, mut c) = (0.0, 0usize);
+            for u in (a..=b).step_by(4) {
+                if let Some(q) = self.st.row_at(u as f64).and_then(|v| self.rays.triangulate(&self.plane, u as f64, v)) {
+                    s -= q.z;
+                    c += 1;
+                }
+            }
+            means.push(if c > 0 { s / c as f64 } else { f64::NAN });
+        }
+        let _ = n;
+        let low = means.iter().copied().filter(|m| m.is_finite()).fold(f64::INFINITY, f64::min);
+        for m in means {
+            let d = if m.is_finite() && low.is_finite() { m - low } else { 0.0 };
+            out.pass_height_mm.push(d);
+            out.layer_hint.push(u8::from(d > LAYER_STEP_MM));
+        }
+    }
+}
