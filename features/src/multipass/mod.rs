@@ -17,13 +17,15 @@
 //! [`MultipassMethod::Robust`] differs where the paper's steps lose accuracy
 //! on harder frames: the stripe row is the run's intensity centroid instead
 //! of its middle, the border column is the parabolic vertex of the second
-//! derivative instead of its whole-column maximum, and filter windows that
+//! derivative instead of its whole-column maximum, refined by a short
+//! second derivative that also drops side-lobe candidates ([`refine`]), and filter windows that
 //! bridge more than [`MAX_BRIDGED_COLUMNS`] missing stripe columns give no
 //! candidates.
 
 pub mod denoise;
 pub mod directional;
 pub mod fusion;
+pub mod refine;
 pub mod structured;
 
 use std::time::Instant;
@@ -60,6 +62,12 @@ pub const MAX_SATURATED_FRACTION: f64 = 0.25;
 pub const MAX_BRIDGED_COLUMNS: usize = 20;
 /// Grey value counted as saturated (full scale of 8-bit frames at 16 bits).
 pub const SATURATED: u16 = 65_000;
+/// Robust method: columns fitted on each side of a border by the hinge refinement.
+pub const HINGE_HALF_PX: usize = 16;
+/// Robust method: how far the hinge refinement may move a border (px).
+pub const HINGE_SEARCH_PX: f64 = 14.0;
+/// Robust method: window of the short Savitzky–Golay filter that refines a border.
+pub const FINE_WINDOW: usize = 31;
 /// A pass whose mean height is this much above the lowest pass is an upper-layer pass (mm).
 pub const LAYER_STEP_MM: f64 = 0.6;
 
@@ -201,6 +209,9 @@ pub struct MultipassDetector {
     peaks: Vec<DirectionalPeak>,
     cands: Vec<Candidate>,
     fused: Vec<(f64, f64)>,
+    fine: Vec<f64>,
+    fine_d2: Vec<f64>,
+    scratch: Vec<f64>,
 }
 
 fn saturated_fraction(img: &[u16]) -> f64 {
@@ -250,6 +261,9 @@ impl MultipassDetector {
             peaks: Vec::with_capacity(64),
             cands: Vec::with_capacity(256),
             fused: Vec::with_capacity(64),
+            fine: savgol_coefficients(FINE_WINDOW, SAVGOL_ORDER, 2)?,
+            fine_d2: Vec::with_capacity(width),
+            scratch: Vec::with_capacity(width),
         })
     }
 
@@ -350,10 +364,25 @@ impl MultipassDetector {
         let (s_den, s_run) = sres?;
         let t0 = Instant::now();
         fusion::fuse(&self.peaks, &self.cands, p.nms_px, &mut self.fused);
+        let sigma = if robust {
+            refine::short_derivative(&self.st.rows, &self.fine, self.sign, &mut self.fine_d2);
+            refine::robust_sigma(&self.fine_d2, &mut self.scratch)
+        } else {
+            0.0
+        };
         out.u_px.clear();
         out.v_px.clear();
         out.mm.clear();
         for &(u, _) in &self.fused {
+            let u = if robust {
+                match refine::fine_peak(&self.fine_d2, u, refine::SEARCH_PX) {
+                    Some((_, d)) if d < refine::MIN_SNR * sigma => continue,
+                    Some((uf, _)) => uf,
+                    None => u,
+                }
+            } else {
+                u
+            };
             let Some(v) = self.st.row_at(u) else {
                 continue;
             };
