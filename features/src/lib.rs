@@ -12,9 +12,9 @@ pub mod camera;
 mod error;
 pub mod fit;
 pub mod image;
+pub mod multipass;
 pub mod profile;
 pub mod section;
-pub mod multipass;
 pub mod signal;
 pub mod stripe;
 

@@ -30,12 +30,8 @@ const CYCLE: u64 = 3;
 /// Frames of one light a set needs.
 const HISTORY: usize = 3;
 
-/// Which light lit a frame.
+/// Which light lit a frame: 0 L1, 1 L2, 2 L3.
 fn light_index(name: &str) -> Option<usize> {
-    features_light(name)
-}
-
-fn features_light(name: &str) -> Option<usize> {
     match name {
         "dls-left" => Some(0),
         "dls-right" => Some(1),
@@ -80,7 +76,10 @@ impl MultipassTracker {
             return Some(Record::failed(name, "the sidecar has no `light`; expected dls-left, dls-right or sls"));
         };
         let Some(li) = light_index(light) else {
-            return Some(Record::failed(name, format!("light `{light}` is not a multipass light; expected dls-left, dls-right or sls")));
+            return Some(Record::failed(
+                name,
+                format!("light `{light}` is not a multipass light; expected dls-left, dls-right or sls"),
+            ));
         };
         let Some(seq) = sidecar.sequence else {
             return Some(Record::failed(name, "the sidecar has no `sequence`; a stream needs frame numbers"));
@@ -96,7 +95,8 @@ impl MultipassTracker {
         self.sets_seen += 1;
         // Each light's three frames must be the ones of the last three strobe cycles.
         let oldest = seq.saturating_sub(CYCLE * HISTORY as u64 - 1);
-        let complete = self.history.iter().all(|h| h.len() == HISTORY && h.iter().all(|(s, _, _)| *s >= oldest && *s <= seq));
+        let complete =
+            self.history.iter().all(|h| h.len() == HISTORY && h.iter().all(|(s, _, _)| *s >= oldest && *s <= seq));
         if !complete {
             if self.sets_seen < HISTORY && seq < CYCLE * HISTORY as u64 {
                 return None;
@@ -131,7 +131,10 @@ impl MultipassTracker {
                 let b = &self.borders;
                 let mut f = Map::new();
                 f.insert("sequence".into(), json!(seq));
-                f.insert("borders_u_px".into(), json!(b.u_px.iter().map(|u| (u * 100.0).round() / 100.0).collect::<Vec<_>>()));
+                f.insert(
+                    "borders_u_px".into(),
+                    json!(b.u_px.iter().map(|u| (u * 100.0).round() / 100.0).collect::<Vec<_>>()),
+                );
                 f.insert("borders_v_px".into(), json!(b.v_px));
                 f.insert("borders_mm".into(), json!(b.mm));
                 f.insert("layer_hint".into(), json!(b.layer_hint));

@@ -410,9 +410,12 @@ impl Grid {
                             let x = x0 + i as f64 * GRID_MM;
                             let z = scene.height_at(x, y);
                             *hv = z as f32;
-                            let on_fill = z < scene.top_mm - 0.05 && scene.passes.iter().any(|p| (x - p.centre(y)).abs() < p.half_width_mm * 1.3);
+                            let on_fill = z < scene.top_mm - 0.05
+                                && scene.passes.iter().any(|p| (x - p.centre(y)).abs() < p.half_width_mm * 1.3);
                             let a = if on_fill { scene.albedo[1] } else { scene.albedo[0] };
-                            let t = 0.75 + 0.35 * tex.fractal(x * 1.5, y * 1.5, 3) + 0.2 * (grain.at(x * 12.0, y * 12.0) - 0.5);
+                            let t = 0.75
+                                + 0.35 * tex.fractal(x * 1.5, y * 1.5, 3)
+                                + 0.2 * (grain.at(x * 12.0, y * 12.0) - 0.5);
                             *av = (a * t) as f32;
                         }
                     }
@@ -485,10 +488,8 @@ impl Stream {
             uniform(rng_scene, -az, az).to_radians(),
         );
         let pose = Pose { tilt, standoff_mm: sensor.standoff_mm + uniform(rng_scene, -0.5, 0.5) };
-        let rays = RayTable::new(&sensor.camera).map_err(|e| crate::DataError::Calibration {
-            path: "simulated multipass sensor".into(),
-            source: e,
-        })?;
+        let rays = RayTable::new(&sensor.camera)
+            .map_err(|e| crate::DataError::Calibration { path: "simulated multipass sensor".into(), source: e })?;
         let half_w = 0.5 * WIDTH as f64 * sensor.standoff_mm / sensor.camera.fx + 3.0;
         let half_h = 0.5 * HEIGHT as f64 * sensor.standoff_mm / sensor.camera.fy + 3.0;
         let travel = rig.step_mm * frames as f64 + 1.0;
@@ -534,7 +535,8 @@ impl Stream {
         let inv = self.pose.tilt.inverse();
         let rig = &self.rig;
         // Arc glow from the torch above the top edge, dark in short-circuit phases.
-        let arc_peak = if rng.random::<f64>() < rig.arc[2] { uniform(rng, 0.0, 8.0) } else { rig.arc[0] * uniform(rng, 0.3, 1.0) };
+        let arc_peak =
+            if rng.random::<f64>() < rig.arc[2] { uniform(rng, 0.0, 8.0) } else { rig.arc[0] * uniform(rng, 0.3, 1.0) };
         let torch = [uniform(rng, 0.35, 0.65) * WIDTH as f64, -uniform(rng, 150.0, 400.0)];
         let arc_len = rig.arc[1] * uniform(rng, 0.8, 1.2);
         let speck = if light == 2 { speckle(rng, WIDTH, HEIGHT, 0.9) } else { Vec::new() };
@@ -563,8 +565,10 @@ impl Stream {
                 let mut value = 0.0;
                 if light < 2 {
                     let d = GRID_MM;
-                    let gx = (self.grid.sample(&self.grid.h, x + d, yw) - self.grid.sample(&self.grid.h, x - d, yw)) / (2.0 * d);
-                    let gy = (self.grid.sample(&self.grid.h, x, yw + d) - self.grid.sample(&self.grid.h, x, yw - d)) / (2.0 * d);
+                    let gx = (self.grid.sample(&self.grid.h, x + d, yw) - self.grid.sample(&self.grid.h, x - d, yw))
+                        / (2.0 * d);
+                    let gy = (self.grid.sample(&self.grid.h, x, yw + d) - self.grid.sample(&self.grid.h, x, yw - d))
+                        / (2.0 * d);
                     let nrm = Vector3::new(-gx, -gy, 1.0).normalize();
                     let [lx, lh] = rig.lights[light];
                     let to_l = Vector3::new(lx - x, 0.0, lh - hgt);

@@ -14,10 +14,8 @@ use crate::signal::peaks::non_maximum_suppression;
 pub fn fuse(peaks: &[DirectionalPeak], candidates: &[Candidate], nms_px: f64, out: &mut Vec<(f64, f64)>) {
     out.clear();
     for p in peaks {
-        let best = candidates
-            .iter()
-            .filter(|c| c.u >= p.lo as f64 && c.u <= p.hi as f64)
-            .max_by(|a, b| a.d2.total_cmp(&b.d2));
+        let best =
+            candidates.iter().filter(|c| c.u >= p.lo as f64 && c.u <= p.hi as f64).max_by(|a, b| a.d2.total_cmp(&b.d2));
         if let Some(c) = best {
             out.push((c.u, c.d2));
         }

@@ -35,7 +35,7 @@ use crate::image::GrayImage;
 use crate::signal::fir::lowpass_hamming;
 use crate::signal::savgol::savgol_coefficients;
 use crate::{FeatureError, Result};
-use directional::{DirectionalPeak, Directional, abs_difference};
+use directional::{Directional, DirectionalPeak, abs_difference};
 use structured::{Candidate, Structured};
 
 /// The paper's N: gradient points kept per row (§5).
@@ -234,7 +234,8 @@ impl MultipassDetector {
         }
         // Sign: a border is a valley of the surface, i.e. a local maximum of
         // depth; the stripe's row moves with depth by dv/dz.
-        let (cu, cv) = (calib.camera.cx.clamp(0.0, (width - 1) as f64), calib.camera.cy.clamp(20.0, (height - 21) as f64));
+        let (cu, cv) =
+            (calib.camera.cx.clamp(0.0, (width - 1) as f64), calib.camera.cy.clamp(20.0, (height - 21) as f64));
         let za = rays.triangulate(&plane, cu.round(), cv - 20.0).map(|p| p.z);
         let zb = rays.triangulate(&plane, cu.round(), cv + 20.0).map(|p| p.z);
         let (Some(za), Some(zb)) = (za, zb) else {
@@ -324,7 +325,11 @@ impl MultipassDetector {
                     return Err(FeatureError::not_found("laser stripe", "the denoised L3 image is black"));
                 }
                 let thr = (p.stripe_threshold * f64::from(peak)).ceil().max(1.0) as u16;
-                st.thin(l3, w, h, thr, robust);
+                if robust {
+                    st.thin_ridge(l3, w, h, p.stripe_threshold);
+                } else {
+                    st.thin(l3, w, h, thr, false);
+                }
                 let gap = if robust { MAX_BRIDGED_COLUMNS } else { usize::MAX };
                 st.candidates(sign, gap, robust, cands)?;
                 Ok((t1.duration_since(t0).as_secs_f64() * 1e6, t1.elapsed().as_secs_f64() * 1e6))
@@ -400,11 +405,7 @@ impl MultipassDetector {
         if out.u_px.is_empty() {
             return Err(FeatureError::not_found(
                 "bead border",
-                format!(
-                    "{} directional peaks, {} stripe candidates, none agree",
-                    self.peaks.len(),
-                    self.cands.len()
-                ),
+                format!("{} directional peaks, {} stripe candidates, none agree", self.peaks.len(), self.cands.len()),
             ));
         }
         Ok(())
@@ -414,21 +415,20 @@ impl MultipassDetector {
     fn layers(&self, out: &mut Borders) {
         out.layer_hint.clear();
         out.pass_height_mm.clear();
-        let n = self.plane.normal();
         // Height toward the camera: minus the depth along the optical axis.
         let mut means = Vec::with_capacity(out.u_px.len());
         for pair in out.u_px.windows(2) {
             let (a, b) = (pair[0].ceil() as usize, pair[1].floor() as usize);
             let (mut s, mut c) = (0.0, 0usize);
             for u in (a..=b).step_by(4) {
-                if let Some(q) = self.st.row_at(u as f64).and_then(|v| self.rays.triangulate(&self.plane, u as f64, v)) {
+                if let Some(q) = self.st.row_at(u as f64).and_then(|v| self.rays.triangulate(&self.plane, u as f64, v))
+                {
                     s -= q.z;
                     c += 1;
                 }
             }
             means.push(if c > 0 { s / c as f64 } else { f64::NAN });
         }
-        let _ = n;
         let low = means.iter().copied().filter(|m| m.is_finite()).fold(f64::INFINITY, f64::min);
         for m in means {
             let d = if m.is_finite() && low.is_finite() { m - low } else { 0.0 };

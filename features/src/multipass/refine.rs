@@ -23,7 +23,9 @@ pub fn short_derivative(rows: &[f64], coeffs: &[f64], sign: f64, out: &mut Vec<f
     out.extend((0..rows.len()).map(|u| {
         let Some(start) = u.checked_sub(m) else { return f64::NAN };
         match rows.get(start..start + coeffs.len()) {
-            Some(win) if win.iter().all(|v| v.is_finite()) => sign * win.iter().zip(coeffs).map(|(v, k)| v * k).sum::<f64>(),
+            Some(win) if win.iter().all(|v| v.is_finite()) => {
+                sign * win.iter().zip(coeffs).map(|(v, k)| v * k).sum::<f64>()
+            }
             _ => f64::NAN,
         }
     }));

@@ -5,8 +5,10 @@
 //! convolution, and the local maxima above the curve's mean as candidates.
 //!
 //! Contract: rows are sub-pixel. The paper's thinning gives the middle of the
-//! run (a whole or half row); the robust default takes the intensity-weighted
-//! centroid of the run. Columns without a run are bridged linearly for the
+//! longest run (a whole or half row); on a set where the arc glow survives
+//! Eq. 1 and outshines the stripe, that run is the glow. The robust default
+//! ([`Structured::thin_ridge`]) takes the strongest narrow ridge per column
+//! and its background-subtracted centroid. Columns without a run are bridged linearly for the
 //! filter and excluded from candidates, as are columns whose filter window
 //! leaves the stripe. The sign of the curve is chosen from the calibration
 //! so that a border (a valley of the surface) is a positive peak, whatever
@@ -14,6 +16,11 @@
 
 use crate::signal::fft::FftConvolver;
 use crate::signal::peaks::{local_maxima, parabolic_vertex};
+
+/// Robust thinning: rows between a pixel and its background samples.
+pub const RIDGE_OFFSET: usize = 12;
+/// Robust thinning: half-height of the centroid window (rows).
+pub const RIDGE_HALF: usize = 7;
 
 /// A candidate border on the stripe.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -112,9 +119,64 @@ impl Structured {
         }
     }
 
+    /// Robust thinning: the row of the strongest ridge `2p(r) − p(r−D) − p(r+D)`
+    /// per column (D = [`RIDGE_OFFSET`]), so that a smooth arc glow brighter
+    /// than the stripe is not taken for it; columns whose ridge is below
+    /// `fraction` of the image's strongest have no stripe. The row is the
+    /// centroid of the pixels above the local background within
+    /// ±[`RIDGE_HALF`] rows.
+    pub fn thin_ridge(&mut self, img: &[u16], w: usize, h: usize, fraction: f64) {
+        let d = RIDGE_OFFSET;
+        self.best_len.iter_mut().for_each(|x| *x = 0);
+        self.best_start.iter_mut().for_each(|x| *x = 0);
+        for r in d..h.saturating_sub(d) {
+            let (Some(up), Some(mid), Some(dn)) = (
+                img.get((r - d) * w..(r - d + 1) * w),
+                img.get(r * w..(r + 1) * w),
+                img.get((r + d) * w..(r + d + 1) * w),
+            ) else {
+                break;
+            };
+            let r32 = r as u32;
+            for ((((&a, &b), &c), best), row) in
+                up.iter().zip(mid).zip(dn).zip(self.best_len.iter_mut()).zip(self.best_start.iter_mut())
+            {
+                let ridge = (2 * i32::from(b) - i32::from(a) - i32::from(c)).max(0) as u32;
+                if ridge > *best {
+                    *best = ridge;
+                    *row = r32;
+                }
+            }
+        }
+        let top = self.best_len.iter().copied().max().unwrap_or(0);
+        let min_ridge = (fraction * f64::from(top)).max(1.0);
+        for u in 0..w.min(self.rows.len()) {
+            let (ridge, r0) = (self.best_len[u], self.best_start[u] as usize);
+            if f64::from(ridge) < min_ridge {
+                self.rows[u] = f64::NAN;
+                continue;
+            }
+            let at = |r: usize| f64::from(img.get(r * w + u).copied().unwrap_or(0));
+            let bg = 0.5 * (at(r0.saturating_sub(d)) + at(r0 + d));
+            let (mut s, mut sw) = (0.0, 0.0);
+            for r in r0.saturating_sub(RIDGE_HALF)..=(r0 + RIDGE_HALF).min(h.saturating_sub(1)) {
+                let wgt = (at(r) - bg).max(0.0);
+                s += wgt * r as f64;
+                sw += wgt;
+            }
+            self.rows[u] = if sw > 0.0 { s / sw } else { r0 as f64 };
+        }
+    }
+
     /// The second derivative (times `sign`) and the candidates above its mean.
     /// `max_gap` bounds the missing columns a filter window may hold.
-    pub fn candidates(&mut self, sign: f64, max_gap: usize, refine: bool, out: &mut Vec<Candidate>) -> crate::Result<()> {
+    pub fn candidates(
+        &mut self,
+        sign: f64,
+        max_gap: usize,
+        refine: bool,
+        out: &mut Vec<Candidate>,
+    ) -> crate::Result<()> {
         out.clear();
         let w = self.rows.len();
         let first = self.rows.iter().position(|r| r.is_finite());

@@ -93,7 +93,7 @@ pub struct FftConvolver {
 impl FftConvolver {
     /// A convolver of signals of `signal_len` samples with `kernel` (odd length).
     pub fn new(kernel: &[f64], signal_len: usize) -> Result<Self> {
-        if kernel.is_empty() || kernel.len() % 2 == 0 {
+        if kernel.is_empty() || kernel.len().is_multiple_of(2) {
             return Err(FeatureError::param("kernel", format!("length {} must be odd", kernel.len())));
         }
         if signal_len == 0 {

@@ -18,7 +18,7 @@ pub fn hamming(n: usize) -> Vec<f64> {
 
 /// Windowed-sinc low-pass of `taps` taps (odd) with `cutoff` relative to Nyquist.
 pub fn lowpass_hamming(taps: usize, cutoff: f64) -> Result<Vec<f64>> {
-    if taps % 2 == 0 || taps < 3 {
+    if taps.is_multiple_of(2) || taps < 3 {
         return Err(FeatureError::param("taps", format!("{taps}; expected an odd number >= 3")));
     }
     if !(cutoff > 0.0 && cutoff < 1.0) {
@@ -31,7 +31,11 @@ pub fn lowpass_hamming(taps: usize, cutoff: f64) -> Result<Vec<f64>> {
         .enumerate()
         .map(|(k, wk)| {
             let t = k as f64 - m;
-            let sinc = if t == 0.0 { 1.0 } else { (std::f64::consts::PI * cutoff * t).sin() / (std::f64::consts::PI * cutoff * t) };
+            let sinc = if t == 0.0 {
+                1.0
+            } else {
+                (std::f64::consts::PI * cutoff * t).sin() / (std::f64::consts::PI * cutoff * t)
+            };
             cutoff * sinc * wk
         })
         .collect();

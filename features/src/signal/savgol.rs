@@ -14,7 +14,7 @@ use crate::{FeatureError, Result};
 
 /// Coefficients of the `deriv`-th derivative of an `order` polynomial over `window` points (odd).
 pub fn savgol_coefficients(window: usize, order: usize, deriv: usize) -> Result<Vec<f64>> {
-    if window % 2 == 0 || window <= order {
+    if window.is_multiple_of(2) || window <= order {
         return Err(FeatureError::param("window", format!("{window}; expected odd and larger than the order {order}")));
     }
     if deriv > order {

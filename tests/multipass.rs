@@ -1,0 +1,180 @@
+//! Multi-pass bead borders end to end: simulated strobed streams, the
+//! tracker, and the floors (shift 0: 3-D error ≤ 0.15 mm max and
+//! ≤ 0.05 mm median, recall ≥ 99 %, false borders ≤ 1 %), plus bad inputs
+//! (a missing light, frames of another size, an arc saturating half the
+//! image) through the command line with its exit status.
+
+use std::error::Error;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use data::sim::{Scene, SimRequest, simulate};
+use features::multipass::{MultipassMethod, MultipassParams};
+use infer::multipass::track_dir;
+use serde_json::Value;
+
+type R = std::result::Result<(), Box<dyn Error>>;
+
+/// A detection matches a truth border within this many pixels.
+const MATCH_PX: f64 = 25.0;
+
+fn scratch(tag: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("weldsight-mp-{tag}-{}", std::process::id()))
+}
+
+fn stream(tag: &str, seed: u64, shift: u8, frames: usize) -> std::result::Result<PathBuf, Box<dyn Error>> {
+    let out = scratch(tag);
+    let _ = std::fs::remove_dir_all(&out);
+    simulate(&SimRequest { scene: Scene::Multipass, count: frames, seed, shift, out: out.clone() })?;
+    Ok(out)
+}
+
+#[derive(Default, Debug)]
+struct Score {
+    truth: usize,
+    detected: usize,
+    matched: usize,
+    errors: Vec<f64>,
+}
+
+fn score(dir: &Path, method: MultipassMethod, s: &mut Score) -> R {
+    let params = MultipassParams { method, ..Default::default() };
+    for r in track_dir(dir, &dir.join("calib.toml"), params)? {
+        assert!(r.is_ok(), "{}: {:?}", r.capture, r.error);
+        let side: Value =
+            serde_json::from_str(&std::fs::read_to_string(Path::new(&r.capture).with_extension("json"))?)?;
+        let t = &side["truth"];
+        let tu: Vec<f64> = t["borders_u_px"].as_array().ok_or("truth u")?.iter().filter_map(Value::as_f64).collect();
+        let tm = t["borders_mm"].as_array().ok_or("truth mm")?;
+        let du: Vec<f64> = r.fields["borders_u_px"].as_array().ok_or("u")?.iter().filter_map(Value::as_f64).collect();
+        let dm = r.fields["borders_mm"].as_array().ok_or("mm")?;
+        s.truth += tu.len();
+        s.detected += du.len();
+        let mut used = vec![false; du.len()];
+        for (i, u) in tu.iter().enumerate() {
+            let best = du
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| !used[*j])
+                .min_by(|a, b| (a.1 - u).abs().total_cmp(&(b.1 - u).abs()));
+            if let Some((j, d)) = best
+                && (d - u).abs() < MATCH_PX
+            {
+                used[j] = true;
+                s.matched += 1;
+                let p: Vec<f64> = dm[j].as_array().ok_or("point")?.iter().filter_map(Value::as_f64).collect();
+                let q: Vec<f64> = tm[i].as_array().ok_or("truth point")?.iter().filter_map(Value::as_f64).collect();
+                assert_eq!((p.len(), q.len()), (3, 3));
+                s.errors.push(p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn summary(s: &mut Score) -> (f64, f64, f64, f64) {
+    s.errors.sort_by(f64::total_cmp);
+    let median = s.errors.get(s.errors.len() / 2).copied().unwrap_or(f64::INFINITY);
+    let max = s.errors.last().copied().unwrap_or(f64::INFINITY);
+    let recall = s.matched as f64 / s.truth.max(1) as f64;
+    let false_rate = (s.detected - s.matched) as f64 / s.detected.max(1) as f64;
+    (median, max, recall, false_rate)
+}
+
+#[test]
+fn shift0_streams_meet_the_floors() -> R {
+    let mut s = Score::default();
+    for seed in 0..3u64 {
+        let dir = stream(&format!("acc{seed}"), 700 + seed, 0, 15)?;
+        score(&dir, MultipassMethod::Robust, &mut s)?;
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let (median, max, recall, false_rate) = summary(&mut s);
+    eprintln!(
+        "shift 0 robust: {} borders, median {median:.4} mm, max {max:.4} mm, recall {recall:.4}, false {false_rate:.4}",
+        s.truth
+    );
+    assert!(s.truth >= 30, "too few borders: {}", s.truth);
+    assert!(median <= 0.05 && max <= 0.15, "median {median} max {max}");
+    assert!(recall >= 0.99 && false_rate <= 0.01, "recall {recall} false {false_rate}");
+    Ok(())
+}
+
+fn weldsight(args: &[&str]) -> std::io::Result<std::process::Output> {
+    Command::new(env!("CARGO_BIN_EXE_weldsight")).args(args).output()
+}
+
+#[test]
+fn bad_inputs_give_error_records_and_status_1() -> R {
+    let dir = stream("bad", 11, 0, 15)?;
+    let calib = dir.join("calib.toml");
+    let (d, c) = (dir.to_string_lossy().into_owned(), calib.to_string_lossy().into_owned());
+    let good = weldsight(&["track", "multipass", "--calib", &c, &d, "--format", "json"])?;
+    assert_eq!(good.status.code(), Some(0), "{}", String::from_utf8_lossy(&good.stderr));
+    assert_eq!(String::from_utf8(good.stdout)?.lines().count(), 3);
+    // Sets close at frames 8, 11 and 14. Frame 9 (dls-left, in the sets
+    // closing at 11 and 14) of another size; frame 13 (dls-right, only in the
+    // set closing at 14) missing.
+    let small = image::GrayImage::new(800, 600);
+    small.save(dir.join("mp_00009.png"))?;
+    std::fs::remove_file(dir.join("mp_00013.png"))?;
+    let out = weldsight(&["track", "multipass", "--calib", &c, &d, "--format", "json"])?;
+    assert_eq!(out.status.code(), Some(1));
+    let text = String::from_utf8(out.stdout)?;
+    let lines: Vec<Value> = text.lines().map(serde_json::from_str).collect::<std::result::Result<_, _>>()?;
+    assert_eq!(lines.len(), 3, "{text}");
+    assert_eq!(lines[0]["ok"], true);
+    let e1 = lines[1]["error"].as_str().ok_or("error 1")?;
+    assert!(e1.contains("800x600") && e1.contains("1600x1200"), "{e1}");
+    let e2 = lines[2]["error"].as_str().ok_or("error 2")?;
+    assert!(e2.contains("missing dls-right"), "{e2}");
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+#[test]
+fn an_arc_saturating_half_the_image_is_refused() -> R {
+    let dir = stream("arc", 12, 0, 9)?;
+    // The arc floods the left half of every frame of the last set's history.
+    for j in 0..9 {
+        let p = dir.join(format!("mp_{j:05}.png"));
+        let mut img = image::open(&p)?.to_luma8();
+        let w = img.width();
+        for (x, _, px) in img.enumerate_pixels_mut() {
+            if x < w / 2 + 20 {
+                px.0[0] = 255;
+            }
+        }
+        img.save(&p)?;
+    }
+    let records = track_dir(&dir, &dir.join("calib.toml"), MultipassParams::default())?;
+    assert_eq!(records.len(), 1);
+    let e = records[0].error.as_deref().ok_or("expected an error")?;
+    assert!(e.contains("saturated"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
+
+/// Not a floor: prints the shift-1 and paper-method figures for the README.
+#[test]
+#[ignore = "report figures: cargo test --profile fasttest --test multipass -- --ignored --nocapture"]
+fn report_figures() -> R {
+    for (shift, method, name) in [
+        (0u8, MultipassMethod::Paper, "shift 0 paper"),
+        (1, MultipassMethod::Robust, "shift 1 robust"),
+        (1, MultipassMethod::Paper, "shift 1 paper"),
+    ] {
+        let mut s = Score::default();
+        for seed in 0..4u64 {
+            let dir = stream(&format!("rep{shift}{seed}"), 700 + seed, shift, 15)?;
+            score(&dir, method, &mut s).unwrap_or_else(|e| eprintln!("{e}"));
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        let (median, max, recall, false_rate) = summary(&mut s);
+        eprintln!(
+            "{name}: {} borders, median {median:.4} mm, max {max:.4} mm, recall {recall:.4}, false {false_rate:.4}",
+            s.truth
+        );
+    }
+    Ok(())
+}
