@@ -9,23 +9,30 @@
 //! whole slices so the compiler vectorises them (16 pixels per instruction
 //! with AVX2); a proptest checks them against the per-pixel reference.
 
-/// Eq. 2 on three frames `a` (t−2), `b` (t−1), `c` (t): `out = max(min(a,b), min(b,c))`.
+/// Eq. 2 on three frames `a` (t−2), `b` (t−1), `c` (t): `out = max(min(a,b), min(b,c))`;
+/// returns how many output pixels are at or above `level` (saturation).
 /// Slices of unequal length are processed up to the shortest.
-pub fn max_of_pairwise_minima(a: &[u16], b: &[u16], c: &[u16], out: &mut [u16]) {
+pub fn max_of_pairwise_minima(a: &[u16], b: &[u16], c: &[u16], out: &mut [u16], level: u16) -> usize {
+    let mut count = 0usize;
     for (((o, &x), &y), &z) in out.iter_mut().zip(a).zip(b).zip(c) {
-        *o = y.min(x.max(z));
+        let m = y.min(x.max(z));
+        *o = m;
+        count += usize::from(m >= level);
     }
+    count
 }
 
-/// Eq. 1 with k = 3: `out = min(a, b, c)`; also returns the maximum of `out`.
-pub fn minimum_of_three(a: &[u16], b: &[u16], c: &[u16], out: &mut [u16]) -> u16 {
-    let mut peak = 0u16;
+/// Eq. 1 with k = 3: `out = min(a, b, c)`; returns the maximum of `out` and
+/// how many pixels are at or above `level`.
+pub fn minimum_of_three(a: &[u16], b: &[u16], c: &[u16], out: &mut [u16], level: u16) -> (u16, usize) {
+    let (mut peak, mut count) = (0u16, 0usize);
     for (((o, &x), &y), &z) in out.iter_mut().zip(a).zip(b).zip(c) {
         let m = x.min(y).min(z);
         *o = m;
         peak = peak.max(m);
+        count += usize::from(m >= level);
     }
-    peak
+    (peak, count)
 }
 
 /// The plain reference of Eq. 1–2, written as in the paper.
@@ -59,13 +66,16 @@ mod tests {
             let (b, c) = (&b[..n], &c[..n]);
             let mut fast = vec![0u16; n];
             let mut slow = Vec::new();
-            max_of_pairwise_minima(&a, b, c, &mut fast);
+            let level = 40_000;
+            let sat = max_of_pairwise_minima(&a, b, c, &mut fast, level);
             reference(&[&a, b, c], true, &mut slow);
             prop_assert_eq!(&fast, &slow);
-            let peak = minimum_of_three(&a, b, c, &mut fast);
+            prop_assert_eq!(sat, slow.iter().filter(|&&v| v >= level).count());
+            let (peak, sat) = minimum_of_three(&a, b, c, &mut fast, level);
             reference(&[&a, b, c], false, &mut slow);
             prop_assert_eq!(&fast, &slow);
             prop_assert_eq!(peak, slow.iter().copied().max().unwrap_or(0));
+            prop_assert_eq!(sat, slow.iter().filter(|&&v| v >= level).count());
         }
     }
 }

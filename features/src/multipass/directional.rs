@@ -44,9 +44,17 @@ pub fn sobel_row(img: &[u16], w: usize, r: usize, out: &mut [u32]) {
     ) else {
         return;
     };
-    if w < 3 || out.len() < w {
+    sobel_rows(up, mid, dn, out);
+}
+
+/// Sobel `|Gx| + |Gy|` of the middle of three rows into `out` (ends 0).
+pub fn sobel_rows(up: &[u16], mid: &[u16], dn: &[u16], out: &mut [u32]) {
+    let w = up.len();
+    if w < 3 || mid.len() != w || dn.len() != w || out.len() < w {
         return;
     }
+    out[0] = 0;
+    out[w - 1] = 0;
     let n = w - 2;
     let o = &mut out[1..w - 1];
     let (ul, uc, ur) = (&up[..n], &up[1..n + 1], &up[2..]);
@@ -80,6 +88,7 @@ pub struct Directional {
     pub(crate) grad: Vec<u32>,
     pub(crate) counts: Vec<u32>,
     pub(crate) curve: Vec<f64>,
+    ring: Vec<u16>,
     /// The filtered column counts of the last frame set (Fig. 13).
     pub filtered: Vec<f64>,
     maxima: Vec<usize>,
@@ -95,6 +104,7 @@ impl Directional {
             grad: vec![0; width],
             counts: vec![0; width],
             curve: vec![0.0; width],
+            ring: Vec::with_capacity(3 * width),
             filtered: vec![0.0; width],
             maxima: Vec::with_capacity(width / 2),
             items: Vec::with_capacity(width / 2),
@@ -106,13 +116,50 @@ impl Directional {
     /// Column counts of the `top_n` largest Sobel points of each row of `k`.
     pub fn count_columns(&mut self, k: &[u16], w: usize, h: usize, top_n: usize) {
         self.counts.iter_mut().for_each(|c| *c = 0);
+        self.topn.reset();
         for r in 1..h.saturating_sub(1) {
             sobel_row(k, w, r, &mut self.grad);
-            // The border columns carry no gradient: rank the interior only.
-            let n = self.grad.len();
-            if n >= 2 {
-                self.topn.accumulate(&self.grad[1..n - 1], top_n, &mut self.counts[1..n - 1]);
-            }
+            self.rank_row(top_n);
+        }
+    }
+
+    /// [`Self::count_columns`] of `K = |a − b|` without storing K: its rows
+    /// are made three at a time in a ring (the same counts, one image less
+    /// of memory traffic).
+    pub fn count_columns_of_difference(&mut self, a: &[u16], b: &[u16], w: usize, h: usize, top_n: usize) {
+        self.counts.iter_mut().for_each(|c| *c = 0);
+        self.topn.reset();
+        if h < 3 || a.len() < w * h || b.len() < w * h {
+            return;
+        }
+        self.ring.resize(3 * w, 0);
+        for r in 0..2 {
+            abs_difference(&a[r * w..(r + 1) * w], &b[r * w..(r + 1) * w], &mut self.ring[r * w..(r + 1) * w]);
+        }
+        for r in 1..h - 1 {
+            let nxt = (r + 1) % 3;
+            abs_difference(
+                &a[(r + 1) * w..(r + 2) * w],
+                &b[(r + 1) * w..(r + 2) * w],
+                &mut self.ring[nxt * w..(nxt + 1) * w],
+            );
+            let (p, m) = ((r + 2) % 3, r % 3);
+            let ring = &self.ring;
+            sobel_rows(
+                &ring[p * w..(p + 1) * w],
+                &ring[m * w..(m + 1) * w],
+                &ring[nxt * w..(nxt + 1) * w],
+                &mut self.grad,
+            );
+            self.rank_row(top_n);
+        }
+    }
+
+    fn rank_row(&mut self, top_n: usize) {
+        // The border columns carry no gradient: rank the interior only.
+        let n = self.grad.len();
+        if n >= 2 {
+            self.topn.accumulate(&self.grad[1..n - 1], top_n, &mut self.counts[1..n - 1]);
         }
     }
 
@@ -155,6 +202,22 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
+        #[test]
+        fn ring_of_differences_counts_like_the_stored_image(
+            w in 3usize..60, h in 3usize..12, n in 1usize..20, seed in any::<u64>()
+        ) {
+            let px = |i: usize, s: u64| (s.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407) >> 52) as u16;
+            let a: Vec<u16> = (0..w * h).map(|i| px(i, seed)).collect();
+            let b: Vec<u16> = (0..w * h).map(|i| px(i, seed ^ 0xABCD)).collect();
+            let mut k = vec![0u16; w * h];
+            abs_difference(&a, &b, &mut k);
+            let mut d = Directional::new(w.max(3), &[1.0]).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            d.count_columns(&k, w, h, n);
+            let stored = d.counts.clone();
+            d.count_columns_of_difference(&a, &b, w, h, n);
+            prop_assert_eq!(stored, d.counts.clone());
+        }
+
         #[test]
         fn sobel_row_equals_the_reference(
             w in 3usize..40, h in 3usize..12, seed in any::<u64>()

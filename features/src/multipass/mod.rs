@@ -35,7 +35,7 @@ use crate::image::GrayImage;
 use crate::signal::fir::lowpass_hamming;
 use crate::signal::savgol::savgol_coefficients;
 use crate::{FeatureError, Result};
-use directional::{Directional, DirectionalPeak, abs_difference};
+use directional::{Directional, DirectionalPeak};
 use structured::{Candidate, Structured};
 
 /// The paper's N: gradient points kept per row (§5).
@@ -191,6 +191,85 @@ pub struct Borders {
     pub times: StepTimes,
 }
 
+/// The directional-light branch's buffers.
+#[derive(Debug, Clone)]
+struct DlsBranch {
+    l1: Vec<u16>,
+    l2: Vec<u16>,
+    saturated: [usize; 2],
+    dir: Directional,
+    peaks: Vec<DirectionalPeak>,
+}
+
+/// The structured-light branch's buffers.
+#[derive(Debug, Clone)]
+struct SlsBranch {
+    l3: Vec<u16>,
+    peak: u16,
+    saturated: usize,
+    st: Structured,
+    cands: Vec<Candidate>,
+}
+
+fn check_saturation(name: &str, saturated: usize, w: usize, h: usize) -> Result<()> {
+    let sat = saturated as f64 / (w * h).max(1) as f64;
+    if sat > MAX_SATURATED_FRACTION {
+        return Err(FeatureError::Image {
+            width: w,
+            height: h,
+            problem: format!(
+                "{:.0} % of the denoised {name} image is saturated (arc light?); expected at most {:.0} %",
+                100.0 * sat,
+                100.0 * MAX_SATURATED_FRACTION
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn micros(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e6
+}
+
+impl DlsBranch {
+    fn denoise(&mut self, set: &FrameSet<'_>) {
+        let [a, b, c] = set.l1;
+        self.saturated[0] = denoise::max_of_pairwise_minima(a.data(), b.data(), c.data(), &mut self.l1, SATURATED);
+        let [a, b, c] = set.l2;
+        self.saturated[1] = denoise::max_of_pairwise_minima(a.data(), b.data(), c.data(), &mut self.l2, SATURATED);
+    }
+
+    fn run(&mut self, p: &MultipassParams, w: usize, h: usize) -> Result<()> {
+        check_saturation("L1", self.saturated[0], w, h)?;
+        check_saturation("L2", self.saturated[1], w, h)?;
+        self.dir.count_columns_of_difference(&self.l1, &self.l2, w, h, p.top_n);
+        self.dir.peaks(p.peak_fraction, p.nms_px, p.interval_fraction, &mut self.peaks)
+    }
+}
+
+impl SlsBranch {
+    fn denoise(&mut self, set: &FrameSet<'_>) {
+        let [a, b, c] = set.l3;
+        (self.peak, self.saturated) = denoise::minimum_of_three(a.data(), b.data(), c.data(), &mut self.l3, SATURATED);
+    }
+
+    fn run(&mut self, p: &MultipassParams, sign: f64, w: usize, h: usize) -> Result<()> {
+        check_saturation("L3", self.saturated, w, h)?;
+        if self.peak == 0 {
+            return Err(FeatureError::not_found("laser stripe", "the denoised L3 image is black"));
+        }
+        let robust = p.method == MultipassMethod::Robust;
+        if robust {
+            self.st.thin_ridge(&self.l3, w, h, p.stripe_threshold);
+        } else {
+            let thr = (p.stripe_threshold * f64::from(self.peak)).ceil().max(1.0) as u16;
+            self.st.thin(&self.l3, w, h, thr, false);
+        }
+        let gap = if robust { MAX_BRIDGED_COLUMNS } else { usize::MAX };
+        self.st.candidates(sign, gap, robust, &mut self.cands)
+    }
+}
+
 /// The detector of one calibration: plans, ray table and every buffer.
 #[derive(Debug, Clone)]
 pub struct MultipassDetector {
@@ -200,22 +279,12 @@ pub struct MultipassDetector {
     rays: RayTable,
     plane: LaserPlane,
     sign: f64,
-    l1: Vec<u16>,
-    l2: Vec<u16>,
-    l3: Vec<u16>,
-    k: Vec<u16>,
-    dir: Directional,
-    st: Structured,
-    peaks: Vec<DirectionalPeak>,
-    cands: Vec<Candidate>,
+    dls: DlsBranch,
+    sls: SlsBranch,
     fused: Vec<(f64, f64)>,
     fine: Vec<f64>,
     fine_d2: Vec<f64>,
     scratch: Vec<f64>,
-}
-
-fn saturated_fraction(img: &[u16]) -> f64 {
-    img.iter().filter(|&&p| p >= SATURATED).count() as f64 / img.len().max(1) as f64
 }
 
 impl MultipassDetector {
@@ -247,20 +316,26 @@ impl MultipassDetector {
         let sg = savgol_coefficients(params.savgol_window, params.savgol_order, 2)?;
         let n = width * height;
         Ok(Self {
-            dir: Directional::new(width, &fir)?,
-            st: Structured::new(width, &sg)?,
+            dls: DlsBranch {
+                l1: vec![0; n],
+                l2: vec![0; n],
+                saturated: [0; 2],
+                dir: Directional::new(width, &fir)?,
+                peaks: Vec::with_capacity(64),
+            },
+            sls: SlsBranch {
+                l3: vec![0; n],
+                peak: 0,
+                saturated: 0,
+                st: Structured::new(width, &sg)?,
+                cands: Vec::with_capacity(256),
+            },
             params,
             width,
             height,
             rays,
             plane,
             sign,
-            l1: vec![0; n],
-            l2: vec![0; n],
-            l3: vec![0; n],
-            k: vec![0; n],
-            peaks: Vec::with_capacity(64),
-            cands: Vec::with_capacity(256),
             fused: Vec::with_capacity(64),
             fine: savgol_coefficients(FINE_WINDOW, SAVGOL_ORDER, 2)?,
             fine_d2: Vec::with_capacity(width),
@@ -275,16 +350,15 @@ impl MultipassDetector {
 
     /// The filtered column counts (Fig. 13) and the signed second derivative (Fig. 16) of the last set.
     pub fn curves(&self) -> (&[f64], &[f64]) {
-        (&self.dir.filtered, &self.st.d2)
+        (&self.dls.dir.filtered, &self.sls.st.d2)
     }
 
     /// The denoised L1, L2 and L3 of the last set.
     pub fn denoised(&self) -> [&[u16]; 3] {
-        [&self.l1, &self.l2, &self.l3]
+        [&self.dls.l1, &self.dls.l2, &self.sls.l3]
     }
 
-    /// Detects the borders of one frame set into `out`.
-    pub fn detect(&mut self, set: &FrameSet<'_>, out: &mut Borders) -> Result<()> {
+    fn check_sizes(&self, set: &FrameSet<'_>) -> Result<()> {
         let (w, h) = (self.width, self.height);
         for (name, frames) in [("L1", &set.l1), ("L2", &set.l2), ("L3", &set.l3)] {
             for (i, f) in frames.iter().enumerate() {
@@ -297,80 +371,34 @@ impl MultipassDetector {
                 }
             }
         }
-        let p = self.params.clone();
+        Ok(())
+    }
+
+    /// Step 1 alone, on this thread (for benches): Eq. 2 on L1 and L2, Eq. 1 on L3.
+    pub fn step_denoise(&mut self, set: &FrameSet<'_>) -> Result<()> {
+        self.check_sizes(set)?;
+        self.dls.denoise(set);
+        self.sls.denoise(set);
+        Ok(())
+    }
+
+    /// Step 2 alone on the last denoised set (for benches).
+    pub fn step_directional(&mut self) -> Result<()> {
+        self.dls.run(&self.params, self.width, self.height)
+    }
+
+    /// Step 3 alone on the last denoised set (for benches).
+    pub fn step_structured(&mut self) -> Result<()> {
+        self.sls.run(&self.params, self.sign, self.width, self.height)
+    }
+
+    /// Steps 4–5 and the triangulation on the last branches' results.
+    pub fn step_fusion(&mut self, out: &mut Borders) -> Result<()> {
+        let p = &self.params;
         let robust = p.method == MultipassMethod::Robust;
-        let (l1, l2, l3, k) = (&mut self.l1, &mut self.l2, &mut self.l3, &mut self.k);
-        let (dir, st) = (&mut self.dir, &mut self.st);
-        let (peaks, cands) = (&mut self.peaks, &mut self.cands);
-        let sign = self.sign;
-        let (dres, sres) = std::thread::scope(|s| {
-            let structured = s.spawn(move || -> Result<(f64, f64)> {
-                let t0 = Instant::now();
-                let [a, b, c] = set.l3;
-                let peak = denoise::minimum_of_three(a.data(), b.data(), c.data(), l3);
-                let t1 = Instant::now();
-                let sat = saturated_fraction(l3);
-                if sat > MAX_SATURATED_FRACTION {
-                    return Err(FeatureError::Image {
-                        width: w,
-                        height: h,
-                        problem: format!(
-                            "{:.0} % of the denoised L3 image is saturated (arc light?); expected at most {:.0} %",
-                            100.0 * sat,
-                            100.0 * MAX_SATURATED_FRACTION
-                        ),
-                    });
-                }
-                if peak == 0 {
-                    return Err(FeatureError::not_found("laser stripe", "the denoised L3 image is black"));
-                }
-                let thr = (p.stripe_threshold * f64::from(peak)).ceil().max(1.0) as u16;
-                if robust {
-                    st.thin_ridge(l3, w, h, p.stripe_threshold);
-                } else {
-                    st.thin(l3, w, h, thr, false);
-                }
-                let gap = if robust { MAX_BRIDGED_COLUMNS } else { usize::MAX };
-                st.candidates(sign, gap, robust, cands)?;
-                Ok((t1.duration_since(t0).as_secs_f64() * 1e6, t1.elapsed().as_secs_f64() * 1e6))
-            });
-            let directional = (|| -> Result<(f64, f64)> {
-                let t0 = Instant::now();
-                let [a, b, c] = set.l1;
-                denoise::max_of_pairwise_minima(a.data(), b.data(), c.data(), l1);
-                let [a, b, c] = set.l2;
-                denoise::max_of_pairwise_minima(a.data(), b.data(), c.data(), l2);
-                let t1 = Instant::now();
-                for (name, img) in [("L1", &*l1), ("L2", &*l2)] {
-                    let sat = saturated_fraction(img);
-                    if sat > MAX_SATURATED_FRACTION {
-                        return Err(FeatureError::Image {
-                            width: w,
-                            height: h,
-                            problem: format!(
-                                "{:.0} % of the denoised {name} image is saturated (arc light?); expected at most {:.0} %",
-                                100.0 * sat,
-                                100.0 * MAX_SATURATED_FRACTION
-                            ),
-                        });
-                    }
-                }
-                abs_difference(l1, l2, k);
-                dir.count_columns(k, w, h, p.top_n);
-                dir.peaks(p.peak_fraction, p.nms_px, p.interval_fraction, peaks)?;
-                Ok((t1.duration_since(t0).as_secs_f64() * 1e6, t1.elapsed().as_secs_f64() * 1e6))
-            })();
-            let sres = structured.join().unwrap_or_else(|_| {
-                Err(FeatureError::Image { width: w, height: h, problem: "the structured-light thread failed".into() })
-            });
-            (directional, sres)
-        });
-        let (d_den, d_run) = dres?;
-        let (s_den, s_run) = sres?;
-        let t0 = Instant::now();
-        fusion::fuse(&self.peaks, &self.cands, p.nms_px, &mut self.fused);
+        fusion::fuse(&self.dls.peaks, &self.sls.cands, p.nms_px, &mut self.fused);
         let sigma = if robust {
-            refine::short_derivative(&self.st.rows, &self.fine, self.sign, &mut self.fine_d2);
+            refine::short_derivative(&self.sls.st.rows, &self.fine, self.sign, &mut self.fine_d2);
             refine::robust_sigma(&self.fine_d2, &mut self.scratch)
         } else {
             0.0
@@ -388,7 +416,7 @@ impl MultipassDetector {
             } else {
                 u
             };
-            let Some(v) = self.st.row_at(u) else {
+            let Some(v) = self.sls.st.row_at(u) else {
                 continue;
             };
             out.u_px.push(u);
@@ -396,19 +424,52 @@ impl MultipassDetector {
             out.mm.push(self.rays.triangulate(&self.plane, u, v).map(|q| [q.x, q.y, q.z]));
         }
         self.layers(out);
-        out.times = StepTimes {
-            denoise_us: d_den + s_den,
-            directional_us: d_run,
-            structured_us: s_run,
-            fusion_us: t0.elapsed().as_secs_f64() * 1e6,
-        };
         if out.u_px.is_empty() {
             return Err(FeatureError::not_found(
                 "bead border",
-                format!("{} directional peaks, {} stripe candidates, none agree", self.peaks.len(), self.cands.len()),
+                format!(
+                    "{} directional peaks, {} stripe candidates, none agree",
+                    self.dls.peaks.len(),
+                    self.sls.cands.len()
+                ),
             ));
         }
         Ok(())
+    }
+
+    /// Detects the borders of one frame set into `out`: the two branches
+    /// (each with its own denoising) on two threads, then the fusion.
+    pub fn detect(&mut self, set: &FrameSet<'_>, out: &mut Borders) -> Result<()> {
+        self.check_sizes(set)?;
+        let (w, h, sign) = (self.width, self.height, self.sign);
+        let p = &self.params;
+        let (dls, sls) = (&mut self.dls, &mut self.sls);
+        let (dres, sres) = std::thread::scope(|s| {
+            let structured = s.spawn(move || -> Result<(f64, f64)> {
+                let t0 = Instant::now();
+                sls.denoise(set);
+                let den = micros(t0);
+                let t1 = Instant::now();
+                sls.run(p, sign, w, h)?;
+                Ok((den, micros(t1)))
+            });
+            let t0 = Instant::now();
+            dls.denoise(set);
+            let den = micros(t0);
+            let t1 = Instant::now();
+            let directional = dls.run(p, w, h).map(|()| (den, micros(t1)));
+            let sres = structured.join().unwrap_or_else(|_| {
+                Err(FeatureError::Image { width: w, height: h, problem: "the structured-light thread failed".into() })
+            });
+            (directional, sres)
+        });
+        let (d_den, d_run) = dres?;
+        let (s_den, s_run) = sres?;
+        let t0 = Instant::now();
+        let r = self.step_fusion(out);
+        out.times =
+            StepTimes { denoise_us: d_den + s_den, directional_us: d_run, structured_us: s_run, fusion_us: micros(t0) };
+        r
     }
 
     /// Layer hint: each pass's mean height along the stripe relative to the lowest pass.
@@ -421,7 +482,8 @@ impl MultipassDetector {
             let (a, b) = (pair[0].ceil() as usize, pair[1].floor() as usize);
             let (mut s, mut c) = (0.0, 0usize);
             for u in (a..=b).step_by(4) {
-                if let Some(q) = self.st.row_at(u as f64).and_then(|v| self.rays.triangulate(&self.plane, u as f64, v))
+                if let Some(q) =
+                    self.sls.st.row_at(u as f64).and_then(|v| self.rays.triangulate(&self.plane, u as f64, v))
                 {
                     s -= q.z;
                     c += 1;

@@ -9,12 +9,20 @@
 //! (larger values are clamped to 2²⁰ − 1): no sort, a cleared 2 × 1024-bin
 //! histogram per row. It is written here because sorting or `select_nth`
 //! per row costs ~15 µs at 1600 columns, which alone would exceed the frame
-//! budget; a proptest checks it against [`top_n_reference`].
+//! budget. Adjacent rows of an image rank alike, so it first tries the
+//! previous row's N-th value (lowered by [`GUESS_MARGIN`]) as a threshold:
+//! when between N and 4N values pass it, an O(k) selection among those is
+//! exact; otherwise it falls back to the radix select. A proptest checks
+//! both paths against [`top_n_reference`].
 
 /// Largest value the radix select distinguishes.
 pub const MAX_VALUE: u32 = (1 << 20) - 1;
 const BITS_LO: u32 = 10;
 const BINS: usize = 1 << BITS_LO;
+/// The previous row's N-th value times this is the next row's first threshold.
+pub const GUESS_MARGIN: f64 = 0.85;
+/// The guessed threshold is used when at most this many times N values pass it.
+const GUESS_SLACK: usize = 4;
 
 /// The plain reference: sorts the columns by (value desc, column asc) and
 /// adds 1 to the count of the first `n`.
@@ -33,15 +41,22 @@ pub fn top_n_reference(row: &[u32], n: usize, counts: &mut [u32]) {
 pub struct TopN {
     hi: Vec<u32>,
     lo: Vec<u32>,
+    cand: Vec<(u32, u32)>,
+    guess: Option<u32>,
 }
 
 impl Default for TopN {
     fn default() -> Self {
-        Self { hi: vec![0; BINS], lo: vec![0; BINS] }
+        Self { hi: vec![0; BINS], lo: vec![0; BINS], cand: Vec::new(), guess: None }
     }
 }
 
 impl TopN {
+    /// Forgets the previous row's threshold (the result never depends on it).
+    pub fn reset(&mut self) {
+        self.guess = None;
+    }
+
     /// Adds 1 to `counts[i]` for each of the `n` largest values of `row`.
     pub fn accumulate(&mut self, row: &[u32], n: usize, counts: &mut [u32]) {
         if row.len() <= n {
@@ -53,6 +68,51 @@ impl TopN {
         if n == 0 {
             return;
         }
+        if let Some(t) = self.guess
+            && self.select_above(row, n, t, counts)
+        {
+            return;
+        }
+        let t = self.radix(row, n, counts);
+        self.guess = Some((f64::from(t) * GUESS_MARGIN) as u32);
+    }
+
+    /// Exact selection among the values ≥ `t`, when between `n` and 4`n` pass.
+    fn select_above(&mut self, row: &[u32], n: usize, t: u32, counts: &mut [u32]) -> bool {
+        let cap = GUESS_SLACK * n;
+        self.cand.clear();
+        for (i, &v) in row.iter().enumerate() {
+            let v = v.min(MAX_VALUE);
+            if v >= t {
+                if self.cand.len() == cap {
+                    self.guess = Some(t.saturating_add(t / 4).max(t + 1));
+                    return false;
+                }
+                self.cand.push((v, i as u32));
+            }
+        }
+        if self.cand.len() < n {
+            self.guess = Some((f64::from(t) * GUESS_MARGIN) as u32);
+            return false;
+        }
+        // (value desc, column asc) is a total order: the first n are the reference's.
+        let order = |a: &(u32, u32), b: &(u32, u32)| b.0.cmp(&a.0).then(a.1.cmp(&b.1));
+        if self.cand.len() > n {
+            self.cand.select_nth_unstable_by(n - 1, order);
+        }
+        let mut nth = u32::MAX;
+        for &(v, i) in self.cand.iter().take(n) {
+            nth = nth.min(v);
+            if let Some(c) = counts.get_mut(i as usize) {
+                *c += 1;
+            }
+        }
+        self.guess = Some((f64::from(nth) * GUESS_MARGIN) as u32);
+        true
+    }
+
+    /// The exact radix select; returns the N-th value.
+    fn radix(&mut self, row: &[u32], n: usize, counts: &mut [u32]) -> u32 {
         self.hi.iter_mut().for_each(|h| *h = 0);
         for &v in row {
             let v = v.min(MAX_VALUE);
@@ -99,6 +159,7 @@ impl TopN {
                 equal_left -= 1;
             }
         }
+        threshold
     }
 }
 
@@ -109,15 +170,37 @@ mod tests {
 
     proptest! {
         #[test]
-        fn radix_select_equals_the_sort(
-            row in proptest::collection::vec(prop_oneof![0u32..8, 0u32..3000, 0u32..2_000_000], 0..400),
+        fn both_paths_equal_the_sort(
+            rows in proptest::collection::vec(
+                proptest::collection::vec(prop_oneof![0u32..8, 0u32..3000, 0u32..2_000_000], 300),
+                1..6,
+            ),
             n in 0usize..80,
         ) {
-            let (mut fast, mut slow) = (vec![0u32; row.len()], vec![0u32; row.len()]);
+            // Several rows in turn: later rows take the guessed-threshold path.
             let mut t = TopN::default();
-            t.accumulate(&row, n, &mut fast);
-            top_n_reference(&row, n, &mut slow);
-            prop_assert_eq!(fast, slow);
+            for row in &rows {
+                let (mut fast, mut slow) = (vec![0u32; row.len()], vec![0u32; row.len()]);
+                t.accumulate(row, n, &mut fast);
+                top_n_reference(row, n, &mut slow);
+                prop_assert_eq!(fast, slow);
+            }
+        }
+
+        #[test]
+        fn similar_rows_take_the_fast_path_exactly(
+            base in proptest::collection::vec(0u32..5000, 200..400),
+            jitter in proptest::collection::vec(0u32..200, 400),
+            n in 1usize..60,
+        ) {
+            let mut t = TopN::default();
+            for k in 0..4u32 {
+                let row: Vec<u32> = base.iter().zip(&jitter).map(|(b, j)| b + (j * (k + 1)) % 200).collect();
+                let (mut fast, mut slow) = (vec![0u32; row.len()], vec![0u32; row.len()]);
+                t.accumulate(&row, n, &mut fast);
+                top_n_reference(&row, n, &mut slow);
+                prop_assert_eq!(fast, slow);
+            }
         }
     }
 }
