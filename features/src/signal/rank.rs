@@ -74,7 +74,8 @@ impl TopN {
             return;
         }
         let t = self.radix(row, n, counts);
-        self.guess = Some((f64::from(t) * GUESS_MARGIN) as u32);
+        // A zero N-th value (a flat row) would let every value pass the guess.
+        self.guess = (t > 0).then(|| (f64::from(t) * GUESS_MARGIN) as u32);
     }
 
     /// Exact selection among the values ≥ `t`, when between `n` and 4`n` pass.
@@ -85,14 +86,12 @@ impl TopN {
             let v = v.min(MAX_VALUE);
             if v >= t {
                 if self.cand.len() == cap {
-                    self.guess = Some(t.saturating_add(t / 4).max(t + 1));
                     return false;
                 }
                 self.cand.push((v, i as u32));
             }
         }
         if self.cand.len() < n {
-            self.guess = Some((f64::from(t) * GUESS_MARGIN) as u32);
             return false;
         }
         // (value desc, column asc) is a total order: the first n are the reference's.
@@ -107,7 +106,7 @@ impl TopN {
                 *c += 1;
             }
         }
-        self.guess = Some((f64::from(nth) * GUESS_MARGIN) as u32);
+        self.guess = (nth > 0).then(|| (f64::from(nth) * GUESS_MARGIN) as u32);
         true
     }
 
