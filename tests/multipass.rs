@@ -38,14 +38,27 @@ struct Score {
 }
 
 fn score(dir: &Path, method: MultipassMethod, s: &mut Score) -> R {
+    score_sets(dir, method, s, true)
+}
+
+/// As [`score`], counting a failed set's truth borders as missed.
+fn score_lenient(dir: &Path, method: MultipassMethod, s: &mut Score) -> R {
+    score_sets(dir, method, s, false)
+}
+
+fn score_sets(dir: &Path, method: MultipassMethod, s: &mut Score, strict: bool) -> R {
     let params = MultipassParams { method, ..Default::default() };
     for r in track_dir(dir, &dir.join("calib.toml"), params)? {
-        assert!(r.is_ok(), "{}: {:?}", r.capture, r.error);
+        assert!(!strict || r.is_ok(), "{}: {:?}", r.capture, r.error);
         let side: Value =
             serde_json::from_str(&std::fs::read_to_string(Path::new(&r.capture).with_extension("json"))?)?;
         let t = &side["truth"];
         let tu: Vec<f64> = t["borders_u_px"].as_array().ok_or("truth u")?.iter().filter_map(Value::as_f64).collect();
         let tm = t["borders_mm"].as_array().ok_or("truth mm")?;
+        if !r.is_ok() {
+            s.truth += tu.len();
+            continue;
+        }
         let du: Vec<f64> = r.fields["borders_u_px"].as_array().ok_or("u")?.iter().filter_map(Value::as_f64).collect();
         let dm = r.fields["borders_mm"].as_array().ok_or("mm")?;
         s.truth += tu.len();
@@ -155,26 +168,84 @@ fn an_arc_saturating_half_the_image_is_refused() -> R {
     Ok(())
 }
 
-/// Not a floor: prints the shift-1 and paper-method figures for the README.
+/// Not a floor: prints the README's figures (shift 0 and 1, both methods).
 #[test]
 #[ignore = "report figures: cargo test --profile fasttest --test multipass -- --ignored --nocapture"]
 fn report_figures() -> R {
-    for (shift, method, name) in [
-        (0u8, MultipassMethod::Paper, "shift 0 paper"),
-        (1, MultipassMethod::Robust, "shift 1 robust"),
-        (1, MultipassMethod::Paper, "shift 1 paper"),
-    ] {
-        let mut s = Score::default();
-        for seed in 0..4u64 {
-            let dir = stream(&format!("rep{shift}{seed}"), 700 + seed, shift, 15)?;
-            score(&dir, method, &mut s).unwrap_or_else(|e| eprintln!("{e}"));
-            let _ = std::fs::remove_dir_all(&dir);
+    for (shift, seeds) in [(0u8, 700..704u64), (1, 800..802)] {
+        let dirs: Vec<PathBuf> =
+            seeds.map(|seed| stream(&format!("rep{shift}-{seed}"), seed, shift, 15)).collect::<std::result::Result<_, _>>()?;
+        for (method, name) in [(MultipassMethod::Robust, "robust"), (MultipassMethod::Paper, "paper")] {
+            let mut s = Score::default();
+            for dir in &dirs {
+                score_lenient(dir, method, &mut s)?;
+            }
+            let (median, max, recall, false_rate) = summary(&mut s);
+            eprintln!(
+                "shift {shift} {name}: {} borders, median {median:.4} mm, max {max:.4} mm, recall {recall:.4}, false {false_rate:.4}",
+                s.truth
+            );
         }
-        let (median, max, recall, false_rate) = summary(&mut s);
-        eprintln!(
-            "{name}: {} borders, median {median:.4} mm, max {max:.4} mm, recall {recall:.4}, false {false_rate:.4}",
-            s.truth
-        );
+        for dir in &dirs {
+            let _ = std::fs::remove_dir_all(dir);
+        }
     }
+    Ok(())
+}
+
+/// Not a floor: how well the texture maps of §1 separate the borders,
+/// against the fusion method's directional curve (README's table).
+#[test]
+#[ignore = "report figures: cargo test --profile fasttest --test multipass texture -- --ignored --nocapture"]
+fn texture_comparison() -> R {
+    use features::multipass::{Borders, FrameSet, MultipassDetector};
+    use features::texture::{glcm_maps, hu_first_map, separation};
+    const STEP: usize = 8;
+    let mut sums = [0.0f64; 5];
+    let mut n = 0usize;
+    for seed in 700..704u64 {
+        let dir = stream(&format!("tex{seed}"), seed, 0, 9)?;
+        let f: Vec<_> = (0..9)
+            .map(|j| data::capture::load_capture(&dir.join(format!("mp_{j:05}.png"))).map(|c| c.image))
+            .collect::<std::result::Result<_, _>>()?;
+        let cal = data::calib::load_calibration(&dir.join("calib.toml"))?;
+        let mut det = MultipassDetector::new(&cal, MultipassParams::default())?;
+        let set = FrameSet { l1: [&f[0], &f[3], &f[6]], l2: [&f[1], &f[4], &f[7]], l3: [&f[2], &f[5], &f[8]] };
+        let mut out = Borders::default();
+        det.detect(&set, &mut out)?;
+        let side: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("mp_00008.json"))?)?;
+        let tu: Vec<f64> =
+            side["truth"]["borders_u_px"].as_array().ok_or("truth")?.iter().filter_map(Value::as_f64).collect();
+        let (lo, hi) = (tu.first().copied().unwrap_or(0.0) - 80.0, tu.last().copied().unwrap_or(0.0) + 80.0);
+        let (w, h) = det.size();
+        let l1 = det.denoised()[0].to_vec();
+        let [energy, entropy] = glcm_maps(&l1, w, h, 31, STEP, 8)?;
+        let hu = hu_first_map(&l1, w, h, 31, STEP)?;
+        let grid: Vec<f64> = tu.iter().map(|u| u / STEP as f64).collect();
+        let range = ((lo / STEP as f64).max(0.0) as usize, (hi / STEP as f64) as usize);
+        let (curve, _) = det.curves();
+        let seps = [
+            separation(&energy.column_profile(), &grid, 1.0, range),
+            separation(&entropy.column_profile(), &grid, 1.0, range),
+            separation(&hu.column_profile(), &grid, 1.0, range),
+            separation(curve, &tu, 8.0, (lo.max(0.0) as usize, hi as usize)),
+        ];
+        let found = tu.iter().filter(|u| out.u_px.iter().any(|d| (d - *u).abs() < MATCH_PX)).count();
+        for (s, v) in sums.iter_mut().zip(seps) {
+            *s += v;
+        }
+        sums[4] += found as f64 / tu.len().max(1) as f64;
+        n += 1;
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    let m = |i: usize| sums[i] / n as f64;
+    eprintln!(
+        "separation at the borders (mean of {n} sets): energy {:.2}, entropy {:.2}, Hu phi1 {:.2}, directional curve {:.2}; fusion recall {:.3}",
+        m(0),
+        m(1),
+        m(2),
+        m(3),
+        m(4)
+    );
     Ok(())
 }

@@ -17,6 +17,7 @@ pub mod profile;
 pub mod section;
 pub mod signal;
 pub mod stripe;
+pub mod texture;
 
 pub use error::FeatureError;
 
