@@ -407,6 +407,21 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
         }
         writeln!(out)?;
     }
+    // Multi-pass stream: a few frame sets, more with --count.
+    let frames = 3 * (2 + a.count.div_ceil(10));
+    let dir = a.out.join("multipass-shift0");
+    let req = SimRequest { scene: Scene::Multipass, count: frames, seed: a.seed + 100, shift: 0, out: dir.clone() };
+    simulate(&req).with_context(|| format!("simulating {}", dir.display()))?;
+    writeln!(out, "== multipass-shift0: {frames} simulated frames in {}", dir.display())?;
+    for (name, method) in [
+        ("robust", features::multipass::MultipassMethod::Robust),
+        ("paper", features::multipass::MultipassMethod::Paper),
+    ] {
+        let params = features::multipass::MultipassParams { method, ..Default::default() };
+        let records = infer::multipass::track_dir(&dir, &dir.join(data::sim::CALIBRATION_FILE), params)?;
+        writeln!(out, "multipass {name}: {}", infer::multipass::BorderScore::of(&records).line())?;
+    }
+    writeln!(out)?;
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", display(&a.out.join("bead-shift0")))?;
     Ok(ExitCode::SUCCESS)
 }

@@ -173,8 +173,9 @@ fn an_arc_saturating_half_the_image_is_refused() -> R {
 #[ignore = "report figures: cargo test --profile fasttest --test multipass -- --ignored --nocapture"]
 fn report_figures() -> R {
     for (shift, seeds) in [(0u8, 700..704u64), (1, 800..802)] {
-        let dirs: Vec<PathBuf> =
-            seeds.map(|seed| stream(&format!("rep{shift}-{seed}"), seed, shift, 15)).collect::<std::result::Result<_, _>>()?;
+        let dirs: Vec<PathBuf> = seeds
+            .map(|seed| stream(&format!("rep{shift}-{seed}"), seed, shift, 15))
+            .collect::<std::result::Result<_, _>>()?;
         for (method, name) in [(MultipassMethod::Robust, "robust"), (MultipassMethod::Paper, "paper")] {
             let mut s = Score::default();
             for dir in &dirs {

@@ -171,3 +171,86 @@ pub fn track_dir(dir: &Path, calib: &Path, params: MultipassParams) -> Result<Ve
     keyed.sort_by_key(|(s, _)| *s);
     Ok(keyed.iter().filter_map(|(_, p)| tracker.push_path(p)).collect())
 }
+
+/// Border accuracy of records against their frames' sidecar truth.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BorderScore {
+    /// Frame sets scored (failed sets count their truth as missed).
+    pub sets: usize,
+    /// Truth borders.
+    pub truth: usize,
+    /// Detected borders.
+    pub detected: usize,
+    /// Detections matched to a truth border within [`MATCH_PX`].
+    pub matched: usize,
+    /// 3-D errors of the matched borders (mm), sorted.
+    pub errors_mm: Vec<f64>,
+}
+
+/// A detection matches a truth border within this many columns.
+pub const MATCH_PX: f64 = 25.0;
+
+impl BorderScore {
+    /// Scores `records` (from [`track_dir`]); records without truth are skipped.
+    pub fn of(records: &[Record]) -> Self {
+        let mut s = Self::default();
+        for r in records {
+            let truth = data::capture::load_sidecar(Path::new(&r.capture)).ok().flatten().and_then(|c| c.truth);
+            let Some(t) = truth else { continue };
+            let nums = |v: &serde_json::Value| -> Vec<f64> {
+                v.as_array().map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect()).unwrap_or_default()
+            };
+            let tu = nums(&t["borders_u_px"]);
+            let tm: Vec<Vec<f64>> =
+                t["borders_mm"].as_array().map(|a| a.iter().map(nums).collect()).unwrap_or_default();
+            s.sets += 1;
+            s.truth += tu.len();
+            if !r.is_ok() {
+                continue;
+            }
+            let du = r.fields.get("borders_u_px").map(nums).unwrap_or_default();
+            let dm: Vec<Vec<f64>> = r
+                .fields
+                .get("borders_mm")
+                .and_then(|v| v.as_array())
+                .map(|a| a.iter().map(nums).collect())
+                .unwrap_or_default();
+            s.detected += du.len();
+            let mut used = vec![false; du.len()];
+            for (i, u) in tu.iter().enumerate() {
+                let best = du
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| !used.get(*j).copied().unwrap_or(true))
+                    .min_by(|a, b| (a.1 - u).abs().total_cmp(&(b.1 - u).abs()));
+                if let Some((j, d)) = best
+                    && (d - u).abs() < MATCH_PX
+                    && let (Some(p), Some(q)) = (dm.get(j), tm.get(i))
+                    && p.len() == 3
+                    && q.len() == 3
+                {
+                    if let Some(x) = used.get_mut(j) {
+                        *x = true;
+                    }
+                    s.matched += 1;
+                    s.errors_mm.push(p.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt());
+                }
+            }
+        }
+        s.errors_mm.sort_by(f64::total_cmp);
+        s
+    }
+
+    /// A one-line summary: median and max error, recall, false borders.
+    pub fn line(&self) -> String {
+        let med = self.errors_mm.get(self.errors_mm.len() / 2).copied().unwrap_or(f64::NAN);
+        let max = self.errors_mm.last().copied().unwrap_or(f64::NAN);
+        format!(
+            "{} sets, {} borders: 3-D error median {med:.3} mm, max {max:.3} mm; recall {:.1} %, false borders {:.1} %",
+            self.sets,
+            self.truth,
+            100.0 * self.matched as f64 / self.truth.max(1) as f64,
+            100.0 * (self.detected - self.matched) as f64 / self.detected.max(1) as f64
+        )
+    }
+}

@@ -51,13 +51,23 @@ fn check(img: &[u16], w: usize, h: usize, window: usize, step: usize) -> Result<
         return Err(FeatureError::Image { width: w, height: h, problem: format!("{} pixels given", img.len()) });
     }
     if window < 2 || step == 0 {
-        return Err(FeatureError::param("window", format!("window {window}, step {step}; expected window >= 2, step >= 1")));
+        return Err(FeatureError::param(
+            "window",
+            format!("window {window}, step {step}; expected window >= 2, step >= 1"),
+        ));
     }
     Ok(())
 }
 
 /// Haralick energy and entropy maps from the GLCM of each window.
-pub fn glcm_maps(img: &[u16], w: usize, h: usize, window: usize, step: usize, levels: usize) -> Result<[TextureMap; 2]> {
+pub fn glcm_maps(
+    img: &[u16],
+    w: usize,
+    h: usize,
+    window: usize,
+    step: usize,
+    levels: usize,
+) -> Result<[TextureMap; 2]> {
     check(img, w, h, window, step)?;
     if !(2..=64).contains(&levels) {
         return Err(FeatureError::param("levels", format!("{levels}; expected 2..=64")));
