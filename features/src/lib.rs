@@ -4,7 +4,8 @@
 //! image, Bradley–Roth threshold, connected components), [`stripe`] (laser line
 //! extraction), [`signal`] (finite differences), [`fit`] (least-squares lines,
 //! polynomials), [`camera`] (projection, distortion, triangulation, hand-eye),
-//! and one module per inspection method ([`bead`], [`butt_joint`], [`profile`]).
+//! and one module per inspection method ([`bead`], [`butt_joint`], [`profile`],
+//! [`multipass`]); [`texture`] holds GLCM / Hu texture maps for comparison.
 
 pub mod bead;
 pub mod butt_joint;
