@@ -56,17 +56,40 @@ enum Command {
     /// Compare measurements with the truth in a directory.
     #[command(subcommand)]
     Evaluate(EvaluateCommand),
-    /// Simulate, measure and evaluate end to end.
-    Demo(DemoArgs),
-    /// Track a seam over a stream of frames.
+    /// Track seams over a stream of frames.
     #[command(subcommand)]
     Track(TrackCommand),
+    /// Simulate, measure and evaluate end to end.
+    Demo(DemoArgs),
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default, PartialEq, Eq)]
+enum MultipassMethodArg {
+    /// weldsight's default: sub-pixel stripe and borders, gap-aware candidates.
+    #[default]
+    Robust,
+    /// Zeng et al.'s steps as written.
+    Paper,
 }
 
 #[derive(Debug, Subcommand)]
 enum TrackCommand {
     /// Narrow-butt groove, workpiece plane and 3-D groove point from a strobed USLS / cross-laser stream.
     NarrowButt(crate::narrow_butt::NarrowButtArgs),
+    /// Multi-pass bead borders from strobed L1 / L2 / L3 frames (one record per frame set).
+    Multipass {
+        /// Calibration file (TOML or JSON) with the laser plane.
+        #[arg(long)]
+        calib: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t)]
+        format: OutputFormat,
+        /// Method.
+        #[arg(long, value_enum, default_value_t)]
+        method: MultipassMethodArg,
+        /// Directory of frames with sidecars (`light`, `sequence`).
+        frames_dir: PathBuf,
+    },
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -79,6 +102,8 @@ enum SimKind {
     Profile,
     /// A strobed narrow-butt stream (USLS and cross-laser frames alternating, 1600x1200).
     NarrowButt,
+    /// Strobed L1 / L2 / L3 frames of a multi-pass weld (one stream; see --frames).
+    Multipass,
 }
 
 #[derive(Debug, Args)]
@@ -97,7 +122,7 @@ struct SimulateArgs {
     /// Domain: 0 the paper's conditions, 1 harder (tilt, another camera, glare, spatter, JPEG).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=1))]
     shift: u8,
-    /// Frames of a stream (narrow-butt); overrides --count.
+    /// Frames of a stream (narrow-butt, multipass); overrides --count.
     #[arg(long)]
     frames: Option<usize>,
 }
@@ -254,14 +279,14 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 SimKind::Bead => Scene::Bead,
                 SimKind::Profile => Scene::Profile,
                 SimKind::NarrowButt => Scene::NarrowButt,
+                SimKind::Multipass => Scene::Multipass,
             };
-            let req = SimRequest {
-                scene,
-                count: a.frames.unwrap_or(a.count),
-                seed: a.seed,
-                shift: a.shift,
-                out: a.out.clone(),
+            let count = match a.frames {
+                Some(frames) => frames,
+                None if scene == Scene::Multipass => 30,
+                None => a.count,
             };
+            let req = SimRequest { scene, count, seed: a.seed, shift: a.shift, out: a.out.clone() };
             let summary = simulate(&req)?;
             println!("wrote {} captures to {}", summary.captures.len(), a.out.display());
             Ok(ExitCode::SUCCESS)
@@ -296,6 +321,15 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Evaluate(EvaluateCommand::NarrowButt(a)) => crate::narrow_butt::evaluate(&a),
         Command::Track(TrackCommand::NarrowButt(a)) => crate::narrow_butt::track(&a),
+        Command::Track(TrackCommand::Multipass { calib, format, method, frames_dir }) => {
+            let method = match method {
+                MultipassMethodArg::Robust => features::multipass::MultipassMethod::Robust,
+                MultipassMethodArg::Paper => features::multipass::MultipassMethod::Paper,
+            };
+            let params = features::multipass::MultipassParams { method, ..Default::default() };
+            let records = infer::multipass::track_dir(&frames_dir, &calib, params)?;
+            print_records(&records, format.into(), infer::multipass::COLUMNS)
+        }
         Command::Demo(a) => demo(&a),
     }
 }
@@ -387,6 +421,21 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
         writeln!(out)?;
     }
     crate::narrow_butt::demo(&a.out, a.count, a.seed, &mut out)?;
+    // Multi-pass stream: a few frame sets, more with --count.
+    let frames = 3 * (2 + a.count.div_ceil(10));
+    let dir = a.out.join("multipass-shift0");
+    let req = SimRequest { scene: Scene::Multipass, count: frames, seed: a.seed + 100, shift: 0, out: dir.clone() };
+    simulate(&req).with_context(|| format!("simulating {}", dir.display()))?;
+    writeln!(out, "== multipass-shift0: {frames} simulated frames in {}", dir.display())?;
+    for (name, method) in [
+        ("robust", features::multipass::MultipassMethod::Robust),
+        ("paper", features::multipass::MultipassMethod::Paper),
+    ] {
+        let params = features::multipass::MultipassParams { method, ..Default::default() };
+        let records = infer::multipass::track_dir(&dir, &dir.join(data::sim::CALIBRATION_FILE), params)?;
+        writeln!(out, "multipass {name}: {}", infer::multipass::BorderScore::of(&records).line())?;
+    }
+    writeln!(out)?;
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", display(&a.out.join("bead-shift0")))?;
     Ok(ExitCode::SUCCESS)
 }

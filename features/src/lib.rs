@@ -4,7 +4,8 @@
 //! image, Bradley–Roth threshold, connected components), [`stripe`] (laser line
 //! extraction), [`signal`] (finite differences), [`fit`] (least-squares lines,
 //! polynomials), [`camera`] (projection, distortion, triangulation, hand-eye),
-//! and one module per inspection method ([`bead`], [`butt_joint`], [`profile`]).
+//! and one module per inspection method ([`bead`], [`butt_joint`], [`profile`],
+//! [`multipass`]); [`texture`] holds GLCM / Hu texture maps for comparison.
 
 pub mod bead;
 pub mod butt_joint;
@@ -12,11 +13,13 @@ pub mod camera;
 mod error;
 pub mod fit;
 pub mod image;
+pub mod multipass;
 pub mod narrow_butt;
 pub mod profile;
 pub mod section;
 pub mod signal;
 pub mod stripe;
+pub mod texture;
 
 pub use error::FeatureError;
 
