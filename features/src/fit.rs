@@ -3,7 +3,9 @@
 //! bead and joint measurement.
 //!
 //! Contract: inputs in any consistent unit; a fit that is under-determined or
-//! numerically singular returns `None`.
+//! numerically singular returns `None`. Ellipses: [`ellipse`].
+
+pub mod ellipse;
 
 /// A line `y = slope · x + intercept` from ordinary least squares.
 #[derive(Debug, Clone, Copy, PartialEq)]

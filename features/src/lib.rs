@@ -4,7 +4,7 @@
 //! image, Bradley–Roth threshold, connected components), [`stripe`] (laser line
 //! extraction), [`signal`] (finite differences), [`fit`] (least-squares lines,
 //! polynomials), [`camera`] (projection, distortion, triangulation, hand-eye),
-//! and one module per inspection method ([`bead`], [`butt_joint`], [`profile`]).
+//! and one module per inspection method ([`bead`], [`butt_joint`], [`nugget`], [`profile`]).
 
 pub mod bead;
 pub mod butt_joint;
@@ -12,6 +12,7 @@ pub mod camera;
 mod error;
 pub mod fit;
 pub mod image;
+pub mod nugget;
 pub mod profile;
 pub mod section;
 pub mod signal;

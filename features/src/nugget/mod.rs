@@ -1,0 +1,837 @@
+//! Spot-weld nugget inspection, after papers/spot-weld-fsvm-2020.txt §5–6:
+//! Sobel gradient and a threshold, dilation with linear horizontal and
+//! vertical structuring elements, hole filling, border clearing, perimeter
+//! pixels; the outer ellipse (heat-affected zone) by a direct least-squares
+//! conic fit ([`crate::fit::ellipse`]); the inscribed rectangle from the foci
+//! and latera recta (Eq. 10–11) in which the inner contour (fusion zone) is
+//! searched in the rectangle's own, rotated frame; the surface relief (bright
+//! ridges, dark hollows); and the §6 features (centre offset `e`, Eq. 12, the
+//! area relations, troughs and spatter, counts and areas) plus the shape,
+//! intensity and sheet-distortion features that separate the seven modes.
+//!
+//! Two methods: [`NuggetMethod::Paper`] is the paper's chain as written (the
+//! location-based selection of pixels, one fit, the foci rectangle), kept as
+//! the baseline. It breaks on spatter beside the outer contour (the selection
+//! keeps the pixels nearest the image border, i.e. the spatter) and on nearly
+//! circular nuggets (the foci meet, the rectangle has no width).
+//! [`NuggetMethod::Robust`] (default) keeps the largest filled component,
+//! trims outliers of the fit by their Sampson distance and refines each
+//! contour point to sub-pixel along rays of the first fit, and searches the
+//! inner contour in the largest inscribed rectangle (±a/√2, ±b/√2).
+//!
+//! The chain runs on the image reduced by an integer factor to at most
+//! [`NuggetParams::work_height`] rows (box average); ellipses are returned in
+//! the input image's pixels. Contract (simulated nuggets, shift 0): outer
+//! centre within 1 px, axes within 2 %. Errors: an image too small, black or
+//! saturated is an image error; no nugget is a `NotFound` error.
+//!
+//! The kernels are written here (no crate offers Sobel, linear dilation and
+//! hole filling over reusable buffers in this frame budget, DEPENDENCIES.md):
+//! all per-frame buffers live in [`NuggetScratch`].
+
+mod relief;
+
+use crate::fit::ellipse::{Ellipse, fit_ellipse, sampson_distance};
+use crate::image::{BinaryImage, Components, FULL_SCALE, GrayImage, label_components};
+use crate::{FeatureError, Result};
+
+/// Number of features in [`NuggetMeasurement::features`].
+pub const N_FEATURES: usize = 16;
+
+/// Names of the features, in order (stable: models store them).
+pub const FEATURE_NAMES: [&str; N_FEATURES] = [
+    "centre_offset_e",
+    "outer_axis_ratio",
+    "inner_axis_ratio",
+    "fusion_to_haz_area",
+    "outer_fit_rms",
+    "trough_count",
+    "trough_area",
+    "largest_trough_area",
+    "largest_trough_elongation",
+    "ridge_area",
+    "spatter_count",
+    "spatter_area",
+    "sheet_distortion",
+    "fusion_contrast",
+    "fusion_roughness",
+    "inner_edge_sharpness",
+];
+
+/// Smallest image side accepted (px).
+pub const MIN_SIDE_PX: usize = 64;
+/// Share of pixels at or above [`SATURATED_LEVEL`] beyond which the image is saturated.
+pub const SATURATED_SHARE: f64 = 0.3;
+/// Level counted as saturated (fraction of full scale).
+pub const SATURATED_LEVEL: f64 = 0.98;
+/// The 99th percentile below this fraction of full scale means a black image.
+pub const BLACK_LEVEL: f64 = 0.04;
+/// The nugget's filled area must be at least this share of the image.
+pub const MIN_NUGGET_SHARE: f64 = 0.004;
+
+/// Which chain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NuggetMethod {
+    /// Largest component, trimmed and refined fits, largest inscribed rectangle.
+    #[default]
+    Robust,
+    /// The paper's chain as written.
+    Paper,
+}
+
+/// Parameters, with the defaults used in weldsight's tests and figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NuggetParams {
+    /// The chain.
+    pub method: NuggetMethod,
+    /// Gradient threshold as a fraction of the 99.5th percentile of the Sobel magnitude (0.3).
+    pub grad_fraction: f64,
+    /// Length of the linear structuring elements, in working pixels (5).
+    pub dilate_len: usize,
+    /// Rays of the sub-pixel contour refinement (120).
+    pub rays: usize,
+    /// Outliers: points farther than this many median Sampson distances are dropped (3.0).
+    pub trim: f64,
+    /// Rows of the working image at most (500): larger images are reduced by an integer factor.
+    pub work_height: usize,
+    /// Trough / ridge / spatter contrast, in 8-bit DN against the local level (28).
+    pub relief_dn: f64,
+}
+
+impl Default for NuggetParams {
+    fn default() -> Self {
+        Self {
+            method: NuggetMethod::Robust,
+            grad_fraction: 0.3,
+            dilate_len: 5,
+            rays: 120,
+            trim: 3.0,
+            work_height: 500,
+            relief_dn: 28.0,
+        }
+    }
+}
+
+impl NuggetParams {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.grad_fraction > 0.0 && self.grad_fraction < 1.0) {
+            return Err(FeatureError::param(
+                "grad_fraction",
+                format!("expected in (0, 1), got {}", self.grad_fraction),
+            ));
+        }
+        if !(1..=31).contains(&self.dilate_len) {
+            return Err(FeatureError::param("dilate_len", format!("expected 1..=31 px, got {}", self.dilate_len)));
+        }
+        if !(16..=4096).contains(&self.rays) {
+            return Err(FeatureError::param("rays", format!("expected 16..=4096, got {}", self.rays)));
+        }
+        if !(self.trim >= 1.0 && self.trim.is_finite()) {
+            return Err(FeatureError::param("trim", format!("expected ≥ 1, got {}", self.trim)));
+        }
+        if self.work_height < MIN_SIDE_PX {
+            return Err(FeatureError::param(
+                "work_height",
+                format!("expected ≥ {MIN_SIDE_PX}, got {}", self.work_height),
+            ));
+        }
+        if !(self.relief_dn > 0.0 && self.relief_dn < 255.0) {
+            return Err(FeatureError::param("relief_dn", format!("expected in (0, 255) DN, got {}", self.relief_dn)));
+        }
+        Ok(())
+    }
+}
+
+/// The result on one capture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NuggetMeasurement {
+    /// Heat-affected zone (input pixels).
+    pub outer: Ellipse,
+    /// Fusion zone (input pixels).
+    pub inner: Ellipse,
+    /// The features, named by [`FEATURE_NAMES`].
+    pub features: [f64; N_FEATURES],
+    /// Contour points the outer fit used.
+    pub outer_points: usize,
+}
+
+/// Reusable buffers of the chain.
+#[derive(Debug, Clone, Default)]
+pub struct NuggetScratch {
+    w: usize,
+    h: usize,
+    work: Vec<f32>,
+    smooth: Vec<f32>,
+    grad: Vec<f32>,
+    mask: BinaryImage,
+    tmp: Vec<u8>,
+    stack: Vec<usize>,
+    comps: Components,
+    points: Vec<[f64; 2]>,
+    kept: Vec<[f64; 2]>,
+    dist: Vec<f64>,
+    profile: Vec<f32>,
+    relief: relief::ReliefScratch,
+}
+
+impl NuggetScratch {
+    /// Empty buffers; they grow on the first frame.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+fn check_exposure(img: &GrayImage) -> Result<()> {
+    let (w, h) = (img.width(), img.height());
+    if w < MIN_SIDE_PX || h < MIN_SIDE_PX {
+        return Err(FeatureError::Image {
+            width: w,
+            height: h,
+            problem: format!("too small; expected at least {MIN_SIDE_PX}x{MIN_SIDE_PX} pixels"),
+        });
+    }
+    let mut hist = [0usize; 256];
+    for &p in img.data().iter().step_by(7) {
+        if let Some(c) = hist.get_mut(usize::from(p >> 8)) {
+            *c += 1;
+        }
+    }
+    let n: usize = hist.iter().sum();
+    let sat_bin = (SATURATED_LEVEL * 255.0) as usize;
+    let sat: usize = hist.iter().skip(sat_bin).sum();
+    if sat as f64 > SATURATED_SHARE * n as f64 {
+        return Err(FeatureError::Image {
+            width: w,
+            height: h,
+            problem: format!(
+                "saturated: {:.0} % of pixels at full scale; expected a lit, unsaturated nugget",
+                100.0 * sat as f64 / n.max(1) as f64
+            ),
+        });
+    }
+    let mut acc = 0;
+    let mut p99 = 255;
+    for (i, &c) in hist.iter().enumerate() {
+        acc += c;
+        if acc as f64 >= 0.99 * n as f64 {
+            p99 = i;
+            break;
+        }
+    }
+    if (p99 as f64) < BLACK_LEVEL * 255.0 {
+        return Err(FeatureError::Image {
+            width: w,
+            height: h,
+            problem: format!("black: 99 % of pixels below {p99} DN; expected a lit nugget"),
+        });
+    }
+    Ok(())
+}
+
+/// Reduces by `k` (box average) into DN (0–255 floats).
+fn reduce(img: &GrayImage, k: usize, out: &mut Vec<f32>) -> (usize, usize) {
+    let (w, h) = (img.width() / k, img.height() / k);
+    out.clear();
+    out.resize(w * h, 0.0);
+    let scale = 1.0 / (257.0 * (k * k) as f32);
+    let src = img.data();
+    let iw = img.width();
+    for v in 0..h {
+        let row = &mut out[v * w..(v + 1) * w];
+        for dv in 0..k {
+            let base = (v * k + dv) * iw;
+            if let Some(line) = src.get(base..base + w * k) {
+                for (o, chunk) in row.iter_mut().zip(line.chunks_exact(k)) {
+                    *o += chunk.iter().map(|&p| f32::from(p)).sum::<f32>();
+                }
+            }
+        }
+        row.iter_mut().for_each(|o| *o *= scale);
+    }
+    (w, h)
+}
+
+/// 3×3 binomial smoothing, borders copied.
+fn smooth3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend_from_slice(src);
+    for v in 1..h.saturating_sub(1) {
+        for u in 1..w - 1 {
+            let i = v * w + u;
+            let s = src[i - w - 1]
+                + 2.0 * src[i - w]
+                + src[i - w + 1]
+                + 2.0 * (src[i - 1] + 2.0 * src[i] + src[i + 1])
+                + src[i + w - 1]
+                + 2.0 * src[i + w]
+                + src[i + w + 1];
+            out[i] = s / 16.0;
+        }
+    }
+}
+
+/// Sobel magnitude `|gx| + |gy|`; border pixels 0.
+pub fn sobel_l1(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
+    out.clear();
+    out.resize(w * h, 0.0);
+    if w < 3 || h < 3 || src.len() < w * h {
+        return;
+    }
+    for v in 1..h - 1 {
+        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
+        let o = &mut out[v * w..(v + 1) * w];
+        for u in 1..w - 1 {
+            let gx = (up[u + 1] + 2.0 * mid[u + 1] + dn[u + 1]) - (up[u - 1] + 2.0 * mid[u - 1] + dn[u - 1]);
+            let gy = (dn[u - 1] + 2.0 * dn[u] + dn[u + 1]) - (up[u - 1] + 2.0 * up[u] + up[u + 1]);
+            o[u] = gx.abs() + gy.abs();
+        }
+    }
+}
+
+/// Dilation of a binary row-major mask by a centred line of `len` pixels,
+/// horizontal then vertical (the paper's two linear structuring elements).
+pub fn dilate_lines(mask: &mut [u8], w: usize, h: usize, len: usize, tmp: &mut Vec<u8>) {
+    let r = len / 2;
+    tmp.clear();
+    tmp.resize(w * h, 0);
+    for v in 0..h {
+        let row = &mask[v * w..(v + 1) * w];
+        let out = &mut tmp[v * w..(v + 1) * w];
+        for (u, &m) in row.iter().enumerate() {
+            if m != 0 {
+                let (a, b) = (u.saturating_sub(r), (u + r).min(w - 1));
+                out[a..=b].iter_mut().for_each(|x| *x = 1);
+            }
+        }
+    }
+    mask.iter_mut().for_each(|x| *x = 0);
+    for v in 0..h {
+        for u in 0..w {
+            if tmp[v * w + u] != 0 {
+                let (a, b) = (v.saturating_sub(r), (v + r).min(h - 1));
+                for vv in a..=b {
+                    mask[vv * w + u] = 1;
+                }
+            }
+        }
+    }
+}
+
+/// Flood fill from the border over pixels equal to `value`, marking them 2.
+fn flood_from_border(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut Vec<usize>) {
+    stack.clear();
+    for u in 0..w {
+        stack.push(u);
+        stack.push((h - 1) * w + u);
+    }
+    for v in 0..h {
+        stack.push(v * w);
+        stack.push(v * w + w - 1);
+    }
+    while let Some(i) = stack.pop() {
+        if mask.get(i) != Some(&value) {
+            continue;
+        }
+        mask[i] = 2;
+        let (u, v) = (i % w, i / w);
+        if u > 0 {
+            stack.push(i - 1);
+        }
+        if u + 1 < w {
+            stack.push(i + 1);
+        }
+        if v > 0 {
+            stack.push(i - w);
+        }
+        if v + 1 < h {
+            stack.push(i + w);
+        }
+    }
+}
+
+/// Fills holes (background not reached from the border becomes foreground).
+pub fn fill_holes(mask: &mut [u8], w: usize, h: usize, stack: &mut Vec<usize>) {
+    flood_from_border(mask, w, h, 0, stack);
+    for m in mask.iter_mut() {
+        *m = u8::from(*m != 2);
+    }
+}
+
+/// Removes the objects connected to the image border.
+pub fn clear_border(mask: &mut [u8], w: usize, h: usize, stack: &mut Vec<usize>) {
+    flood_from_border(mask, w, h, 1, stack);
+    for m in mask.iter_mut() {
+        *m = u8::from(*m == 1);
+    }
+}
+
+fn percentile(values: &[f32], q: f64) -> f32 {
+    let max = values.iter().copied().fold(0.0f32, f32::max);
+    if !(max > 0.0) {
+        return 0.0;
+    }
+    const BINS: usize = 1024;
+    let mut hist = [0usize; BINS];
+    let scale = (BINS - 1) as f32 / max;
+    for &x in values {
+        if let Some(c) = hist.get_mut((x * scale) as usize) {
+            *c += 1;
+        }
+    }
+    let target = q * values.len() as f64;
+    let mut acc = 0usize;
+    for (i, &c) in hist.iter().enumerate() {
+        acc += c;
+        if acc as f64 >= target {
+            return i as f32 / scale;
+        }
+    }
+    max
+}
+
+fn bilinear(img: &[f32], w: usize, h: usize, x: f64, y: f64) -> Option<f32> {
+    if !(x >= 0.0 && y >= 0.0 && x < (w - 1) as f64 && y < (h - 1) as f64) {
+        return None;
+    }
+    let (u, v) = (x as usize, y as usize);
+    let (fx, fy) = ((x - u as f64) as f32, (y - v as f64) as f32);
+    let i = v * w + u;
+    let (a, b, c, d) = (*img.get(i)?, *img.get(i + 1)?, *img.get(i + w)?, *img.get(i + w + 1)?);
+    Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
+}
+
+/// Fits, drops points beyond `trim` median Sampson distances, refits (twice).
+fn trimmed_fit(
+    points: &[[f64; 2]],
+    trim: f64,
+    kept: &mut Vec<[f64; 2]>,
+    dist: &mut Vec<f64>,
+) -> Option<(Ellipse, f64)> {
+    let mut el = fit_ellipse(points)?;
+    kept.clear();
+    kept.extend_from_slice(points);
+    for _ in 0..3 {
+        dist.clear();
+        dist.extend(kept.iter().map(|p| sampson_distance(&el, *p)));
+        let mut sorted = dist.clone();
+        sorted.sort_by(f64::total_cmp);
+        let med = sorted.get(sorted.len() / 2).copied()?;
+        let limit = (trim * med).max(0.75);
+        let before = kept.len();
+        let mut i = 0;
+        kept.retain(|_| {
+            let keep = dist.get(i).is_some_and(|&d| d <= limit);
+            i += 1;
+            keep
+        });
+        if kept.len() < 8 {
+            return None;
+        }
+        el = fit_ellipse(kept)?;
+        if kept.len() == before {
+            break;
+        }
+    }
+    let rms = (kept.iter().map(|p| sampson_distance(&el, *p).powi(2)).sum::<f64>() / kept.len() as f64).sqrt();
+    Some((el, rms))
+}
+
+/// Which way the intensity steps at an edge, going outwards.
+#[derive(Clone, Copy, PartialEq)]
+enum Step {
+    /// Dark inside, bright outside (the heat-affected zone against the sheet).
+    Brighter,
+    /// Bright inside, dark outside (the imprint against the heat-affected zone).
+    Darker,
+}
+
+/// Along rays from `centre` at radii `[r0, r1]·R(θ)` of `guide`, the sub-pixel
+/// edge of the wanted step; `outermost` takes the outermost strong edge.
+#[allow(clippy::too_many_arguments)]
+fn ray_edges(
+    img: &[f32],
+    w: usize,
+    h: usize,
+    centre: [f64; 2],
+    guide: &Ellipse,
+    span: [f64; 2],
+    rays: usize,
+    step: Step,
+    outermost: bool,
+    limit: Option<&Ellipse>,
+    profile: &mut Vec<f32>,
+    out: &mut Vec<[f64; 2]>,
+    strength: &mut f64,
+) {
+    out.clear();
+    let mut sum_strength = 0.0;
+    for k in 0..rays {
+        let theta = k as f64 * std::f64::consts::TAU / rays as f64;
+        let (s, c) = theta.sin_cos();
+        let r = guide.radius_along(theta);
+        let (ra, rb) = (span[0] * r, span[1] * r);
+        let ds = 0.5;
+        let n = ((rb - ra) / ds) as usize;
+        profile.clear();
+        for i in 0..=n {
+            let t = ra + i as f64 * ds;
+            let (x, y) = (centre[0] + t * c, centre[1] + t * s);
+            if limit.is_some_and(|l| l.rho(x, y) > 0.97) {
+                break;
+            }
+            match bilinear(img, w, h, x, y) {
+                Some(p) => profile.push(p),
+                None => break,
+            }
+        }
+        if profile.len() < 5 {
+            continue;
+        }
+        // Derivative by the central difference over ±1 px (±2 samples).
+        let sign = if step == Step::Brighter { 1.0 } else { -1.0 };
+        let d = |i: usize| -> f32 {
+            match (profile.get(i + 2), i.checked_sub(2).and_then(|j| profile.get(j))) {
+                (Some(a), Some(b)) => sign * (a - b),
+                _ => 0.0,
+            }
+        };
+        let m = profile.len() - 2;
+        let best = (2..m).map(d).fold(0.0f32, f32::max);
+        if !(best > 2.0) {
+            continue;
+        }
+        let pick = if outermost {
+            (2..m).rev().find(|&i| {
+                let di = d(i);
+                di >= 0.6 * best && di >= d(i - 1) && di >= d(i + 1).max(0.0)
+            })
+        } else {
+            (2..m).find(|&i| d(i) == best)
+        };
+        let Some(i) = pick else { continue };
+        // Parabola through the three derivatives around the peak.
+        let (y0, y1, y2) = (f64::from(d(i - 1)), f64::from(d(i)), f64::from(d(i + 1)));
+        let den = y0 - 2.0 * y1 + y2;
+        let off = if den.abs() > 1e-9 { (0.5 * (y0 - y2) / den).clamp(-1.0, 1.0) } else { 0.0 };
+        let t = ra + (i as f64 + off) * ds;
+        out.push([centre[0] + t * c, centre[1] + t * s]);
+        sum_strength += f64::from(d(i)) / 4.0;
+    }
+    *strength = if out.is_empty() { 0.0 } else { sum_strength / out.len() as f64 };
+}
+
+/// The corners of the rectangle inscribed in `el` in which the inner contour
+/// is searched, in the ellipse's own frame (half-width, half-height): the
+/// paper's foci and latera recta `(√(a²−b²), b²/a)`, or the largest inscribed
+/// rectangle `(a/√2, b/√2)`.
+pub fn inscribed_rectangle(el: &Ellipse, method: NuggetMethod) -> [f64; 2] {
+    match method {
+        NuggetMethod::Paper => [el.focal_distance(), el.b * el.b / el.a],
+        NuggetMethod::Robust => [el.a / std::f64::consts::SQRT_2, el.b / std::f64::consts::SQRT_2],
+    }
+}
+
+/// Measures one nugget capture.
+pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScratch) -> Result<NuggetMeasurement> {
+    params.validate()?;
+    check_exposure(img)?;
+    let k = img.height().div_ceil(params.work_height).max(1);
+    let (w, h) = reduce(img, k, &mut s.work);
+    s.w = w;
+    s.h = h;
+    if w < MIN_SIDE_PX / 2 || h < MIN_SIDE_PX / 2 {
+        return Err(FeatureError::Image {
+            width: img.width(),
+            height: img.height(),
+            problem: "too small after reduction".into(),
+        });
+    }
+    smooth3(&s.work, w, h, &mut s.smooth);
+    sobel_l1(&s.smooth, w, h, &mut s.grad);
+    let t = params.grad_fraction as f32 * percentile(&s.grad, 0.995);
+    s.mask.resize(w, h);
+    for (m, &g) in s.mask.data_mut().iter_mut().zip(&s.grad) {
+        *m = u8::from(g > t);
+    }
+    dilate_lines(s.mask.data_mut(), w, h, params.dilate_len, &mut s.tmp);
+    fill_holes(s.mask.data_mut(), w, h, &mut s.stack);
+    clear_border(s.mask.data_mut(), w, h, &mut s.stack);
+    label_components(&s.mask, &mut s.comps);
+    let not_found = |why: String| FeatureError::not_found("spot-weld nugget", why);
+    let (label, size) = s.comps.largest().ok_or_else(|| not_found("no closed contour inside the image".into()))?;
+    if (size as f64) < MIN_NUGGET_SHARE * (w * h) as f64 {
+        return Err(not_found(format!(
+            "the largest closed contour covers {size} px, expected at least {:.0}",
+            MIN_NUGGET_SHARE * (w * h) as f64
+        )));
+    }
+    // Perimeter pixels.
+    s.points.clear();
+    let labels = s.comps.labels();
+    let lab = |u: usize, v: usize| labels.get(v * w + u).copied().unwrap_or(0);
+    match params.method {
+        NuggetMethod::Robust => {
+            // The largest object's outermost pixels per row and per column.
+            for v in 0..h {
+                let row = labels.get(v * w..(v + 1) * w).unwrap_or(&[]);
+                if let (Some(a), Some(b)) =
+                    (row.iter().position(|&l| l == label), row.iter().rposition(|&l| l == label))
+                {
+                    s.points.push([a as f64, v as f64]);
+                    s.points.push([b as f64, v as f64]);
+                }
+            }
+            for u in 0..w {
+                let top = (0..h).find(|&v| lab(u, v) == label);
+                let bottom = (0..h).rev().find(|&v| lab(u, v) == label);
+                if let (Some(a), Some(b)) = (top, bottom) {
+                    s.points.push([u as f64, a as f64]);
+                    s.points.push([u as f64, b as f64]);
+                }
+            }
+        }
+        NuggetMethod::Paper => {
+            // Location-based selection: in each half row, the perimeter pixel
+            // of any object nearest the image border.
+            let per = |u: usize, v: usize| {
+                lab(u, v) != 0
+                    && (u == 0
+                        || v == 0
+                        || u + 1 == w
+                        || v + 1 == h
+                        || lab(u - 1, v) == 0
+                        || lab(u + 1, v) == 0
+                        || lab(u, v - 1) == 0
+                        || lab(u, v + 1) == 0)
+            };
+            for v in 0..h {
+                if let Some(a) = (0..w / 2).find(|&u| per(u, v)) {
+                    s.points.push([a as f64, v as f64]);
+                }
+                if let Some(b) = (w / 2..w).rev().find(|&u| per(u, v)) {
+                    s.points.push([b as f64, v as f64]);
+                }
+            }
+        }
+    }
+    let (mut outer, mut outer_rms) = match params.method {
+        NuggetMethod::Robust => trimmed_fit(&s.points, params.trim, &mut s.kept, &mut s.dist),
+        NuggetMethod::Paper => fit_ellipse(&s.points).map(|e| {
+            let rms =
+                (s.points.iter().map(|p| sampson_distance(&e, *p).powi(2)).sum::<f64>() / s.points.len() as f64).sqrt();
+            (e, rms)
+        }),
+    }
+    .ok_or_else(|| not_found("the contour points fit no ellipse".into()))?;
+    let mut outer_points = s.points.len();
+    let mut strength = 0.0;
+    if params.method == NuggetMethod::Robust {
+        let mut pts = std::mem::take(&mut s.points);
+        ray_edges(
+            &s.smooth,
+            w,
+            h,
+            [outer.cx, outer.cy],
+            &outer,
+            [0.8, 1.2],
+            params.rays,
+            Step::Brighter,
+            false,
+            None,
+            &mut s.profile,
+            &mut pts,
+            &mut strength,
+        );
+        if let Some((e, rms)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
+            outer = e;
+            outer_rms = rms;
+            outer_points = s.kept.len();
+        }
+        s.points = pts;
+    }
+    let sane = |e: &Ellipse| {
+        e.is_valid() && e.b > 4.0 && e.b / e.a > 0.3 && e.cx > 0.0 && e.cy > 0.0 && e.cx < w as f64 && e.cy < h as f64
+    };
+    if !sane(&outer) {
+        return Err(not_found(format!(
+            "the outer contour fits an implausible ellipse ({:.1} x {:.1} px at {:.1}, {:.1})",
+            outer.a, outer.b, outer.cx, outer.cy
+        )));
+    }
+    // Inner contour: rays in the rectangle's frame, from the outer centre.
+    let rect = inscribed_rectangle(&outer, params.method);
+    let rect_limit = |p: &[f64; 2]| {
+        let [x, y] = outer.to_local(p[0], p[1]);
+        x.abs() <= rect[0] && y.abs() <= rect[1]
+    };
+    let mut pts = std::mem::take(&mut s.points);
+    ray_edges(
+        &s.smooth,
+        w,
+        h,
+        [outer.cx, outer.cy],
+        &outer,
+        [0.12, 0.97],
+        params.rays,
+        Step::Darker,
+        true,
+        Some(&outer),
+        &mut s.profile,
+        &mut pts,
+        &mut strength,
+    );
+    pts.retain(rect_limit);
+    let first = match params.method {
+        NuggetMethod::Robust => trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist).map(|x| x.0),
+        NuggetMethod::Paper => fit_ellipse(&pts),
+    };
+    let mut inner = first.ok_or_else(|| {
+        not_found(format!(
+            "the fusion zone's contour ({} edge points in the inscribed rectangle) fits no ellipse",
+            pts.len()
+        ))
+    })?;
+    if params.method == NuggetMethod::Robust {
+        ray_edges(
+            &s.smooth,
+            w,
+            h,
+            [inner.cx, inner.cy],
+            &inner,
+            [0.7, 1.3],
+            params.rays,
+            Step::Darker,
+            false,
+            Some(&outer),
+            &mut s.profile,
+            &mut pts,
+            &mut strength,
+        );
+        if let Some((e, _)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
+            inner = e;
+        }
+    }
+    s.points = pts;
+    if !(inner.is_valid() && inner.b > 2.0) {
+        return Err(not_found("the fusion zone's contour fits an implausible ellipse".into()));
+    }
+    let r = relief::relief(&s.smooth, w, h, &outer, &inner, params.relief_dn as f32, &mut s.relief);
+    let e = (outer.cx - inner.cx).hypot(outer.cy - inner.cy);
+    let features = [
+        e / outer.a,
+        outer.b / outer.a,
+        inner.b / inner.a,
+        inner.area() / outer.area(),
+        outer_rms / outer.b,
+        (r.trough_count as f64).ln_1p(),
+        r.trough_area / inner.area(),
+        r.largest_trough / inner.area(),
+        r.largest_elongation,
+        r.ridge_area / inner.area(),
+        (r.spatter_count as f64).ln_1p(),
+        r.spatter_area / outer.area(),
+        r.sheet_distortion,
+        r.fusion_contrast,
+        r.fusion_roughness,
+        strength / r.fusion_step.max(1.0),
+    ];
+    let scale = |e: Ellipse| Ellipse {
+        cx: (e.cx + 0.5) * k as f64 - 0.5,
+        cy: (e.cy + 0.5) * k as f64 - 0.5,
+        a: e.a * k as f64,
+        b: e.b * k as f64,
+        angle_deg: e.angle_deg,
+    };
+    if features.iter().any(|x| !x.is_finite()) {
+        return Err(not_found("a feature of the nugget is not finite".into()));
+    }
+    let _ = FULL_SCALE;
+    Ok(NuggetMeasurement { outer: scale(outer), inner: scale(inner), features, outer_points })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn dilate_reference(mask: &[u8], w: usize, h: usize, len: usize) -> Vec<u8> {
+        let r = len as isize / 2;
+        let mut horiz = vec![0u8; w * h];
+        for v in 0..h as isize {
+            for u in 0..w as isize {
+                horiz[(v * w as isize + u) as usize] = u8::from((-r..=r).any(|d| {
+                    let x = u + d;
+                    x >= 0 && x < w as isize && mask[(v * w as isize + x) as usize] != 0
+                }));
+            }
+        }
+        let mut out = vec![0u8; w * h];
+        for v in 0..h as isize {
+            for u in 0..w as isize {
+                out[(v * w as isize + u) as usize] = u8::from((-r..=r).any(|d| {
+                    let y = v + d;
+                    y >= 0 && y < h as isize && horiz[(y * w as isize + u) as usize] != 0
+                }));
+            }
+        }
+        out
+    }
+
+    proptest! {
+        #[test]
+        fn dilation_matches_the_reference(bits in proptest::collection::vec(0u8..2, 12 * 9), len in 1usize..8) {
+            let mut m = bits.clone();
+            let mut tmp = Vec::new();
+            dilate_lines(&mut m, 12, 9, len, &mut tmp);
+            prop_assert_eq!(m, dilate_reference(&bits, 12, 9, len));
+        }
+    }
+
+    #[test]
+    fn holes_fill_and_border_objects_clear() {
+        let (w, h) = (8, 6);
+        #[rustfmt::skip]
+        let mut m: Vec<u8> = vec![
+            1,0,0,0,0,0,0,0,
+            1,0,1,1,1,1,0,0,
+            0,0,1,0,0,1,0,0,
+            0,0,1,0,0,1,0,0,
+            0,0,1,1,1,1,0,0,
+            0,0,0,0,0,0,0,0,
+        ];
+        let mut stack = Vec::new();
+        fill_holes(&mut m, w, h, &mut stack);
+        assert_eq!(m.iter().filter(|&&x| x == 1).count(), 16 + 2);
+        clear_border(&mut m, w, h, &mut stack);
+        assert_eq!(m.iter().filter(|&&x| x == 1).count(), 16);
+        assert_eq!(m[0], 0);
+    }
+
+    #[test]
+    fn rectangles_follow_the_paper_and_the_largest_inscribed() {
+        let e = Ellipse { cx: 0.0, cy: 0.0, a: 5.0, b: 4.0, angle_deg: 10.0 };
+        let p = inscribed_rectangle(&e, NuggetMethod::Paper);
+        assert!((p[0] - 3.0).abs() < 1e-12 && (p[1] - 3.2).abs() < 1e-12);
+        let r = inscribed_rectangle(&e, NuggetMethod::Robust);
+        // Its corner lies on the ellipse.
+        assert!(((r[0] / 5.0).powi(2) + (r[1] / 4.0).powi(2) - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_images_are_errors() -> std::result::Result<(), FeatureError> {
+        let mut s = NuggetScratch::new();
+        let p = NuggetParams::default();
+        let black = GrayImage::zeros(200, 150)?;
+        assert!(matches!(measure_nugget(&black, &p, &mut s), Err(FeatureError::Image { .. })));
+        let white = GrayImage::new(200, 150, vec![u16::MAX; 200 * 150])?;
+        let e = measure_nugget(&white, &p, &mut s);
+        assert!(matches!(&e, Err(FeatureError::Image { problem, .. }) if problem.contains("saturated")));
+        // A flat grey sheet with texture but no nugget.
+        let sheet: Vec<u16> = (0..200 * 150).map(|i| 30000 + ((i * 7919) % 1000) as u16).collect();
+        let e = measure_nugget(&GrayImage::new(200, 150, sheet)?, &p, &mut s);
+        assert!(matches!(e, Err(FeatureError::NotFound { .. })), "{e:?}");
+        assert!(measure_nugget(&GrayImage::zeros(20, 20)?, &p, &mut s).is_err());
+        Ok(())
+    }
+}

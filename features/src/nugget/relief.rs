@@ -1,0 +1,350 @@
+//! The surface relief of a nugget (the paper's §5.5 "3-D model"): under the
+//! ring light, bright areas are ridges and dark areas hollows. Troughs and
+//! ridges are pixels of the fusion zone darker / brighter than the zone's
+//! median at the same normalised radius by more than the contrast; spatter
+//! is what deviates from the local sheet level (box mean) in the band just
+//! outside the heat-affected zone. Objects smaller than [`MIN_BLOB_PX`]
+//! working pixels (dust, noise) are not counted. The sheet's distortion is
+//! the scatter of block means of the sheet left after a quadratic
+//! (uneven-lighting) surface is removed, relative to the sheet level.
+
+use crate::fit::ellipse::Ellipse;
+
+/// Smallest object counted (working pixels).
+pub const MIN_BLOB_PX: usize = 3;
+/// Fusion-zone pixels used for troughs: normalised radius below this (the rim is left out).
+pub const FUSION_RHO: f64 = 0.8;
+/// Spatter band around the outer contour (normalised radii).
+pub const SPATTER_BAND: [f64; 2] = [1.08, 1.8];
+/// Sheet blocks for the distortion: normalised radius of the outer ellipse beyond this.
+pub const SHEET_RHO: f64 = 1.9;
+/// Radial bins of the fusion zone's level.
+const BINS: usize = 4;
+
+/// Relief figures of one nugget (areas in working pixels²).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Relief {
+    pub(crate) trough_count: usize,
+    pub(crate) trough_area: f64,
+    pub(crate) largest_trough: f64,
+    pub(crate) largest_elongation: f64,
+    pub(crate) ridge_area: f64,
+    pub(crate) spatter_count: usize,
+    pub(crate) spatter_area: f64,
+    pub(crate) sheet_distortion: f64,
+    pub(crate) fusion_contrast: f64,
+    pub(crate) fusion_roughness: f64,
+    pub(crate) fusion_step: f64,
+}
+
+/// Reusable buffers.
+#[derive(Debug, Clone, Default)]
+pub struct ReliefScratch {
+    vals: [Vec<f32>; BINS],
+    all: Vec<f32>,
+    mask: Vec<u8>,
+    stack: Vec<usize>,
+    integral: Vec<f64>,
+    blocks: Vec<[f64; 3]>,
+}
+
+struct Blobs {
+    count: usize,
+    area: f64,
+    largest: f64,
+    elongation: f64,
+}
+
+/// Counts 4-connected objects of value 1 in a `bw`×`bh` mask (consumed).
+fn blobs(mask: &mut [u8], bw: usize, bh: usize, stack: &mut Vec<usize>) -> Blobs {
+    let mut out = Blobs { count: 0, area: 0.0, largest: 0.0, elongation: 1.0 };
+    for start in 0..mask.len() {
+        if mask.get(start) != Some(&1) {
+            continue;
+        }
+        stack.clear();
+        stack.push(start);
+        mask[start] = 2;
+        let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+        while let Some(i) = stack.pop() {
+            let (u, v) = (i % bw, i / bw);
+            let (x, y) = (u as f64, v as f64);
+            n += 1;
+            sx += x;
+            sy += y;
+            sxx += x * x;
+            syy += y * y;
+            sxy += x * y;
+            let mut visit = |j: usize| {
+                if mask.get(j) == Some(&1) {
+                    mask[j] = 2;
+                    stack.push(j);
+                }
+            };
+            if u > 0 {
+                visit(i - 1);
+            }
+            if u + 1 < bw {
+                visit(i + 1);
+            }
+            if v > 0 {
+                visit(i - bw);
+            }
+            if v + 1 < bh {
+                visit(i + bw);
+            }
+        }
+        if n < MIN_BLOB_PX {
+            continue;
+        }
+        out.count += 1;
+        out.area += n as f64;
+        if n as f64 > out.largest {
+            out.largest = n as f64;
+            let nf = n as f64;
+            let (mx, my) = (sx / nf, sy / nf);
+            let (cxx, cyy, cxy) =
+                (sxx / nf - mx * mx + 1.0 / 12.0, syy / nf - my * my + 1.0 / 12.0, sxy / nf - mx * my);
+            let tr = 0.5 * (cxx + cyy);
+            let rad = (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
+            out.elongation = ((tr + rad) / (tr - rad).max(1.0 / 12.0)).sqrt();
+        }
+    }
+    out
+}
+
+fn median(v: &mut [f32]) -> f32 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mid = v.len() / 2;
+    let (_, m, _) = v.select_nth_unstable_by(mid, f32::total_cmp);
+    *m
+}
+
+fn bbox(el: &Ellipse, rho: f64, w: usize, h: usize) -> (usize, usize, usize, usize) {
+    let r = rho * el.a;
+    let clamp = |x: f64, n: usize| x.clamp(0.0, (n - 1) as f64) as usize;
+    (clamp(el.cx - r, w), clamp(el.cx + r, w), clamp(el.cy - r, h), clamp(el.cy + r, h))
+}
+
+/// Computes the relief figures on the working image (8-bit DN floats).
+pub(crate) fn relief(
+    img: &[f32],
+    w: usize,
+    h: usize,
+    outer: &Ellipse,
+    inner: &Ellipse,
+    t: f32,
+    s: &mut ReliefScratch,
+) -> Relief {
+    let mut r = Relief::default();
+    let px = |u: usize, v: usize| img.get(v * w + u).copied().unwrap_or(0.0);
+    // Levels of the fusion zone per radial bin.
+    for b in &mut s.vals {
+        b.clear();
+    }
+    let (u0, u1, v0, v1) = bbox(inner, 1.0, w, h);
+    for v in v0..=v1 {
+        for u in u0..=u1 {
+            let rho = inner.rho(u as f64, v as f64);
+            if rho < FUSION_RHO {
+                let bin = ((rho / FUSION_RHO) * BINS as f64) as usize;
+                if let Some(b) = s.vals.get_mut(bin.min(BINS - 1)) {
+                    b.push(px(u, v));
+                }
+            }
+        }
+    }
+    let mut level = [0.0f32; BINS];
+    for (l, b) in level.iter_mut().zip(s.vals.iter_mut()) {
+        *l = median(b);
+    }
+    let (bw, bh) = (u1 - u0 + 1, v1 - v0 + 1);
+    // Troughs, then ridges, over the same box.
+    let mut dev_abs: Vec<f32> = std::mem::take(&mut s.all);
+    dev_abs.clear();
+    for pass in 0..2 {
+        s.mask.clear();
+        s.mask.resize(bw * bh, 0);
+        for v in v0..=v1 {
+            for u in u0..=u1 {
+                let rho = inner.rho(u as f64, v as f64);
+                if rho >= FUSION_RHO {
+                    continue;
+                }
+                let bin = (((rho / FUSION_RHO) * BINS as f64) as usize).min(BINS - 1);
+                let d = px(u, v) - level[bin];
+                if pass == 0 {
+                    dev_abs.push(d.abs());
+                }
+                let on = if pass == 0 { d < -t } else { d > t };
+                if on && let Some(m) = s.mask.get_mut((v - v0) * bw + (u - u0)) {
+                    *m = 1;
+                }
+            }
+        }
+        let b = blobs(&mut s.mask, bw, bh, &mut s.stack);
+        if pass == 0 {
+            r.trough_count = b.count;
+            r.trough_area = b.area;
+            r.largest_trough = b.largest;
+            r.largest_elongation = b.elongation;
+        } else {
+            r.ridge_area = b.area;
+        }
+    }
+    let fusion_level = level.iter().sum::<f32>() / BINS as f32;
+    let mad = median(&mut dev_abs);
+    s.all = dev_abs;
+    // Heat-affected zone and sheet levels.
+    s.all.clear();
+    let (ou0, ou1, ov0, ov1) = bbox(outer, 1.0, w, h);
+    for v in (ov0..=ov1).step_by(2) {
+        for u in (ou0..=ou1).step_by(2) {
+            let (ro, ri) = (outer.rho(u as f64, v as f64), inner.rho(u as f64, v as f64));
+            if ro < 0.92 && ri > 1.15 {
+                s.all.push(px(u, v));
+            }
+        }
+    }
+    let haz = median(&mut s.all);
+    s.all.clear();
+    let (su0, su1, sv0, sv1) = bbox(outer, SPATTER_BAND[1], w, h);
+    for v in (sv0..=sv1).step_by(2) {
+        for u in (su0..=su1).step_by(2) {
+            let ro = outer.rho(u as f64, v as f64);
+            if ro > SPATTER_BAND[0] && ro < SPATTER_BAND[1] {
+                s.all.push(px(u, v));
+            }
+        }
+    }
+    let sheet = median(&mut s.all).max(1.0);
+    r.fusion_step = f64::from(fusion_level - haz);
+    r.fusion_contrast = f64::from((fusion_level - haz) / sheet);
+    r.fusion_roughness = f64::from(mad / fusion_level.max(1.0));
+    // Spatter: deviation from the local box mean in the band outside the contour.
+    let (bw2, bh2) = (su1 - su0 + 1, sv1 - sv0 + 1);
+    let iw = bw2 + 1;
+    s.integral.clear();
+    s.integral.resize(iw * (bh2 + 1), 0.0);
+    for v in 0..bh2 {
+        let mut row = 0.0;
+        for u in 0..bw2 {
+            row += f64::from(px(su0 + u, sv0 + v));
+            let above = s.integral.get(v * iw + u + 1).copied().unwrap_or(0.0);
+            if let Some(c) = s.integral.get_mut((v + 1) * iw + u + 1) {
+                *c = above + row;
+            }
+        }
+    }
+    let half = (0.12 * outer.a).max(3.0) as usize;
+    s.mask.clear();
+    s.mask.resize(bw2 * bh2, 0);
+    for v in 0..bh2 {
+        for u in 0..bw2 {
+            let (x, y) = ((su0 + u) as f64, (sv0 + v) as f64);
+            let ro = outer.rho(x, y);
+            if !(ro > SPATTER_BAND[0] && ro < SPATTER_BAND[1]) {
+                continue;
+            }
+            let (a0, a1) = (u.saturating_sub(half), (u + half + 1).min(bw2));
+            let (b0, b1) = (v.saturating_sub(half), (v + half + 1).min(bh2));
+            let at = |uu: usize, vv: usize| s.integral.get(vv * iw + uu).copied().unwrap_or(0.0);
+            let sum = at(a1, b1) - at(a0, b1) - at(a1, b0) + at(a0, b0);
+            let mean = sum / ((a1 - a0) * (b1 - b0)) as f64;
+            if (f64::from(px(su0 + u, sv0 + v)) - mean).abs() > f64::from(t)
+                && let Some(m) = s.mask.get_mut(v * bw2 + u)
+            {
+                *m = 1;
+            }
+        }
+    }
+    let b = blobs(&mut s.mask, bw2, bh2, &mut s.stack);
+    r.spatter_count = b.count;
+    r.spatter_area = b.area;
+    // Sheet distortion: block means beyond the spatter band, less a quadratic surface.
+    let bs = (h / 30).max(8);
+    s.blocks.clear();
+    for by in 0..h / bs {
+        for bx in 0..w / bs {
+            let (cx, cy) = ((bx * bs + bs / 2) as f64, (by * bs + bs / 2) as f64);
+            if outer.rho(cx, cy) < SHEET_RHO {
+                continue;
+            }
+            let mut sum = 0.0;
+            for v in by * bs..(by + 1) * bs {
+                for u in (bx * bs..(bx + 1) * bs).step_by(2) {
+                    sum += f64::from(px(u, v));
+                }
+            }
+            s.blocks.push([cx / w as f64 - 0.5, cy / h as f64 - 0.5, sum / (bs * bs.div_ceil(2)) as f64]);
+        }
+    }
+    r.sheet_distortion = quadratic_residual(&s.blocks) / f64::from(sheet);
+    r
+}
+
+/// RMS residual of block means after a least-squares quadratic surface; 0 with too few blocks.
+fn quadratic_residual(blocks: &[[f64; 3]]) -> f64 {
+    if blocks.len() < 12 {
+        return 0.0;
+    }
+    let basis = |x: f64, y: f64| [1.0, x, y, x * x, x * y, y * y];
+    let mut ata = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+    let mut atb = nalgebra::SVector::<f64, 6>::zeros();
+    for &[x, y, z] in blocks {
+        let b = nalgebra::SVector::<f64, 6>::from(basis(x, y));
+        ata += b * b.transpose();
+        atb += b * z;
+    }
+    let Some(coef) = ata.cholesky().map(|c| c.solve(&atb)) else { return 0.0 };
+    let ss: f64 = blocks
+        .iter()
+        .map(|&[x, y, z]| {
+            let b = nalgebra::SVector::<f64, 6>::from(basis(x, y));
+            (z - coef.dot(&b)).powi(2)
+        })
+        .sum();
+    (ss / blocks.len() as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blobs_count_area_and_elongation() {
+        let (w, h) = (10, 6);
+        let mut m = vec![0u8; w * h];
+        for u in 1..9 {
+            m[2 * w + u] = 1; // an 8x1 line
+        }
+        m[5 * w] = 1; // one pixel: too small
+        for (u, v) in [(8, 4), (9, 4), (8, 5), (9, 5)] {
+            m[v * w + u] = 1; // a 2x2 square
+        }
+        let b = blobs(&mut m, w, h, &mut Vec::new());
+        assert_eq!(b.count, 2);
+        assert_eq!(b.area, 12.0);
+        assert_eq!(b.largest, 8.0);
+        // Variance of 8 pixels in a row: (64 − 1)/12 + 1/12 along, 1/12 across.
+        assert!((b.elongation - (64.0f64).sqrt()).abs() < 1e-9, "{}", b.elongation);
+    }
+
+    #[test]
+    fn a_tilted_plane_has_no_distortion_but_waves_do() {
+        let mut blocks = Vec::new();
+        for i in 0..8 {
+            for j in 0..8 {
+                let (x, y) = (i as f64 / 8.0 - 0.5, j as f64 / 8.0 - 0.5);
+                blocks.push([x, y, 100.0 + 20.0 * x - 7.0 * y + 3.0 * x * x]);
+            }
+        }
+        assert!(quadratic_residual(&blocks) < 1e-9);
+        for b in &mut blocks {
+            b[2] += 10.0 * (b[0] * 20.0).sin();
+        }
+        assert!(quadratic_residual(&blocks) > 3.0);
+    }
+}
