@@ -1,3 +1,4 @@
-//! weldsight's learned models: the alignment CNN (Burn, behind a feature) and
-//! the fuzzy SVM ensemble arrive with their issues. The crate holds nothing
-//! yet, so that the workspace layout of ARCHITECTURE.md is in place.
+//! weldsight's learned models: the fuzzy SVM and the spot-weld failure-mode
+//! ensemble ([`fsvm`]); the alignment CNN arrives with its issue.
+
+pub mod fsvm;

@@ -1,5 +1,7 @@
-//! weldsight's training and evaluation. For now: accuracy of measurements
-//! against ground truth (the figures `weldsight evaluate measure` prints);
-//! the training loops of the learned models arrive with their issues.
+//! weldsight's training and evaluation: accuracy of measurements against
+//! ground truth (the figures `weldsight evaluate measure` prints), and the
+//! spot-weld failure-mode ensemble ([`spot`], [`spot_report`]).
 
 pub mod metrics;
+pub mod spot;
+pub mod spot_report;

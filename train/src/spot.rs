@@ -1,0 +1,299 @@
+//! Training and evaluation of the spot-weld failure-mode ensemble
+//! ([`models::fsvm::ensemble`]) on a directory of nugget captures: features
+//! by [`features::nugget`], the label from the sidecar's
+//! `truth.failure_mode` (else the dataset's label). Captures whose features
+//! cannot be extracted are reported and left out, never guessed.
+//!
+//! The evaluation measures the paper's robustness claim: accuracy of the FSVM
+//! and of the plain SVM (every membership 1) against injected label noise
+//! (a share of the training labels replaced by another mode, seeded) and
+//! against salt-and-pepper noise in the images (a share of pixels set to
+//! black or white, seeded, in training and test images alike).
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use data::capture::load_capture;
+use data::dataset::{Dataset, SplitParams};
+use features::image::{FULL_SCALE, GrayImage};
+use features::nugget::{FEATURE_NAMES, N_FEATURES, NuggetParams, NuggetScratch, measure_nugget};
+use models::fsvm::ensemble::{DEFAULT_GROUPS, SpotEnsemble};
+use models::fsvm::{FsvmParams, Membership};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use thiserror::Error;
+
+/// Errors of spot-weld training and evaluation.
+#[derive(Debug, Error)]
+pub enum SpotError {
+    /// Reading the dataset failed.
+    #[error(transparent)]
+    Data(#[from] data::DataError),
+    /// The model failed.
+    #[error(transparent)]
+    Model(#[from] models::fsvm::ModelError),
+    /// Too few usable captures.
+    #[error("{dir}: {problem}")]
+    Dataset {
+        /// The directory.
+        dir: PathBuf,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+/// Result type of this module.
+pub type Result<T> = std::result::Result<T, SpotError>;
+
+/// One capture's features, or why it has none.
+#[derive(Debug, Clone)]
+pub struct SpotSample {
+    /// The image.
+    pub path: PathBuf,
+    /// Its failure mode.
+    pub label: String,
+    /// The features, or the error sentence.
+    pub features: std::result::Result<[f64; N_FEATURES], String>,
+}
+
+/// Sets a share `density` of pixels to black or white (seeded).
+pub fn salt_and_pepper(img: &mut GrayImage, density: f64, rng: &mut ChaCha8Rng) {
+    if !(density > 0.0) {
+        return;
+    }
+    for p in img.data_mut() {
+        if rng.random::<f64>() < density {
+            *p = if rng.random::<bool>() { FULL_SCALE } else { 0 };
+        }
+    }
+}
+
+/// Extracts the features of every capture of a dataset directory (all splits).
+/// `noise`: salt-and-pepper density and seed applied to each image first.
+pub fn extract_dir(dir: &Path, params: &NuggetParams, noise: Option<(f64, u64)>) -> Result<Vec<SpotSample>> {
+    let ds = Dataset::open(dir, &SplitParams::default())?;
+    let jobs: Vec<(PathBuf, String)> = ds.samples.iter().map(|s| (s.path.clone(), s.label.clone())).collect();
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<(usize, SpotSample)>> = Mutex::new(Vec::with_capacity(jobs.len()));
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(jobs.len()).max(1);
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| {
+                let mut scratch = NuggetScratch::new();
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some((path, label)) = jobs.get(i) else { break };
+                    let mut label = label.clone();
+                    let features = load_capture(path).map_err(|e| e.to_string()).and_then(|mut c| {
+                        if let Some(m) = c.sidecar.as_ref().and_then(|s| s.truth.as_ref()).and_then(|t| t.get("failure_mode")).and_then(|m| m.as_str()) {
+                            label = m.to_string();
+                        }
+                        if let Some((density, seed)) = noise {
+                            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                            rng.set_stream(i as u64 + 1);
+                            salt_and_pepper(&mut c.image, density, &mut rng);
+                        }
+                        measure_nugget(&c.image, params, &mut scratch).map(|m| m.features).map_err(|e| e.to_string())
+                    });
+                    if let Ok(mut all) = out.lock() {
+                        all.push((i, SpotSample { path: path.clone(), label, features }));
+                    }
+                }
+            });
+        }
+    });
+    let mut all = out.into_inner().map_err(|_| SpotError::Dataset { dir: dir.to_path_buf(), problem: "a feature thread failed".into() })?;
+    all.sort_by_key(|(i, _)| *i);
+    Ok(all.into_iter().map(|(_, s)| s).collect())
+}
+
+/// Rows and labels of the samples that have features.
+pub fn usable(samples: &[SpotSample]) -> (Vec<Vec<f64>>, Vec<String>) {
+    samples.iter().filter_map(|s| s.features.as_ref().ok().map(|f| (f.to_vec(), s.label.clone()))).unzip()
+}
+
+/// Default machine parameters for the nugget features.
+pub fn default_params() -> FsvmParams {
+    FsvmParams::for_dim(N_FEATURES)
+}
+
+/// Trains the ensemble on feature rows.
+pub fn train_rows(x: &[Vec<f64>], labels: &[String], params: &FsvmParams) -> Result<SpotEnsemble> {
+    Ok(SpotEnsemble::train(x, labels, &FEATURE_NAMES, &DEFAULT_GROUPS, params)?)
+}
+
+/// Replaces a share `rate` of the labels by another mode (seeded).
+pub fn inject_label_noise(labels: &[String], rate: f64, seed: u64) -> Vec<String> {
+    let modes: Vec<&str> = DEFAULT_GROUPS.iter().flat_map(|g| g.modes.iter().copied()).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    labels
+        .iter()
+        .map(|l| {
+            if rng.random::<f64>() < rate {
+                let others: Vec<&&str> = modes.iter().filter(|m| **m != l.as_str()).collect();
+                let k = rng.random_range(0..others.len().max(1));
+                others.get(k).map_or_else(|| l.clone(), |m| m.to_string())
+            } else {
+                l.clone()
+            }
+        })
+        .collect()
+}
+
+/// The modes in report order.
+pub fn modes() -> Vec<String> {
+    data::sim::nugget::MODES.iter().map(|m| m.to_string()).collect()
+}
+
+/// Confusion matrix and accuracy of a model on feature rows.
+#[derive(Debug, Clone, Serialize)]
+pub struct Confusion {
+    /// Mode names, row and column order.
+    pub modes: Vec<String>,
+    /// `counts[truth][predicted]`.
+    pub counts: Vec<Vec<usize>>,
+}
+
+impl Confusion {
+    /// Evaluates `model` on rows with known labels.
+    pub fn of(model: &SpotEnsemble, x: &[Vec<f64>], labels: &[String]) -> Result<Self> {
+        let modes = modes();
+        let mut counts = vec![vec![0; modes.len()]; modes.len()];
+        let mut scratch = Vec::new();
+        for (row, l) in x.iter().zip(labels) {
+            let p = model.predict_with(row, &mut scratch)?;
+            if let (Some(t), Some(q)) = (modes.iter().position(|m| m == l), modes.iter().position(|m| *m == p.mode))
+                && let Some(c) = counts.get_mut(t).and_then(|r| r.get_mut(q))
+            {
+                *c += 1;
+            }
+        }
+        Ok(Self { modes, counts })
+    }
+
+    /// Share of correct predictions.
+    pub fn accuracy(&self) -> f64 {
+        let total: usize = self.counts.iter().flatten().sum();
+        let right: usize = (0..self.modes.len()).map(|i| self.counts.get(i).and_then(|r| r.get(i)).copied().unwrap_or(0)).sum();
+        if total == 0 { f64::NAN } else { right as f64 / total as f64 }
+    }
+
+    /// Precision and recall of each mode.
+    pub fn precision_recall(&self) -> Vec<(String, f64, f64)> {
+        let n = self.modes.len();
+        (0..n)
+            .map(|i| {
+                let tp = self.counts.get(i).and_then(|r| r.get(i)).copied().unwrap_or(0) as f64;
+                let predicted: usize = self.counts.iter().map(|r| r.get(i).copied().unwrap_or(0)).sum();
+                let actual: usize = self.counts.get(i).map_or(0, |r| r.iter().sum());
+                let p = if predicted > 0 { tp / predicted as f64 } else { f64::NAN };
+                let r = if actual > 0 { tp / actual as f64 } else { f64::NAN };
+                (self.modes.get(i).cloned().unwrap_or_default(), p, r)
+            })
+            .collect()
+    }
+}
+
+/// One point of a robustness curve.
+#[derive(Debug, Clone, Serialize)]
+pub struct NoisePoint {
+    /// Noise level (share of labels or of pixels).
+    pub level: f64,
+    /// Accuracy of the FSVM.
+    pub fsvm: f64,
+    /// Accuracy of the plain SVM.
+    pub svm: f64,
+}
+
+/// Accuracy of FSVM and plain SVM trained with label noise, on clean test rows.
+pub fn label_noise_curve(
+    train: (&[Vec<f64>], &[String]),
+    test: (&[Vec<f64>], &[String]),
+    levels: &[f64],
+    params: &FsvmParams,
+    seed: u64,
+) -> Result<Vec<NoisePoint>> {
+    let plain = FsvmParams { membership: Membership::None, ..*params };
+    levels
+        .iter()
+        .map(|&level| {
+            let noisy = inject_label_noise(train.1, level, seed);
+            let f = train_rows(train.0, &noisy, params)?;
+            let s = train_rows(train.0, &noisy, &plain)?;
+            Ok(NoisePoint {
+                level,
+                fsvm: Confusion::of(&f, test.0, test.1)?.accuracy(),
+                svm: Confusion::of(&s, test.0, test.1)?.accuracy(),
+            })
+        })
+        .collect()
+}
+
+/// Accuracy of FSVM and plain SVM with salt-and-pepper noise in every image.
+pub fn salt_pepper_curve(
+    train_dir: &Path,
+    test_dir: &Path,
+    levels: &[f64],
+    nugget: &NuggetParams,
+    params: &FsvmParams,
+    seed: u64,
+) -> Result<Vec<NoisePoint>> {
+    let plain = FsvmParams { membership: Membership::None, ..*params };
+    levels
+        .iter()
+        .map(|&level| {
+            let (xtr, ytr) = usable(&extract_dir(train_dir, nugget, Some((level, seed)))?);
+            let (xte, yte) = usable(&extract_dir(test_dir, nugget, Some((level, seed ^ 0x5EED)))?);
+            let f = train_rows(&xtr, &ytr, params)?;
+            let s = train_rows(&xtr, &ytr, &plain)?;
+            Ok(NoisePoint { level, fsvm: Confusion::of(&f, &xte, &yte)?.accuracy(), svm: Confusion::of(&s, &xte, &yte)?.accuracy() })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rows(n: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<String>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let modes = modes();
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for i in 0..n {
+            let k = i % modes.len();
+            let row: Vec<f64> = (0..N_FEATURES).map(|d| if d == k { 3.0 } else { 0.0 } + rng.random::<f64>() - 0.5).collect();
+            x.push(row);
+            y.push(modes[k].clone());
+        }
+        (x, y)
+    }
+
+    #[test]
+    fn separable_modes_are_learned_and_counted() -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let (x, y) = rows(140, 1);
+        let m = train_rows(&x, &y, &default_params())?;
+        let (xt, yt) = rows(70, 2);
+        let c = Confusion::of(&m, &xt, &yt)?;
+        assert_eq!(c.counts.iter().flatten().sum::<usize>(), 70);
+        assert!(c.accuracy() > 0.98, "accuracy {}", c.accuracy());
+        let pr = c.precision_recall();
+        assert_eq!(pr.len(), 7);
+        // Label noise flips about the asked share, never to the same label.
+        let noisy = inject_label_noise(&y, 0.2, 3);
+        let flipped = noisy.iter().zip(&y).filter(|(a, b)| a != b).count();
+        assert!((15..=45).contains(&flipped), "{flipped}");
+        Ok(())
+    }
+
+    #[test]
+    fn salt_and_pepper_hits_the_share() -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let mut img = GrayImage::new(100, 100, vec![1000; 10_000])?;
+        salt_and_pepper(&mut img, 0.1, &mut ChaCha8Rng::seed_from_u64(4));
+        let hit = img.data().iter().filter(|&&p| p != 1000).count();
+        assert!((800..1200).contains(&hit), "{hit}");
+        Ok(())
+    }
+}
