@@ -56,8 +56,52 @@ enum Command {
     /// Compare measurements with the truth in a directory.
     #[command(subcommand)]
     Evaluate(EvaluateCommand),
+    /// Train a learned model.
+    #[command(subcommand)]
+    Train(TrainCommand),
+    /// Run a learned model on captures.
+    #[command(subcommand)]
+    Infer(InferCommand),
     /// Simulate, measure and evaluate end to end.
     Demo(DemoArgs),
+}
+
+#[derive(Debug, Subcommand)]
+enum TrainCommand {
+    /// The spot-weld failure-mode ensemble (fuzzy SVMs) on nugget captures.
+    Spot {
+        /// Dataset directory (captures with sidecars, or ImageFolder / manifest).
+        #[arg(long)]
+        data: PathBuf,
+        /// Model file to write (JSON).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum InferCommand {
+    /// Failure mode of nugget captures.
+    Spot {
+        /// Model file (from `train spot`).
+        #[arg(long)]
+        model: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t)]
+        format: OutputFormat,
+        /// Captures or directories of captures.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+    },
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default)]
+enum NuggetCameraArg {
+    /// The paper's camera, 1292x964.
+    #[default]
+    Paper,
+    /// 640x480.
+    Vga,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -68,6 +112,8 @@ enum SimKind {
     Bead,
     /// Laser-profiler sections of welds between bevelled plates.
     Profile,
+    /// Resistance spot-weld nuggets in seven failure modes.
+    Nugget,
 }
 
 #[derive(Debug, Args)]
@@ -86,6 +132,9 @@ struct SimulateArgs {
     /// Domain: 0 the paper's conditions, 1 harder (tilt, another camera, glare, spatter, JPEG).
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=1))]
     shift: u8,
+    /// Camera of nugget captures.
+    #[arg(long, value_enum, default_value_t)]
+    camera: NuggetCameraArg,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default)]
@@ -214,6 +263,27 @@ enum EvaluateCommand {
         #[arg(long, value_enum, default_value_t)]
         format: OutputFormat,
     },
+    /// Classify a labelled directory of nuggets with a spot-weld model.
+    Spot {
+        /// Model file (from `train spot`).
+        #[arg(long)]
+        model: PathBuf,
+        /// The labelled directory.
+        #[arg(long)]
+        data: PathBuf,
+        /// Training directory: adds the plain SVM and the noise curves.
+        #[arg(long)]
+        train: Option<PathBuf>,
+        /// HTML report to write.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Seed of the injected noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output format of the summary.
+        #[arg(long, value_enum, default_value_t)]
+        format: OutputFormat,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -237,6 +307,10 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 SimKind::ButtJoint => Scene::ButtJoint,
                 SimKind::Bead => Scene::Bead,
                 SimKind::Profile => Scene::Profile,
+                SimKind::Nugget => Scene::Nugget(match a.camera {
+                    NuggetCameraArg::Paper => data::sim::nugget::NuggetCamera::Paper,
+                    NuggetCameraArg::Vga => data::sim::nugget::NuggetCamera::Vga,
+                }),
             };
             let req = SimRequest { scene, count: a.count, seed: a.seed, shift: a.shift, out: a.out.clone() };
             let summary = simulate(&req)?;
@@ -270,6 +344,19 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 OutputFormat::Table => write!(out, "{}", report.table())?,
             }
             Ok(if report.failed() > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+        }
+        Command::Evaluate(EvaluateCommand::Spot { model, data, train, report, seed, format }) => {
+            let r = crate::spot::evaluate_spot(&model, &data, train.as_deref(), report.as_deref(), seed)?;
+            let mut out = std::io::stdout().lock();
+            match format {
+                OutputFormat::Json => writeln!(out, "{}", serde_json::to_string(&r)?)?,
+                OutputFormat::Table => write!(out, "{}", crate::spot::summary(&r))?,
+            }
+            Ok(if r.captures.1 > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+        }
+        Command::Train(TrainCommand::Spot { data, out }) => crate::spot::train_spot(&data, &out, false),
+        Command::Infer(InferCommand::Spot { model, format, inputs }) => {
+            crate::spot::infer_spot(&model, &inputs, format.into())
         }
         Command::Demo(a) => demo(&a),
     }
@@ -361,6 +448,7 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
         }
         writeln!(out)?;
     }
+    crate::spot::demo_spot(&a.out, a.count, a.seed, &mut out)?;
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", display(&a.out.join("bead-shift0")))?;
     Ok(ExitCode::SUCCESS)
 }

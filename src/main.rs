@@ -2,6 +2,7 @@
 
 mod cli;
 mod evaluate;
+mod spot;
 
 use std::process::ExitCode;
 

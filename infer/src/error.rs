@@ -30,4 +30,23 @@ pub enum InferError {
         /// Kind in the sidecar.
         found: &'static str,
     },
+    /// A spot-weld model that cannot be used.
+    #[error("model {path}: {source}")]
+    Model {
+        /// The model file.
+        path: PathBuf,
+        /// What is wrong with it.
+        source: models::fsvm::ModelError,
+    },
+    /// A spot-weld model file that cannot be read.
+    #[error("model {path}: {source}")]
+    ModelFile {
+        /// The model file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A feature vector the model refuses.
+    #[error(transparent)]
+    Classify(#[from] models::fsvm::ModelError),
 }

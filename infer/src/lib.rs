@@ -5,6 +5,7 @@
 mod error;
 pub mod measure;
 pub mod record;
+pub mod spot;
 
 pub use error::InferError;
 

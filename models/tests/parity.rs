@@ -6,9 +6,9 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use weldsight_models::fsvm::{BinaryFsvm, FsvmParams, Kernel, Membership};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use weldsight_models::fsvm::{BinaryFsvm, FsvmParams, Kernel, Membership};
 
 type TestResult = Result<(), Box<dyn std::error::Error>>;
 
@@ -100,7 +100,13 @@ fn fuzzy_svm_matches_sklearn_svc_with_sample_weight() -> TestResult {
         (Kernel::Poly { gamma: 0.2, coef0: 1.0, degree: 3 }, "poly", 0.5),
         (Kernel::Linear, "linear", 0.7),
     ] {
-        let params = FsvmParams { c, kernel, membership: Membership::LinWang { delta: 0.1 }, eps: 1e-8, ..FsvmParams::for_dim(5) };
+        let params = FsvmParams {
+            c,
+            kernel,
+            membership: Membership::LinWang { delta: 0.1 },
+            eps: 1e-8,
+            ..FsvmParams::for_dim(5)
+        };
         let s = params.membership.memberships(&x, &y);
         assert!(s.iter().any(|&v| v < 0.5), "memberships should vary");
         let ours = BinaryFsvm::train(&x, &y, Some(&s), &params)?;
@@ -110,7 +116,8 @@ fn fuzzy_svm_matches_sklearn_svc_with_sample_weight() -> TestResult {
             train.push_str(&format!("{yi},{si:.17e},{}\n", cols.join(",")));
         }
         std::fs::write(dir.join("train.csv"), train)?;
-        let test: String = xt.iter().map(|r| r.iter().map(|v| format!("{v:.17e}")).collect::<Vec<_>>().join(",") + "\n").collect();
+        let test: String =
+            xt.iter().map(|r| r.iter().map(|v| format!("{v:.17e}")).collect::<Vec<_>>().join(",") + "\n").collect();
         std::fs::write(dir.join("test.csv"), test)?;
         let gamma = match kernel {
             Kernel::Rbf { gamma } | Kernel::Poly { gamma, .. } => gamma,

@@ -87,7 +87,13 @@ pub fn extract_dir(dir: &Path, params: &NuggetParams, noise: Option<(f64, u64)>)
                     let Some((path, label)) = jobs.get(i) else { break };
                     let mut label = label.clone();
                     let features = load_capture(path).map_err(|e| e.to_string()).and_then(|mut c| {
-                        if let Some(m) = c.sidecar.as_ref().and_then(|s| s.truth.as_ref()).and_then(|t| t.get("failure_mode")).and_then(|m| m.as_str()) {
+                        if let Some(m) = c
+                            .sidecar
+                            .as_ref()
+                            .and_then(|s| s.truth.as_ref())
+                            .and_then(|t| t.get("failure_mode"))
+                            .and_then(|m| m.as_str())
+                        {
                             label = m.to_string();
                         }
                         if let Some((density, seed)) = noise {
@@ -104,7 +110,9 @@ pub fn extract_dir(dir: &Path, params: &NuggetParams, noise: Option<(f64, u64)>)
             });
         }
     });
-    let mut all = out.into_inner().map_err(|_| SpotError::Dataset { dir: dir.to_path_buf(), problem: "a feature thread failed".into() })?;
+    let mut all = out
+        .into_inner()
+        .map_err(|_| SpotError::Dataset { dir: dir.to_path_buf(), problem: "a feature thread failed".into() })?;
     all.sort_by_key(|(i, _)| *i);
     Ok(all.into_iter().map(|(_, s)| s).collect())
 }
@@ -176,7 +184,8 @@ impl Confusion {
     /// Share of correct predictions.
     pub fn accuracy(&self) -> f64 {
         let total: usize = self.counts.iter().flatten().sum();
-        let right: usize = (0..self.modes.len()).map(|i| self.counts.get(i).and_then(|r| r.get(i)).copied().unwrap_or(0)).sum();
+        let right: usize =
+            (0..self.modes.len()).map(|i| self.counts.get(i).and_then(|r| r.get(i)).copied().unwrap_or(0)).sum();
         if total == 0 { f64::NAN } else { right as f64 / total as f64 }
     }
 
@@ -248,7 +257,11 @@ pub fn salt_pepper_curve(
             let (xte, yte) = usable(&extract_dir(test_dir, nugget, Some((level, seed ^ 0x5EED)))?);
             let f = train_rows(&xtr, &ytr, params)?;
             let s = train_rows(&xtr, &ytr, &plain)?;
-            Ok(NoisePoint { level, fsvm: Confusion::of(&f, &xte, &yte)?.accuracy(), svm: Confusion::of(&s, &xte, &yte)?.accuracy() })
+            Ok(NoisePoint {
+                level,
+                fsvm: Confusion::of(&f, &xte, &yte)?.accuracy(),
+                svm: Confusion::of(&s, &xte, &yte)?.accuracy(),
+            })
         })
         .collect()
 }
@@ -264,7 +277,8 @@ mod tests {
         let mut y = Vec::new();
         for i in 0..n {
             let k = i % modes.len();
-            let row: Vec<f64> = (0..N_FEATURES).map(|d| if d == k { 3.0 } else { 0.0 } + rng.random::<f64>() - 0.5).collect();
+            let row: Vec<f64> =
+                (0..N_FEATURES).map(|d| if d == k { 3.0 } else { 0.0 } + rng.random::<f64>() - 0.5).collect();
             x.push(row);
             y.push(modes[k].clone());
         }

@@ -36,7 +36,7 @@ use crate::image::{BinaryImage, Components, FULL_SCALE, GrayImage, label_compone
 use crate::{FeatureError, Result};
 
 /// Number of features in [`NuggetMeasurement::features`].
-pub const N_FEATURES: usize = 16;
+pub const N_FEATURES: usize = 13;
 
 /// Names of the features, in order (stable: models store them).
 pub const FEATURE_NAMES: [&str; N_FEATURES] = [
@@ -53,9 +53,6 @@ pub const FEATURE_NAMES: [&str; N_FEATURES] = [
     "spatter_count",
     "spatter_area",
     "sheet_distortion",
-    "fusion_contrast",
-    "fusion_roughness",
-    "inner_edge_sharpness",
 ];
 
 /// Smallest image side accepted (px).
@@ -68,6 +65,9 @@ pub const SATURATED_LEVEL: f64 = 0.98;
 pub const BLACK_LEVEL: f64 = 0.04;
 /// The nugget's filled area must be at least this share of the image.
 pub const MIN_NUGGET_SHARE: f64 = 0.004;
+
+/// Radial spans (fractions of the current fit's radius) of the outer contour's refinement passes.
+const OUTER_SPANS: [[f64; 2]; 2] = [[0.6, 1.5], [0.9, 1.1]];
 
 /// Which chain.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -462,10 +462,8 @@ fn ray_edges(
     limit: Option<&Ellipse>,
     profile: &mut Vec<f32>,
     out: &mut Vec<[f64; 2]>,
-    strength: &mut f64,
 ) {
     out.clear();
-    let mut sum_strength = 0.0;
     for k in 0..rays {
         let theta = k as f64 * std::f64::consts::TAU / rays as f64;
         let (s, c) = theta.sin_cos();
@@ -516,9 +514,7 @@ fn ray_edges(
         let off = if den.abs() > 1e-9 { (0.5 * (y0 - y2) / den).clamp(-1.0, 1.0) } else { 0.0 };
         let t = ra + (i as f64 + off) * ds;
         out.push([centre[0] + t * c, centre[1] + t * s]);
-        sum_strength += f64::from(d(i)) / 4.0;
     }
-    *strength = if out.is_empty() { 0.0 } else { sum_strength / out.len() as f64 };
 }
 
 /// The corners of the rectangle inscribed in `el` in which the inner contour
@@ -625,28 +621,30 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
     }
     .ok_or_else(|| not_found("the contour points fit no ellipse".into()))?;
     let mut outer_points = s.points.len();
-    let mut strength = 0.0;
     if params.method == NuggetMethod::Robust {
         let mut pts = std::mem::take(&mut s.points);
-        ray_edges(
-            &s.smooth,
-            w,
-            h,
-            [outer.cx, outer.cy],
-            &outer,
-            [0.8, 1.2],
-            params.rays,
-            Step::Brighter,
-            false,
-            None,
-            &mut s.profile,
-            &mut pts,
-            &mut strength,
-        );
-        if let Some((e, rms)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
-            outer = e;
-            outer_rms = rms;
-            outer_points = s.kept.len();
+        // A wide search first (the component may hold only part of the
+        // zone), then a narrow one around its fit.
+        for span in OUTER_SPANS {
+            ray_edges(
+                &s.smooth,
+                w,
+                h,
+                [outer.cx, outer.cy],
+                &outer,
+                span,
+                params.rays,
+                Step::Brighter,
+                false,
+                None,
+                &mut s.profile,
+                &mut pts,
+            );
+            if let Some((e, rms)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
+                outer = e;
+                outer_rms = rms;
+                outer_points = s.kept.len();
+            }
         }
         s.points = pts;
     }
@@ -679,7 +677,6 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         Some(&outer),
         &mut s.profile,
         &mut pts,
-        &mut strength,
     );
     pts.retain(rect_limit);
     let first = match params.method {
@@ -706,7 +703,6 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
             Some(&outer),
             &mut s.profile,
             &mut pts,
-            &mut strength,
         );
         if let Some((e, _)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
             inner = e;
@@ -732,9 +728,6 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         (r.spatter_count as f64).ln_1p(),
         r.spatter_area / outer.area(),
         r.sheet_distortion,
-        r.fusion_contrast,
-        r.fusion_roughness,
-        strength / r.fusion_step.max(1.0),
     ];
     let scale = |e: Ellipse| Ellipse {
         cx: (e.cx + 0.5) * k as f64 - 0.5,

@@ -32,9 +32,6 @@ pub struct Relief {
     pub(crate) spatter_count: usize,
     pub(crate) spatter_area: f64,
     pub(crate) sheet_distortion: f64,
-    pub(crate) fusion_contrast: f64,
-    pub(crate) fusion_roughness: f64,
-    pub(crate) fusion_step: f64,
 }
 
 /// Reusable buffers.
@@ -162,8 +159,6 @@ pub(crate) fn relief(
     }
     let (bw, bh) = (u1 - u0 + 1, v1 - v0 + 1);
     // Troughs, then ridges, over the same box.
-    let mut dev_abs: Vec<f32> = std::mem::take(&mut s.all);
-    dev_abs.clear();
     for pass in 0..2 {
         s.mask.clear();
         s.mask.resize(bw * bh, 0);
@@ -175,9 +170,6 @@ pub(crate) fn relief(
                 }
                 let bin = (((rho / FUSION_RHO) * BINS as f64) as usize).min(BINS - 1);
                 let d = px(u, v) - level[bin];
-                if pass == 0 {
-                    dev_abs.push(d.abs());
-                }
                 let on = if pass == 0 { d < -t } else { d > t };
                 if on && let Some(m) = s.mask.get_mut((v - v0) * bw + (u - u0)) {
                     *m = 1;
@@ -194,21 +186,6 @@ pub(crate) fn relief(
             r.ridge_area = b.area;
         }
     }
-    let fusion_level = level.iter().sum::<f32>() / BINS as f32;
-    let mad = median(&mut dev_abs);
-    s.all = dev_abs;
-    // Heat-affected zone and sheet levels.
-    s.all.clear();
-    let (ou0, ou1, ov0, ov1) = bbox(outer, 1.0, w, h);
-    for v in (ov0..=ov1).step_by(2) {
-        for u in (ou0..=ou1).step_by(2) {
-            let (ro, ri) = (outer.rho(u as f64, v as f64), inner.rho(u as f64, v as f64));
-            if ro < 0.92 && ri > 1.15 {
-                s.all.push(px(u, v));
-            }
-        }
-    }
-    let haz = median(&mut s.all);
     s.all.clear();
     let (su0, su1, sv0, sv1) = bbox(outer, SPATTER_BAND[1], w, h);
     for v in (sv0..=sv1).step_by(2) {
@@ -220,9 +197,6 @@ pub(crate) fn relief(
         }
     }
     let sheet = median(&mut s.all).max(1.0);
-    r.fusion_step = f64::from(fusion_level - haz);
-    r.fusion_contrast = f64::from((fusion_level - haz) / sheet);
-    r.fusion_roughness = f64::from(mad / fusion_level.max(1.0));
     // Spatter: deviation from the local box mean in the band outside the contour.
     let (bw2, bh2) = (su1 - su0 + 1, sv1 - sv0 + 1);
     let iw = bw2 + 1;

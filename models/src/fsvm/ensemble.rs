@@ -142,9 +142,15 @@ impl SpotEnsemble {
             return Err(ModelError::Data(format!("{} feature rows and {} labels", x.len(), labels.len())));
         }
         if let Some((i, r)) = x.iter().enumerate().find(|(_, r)| r.len() != feature_names.len()) {
-            return Err(ModelError::Data(format!("sample {i} has {} features, expected {}", r.len(), feature_names.len())));
+            return Err(ModelError::Data(format!(
+                "sample {i} has {} features, expected {}",
+                r.len(),
+                feature_names.len()
+            )));
         }
-        if let Some((i, l)) = labels.iter().enumerate().find(|(_, l)| !groups.iter().any(|g| g.modes.contains(&l.as_str()))) {
+        if let Some((i, l)) =
+            labels.iter().enumerate().find(|(_, l)| !groups.iter().any(|g| g.modes.contains(&l.as_str())))
+        {
             return Err(ModelError::Data(format!("sample {i} has the mode `{l}`, which no group holds")));
         }
         for g in groups {
@@ -215,7 +221,12 @@ impl SpotEnsemble {
                     pairs.push(Pair { pos: *pos, neg: *neg, svm });
                 }
             }
-            out_groups.push(Group { name: g.name.into(), modes: g.modes.iter().map(|m| m.to_string()).collect(), gate, pairs });
+            out_groups.push(Group {
+                name: g.name.into(),
+                modes: g.modes.iter().map(|m| m.to_string()).collect(),
+                gate,
+                pairs,
+            });
         }
         Ok(Self {
             version: MODEL_VERSION,
@@ -292,9 +303,15 @@ impl SpotEnsemble {
     /// Reads a model file's text: checks the version, then the checksum.
     pub fn from_json(text: &str) -> Result<Self> {
         let v: serde_json::Value = serde_json::from_str(text).map_err(|e| ModelError::Json(e.to_string()))?;
-        let found = v.get("version").and_then(serde_json::Value::as_u64).ok_or_else(|| ModelError::Json("no `version` field".into()))?;
+        let found = v
+            .get("version")
+            .and_then(serde_json::Value::as_u64)
+            .ok_or_else(|| ModelError::Json("no `version` field".into()))?;
         if found != u64::from(MODEL_VERSION) {
-            return Err(ModelError::Version { found: u32::try_from(found).unwrap_or(u32::MAX), expected: MODEL_VERSION });
+            return Err(ModelError::Version {
+                found: u32::try_from(found).unwrap_or(u32::MAX),
+                expected: MODEL_VERSION,
+            });
         }
         let m: Self = serde_json::from_value(v).map_err(|e| ModelError::Json(e.to_string()))?;
         let expected = m.own_checksum()?;

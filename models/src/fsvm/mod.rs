@@ -115,7 +115,10 @@ impl FsvmParams {
     /// Checks every field.
     pub fn validate(&self) -> Result<()> {
         if !(self.c > 0.0 && self.c.is_finite()) {
-            return Err(ModelError::Param { name: "c", problem: format!("expected a positive number, got {}", self.c) });
+            return Err(ModelError::Param {
+                name: "c",
+                problem: format!("expected a positive number, got {}", self.c),
+            });
         }
         if !(self.eps > 0.0 && self.eps < 1.0) {
             return Err(ModelError::Param { name: "eps", problem: format!("expected in (0, 1), got {}", self.eps) });
@@ -147,13 +150,17 @@ impl BinaryFsvm {
         params.validate()?;
         let n = x.len();
         if n < 2 || y.len() != n {
-            return Err(ModelError::Data(format!("{n} samples and {} labels; expected at least 2 of each, as many", y.len())));
+            return Err(ModelError::Data(format!(
+                "{n} samples and {} labels; expected at least 2 of each, as many",
+                y.len()
+            )));
         }
         let dim = x.first().map_or(0, Vec::len);
         if dim == 0 || x.iter().any(|r| r.len() != dim) {
             return Err(ModelError::Data("rows of unequal or zero length".into()));
         }
-        if let Some((i, v)) = x.iter().enumerate().find_map(|(i, r)| r.iter().find(|v| !v.is_finite()).map(|v| (i, *v))) {
+        if let Some((i, v)) = x.iter().enumerate().find_map(|(i, r)| r.iter().find(|v| !v.is_finite()).map(|v| (i, *v)))
+        {
             return Err(ModelError::Data(format!("sample {i} has the value {v}; expected finite features")));
         }
         if y.iter().any(|&v| v != 1.0 && v != -1.0) {
@@ -169,7 +176,8 @@ impl BinaryFsvm {
         };
         let c: Vec<f64> = memberships.iter().map(|si| si * params.c).collect();
         let mut cache = smo::KernelCache::new(x, params.kernel, params.cache_mb);
-        let sol = smo::solve(&mut cache, y, &c, params.eps, params.max_iter).ok_or(ModelError::NotConverged(params.max_iter))?;
+        let sol = smo::solve(&mut cache, y, &c, params.eps, params.max_iter)
+            .ok_or(ModelError::NotConverged(params.max_iter))?;
         let (mut sv, mut coef) = (Vec::new(), Vec::new());
         for ((a, yi), xi) in sol.alpha.iter().zip(y).zip(x) {
             if *a > 0.0 {

@@ -89,11 +89,7 @@ pub(crate) fn solve(cache: &mut KernelCache<'_>, y: &[f64], c: &[f64], eps: f64,
         // Select i: the most violating in I_up.
         let (mut gmax, mut imax) = (f64::NEG_INFINITY, None);
         for t in 0..n {
-            let v = if y[t] > 0.0 {
-                (!upper(&alpha, t)).then(|| -g[t])
-            } else {
-                (!lower(&alpha, t)).then_some(g[t])
-            };
+            let v = if y[t] > 0.0 { (!upper(&alpha, t)).then(|| -g[t]) } else { (!lower(&alpha, t)).then_some(g[t]) };
             if let Some(v) = v
                 && v >= gmax
             {
