@@ -22,7 +22,7 @@ use crate::cli::EXIT_FAILED;
 /// Label-noise levels of the evaluation.
 pub const LABEL_NOISE: [f64; 4] = [0.0, 0.05, 0.1, 0.2];
 /// Salt-and-pepper densities of the evaluation.
-pub const SALT_PEPPER: [f64; 4] = [0.0, 0.01, 0.03, 0.06];
+pub const SALT_PEPPER: [f64; 4] = [0.0, 0.01, 0.02, 0.05];
 
 /// Trains the ensemble on a directory and writes the model file.
 pub fn train_spot(data: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {

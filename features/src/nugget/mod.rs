@@ -17,7 +17,8 @@
 //! [`NuggetMethod::Robust`] (default) keeps the largest filled component,
 //! trims outliers of the fit by their Sampson distance and refines each
 //! contour point to sub-pixel along rays of the first fit, and searches the
-//! inner contour in the largest inscribed rectangle (±a/√2, ±b/√2).
+//! inner contour in the largest inscribed rectangle (±a/√2, ±b/√2); it
+//! removes impulse noise (salt and pepper, dust) with a 3×3 median first.
 //!
 //! The chain runs on the image reduced by an integer factor to at most
 //! [`NuggetParams::work_height`] rows (box average); ellipses are returned in
@@ -250,6 +251,33 @@ fn reduce(img: &GrayImage, k: usize, out: &mut Vec<f32>) -> (usize, usize) {
         row.iter_mut().for_each(|o| *o *= scale);
     }
     (w, h)
+}
+
+/// 3×3 median (impulse noise: salt and pepper, dust), borders copied.
+pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend_from_slice(src);
+    if w < 3 || h < 3 || src.len() < w * h {
+        return;
+    }
+    for v in 1..h - 1 {
+        for u in 1..w - 1 {
+            let i = v * w + u;
+            let mut n = [
+                src[i - w - 1],
+                src[i - w],
+                src[i - w + 1],
+                src[i - 1],
+                src[i],
+                src[i + 1],
+                src[i + w - 1],
+                src[i + w],
+                src[i + w + 1],
+            ];
+            let (_, m, _) = n.select_nth_unstable_by(4, f32::total_cmp);
+            out[i] = *m;
+        }
+    }
 }
 
 /// 3×3 binomial smoothing, borders copied.
@@ -543,6 +571,10 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
             problem: "too small after reduction".into(),
         });
     }
+    if params.method == NuggetMethod::Robust {
+        median3(&s.work, w, h, &mut s.smooth);
+        std::mem::swap(&mut s.work, &mut s.smooth);
+    }
     smooth3(&s.work, w, h, &mut s.smooth);
     sobel_l1(&s.smooth, w, h, &mut s.grad);
     let t = params.grad_fraction as f32 * percentile(&s.grad, 0.995);
@@ -826,5 +858,26 @@ mod tests {
         assert!(matches!(e, Err(FeatureError::NotFound { .. })), "{e:?}");
         assert!(measure_nugget(&GrayImage::zeros(20, 20)?, &p, &mut s).is_err());
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod median_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn median_matches_sorting(vals in proptest::collection::vec(0.0f32..255.0, 7 * 5)) {
+            let mut out = Vec::new();
+            median3(&vals, 7, 5, &mut out);
+            for v in 1..4 {
+                for u in 1..6 {
+                    let mut n: Vec<f32> = (0..9).map(|k| vals[(v + k / 3 - 1) * 7 + u + k % 3 - 1]).collect();
+                    n.sort_by(f32::total_cmp);
+                    prop_assert_eq!(out[v * 7 + u], n[4]);
+                }
+            }
+        }
     }
 }
