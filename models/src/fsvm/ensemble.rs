@@ -321,3 +321,67 @@ impl SpotEnsemble {
         Ok(m)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn toy() -> (Vec<Vec<f64>>, Vec<String>) {
+        let modes = ["normal", "expulsion", "blowhole", "pitting", "deformed", "crack", "skidding"];
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for i in 0..70 {
+            let k = i % 7;
+            let jitter = ((i * 37) % 11) as f64 / 11.0 - 0.5;
+            x.push((0..7).map(|d| if d == k { 2.0 + jitter } else { 0.3 * jitter }).collect());
+            y.push(modes[k].to_string());
+        }
+        (x, y)
+    }
+
+    const NAMES: [&str; 7] = ["f0", "f1", "f2", "f3", "f4", "f5", "f6"];
+
+    #[test]
+    fn learns_round_trips_and_refuses_bad_files() -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let (x, y) = toy();
+        let m = SpotEnsemble::train(&x, &y, &NAMES, &DEFAULT_GROUPS, &FsvmParams::for_dim(7))?;
+        for (row, l) in x.iter().zip(&y) {
+            let p = m.predict(row)?;
+            assert_eq!(&p.mode, l);
+            assert_eq!(p.votes.len(), 7);
+            assert_eq!(p.distances.len(), 3);
+        }
+        let text = m.to_json()?;
+        let back = SpotEnsemble::from_json(&text)?;
+        assert_eq!(back.predict(&x[3])?, m.predict(&x[3])?);
+        assert_eq!(back.data_hash, data_hash(&x, &y));
+        // Another version.
+        let v2 = text.replacen("\"version\":1", "\"version\":2", 1);
+        assert!(matches!(SpotEnsemble::from_json(&v2), Err(ModelError::Version { found: 2, expected: 1 })));
+        // A changed data hash.
+        let forged = text.replacen(&m.data_hash, "0000000000000000", 1);
+        assert!(matches!(SpotEnsemble::from_json(&forged), Err(ModelError::Checksum { .. })));
+        assert!(matches!(SpotEnsemble::from_json("{"), Err(ModelError::Json(_))));
+        // A NaN feature, and a short vector.
+        let mut bad = x[0].clone();
+        bad[2] = f64::NAN;
+        let e = m.predict(&bad);
+        assert!(matches!(&e, Err(ModelError::Feature { index: 2, .. })), "{e:?}");
+        assert!(e.map_err(|e| e.to_string()).err().is_some_and(|s| s.contains("f2")));
+        assert!(matches!(m.predict(&x[0][..3]), Err(ModelError::FeatureCount { expected: 7, found: 3 })));
+        // A mode no group holds.
+        let mut y2 = y.clone();
+        y2[0] = "melted".into();
+        assert!(SpotEnsemble::train(&x, &y2, &NAMES, &DEFAULT_GROUPS, &FsvmParams::for_dim(7)).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn data_hash_changes_with_any_value() {
+        let (x, y) = toy();
+        let mut x2 = x.clone();
+        x2[5][1] += 1e-12;
+        assert_ne!(data_hash(&x, &y), data_hash(&x2, &y));
+        assert_eq!(data_hash(&x, &y), data_hash(&x.clone(), &y.clone()));
+    }
+}

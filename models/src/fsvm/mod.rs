@@ -194,3 +194,55 @@ impl BinaryFsvm {
         self.sv.iter().zip(&self.coef).map(|(s, c)| c * self.kernel.eval(s, x)).sum::<f64>() - self.rho
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_hand_computed_two_point_machine() -> Result<()> {
+        // Points ±1 on a line, linear kernel, C large: w = 1, ρ = 0, α = ½ each.
+        let x = vec![vec![1.0], vec![-1.0]];
+        let y = vec![1.0, -1.0];
+        let p = FsvmParams {
+            c: 100.0,
+            kernel: Kernel::Linear,
+            membership: Membership::None,
+            eps: 1e-9,
+            ..FsvmParams::for_dim(1)
+        };
+        let m = BinaryFsvm::train(&x, &y, None, &p)?;
+        assert!((m.decision(&[0.5]) - 0.5).abs() < 1e-9);
+        assert!(m.rho.abs() < 1e-9);
+        assert!(m.coef.iter().all(|c| (c.abs() - 0.5).abs() < 1e-9));
+        // A membership caps its α at s·C.
+        let s = [0.001, 1.0];
+        let p2 = FsvmParams { c: 1.0, ..p };
+        let m2 = BinaryFsvm::train(&x, &y, Some(&s), &p2)?;
+        assert!(m2.coef.iter().all(|c| c.abs() <= 0.001 + 1e-12));
+        Ok(())
+    }
+
+    #[test]
+    fn bad_training_data_is_an_error() {
+        let p = FsvmParams::for_dim(1);
+        assert!(BinaryFsvm::train(&[vec![1.0], vec![f64::NAN]], &[1.0, -1.0], None, &p).is_err());
+        assert!(BinaryFsvm::train(&[vec![1.0], vec![2.0]], &[1.0, 1.0], None, &p).is_err());
+        assert!(BinaryFsvm::train(&[vec![1.0]], &[1.0], None, &p).is_err());
+        assert!(FsvmParams { c: -1.0, ..p }.validate().is_err());
+        assert!(FsvmParams { kernel: Kernel::Rbf { gamma: 0.0 }, ..p }.validate().is_err());
+    }
+
+    #[test]
+    fn memberships_decay_with_distance() {
+        let x = vec![vec![0.0], vec![1.0], vec![10.0], vec![20.0], vec![21.0]];
+        let y = vec![1.0, 1.0, 1.0, -1.0, -1.0];
+        let s = Membership::LinWang { delta: 0.1 }.memberships(&x, &y);
+        // Class +1: centre 11/3; the outlier at 10 has the smallest membership.
+        assert!(s[2] < s[1] && s[2] < s[0]);
+        assert!((s[2] - (1.0 - (10.0 - 11.0 / 3.0) / ((10.0 - 11.0 / 3.0) + 0.1))).abs() < 1e-12);
+        let e = Membership::Exponential { beta: 0.5 }.memberships(&x, &y);
+        assert!((e[3] - 2.0 / (1.0 + 0.25f64.exp())).abs() < 1e-12);
+        assert!(Membership::None.memberships(&x, &y).iter().all(|&v| v == 1.0));
+    }
+}
