@@ -67,6 +67,9 @@ pub const BLACK_LEVEL: f64 = 0.04;
 /// The nugget's filled area must be at least this share of the image.
 pub const MIN_NUGGET_SHARE: f64 = 0.004;
 
+/// Rows of the segmentation image at most (the working image is reduced further to this).
+pub const SEG_HEIGHT: usize = 260;
+
 /// Radial spans (fractions of the current fit's radius) of the outer contour's refinement passes.
 const OUTER_SPANS: [[f64; 2]; 2] = [[0.6, 1.5], [0.9, 1.1]];
 
@@ -164,6 +167,7 @@ pub struct NuggetScratch {
     h: usize,
     work: Vec<f32>,
     smooth: Vec<f32>,
+    coarse: Vec<f32>,
     grad: Vec<f32>,
     mask: BinaryImage,
     tmp: Vec<u8>,
@@ -253,6 +257,61 @@ fn reduce(img: &GrayImage, k: usize, out: &mut Vec<f32>) -> (usize, usize) {
     (w, h)
 }
 
+/// Box-average reduction of a float image by `m`.
+fn reduce_f32(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec<f32>) -> (usize, usize) {
+    let (cw, ch) = (w / m, h / m);
+    out.clear();
+    out.resize(cw * ch, 0.0);
+    let scale = 1.0 / (m * m) as f32;
+    for v in 0..ch {
+        let row = &mut out[v * cw..(v + 1) * cw];
+        for dv in 0..m {
+            let base = (v * m + dv) * w;
+            if let Some(line) = src.get(base..base + cw * m) {
+                for (o, chunk) in row.iter_mut().zip(line.chunks_exact(m)) {
+                    *o += chunk.iter().sum::<f32>();
+                }
+            }
+        }
+        row.iter_mut().for_each(|o| *o *= scale);
+    }
+    (cw, ch)
+}
+
+/// Median of nine by the 19-exchange network of Paeth (Graphics Gems, 1990).
+#[inline]
+fn median9(mut p: [f32; 9]) -> f32 {
+    let mut sort = |a: usize, b: usize| {
+        if p[a] > p[b] {
+            p.swap(a, b);
+        }
+    };
+    for (a, b) in [
+        (1, 2),
+        (4, 5),
+        (7, 8),
+        (0, 1),
+        (3, 4),
+        (6, 7),
+        (1, 2),
+        (4, 5),
+        (7, 8),
+        (0, 3),
+        (5, 8),
+        (4, 7),
+        (3, 6),
+        (1, 4),
+        (2, 5),
+        (4, 7),
+        (4, 2),
+        (6, 4),
+        (4, 2),
+    ] {
+        sort(a, b);
+    }
+    p[4]
+}
+
 /// 3×3 median (impulse noise: salt and pepper, dust), borders copied.
 pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     out.clear();
@@ -263,7 +322,7 @@ pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     for v in 1..h - 1 {
         for u in 1..w - 1 {
             let i = v * w + u;
-            let mut n = [
+            out[i] = median9([
                 src[i - w - 1],
                 src[i - w],
                 src[i - w + 1],
@@ -273,9 +332,7 @@ pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
                 src[i + w - 1],
                 src[i + w],
                 src[i + w + 1],
-            ];
-            let (_, m, _) = n.select_nth_unstable_by(4, f32::total_cmp);
-            out[i] = *m;
+            ]);
         }
     }
 }
@@ -576,33 +633,44 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         std::mem::swap(&mut s.work, &mut s.smooth);
     }
     smooth3(&s.work, w, h, &mut s.smooth);
-    sobel_l1(&s.smooth, w, h, &mut s.grad);
+    // Segmentation on a coarser copy (at most SEG_HEIGHT rows); the contour
+    // is then refined on the working image.
+    let m = h.div_ceil(SEG_HEIGHT).max(1);
+    let (cw, ch) = reduce_f32(&s.smooth, w, h, m, &mut s.coarse);
+    if cw < 8 || ch < 8 {
+        return Err(FeatureError::Image {
+            width: img.width(),
+            height: img.height(),
+            problem: "too small after reduction".into(),
+        });
+    }
+    sobel_l1(&s.coarse, cw, ch, &mut s.grad);
     let t = params.grad_fraction as f32 * percentile(&s.grad, 0.995);
-    s.mask.resize(w, h);
+    s.mask.resize(cw, ch);
     for (m, &g) in s.mask.data_mut().iter_mut().zip(&s.grad) {
         *m = u8::from(g > t);
     }
-    dilate_lines(s.mask.data_mut(), w, h, params.dilate_len, &mut s.tmp);
-    fill_holes(s.mask.data_mut(), w, h, &mut s.stack);
-    clear_border(s.mask.data_mut(), w, h, &mut s.stack);
+    dilate_lines(s.mask.data_mut(), cw, ch, params.dilate_len, &mut s.tmp);
+    fill_holes(s.mask.data_mut(), cw, ch, &mut s.stack);
+    clear_border(s.mask.data_mut(), cw, ch, &mut s.stack);
     label_components(&s.mask, &mut s.comps);
     let not_found = |why: String| FeatureError::not_found("spot-weld nugget", why);
     let (label, size) = s.comps.largest().ok_or_else(|| not_found("no closed contour inside the image".into()))?;
-    if (size as f64) < MIN_NUGGET_SHARE * (w * h) as f64 {
+    if (size as f64) < MIN_NUGGET_SHARE * (cw * ch) as f64 {
         return Err(not_found(format!(
             "the largest closed contour covers {size} px, expected at least {:.0}",
-            MIN_NUGGET_SHARE * (w * h) as f64
+            MIN_NUGGET_SHARE * (cw * ch) as f64
         )));
     }
     // Perimeter pixels.
     s.points.clear();
     let labels = s.comps.labels();
-    let lab = |u: usize, v: usize| labels.get(v * w + u).copied().unwrap_or(0);
+    let lab = |u: usize, v: usize| labels.get(v * cw + u).copied().unwrap_or(0);
     match params.method {
         NuggetMethod::Robust => {
             // The largest object's outermost pixels per row and per column.
-            for v in 0..h {
-                let row = labels.get(v * w..(v + 1) * w).unwrap_or(&[]);
+            for v in 0..ch {
+                let row = labels.get(v * cw..(v + 1) * cw).unwrap_or(&[]);
                 if let (Some(a), Some(b)) =
                     (row.iter().position(|&l| l == label), row.iter().rposition(|&l| l == label))
                 {
@@ -610,9 +678,9 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
                     s.points.push([b as f64, v as f64]);
                 }
             }
-            for u in 0..w {
-                let top = (0..h).find(|&v| lab(u, v) == label);
-                let bottom = (0..h).rev().find(|&v| lab(u, v) == label);
+            for u in 0..cw {
+                let top = (0..ch).find(|&v| lab(u, v) == label);
+                let bottom = (0..ch).rev().find(|&v| lab(u, v) == label);
                 if let (Some(a), Some(b)) = (top, bottom) {
                     s.points.push([u as f64, a as f64]);
                     s.points.push([u as f64, b as f64]);
@@ -626,22 +694,26 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
                 lab(u, v) != 0
                     && (u == 0
                         || v == 0
-                        || u + 1 == w
-                        || v + 1 == h
+                        || u + 1 == cw
+                        || v + 1 == ch
                         || lab(u - 1, v) == 0
                         || lab(u + 1, v) == 0
                         || lab(u, v - 1) == 0
                         || lab(u, v + 1) == 0)
             };
-            for v in 0..h {
-                if let Some(a) = (0..w / 2).find(|&u| per(u, v)) {
+            for v in 0..ch {
+                if let Some(a) = (0..cw / 2).find(|&u| per(u, v)) {
                     s.points.push([a as f64, v as f64]);
                 }
-                if let Some(b) = (w / 2..w).rev().find(|&u| per(u, v)) {
+                if let Some(b) = (cw / 2..cw).rev().find(|&u| per(u, v)) {
                     s.points.push([b as f64, v as f64]);
                 }
             }
         }
+    }
+    let to_fine = |x: f64| (x + 0.5) * m as f64 - 0.5;
+    for p in &mut s.points {
+        *p = [to_fine(p[0]), to_fine(p[1])];
     }
     let (mut outer, mut outer_rms) = match params.method {
         NuggetMethod::Robust => trimmed_fit(&s.points, params.trim, &mut s.kept, &mut s.dist),

@@ -110,6 +110,30 @@ fn blobs(mask: &mut [u8], bw: usize, bh: usize, stack: &mut Vec<usize>) -> Blobs
     out
 }
 
+/// An ellipse's frame with its sine and cosine computed once.
+#[derive(Clone, Copy)]
+struct Frame {
+    cx: f64,
+    cy: f64,
+    c: f64,
+    s: f64,
+    ia: f64,
+    ib: f64,
+}
+
+impl Frame {
+    fn new(e: &Ellipse) -> Self {
+        let (s, c) = e.angle_deg.to_radians().sin_cos();
+        Self { cx: e.cx, cy: e.cy, c, s, ia: 1.0 / e.a, ib: 1.0 / e.b }
+    }
+
+    fn rho(&self, u: f64, v: f64) -> f64 {
+        let (du, dv) = (u - self.cx, v - self.cy);
+        let (x, y) = ((self.c * du + self.s * dv) * self.ia, (-self.s * du + self.c * dv) * self.ib);
+        (x * x + y * y).sqrt()
+    }
+}
+
 fn median(v: &mut [f32]) -> f32 {
     if v.is_empty() {
         return 0.0;
@@ -136,6 +160,7 @@ pub(crate) fn relief(
     s: &mut ReliefScratch,
 ) -> Relief {
     let mut r = Relief::default();
+    let (fi, fo) = (Frame::new(inner), Frame::new(outer));
     let px = |u: usize, v: usize| img.get(v * w + u).copied().unwrap_or(0.0);
     // Levels of the fusion zone per radial bin.
     for b in &mut s.vals {
@@ -144,7 +169,7 @@ pub(crate) fn relief(
     let (u0, u1, v0, v1) = bbox(inner, 1.0, w, h);
     for v in v0..=v1 {
         for u in u0..=u1 {
-            let rho = inner.rho(u as f64, v as f64);
+            let rho = fi.rho(u as f64, v as f64);
             if rho < FUSION_RHO {
                 let bin = ((rho / FUSION_RHO) * BINS as f64) as usize;
                 if let Some(b) = s.vals.get_mut(bin.min(BINS - 1)) {
@@ -164,7 +189,7 @@ pub(crate) fn relief(
         s.mask.resize(bw * bh, 0);
         for v in v0..=v1 {
             for u in u0..=u1 {
-                let rho = inner.rho(u as f64, v as f64);
+                let rho = fi.rho(u as f64, v as f64);
                 if rho >= FUSION_RHO {
                     continue;
                 }
@@ -190,7 +215,7 @@ pub(crate) fn relief(
     let (su0, su1, sv0, sv1) = bbox(outer, SPATTER_BAND[1], w, h);
     for v in (sv0..=sv1).step_by(2) {
         for u in (su0..=su1).step_by(2) {
-            let ro = outer.rho(u as f64, v as f64);
+            let ro = fo.rho(u as f64, v as f64);
             if ro > SPATTER_BAND[0] && ro < SPATTER_BAND[1] {
                 s.all.push(px(u, v));
             }
@@ -218,7 +243,7 @@ pub(crate) fn relief(
     for v in 0..bh2 {
         for u in 0..bw2 {
             let (x, y) = ((su0 + u) as f64, (sv0 + v) as f64);
-            let ro = outer.rho(x, y);
+            let ro = fo.rho(x, y);
             if !(ro > SPATTER_BAND[0] && ro < SPATTER_BAND[1]) {
                 continue;
             }
@@ -243,7 +268,7 @@ pub(crate) fn relief(
     for by in 0..h / bs {
         for bx in 0..w / bs {
             let (cx, cy) = ((bx * bs + bs / 2) as f64, (by * bs + bs / 2) as f64);
-            if outer.rho(cx, cy) < SHEET_RHO {
+            if fo.rho(cx, cy) < SHEET_RHO {
                 continue;
             }
             let mut sum = 0.0;
