@@ -278,38 +278,40 @@ fn reduce_f32(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec<f32>) -> 
     (cw, ch)
 }
 
-/// Median of nine by the 19-exchange network of Paeth (Graphics Gems, 1990).
-#[inline]
-fn median9(mut p: [f32; 9]) -> f32 {
-    let mut sort = |a: usize, b: usize| {
-        if p[a] > p[b] {
-            p.swap(a, b);
-        }
-    };
-    for (a, b) in [
-        (1, 2),
-        (4, 5),
-        (7, 8),
-        (0, 1),
-        (3, 4),
-        (6, 7),
-        (1, 2),
-        (4, 5),
-        (7, 8),
-        (0, 3),
-        (5, 8),
-        (4, 7),
-        (3, 6),
-        (1, 4),
-        (2, 5),
-        (4, 7),
-        (4, 2),
-        (6, 4),
-        (4, 2),
-    ] {
-        sort(a, b);
+/// Median of nine by the 19-exchange network of Paeth (Graphics Gems, 1990),
+/// branch-free (min/max).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn median9(p: [f32; 9]) -> f32 {
+    let [mut p0, mut p1, mut p2, mut p3, mut p4, mut p5, mut p6, mut p7, mut p8] = p;
+    macro_rules! s {
+        ($a:ident, $b:ident) => {{
+            let lo = $a.min($b);
+            $b = $a.max($b);
+            $a = lo;
+        }};
     }
-    p[4]
+    s!(p1, p2);
+    s!(p4, p5);
+    s!(p7, p8);
+    s!(p0, p1);
+    s!(p3, p4);
+    s!(p6, p7);
+    s!(p1, p2);
+    s!(p4, p5);
+    s!(p7, p8);
+    s!(p0, p3);
+    s!(p5, p8);
+    s!(p4, p7);
+    s!(p3, p6);
+    s!(p1, p4);
+    s!(p2, p5);
+    s!(p4, p7);
+    s!(p4, p2);
+    s!(p6, p4);
+    s!(p4, p2);
+    let _ = (p0, p1, p3, p5, p6, p7, p8);
+    p4
 }
 
 /// 3×3 median (impulse noise: salt and pepper, dust), borders copied.
@@ -320,19 +322,10 @@ pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
         return;
     }
     for v in 1..h - 1 {
+        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
+        let o = &mut out[v * w..(v + 1) * w];
         for u in 1..w - 1 {
-            let i = v * w + u;
-            out[i] = median9([
-                src[i - w - 1],
-                src[i - w],
-                src[i - w + 1],
-                src[i - 1],
-                src[i],
-                src[i + 1],
-                src[i + w - 1],
-                src[i + w],
-                src[i + w + 1],
-            ]);
+            o[u] = median9([up[u - 1], up[u], up[u + 1], mid[u - 1], mid[u], mid[u + 1], dn[u - 1], dn[u], dn[u + 1]]);
         }
     }
 }
