@@ -157,11 +157,12 @@ pub fn summary(r: &SpotReport) -> String {
     s
 }
 
-/// The demo's spot-weld part: simulate (7 modes × `count` for training, and
-/// test sets at shift 0 and 1), train, evaluate with the report.
+/// The demo's spot-weld part: simulate a training set (4 × `count`, at least
+/// 28) and test sets at shift 0 and 1 (2 × `count`, at least 14), train,
+/// evaluate with the report.
 pub fn demo_spot(out_dir: &Path, count: usize, seed: u64, out: &mut dyn Write) -> Result<()> {
-    let n_train = 7 * count.max(1) * 2;
-    let n_test = 7 * count.max(1);
+    let n_train = (4 * count).max(28);
+    let n_test = (2 * count).max(14);
     let sets = [
         ("nugget-train", n_train, 0u8, seed),
         ("nugget-test-shift0", n_test, 0, seed + 1),

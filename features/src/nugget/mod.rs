@@ -309,9 +309,9 @@ fn median9(p: [f32; 9]) -> f32 {
     s!(p4, p7);
     s!(p4, p2);
     s!(p6, p4);
-    s!(p4, p2);
     let _ = (p0, p1, p3, p5, p6, p7, p8);
-    p4
+    // The last exchange, of which only the lower value is needed.
+    p4.min(p2)
 }
 
 /// 3×3 median (impulse noise: salt and pepper, dust), borders copied.
