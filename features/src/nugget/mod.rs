@@ -492,9 +492,13 @@ fn trimmed_fit(
     for _ in 0..3 {
         dist.clear();
         dist.extend(kept.iter().map(|p| sampson_distance(&el, *p)));
-        let mut sorted = dist.clone();
-        sorted.sort_by(f64::total_cmp);
-        let med = sorted.get(sorted.len() / 2).copied()?;
+        // The median by selection in a copy kept in the same buffer (no allocation).
+        let n = dist.len();
+        dist.extend_from_within(..n);
+        let med = match dist.get_mut(n..) {
+            Some(copy) if !copy.is_empty() => *copy.select_nth_unstable_by(n / 2, f64::total_cmp).1,
+            _ => return None,
+        };
         let limit = (trim * med).max(0.75);
         let before = kept.len();
         let mut i = 0;
