@@ -59,6 +59,12 @@ enum Command {
     /// Track seams over a stream of frames.
     #[command(subcommand)]
     Track(TrackCommand),
+    /// Train a learned model.
+    #[command(subcommand)]
+    Train(TrainCommand),
+    /// Run a learned model on captures.
+    #[command(subcommand)]
+    Infer(InferCommand),
     /// Simulate, measure and evaluate end to end.
     Demo(DemoArgs),
 }
@@ -92,6 +98,44 @@ enum TrackCommand {
     },
 }
 
+#[derive(Debug, Subcommand)]
+enum TrainCommand {
+    /// The spot-weld failure-mode ensemble (fuzzy SVMs) on nugget captures.
+    Spot {
+        /// Dataset directory (captures with sidecars, or ImageFolder / manifest).
+        #[arg(long)]
+        data: PathBuf,
+        /// Model file to write (JSON).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum InferCommand {
+    /// Failure mode of nugget captures.
+    Spot {
+        /// Model file (from `train spot`).
+        #[arg(long)]
+        model: PathBuf,
+        /// Output format.
+        #[arg(long, value_enum, default_value_t)]
+        format: OutputFormat,
+        /// Captures or directories of captures.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+    },
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum, Default)]
+enum NuggetCameraArg {
+    /// The paper's camera, 1292x964.
+    #[default]
+    Paper,
+    /// 640x480.
+    Vga,
+}
+
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum SimKind {
     /// Laser stripe over a butt joint before welding.
@@ -104,6 +148,8 @@ enum SimKind {
     NarrowButt,
     /// Strobed L1 / L2 / L3 frames of a multi-pass weld (one stream; see --frames).
     Multipass,
+    /// Resistance spot-weld nuggets in seven failure modes.
+    Nugget,
 }
 
 #[derive(Debug, Args)]
@@ -125,6 +171,9 @@ struct SimulateArgs {
     /// Frames of a stream (narrow-butt, multipass); overrides --count.
     #[arg(long)]
     frames: Option<usize>,
+    /// Camera of nugget captures.
+    #[arg(long, value_enum, default_value_t)]
+    camera: NuggetCameraArg,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default)]
@@ -255,6 +304,27 @@ enum EvaluateCommand {
     },
     /// Track a simulated narrow-butt stream and compare with its truth.
     NarrowButt(crate::narrow_butt::NarrowButtArgs),
+    /// Classify a labelled directory of nuggets with a spot-weld model.
+    Spot {
+        /// Model file (from `train spot`).
+        #[arg(long)]
+        model: PathBuf,
+        /// The labelled directory.
+        #[arg(long)]
+        data: PathBuf,
+        /// Training directory: adds the plain SVM and the noise curves.
+        #[arg(long)]
+        train: Option<PathBuf>,
+        /// HTML report to write.
+        #[arg(long)]
+        report: Option<PathBuf>,
+        /// Seed of the injected noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output format of the summary.
+        #[arg(long, value_enum, default_value_t)]
+        format: OutputFormat,
+    },
 }
 
 #[derive(Debug, Args)]
@@ -280,6 +350,10 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 SimKind::Profile => Scene::Profile,
                 SimKind::NarrowButt => Scene::NarrowButt,
                 SimKind::Multipass => Scene::Multipass,
+                SimKind::Nugget => Scene::Nugget(match a.camera {
+                    NuggetCameraArg::Paper => data::sim::nugget::NuggetCamera::Paper,
+                    NuggetCameraArg::Vga => data::sim::nugget::NuggetCamera::Vga,
+                }),
             };
             let count = match a.frames {
                 Some(frames) => frames,
@@ -329,6 +403,19 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             let params = features::multipass::MultipassParams { method, ..Default::default() };
             let records = infer::multipass::track_dir(&frames_dir, &calib, params)?;
             print_records(&records, format.into(), infer::multipass::COLUMNS)
+        }
+        Command::Evaluate(EvaluateCommand::Spot { model, data, train, report, seed, format }) => {
+            let r = crate::spot::evaluate_spot(&model, &data, train.as_deref(), report.as_deref(), seed)?;
+            let mut out = std::io::stdout().lock();
+            match format {
+                OutputFormat::Json => writeln!(out, "{}", serde_json::to_string(&r)?)?,
+                OutputFormat::Table => write!(out, "{}", crate::spot::summary(&r))?,
+            }
+            Ok(if r.captures.1 > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+        }
+        Command::Train(TrainCommand::Spot { data, out }) => crate::spot::train_spot(&data, &out, false),
+        Command::Infer(InferCommand::Spot { model, format, inputs }) => {
+            crate::spot::infer_spot(&model, &inputs, format.into())
         }
         Command::Demo(a) => demo(&a),
     }
@@ -436,6 +523,7 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
         writeln!(out, "multipass {name}: {}", infer::multipass::BorderScore::of(&records).line())?;
     }
     writeln!(out)?;
+    crate::spot::demo_spot(&a.out, a.count, a.seed, &mut out)?;
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", display(&a.out.join("bead-shift0")))?;
     Ok(ExitCode::SUCCESS)
 }

@@ -3,6 +3,7 @@
 mod cli;
 mod evaluate;
 mod narrow_butt;
+mod spot;
 
 use std::process::ExitCode;
 

@@ -4,8 +4,9 @@
 //! image, Bradley–Roth threshold, connected components), [`stripe`] (laser line
 //! extraction), [`signal`] (finite differences), [`fit`] (least-squares lines,
 //! polynomials), [`camera`] (projection, distortion, triangulation, hand-eye),
-//! and one module per inspection method ([`bead`], [`butt_joint`], [`profile`],
-//! [`multipass`]); [`texture`] holds GLCM / Hu texture maps for comparison.
+//! and one module per inspection method ([`bead`], [`butt_joint`], [`nugget`],
+//! [`narrow_butt`], [`multipass`], [`profile`]); [`texture`] holds GLCM / Hu
+//! texture maps for comparison.
 
 pub mod bead;
 pub mod butt_joint;
@@ -15,6 +16,7 @@ pub mod fit;
 pub mod image;
 pub mod multipass;
 pub mod narrow_butt;
+pub mod nugget;
 pub mod profile;
 pub mod section;
 pub mod signal;

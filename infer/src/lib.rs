@@ -7,6 +7,7 @@ pub mod measure;
 pub mod multipass;
 pub mod narrow_butt;
 pub mod record;
+pub mod spot;
 
 pub use error::InferError;
 
