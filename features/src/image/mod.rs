@@ -88,6 +88,11 @@ impl GrayImage {
         self.data.get(v.checked_mul(self.width)? + u).copied()
     }
 
+    /// The pixel buffer, row-major (to reuse it for another size).
+    pub fn into_data(self) -> Vec<u16> {
+        self.data
+    }
+
     /// Narrows to 8 bits (rounding), for writing 8-bit files.
     pub fn to_u8(&self) -> Vec<u8> {
         self.data.iter().map(|&p| ((u32::from(p) + 128) / 257) as u8).collect()

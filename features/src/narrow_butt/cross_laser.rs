@@ -182,6 +182,8 @@ pub struct CrossLaserScratch {
     col_hist: Vec<u32>,
     col_thr: Vec<u32>,
     col_start: Vec<Option<usize>>,
+    bits: Vec<u64>,
+    col_prev: Vec<u64>,
 }
 
 impl CrossLaserScratch {
@@ -459,11 +461,11 @@ pub fn measure_cross_laser(
 }
 
 /// Median (high byte) of every 4th value of a scan line, at full scale.
-fn line_median(len: usize, at: &dyn Fn(usize) -> u16, hist: &mut [u32; 256]) -> u32 {
+fn line_median(line: &[u16], hist: &mut [u32; 256]) -> u32 {
     hist.iter_mut().for_each(|h| *h = 0);
     let mut n = 0u32;
-    for i in (0..len).step_by(4) {
-        if let Some(h) = hist.get_mut(usize::from(at(i) >> 8)) {
+    for &x in line.iter().step_by(4) {
+        if let Some(h) = hist.get_mut(usize::from(x >> 8)) {
             *h += 1;
         }
         n += 1;
@@ -478,6 +480,51 @@ fn line_median(len: usize, at: &dyn Fn(usize) -> u16, hist: &mut [u32; 256]) -> 
     0
 }
 
+/// Centres of the runs of `line` at or above `thr`, no longer than
+/// `max_run`, and below `thr` again [`RIDGE_GAP_PX`] (or the run's length)
+/// beyond both ends: a stripe is a ridge; the edge of a glare field or a
+/// bright region is a step and does not vote.
+/// `bits` is scratch: the line thresholded into one bit per pixel, whose
+/// runs are then found a word at a time.
+fn ridge_runs(line: &[u16], thr: u32, max_run: usize, bits: &mut Vec<u64>, mut place: impl FnMut(f64)) {
+    let len = line.len();
+    bits.clear();
+    bits.extend(line.chunks(64).map(|c| {
+        let mut m = 0u64;
+        for (k, &x) in c.iter().enumerate() {
+            m |= u64::from(u32::from(x) >= thr) << k;
+        }
+        m
+    }));
+    let dark = |j: Option<usize>| j.is_some_and(|j| line.get(j).is_some_and(|&x| u32::from(x) < thr));
+    let mut i = 0;
+    while i < len {
+        // The next pixel at or above the threshold, then the next below it.
+        let Some(s0) = next_bit(bits, i, true, len) else { break };
+        let end = next_bit(bits, s0, false, len).unwrap_or(len);
+        let gap = (end - s0).max(RIDGE_GAP_PX);
+        if end - s0 <= max_run && dark(s0.checked_sub(gap)) && dark(Some(end - 1 + gap)) {
+            place((s0 + end - 1) as f64 / 2.0);
+        }
+        i = end + 1;
+    }
+}
+
+/// The first index `>= from` and `< len` whose bit is `set` (1) or clear (0).
+fn next_bit(bits: &[u64], from: usize, set: bool, len: usize) -> Option<usize> {
+    let mut wi = from / 64;
+    let word = |w: u64| if set { w } else { !w };
+    let mut m = word(*bits.get(wi)?) & (u64::MAX << (from % 64));
+    loop {
+        if m != 0 {
+            let i = wi * 64 + m.trailing_zeros() as usize;
+            return (i < len).then_some(i);
+        }
+        wi += 1;
+        m = word(*bits.get(wi)?);
+    }
+}
+
 /// Centres of short bright runs along every `scan_step`-th row and column:
 /// brighter than the scan line's median by `threshold` (full scale), no
 /// longer than `max_run_px`, and dark again on both sides.
@@ -487,31 +534,10 @@ fn collect_votes(img: &GrayImage, p: &CrossLaserParams, s: &mut CrossLaserScratc
     let (w, h) = (img.width(), img.height());
     let contrast = (p.threshold * 65535.0) as u32;
     let mut hist = [0u32; 256];
-    let mut push_runs = |len: usize, at: &dyn Fn(usize) -> u16, place: &mut dyn FnMut(f64)| {
-        let thr = (line_median(len, at, &mut hist) + contrast).min(u32::from(RIDGE_CEILING));
-        let mut start: Option<usize> = None;
-        for i in 0..=len {
-            let on = i < len && u32::from(at(i)) >= thr;
-            match (on, start) {
-                (true, None) => start = Some(i),
-                (false, Some(s0)) => {
-                    // A stripe is a ridge: dark again on both sides. The edge
-                    // of a glare field or a bright region is a step and does
-                    // not vote.
-                    let gap = (i - s0).max(RIDGE_GAP_PX);
-                    let dark = |j: Option<usize>| j.is_some_and(|j| j < len && u32::from(at(j)) < thr);
-                    if i - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(i - 1 + gap)) {
-                        place((s0 + i - 1) as f64 / 2.0);
-                    }
-                    start = None;
-                }
-                _ => {}
-            }
-        }
-    };
     for v in (0..h).step_by(p.scan_step) {
         let Some(row) = img.row(v) else { continue };
-        push_runs(w, &|u| row.get(u).copied().unwrap_or(0), &mut |u| out.push([u as f32, v as f32]));
+        let thr = (line_median(row, &mut hist) + contrast).min(u32::from(RIDGE_CEILING));
+        ridge_runs(row, thr, p.max_run_px, &mut s.bits, |u| out.push([u as f32, v as f32]));
     }
     // Columns: scanned row by row for all of them at once (a column walk
     // would touch a new cache line per pixel), then each run checked.
@@ -559,26 +585,48 @@ fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLas
     let start = &mut s.col_start;
     start.clear();
     start.resize(n, None);
+    // One bit per scanned column and row; only the columns whose bit changes
+    // from the row above start or end a run.
+    let words = n.div_ceil(64);
+    let (cur, prev) = (&mut s.bits, &mut s.col_prev);
+    prev.clear();
+    prev.resize(words, 0);
     let at = |u: usize, v: usize| u32::from(data.get(v * w + u).copied().unwrap_or(0));
     for v in 0..=h {
-        let row = img.row(v);
-        for (j, &u) in cols.iter().enumerate() {
-            let t = thr.get(j).copied().unwrap_or(u32::MAX);
-            let on = row.and_then(|r| r.get(u)).is_some_and(|&x| u32::from(x) >= t);
-            let Some(st) = start.get_mut(j) else { continue };
-            match (on, *st) {
-                (true, None) => *st = Some(v),
-                (false, Some(s0)) => {
-                    let gap = (v - s0).max(RIDGE_GAP_PX);
-                    let dark = |k: Option<usize>| k.is_some_and(|k| k < h && at(u, k) < t);
-                    if v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
-                        out.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
-                    }
-                    *st = None;
+        cur.clear();
+        cur.resize(words, 0);
+        if let Some(row) = img.row(v) {
+            for (j, (&u, &t)) in cols.iter().zip(thr.iter()).enumerate() {
+                let on = row.get(u).is_some_and(|&x| u32::from(x) >= t);
+                if let Some(c) = cur.get_mut(j / 64) {
+                    *c |= u64::from(on) << (j % 64);
                 }
-                _ => {}
             }
         }
+        for (wi, (&c, &pv)) in cur.iter().zip(prev.iter()).enumerate() {
+            let mut changed = c ^ pv;
+            while changed != 0 {
+                let b = changed.trailing_zeros() as usize;
+                changed &= changed - 1;
+                let j = wi * 64 + b;
+                let on = (c >> b) & 1 == 1;
+                let (Some(&u), Some(&t)) = (cols.get(j), thr.get(j)) else { continue };
+                let Some(st) = start.get_mut(j) else { continue };
+                match (on, *st) {
+                    (true, None) => *st = Some(v),
+                    (false, Some(s0)) => {
+                        let gap = (v - s0).max(RIDGE_GAP_PX);
+                        let dark = |k: Option<usize>| k.is_some_and(|k| k < h && at(u, k) < t);
+                        if v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
+                            out.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
+                        }
+                        *st = None;
+                    }
+                    _ => {}
+                }
+            }
+        }
+        std::mem::swap(cur, prev);
     }
 }
 
@@ -674,7 +722,14 @@ fn stripe_points(
         // stripe on one side.
         let mut centre = y0;
         let mut found = None;
+        let mut last_window = None;
         for _ in 0..2 {
+            let mid = centre.round() as isize;
+            if last_window == Some(mid) {
+                // The same window again gives the same centroid.
+                break;
+            }
+            last_window = Some(mid);
             let lo = centre.round() as isize - win as isize;
             let hi = centre.round() as isize + win as isize;
             if lo < 0 || hi >= m as isize {
@@ -718,8 +773,131 @@ fn stripe_points(
 mod tests {
     use super::*;
     use crate::camera::Camera;
+    use proptest::prelude::Just;
 
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+    /// The plain state machine [`ridge_runs`] replaces.
+    fn ridge_runs_reference(line: &[u16], thr: u32, max_run: usize) -> Vec<f64> {
+        let len = line.len();
+        let at = |i: usize| u32::from(line.get(i).copied().unwrap_or(0));
+        let mut out = Vec::new();
+        let mut start: Option<usize> = None;
+        for i in 0..=len {
+            let on = i < len && at(i) >= thr;
+            match (on, start) {
+                (true, None) => start = Some(i),
+                (false, Some(s0)) => {
+                    let gap = (i - s0).max(RIDGE_GAP_PX);
+                    let dark = |j: Option<usize>| j.is_some_and(|j| j < len && at(j) < thr);
+                    if i - s0 <= max_run && dark(s0.checked_sub(gap)) && dark(Some(i - 1 + gap)) {
+                        out.push((s0 + i - 1) as f64 / 2.0);
+                    }
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        out
+    }
+
+    fn s_cols_reference(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLaserScratch) {
+        let (w, h) = (img.width(), img.height());
+        let data = img.data();
+        let cols = &s.cols;
+        let out = &mut s.votes;
+        let n = cols.len();
+        // Per-column medians from every 4th row.
+        let hist = &mut s.col_hist;
+        hist.clear();
+        hist.resize(n * 256, 0);
+        let mut count = 0u32;
+        for v in (0..h).step_by(4) {
+            let Some(row) = img.row(v) else { continue };
+            for (j, &u) in cols.iter().enumerate() {
+                let b = usize::from(row.get(u).copied().unwrap_or(0) >> 8);
+                if let Some(c) = hist.get_mut(j * 256 + b) {
+                    *c += 1;
+                }
+            }
+            count += 1;
+        }
+        let thr = &mut s.col_thr;
+        thr.clear();
+        thr.extend((0..n).map(|j| {
+            let mut acc = 0u32;
+            let mut m = 0u32;
+            for (b, &c) in hist.get(j * 256..(j + 1) * 256).unwrap_or(&[]).iter().enumerate() {
+                acc += c;
+                if 2 * acc > count {
+                    m = (b as u32) << 8;
+                    break;
+                }
+            }
+            (m + contrast).min(u32::from(RIDGE_CEILING))
+        }));
+        let start = &mut s.col_start;
+        start.clear();
+        start.resize(n, None);
+        let at = |u: usize, v: usize| u32::from(data.get(v * w + u).copied().unwrap_or(0));
+        for v in 0..=h {
+            let row = img.row(v);
+            for (j, &u) in cols.iter().enumerate() {
+                let t = thr.get(j).copied().unwrap_or(u32::MAX);
+                let on = row.and_then(|r| r.get(u)).is_some_and(|&x| u32::from(x) >= t);
+                let Some(st) = start.get_mut(j) else { continue };
+                match (on, *st) {
+                    (true, None) => *st = Some(v),
+                    (false, Some(s0)) => {
+                        let gap = (v - s0).max(RIDGE_GAP_PX);
+                        let dark = |k: Option<usize>| k.is_some_and(|k| k < h && at(u, k) < t);
+                        if v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
+                            out.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
+                        }
+                        *st = None;
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn column_votes_match_reference(
+            w in 1usize..90, h in 1usize..90, seed in 0u64..10_000, step in 1usize..6,
+        ) {
+            // Sparse bright pixels and short bright bars on a dark field.
+            let px: Vec<u16> = (0..w * h)
+                .map(|i| {
+                    let r = (i as u64).wrapping_mul(6364136223846793005).wrapping_add(seed.wrapping_mul(1442695040888963407)) >> 33;
+                    if r % 7 == 0 { 50_000 } else { (r % 9000) as u16 }
+                })
+                .collect();
+            let img = GrayImage::new(w, h, px).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let p = CrossLaserParams { scan_step: step, max_run_px: 5, ..CrossLaserParams::default() };
+            let contrast = (p.threshold * 65535.0) as u32;
+            let mut a = CrossLaserScratch::new();
+            a.cols.extend((0..w).step_by(step));
+            let mut b = a.clone();
+            s_cols(&img, &p, contrast, &mut a);
+            s_cols_reference(&img, &p, contrast, &mut b);
+            proptest::prop_assert_eq!(a.votes, b.votes);
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn ridge_runs_match_reference(
+            line in proptest::collection::vec(proptest::prop_oneof![Just(0u16), Just(40_000u16), 0u16..=65535], 0..300),
+            thr in 1u32..65535,
+            max_run in 1usize..40,
+        ) {
+            let mut got = Vec::new();
+            ridge_runs(&line, thr, max_run, &mut Vec::new(), |c| got.push(c));
+            proptest::prop_assert_eq!(got, ridge_runs_reference(&line, thr, max_run));
+        }
+    }
 
     #[test]
     fn plane_fit_recovers_a_known_plane() -> TestResult {

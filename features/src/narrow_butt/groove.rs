@@ -21,6 +21,17 @@
 //!   each side with its own base level. If the ROI loses the groove, the
 //!   full frame is searched at once.
 //!
+//!   Speed (robust only; the paper's chain keeps the half-size ROI): the
+//!   full frame is first searched coarse to fine: the same chain on a copy
+//!   decimated [`COARSE_FACTOR`]× by block means (areas scaled, closing
+//!   radius 1) picks the groove region, and the full-resolution chain then
+//!   runs on the band of columns it covers, ±[`BAND_MARGIN_PX`]. Tracking
+//!   keeps the paper's half-height rows but only the columns of the last
+//!   groove ±[`BAND_MARGIN_PX`]. A band whose groove comes within
+//!   [`BAND_GUARD_PX`] of a cut side, or that finds no groove, falls back to
+//!   the whole frame at full resolution, so the band never clips the groove's
+//!   base levels. J is then measured within the band.
+//!
 //! Contract: columns and rows in pixels of the full image (origin at the
 //! centre of the top-left pixel); `centres[v]` is `None` where the groove is
 //! not found in row `v` or lies outside the ROI. A frame without a groove is a
@@ -54,6 +65,15 @@ pub const CANNY_LOW: f32 = 40.0;
 pub const CANNY_HIGH: f32 = 100.0;
 /// Robust: the row quartile is taken over every this-many pixels.
 const QUARTILE_STEP: usize = 4;
+/// Robust: the full frame is first searched on a copy decimated by this
+/// factor (block means); the narrowest groove (8 px) still covers a block.
+pub const COARSE_FACTOR: usize = 4;
+/// Robust: columns (px) kept on each side of the coarse groove region or of
+/// the last groove (its width included).
+pub const BAND_MARGIN_PX: usize = 96;
+/// Robust: a groove region nearer than this (px) to a cut side of its band is
+/// searched again on the whole frame (the crossings need their base pixels).
+pub const BAND_GUARD_PX: usize = EDGE_MARGIN_PX + BASE_PX + 1;
 /// Search margin (px) beyond the region's span in a row for the grey crossings.
 const EDGE_MARGIN_PX: usize = 6;
 /// Pixels on each side beyond the margin that give a side's base level.
@@ -230,6 +250,8 @@ impl Groove {
 pub struct GrooveTracker {
     params: GrooveParams,
     last_u: Option<f64>,
+    /// Columns covered by the last groove (its width included), for the band.
+    last_span: Option<(f64, f64)>,
     crop: Vec<u16>,
     crop_img: Option<GrayImage>,
     bin: BinaryImage,
@@ -238,9 +260,13 @@ pub struct GrooveTracker {
     holes: HoleScratch,
     canny: CannyScratch,
     morph: MorphScratch,
-    slot: Vec<bool>,
-    perim: Vec<usize>,
-    rows: Vec<(usize, usize)>,
+    stats: StatScratch,
+    coarse: Option<GrayImage>,
+    coarse_sums: Vec<u32>,
+    coarse_bin: BinaryImage,
+    coarse_closed: BinaryImage,
+    coarse_comps: Components,
+    coarse_cands: Vec<Region>,
     hist: Vec<u32>,
     window: Vec<f64>,
     keep: Vec<bool>,
@@ -256,6 +282,7 @@ impl GrooveTracker {
     /// Forgets the last groove: the next frame is searched whole.
     pub fn reset(&mut self) {
         self.last_u = None;
+        self.last_span = None;
     }
 
     /// The parameters.
@@ -271,29 +298,94 @@ impl GrooveTracker {
                 let rh = ((h as f64 * self.params.roi_fraction).round() as usize).clamp(1, h);
                 let u0 = (u.round() as isize - (rw / 2) as isize).clamp(0, (w - rw) as isize) as usize;
                 let v0 = (h / 2).saturating_sub(rh / 2).min(h - rh);
-                Roi { u0, v0, w: rw, h: rh }
+                match (self.params.method, self.last_span) {
+                    (GrooveMethod::Robust, Some((a, b))) => {
+                        let lo = (a - BAND_MARGIN_PX as f64).floor().clamp(0.0, (w - 1) as f64) as usize;
+                        let hi = ((b + BAND_MARGIN_PX as f64).ceil().max(0.0) as usize).clamp(lo + 1, w);
+                        Roi { u0: lo, v0, w: hi - lo, h: rh }
+                    }
+                    _ => Roi { u0, v0, w: rw, h: rh },
+                }
             }
         }
     }
 
     /// Finds the groove in `img` into `out`, updating the ROI for the next frame.
     pub fn detect(&mut self, img: &GrayImage, out: &mut Groove) -> Result<()> {
-        let roi = self.roi_for(img.width(), img.height());
-        match self.detect_in(img, roi, out) {
-            Ok(()) => Ok(()),
-            Err(e) => {
-                let full = Roi { u0: 0, v0: 0, w: img.width(), h: img.height() };
-                self.last_u = None;
-                if self.params.method == GrooveMethod::Robust && roi != full {
-                    self.detect_in(img, full, out)
-                } else {
-                    Err(e)
-                }
+        let full = Roi { u0: 0, v0: 0, w: img.width(), h: img.height() };
+        if self.params.method == GrooveMethod::Paper {
+            let roi = self.roi_for(img.width(), img.height());
+            let r = self.detect_in(img, roi, out).map(|_| ());
+            if r.is_err() {
+                self.reset();
+            }
+            return r;
+        }
+        if self.last_u.is_some() {
+            let roi = self.roi_for(img.width(), img.height());
+            if matches!(self.detect_in(img, roi, out), Ok(true)) {
+                return Ok(());
             }
         }
+        self.reset();
+        if let Some(roi) = self.coarse_band(img) {
+            if matches!(self.detect_in(img, roi, out), Ok(true)) {
+                return Ok(());
+            }
+            self.reset();
+        }
+        let r = self.detect_in(img, full, out).map(|_| ());
+        if r.is_err() {
+            self.reset();
+        }
+        r
     }
 
-    fn detect_in(&mut self, img: &GrayImage, roi: Roi, out: &mut Groove) -> Result<()> {
+    /// The robust chain on the decimated frame: the band of full-resolution
+    /// columns around the region it picks, or `None` without one.
+    fn coarse_band(&mut self, img: &GrayImage) -> Option<Roi> {
+        let f = COARSE_FACTOR;
+        let (iw, ih) = (img.width(), img.height());
+        let (cw, ch) = (iw / f, ih / f);
+        if cw < 2 * BAND_GUARD_PX / f || ch < 2 {
+            return None;
+        }
+        decimate(img, f, &mut self.coarse, &mut self.coarse_sums).ok()?;
+        let c = self.coarse.as_ref()?;
+        let p = self.params;
+        dark_mask(c, p.dark_fraction, &mut self.hist, &mut self.coarse_bin);
+        close_square(&self.coarse_bin, 1, &mut self.morph, &mut self.coarse_closed);
+        label_components(&self.coarse_closed, &mut self.coarse_comps);
+        let min_rows = (p.min_span * ch as f64).ceil() as usize;
+        let best = pick_region(
+            &self.coarse_comps,
+            (cw, ch),
+            (p.min_area_px / (f * f)).max(1),
+            p.max_regions,
+            Some(min_rows),
+            &mut self.stats,
+            &mut self.coarse_cands,
+        )?;
+        let (mut lo, mut hi) = (usize::MAX, 0);
+        for row in self.coarse_comps.labels().chunks_exact(cw) {
+            if let Some(a) = row.iter().position(|&l| l == best.label) {
+                lo = lo.min(a);
+            }
+            if let Some(b) = row.iter().rposition(|&l| l == best.label) {
+                hi = hi.max(b);
+            }
+        }
+        if lo > hi {
+            return None;
+        }
+        let u0 = (lo * f).saturating_sub(BAND_MARGIN_PX);
+        let u1 = ((hi + 1) * f + BAND_MARGIN_PX).min(iw);
+        (u1 > u0).then_some(Roi { u0, v0: 0, w: u1 - u0, h: ih })
+    }
+
+    /// `Ok(clear)`: `clear` is false when the groove comes within
+    /// [`BAND_GUARD_PX`] of a side of the ROI that cuts the image.
+    fn detect_in(&mut self, img: &GrayImage, roi: Roi, out: &mut Groove) -> Result<bool> {
         let (iw, ih) = (img.width(), img.height());
         out.roi = roi;
         out.centres.clear();
@@ -318,40 +410,17 @@ impl GrooveTracker {
             }
         }
         label_components(&self.closed, &mut self.comps);
-        // The largest regions above the area threshold (sizes come with the
-        // labelling), then their shape figures, then the minimum APR.
-        for l in 1..=self.comps.count() {
-            let area = self.comps.size(u32::try_from(l).unwrap_or(u32::MAX));
-            if area >= p.min_area_px {
-                out.candidates.push(Region {
-                    label: u32::try_from(l).unwrap_or(u32::MAX),
-                    area,
-                    perimeter: 0,
-                    rows: (0, 0),
-                });
-            }
-        }
-        out.candidates.sort_by(|a, b| b.area.cmp(&a.area).then(a.label.cmp(&b.label)));
-        out.candidates.truncate(p.max_regions);
-        self.slot.clear();
-        self.slot.resize(self.comps.count() + 1, false);
-        for r in &out.candidates {
-            if let Some(f) = self.slot.get_mut(r.label as usize) {
-                *f = true;
-            }
-        }
-        self.region_stats(roi);
-        for r in &mut out.candidates {
-            r.perimeter = self.perim.get(r.label as usize).copied().unwrap_or(0);
-            r.rows = self.rows.get(r.label as usize).copied().unwrap_or((0, 0));
-        }
         let min_rows = (p.min_span * roi.h as f64).ceil() as usize;
-        let best = out
-            .candidates
-            .iter()
-            .filter(|r| p.method == GrooveMethod::Paper || r.rows.1 + 1 - r.rows.0 >= min_rows)
-            .min_by(|a, b| a.apr().total_cmp(&b.apr()))
-            .copied();
+        let span_rule = (p.method == GrooveMethod::Robust).then_some(min_rows);
+        let best = pick_region(
+            &self.comps,
+            (roi.w, roi.h),
+            p.min_area_px,
+            p.max_regions,
+            span_rule,
+            &mut self.stats,
+            &mut out.candidates,
+        );
         let Some(best) = best else {
             return Err(FeatureError::not_found(
                 "groove",
@@ -367,7 +436,7 @@ impl GrooveTracker {
             ));
         };
         out.region = best;
-        self.centres(crop_ref(&self.crop_img)?, roi, best.label, out);
+        let clear = self.centres(crop_ref(&self.crop_img)?, roi, iw, best.label, out);
         if p.method == GrooveMethod::Robust {
             drop_trace_outliers(out, roi, &mut self.window, &mut self.keep);
         }
@@ -381,13 +450,25 @@ impl GrooveTracker {
             let (s, n) = out.centres.iter().flatten().fold((0.0, 0usize), |(s, n), &c| (s + c, n + 1));
             (n > 0).then(|| s / n as f64)
         });
-        Ok(())
+        self.last_span = out.centres.iter().zip(&out.widths_px).fold(None, |acc, (c, wd)| match (c, wd) {
+            (Some(c), Some(wd)) => {
+                let (a, b) = (c - wd / 2.0, c + wd / 2.0);
+                Some(acc.map_or((a, b), |(x, y): (f64, f64)| (x.min(a), y.max(b))))
+            }
+            _ => acc,
+        });
+        Ok(clear)
     }
 
     fn crop_roi(&mut self, img: &GrayImage, roi: Roi) -> Result<()> {
         let mut buf = match self.crop_img.take() {
             Some(g) if g.width() == roi.w && g.height() == roi.h => g,
-            _ => {
+            old => {
+                // Keep the old buffer's allocation for the new size.
+                if let Some(g) = old {
+                    self.crop = g.into_data();
+                }
+                self.crop.clear();
                 self.crop.resize(roi.w * roi.h, 0);
                 GrayImage::new(roi.w, roi.h, std::mem::take(&mut self.crop))?
             }
@@ -402,55 +483,23 @@ impl GrooveTracker {
         Ok(())
     }
 
-    /// Boundary length and row span of the labels flagged in `self.slot`
-    /// (the candidates); other labels are skipped at the cost of one compare.
-    fn region_stats(&mut self, roi: Roi) {
-        let n = self.comps.count() + 1;
-        self.perim.clear();
-        self.perim.resize(n, 0);
-        self.rows.clear();
-        self.rows.resize(n, (usize::MAX, 0));
-        let (w, h) = (roi.w, roi.h);
-        let labels = self.comps.labels();
-        for v in 0..h {
-            let Some(row) = labels.get(v * w..(v + 1) * w) else { continue };
-            if row.iter().all(|&l| l == 0) {
-                continue;
-            }
-            let up = if v > 0 { labels.get((v - 1) * w..v * w) } else { None };
-            let down = labels.get((v + 1) * w..(v + 2) * w);
-            for (u, &l) in row.iter().enumerate() {
-                if l == 0 || !self.slot.get(l as usize).copied().unwrap_or(false) {
-                    continue;
-                }
-                let li = l as usize;
-                let edge = u == 0
-                    || u + 1 == w
-                    || row.get(u - 1) != Some(&l)
-                    || row.get(u + 1) != Some(&l)
-                    || up.and_then(|r| r.get(u)) != Some(&l)
-                    || down.and_then(|r| r.get(u)) != Some(&l);
-                if edge && let Some(p) = self.perim.get_mut(li) {
-                    *p += 1;
-                }
-                if let Some(r) = self.rows.get_mut(li) {
-                    r.0 = r.0.min(v);
-                    r.1 = r.1.max(v);
-                }
-            }
-        }
-    }
-
     /// Centre and width per row of the chosen region.
-    fn centres(&self, crop: &GrayImage, roi: Roi, label: u32, out: &mut Groove) {
+    /// Returns false when the region comes within [`BAND_GUARD_PX`] of a
+    /// side of the ROI that is not the image's (`iw` wide).
+    fn centres(&self, crop: &GrayImage, roi: Roi, iw: usize, label: u32, out: &mut Groove) -> bool {
         let labels = self.comps.labels();
         let w = roi.w;
+        let (cut_left, cut_right) = (roi.u0 > 0, roi.u0 + w < iw);
+        let mut clear = true;
         for v in 0..roi.h {
             let Some(lrow) = labels.get(v * w..(v + 1) * w) else { continue };
             let (Some(lo), Some(hi)) = (lrow.iter().position(|&l| l == label), lrow.iter().rposition(|&l| l == label))
             else {
                 continue;
             };
+            if (cut_left && lo < BAND_GUARD_PX) || (cut_right && hi + BAND_GUARD_PX >= w) {
+                clear = false;
+            }
             let r = match self.params.method {
                 GrooveMethod::Paper => Some(((lo + hi) as f64 / 2.0, (hi + 1 - lo) as f64)),
                 GrooveMethod::Robust => crop.row(v).and_then(|g| subpixel_crossings(g, lo, hi)),
@@ -465,7 +514,128 @@ impl GrooveTracker {
                 }
             }
         }
+        clear
     }
+}
+
+/// Per-label scratch of [`pick_region`].
+#[derive(Debug, Clone, Default)]
+struct StatScratch {
+    slot: Vec<bool>,
+    perim: Vec<usize>,
+    rows: Vec<(usize, usize)>,
+}
+
+/// The largest `max_regions` regions of at least `min_area` px (sizes come
+/// with the labelling) into `cands`, largest first, with their shape
+/// figures; of those spanning `min_rows` rows (when given), the one with the
+/// minimum APR.
+fn pick_region(
+    comps: &Components,
+    dims: (usize, usize),
+    min_area: usize,
+    max_regions: usize,
+    min_rows: Option<usize>,
+    s: &mut StatScratch,
+    cands: &mut Vec<Region>,
+) -> Option<Region> {
+    cands.clear();
+    for l in 1..=comps.count() {
+        let label = u32::try_from(l).unwrap_or(u32::MAX);
+        let area = comps.size(label);
+        if area >= min_area {
+            cands.push(Region { label, area, perimeter: 0, rows: (0, 0) });
+        }
+    }
+    cands.sort_by(|a, b| b.area.cmp(&a.area).then(a.label.cmp(&b.label)));
+    cands.truncate(max_regions);
+    s.slot.clear();
+    s.slot.resize(comps.count() + 1, false);
+    for r in cands.iter() {
+        if let Some(f) = s.slot.get_mut(r.label as usize) {
+            *f = true;
+        }
+    }
+    region_stats(comps, dims, s);
+    for r in cands.iter_mut() {
+        r.perimeter = s.perim.get(r.label as usize).copied().unwrap_or(0);
+        r.rows = s.rows.get(r.label as usize).copied().unwrap_or((0, 0));
+    }
+    cands
+        .iter()
+        .filter(|r| min_rows.is_none_or(|m| r.rows.1 + 1 - r.rows.0 >= m))
+        .min_by(|a, b| a.apr().total_cmp(&b.apr()))
+        .copied()
+}
+
+/// Boundary length and row span of the labels flagged in `s.slot` (the
+/// candidates); other labels are skipped at the cost of one compare.
+fn region_stats(comps: &Components, (w, h): (usize, usize), s: &mut StatScratch) {
+    let n = comps.count() + 1;
+    s.perim.clear();
+    s.perim.resize(n, 0);
+    s.rows.clear();
+    s.rows.resize(n, (usize::MAX, 0));
+    let labels = comps.labels();
+    for v in 0..h {
+        let Some(row) = labels.get(v * w..(v + 1) * w) else { continue };
+        if row.iter().all(|&l| l == 0) {
+            continue;
+        }
+        let up = if v > 0 { labels.get((v - 1) * w..v * w) } else { None };
+        let down = labels.get((v + 1) * w..(v + 2) * w);
+        for (u, &l) in row.iter().enumerate() {
+            if l == 0 || !s.slot.get(l as usize).copied().unwrap_or(false) {
+                continue;
+            }
+            let li = l as usize;
+            let edge = u == 0
+                || u + 1 == w
+                || row.get(u - 1) != Some(&l)
+                || row.get(u + 1) != Some(&l)
+                || up.and_then(|r| r.get(u)) != Some(&l)
+                || down.and_then(|r| r.get(u)) != Some(&l);
+            if edge && let Some(p) = s.perim.get_mut(li) {
+                *p += 1;
+            }
+            if let Some(r) = s.rows.get_mut(li) {
+                r.0 = r.0.min(v);
+                r.1 = r.1.max(v);
+            }
+        }
+    }
+}
+
+/// Block means of `f`×`f` pixels (the right and bottom remainders dropped)
+/// into `out`, reusing its buffer; `sums` is scratch.
+fn decimate(img: &GrayImage, f: usize, out: &mut Option<GrayImage>, sums: &mut Vec<u32>) -> Result<()> {
+    let (cw, ch) = (img.width() / f.max(1), img.height() / f.max(1));
+    let mut buf = match out.take() {
+        Some(g) if g.width() == cw && g.height() == ch => g,
+        Some(g) => {
+            let mut d = g.into_data();
+            d.clear();
+            d.resize(cw * ch, 0);
+            GrayImage::new(cw, ch, d)?
+        }
+        None => GrayImage::zeros(cw, ch)?,
+    };
+    let n = (f * f) as u32;
+    for (cv, dst) in buf.data_mut().chunks_exact_mut(cw).enumerate() {
+        sums.clear();
+        sums.resize(cw, 0);
+        for v in cv * f..(cv + 1) * f {
+            let Some(row) = img.row(v) else { continue };
+            for (s, blk) in sums.iter_mut().zip(row.chunks_exact(f)) {
+                *s += blk.iter().map(|&x| u32::from(x)).sum::<u32>();
+            }
+        }
+        for (d, &s) in dst.iter_mut().zip(sums.iter()) {
+            *d = u16::try_from(s / n).unwrap_or(u16::MAX);
+        }
+    }
+    *out = Some(buf);
+    Ok(())
 }
 
 /// Rows whose centre is farther than [`TRACE_OUTLIER_PX`] from the running
@@ -669,6 +839,35 @@ mod tests {
         GrayImage::from_u8(w, h, &px)
     }
 
+    proptest::proptest! {
+        #[test]
+        fn decimate_matches_block_means(w in 1usize..40, h in 1usize..40, f in 1usize..6, seed in 0u64..1000) {
+            let px: Vec<u16> = (0..w * h).map(|i| ((i as u64 * 2654435761 + seed * 40503) % 65536) as u16).collect();
+            let img = GrayImage::new(w, h, px).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let (cw, ch) = (w / f, h / f);
+            let mut out = None;
+            let mut sums = Vec::new();
+            let r = decimate(&img, f, &mut out, &mut sums);
+            if cw == 0 || ch == 0 {
+                proptest::prop_assert!(r.is_err());
+            } else {
+                proptest::prop_assert!(r.is_ok());
+                let d = out.ok_or_else(|| proptest::test_runner::TestCaseError::fail("no output"))?;
+                for cv in 0..ch {
+                    for cu in 0..cw {
+                        let mut s = 0u32;
+                        for v in cv * f..cv * f + f {
+                            for u in cu * f..cu * f + f {
+                                s += u32::from(img.get(u, v).unwrap_or(0));
+                            }
+                        }
+                        proptest::prop_assert_eq!(d.get(cu, cv), Some((s / (f * f) as u32) as u16));
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn robust_centre_is_subpixel() -> TestResult {
         let img = scene(400, 300, 180.3, 0.05, 14.0, None)?;
@@ -693,7 +892,19 @@ mod tests {
         for method in [GrooveMethod::Paper, GrooveMethod::Robust] {
             let mut t = GrooveTracker::new(GrooveParams { method, ..GrooveParams::default() })?;
             let mut g = Groove::default();
-            t.detect(&img, &mut g)?;
+            if method == GrooveMethod::Robust {
+                // The coarse stage makes the same choice on the decimated frame.
+                t.detect(&img, &mut g)?;
+                let largest = t.coarse_cands.first().ok_or("no coarse candidate")?;
+                let chosen =
+                    t.coarse_cands.iter().min_by(|a, b| a.apr().total_cmp(&b.apr())).ok_or("no coarse candidate")?;
+                assert!(largest.area > chosen.area && largest.apr() > chosen.apr(), "{:?}", t.coarse_cands);
+                assert!(g.roi.w < 400, "the band leaves the noise region out: {:?}", g.roi);
+                // And the full-resolution chain on the whole frame.
+                t.detect_in(&img, Roi { u0: 0, v0: 0, w: 400, h: 300 }, &mut g)?;
+            } else {
+                t.detect(&img, &mut g)?;
+            }
             assert!(g.candidates.len() >= 2, "{method:?}: {:?}", g.candidates);
             let noise = g.candidates.iter().find(|r| r.label != g.region.label).ok_or("no noise region")?;
             assert!(noise.area > g.region.area, "{method:?}: noise {} vs groove {}", noise.area, g.region.area);
@@ -710,10 +921,19 @@ mod tests {
         let mut t = GrooveTracker::new(GrooveParams::default())?;
         let mut g = Groove::default();
         t.detect(&img, &mut g)?;
-        assert_eq!(g.roi, Roi { u0: 0, v0: 0, w: 400, h: 300 });
+        // The first frame: every row, the band of columns the coarse search found.
+        assert_eq!((g.roi.v0, g.roi.h), (0, 300));
+        assert!(g.roi.u0 + BAND_GUARD_PX < 245 && g.roi.u0 + g.roi.w > 255 + BAND_GUARD_PX, "{:?}", g.roi);
         t.detect(&img, &mut g)?;
-        assert_eq!(g.roi, Roi { u0: 150, v0: 75, w: 200, h: 150 });
+        // Robust: the paper's half-height rows, the band of columns around the groove.
+        assert_eq!((g.roi.v0, g.roi.h), (75, 150));
+        assert!(g.roi.u0 + BAND_GUARD_PX < 245 && g.roi.u0 + g.roi.w > 255 + BAND_GUARD_PX, "{:?}", g.roi);
+        assert!(g.roi.w <= 10 + 2 * BAND_MARGIN_PX + 2, "{:?}", g.roi);
         assert!(g.centre_at(150).is_some_and(|c| (c - 250.0).abs() < 0.2));
+        let mut paper = GrooveTracker::new(GrooveParams { method: GrooveMethod::Paper, ..GrooveParams::default() })?;
+        paper.detect(&img, &mut g)?;
+        paper.detect(&img, &mut g)?;
+        assert_eq!(g.roi, Roi { u0: 150, v0: 75, w: 200, h: 150 });
         let blank = GrayImage::from_u8(400, 300, &vec![240u8; 400 * 300])?;
         let e = t.detect(&blank, &mut g).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("groove not found"), "{e}");
