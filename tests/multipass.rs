@@ -219,7 +219,16 @@ fn texture_comparison() -> R {
             side["truth"]["borders_u_px"].as_array().ok_or("truth")?.iter().filter_map(Value::as_f64).collect();
         let (lo, hi) = (tu.first().copied().unwrap_or(0.0) - 80.0, tu.last().copied().unwrap_or(0.0) + 80.0);
         let (w, h) = det.size();
-        let l1 = det.denoised()[0].to_vec();
+        let f8: Vec<Vec<u8>> = f.iter().map(|g| g.to_u8()).collect();
+        let fr = |i: usize| features::multipass::Frame8 { width: w, height: h, data: &f8[i] };
+        let set8 = features::multipass::FrameSet8 {
+            l1: [fr(0), fr(3), fr(6)],
+            l2: [fr(1), fr(4), fr(7)],
+            l3: [fr(2), fr(5), fr(8)],
+        };
+        let mut den: [Vec<u8>; 3] = Default::default();
+        det.step_denoise(&set8, &mut den)?;
+        let l1: Vec<u16> = den[0].iter().map(|&p| u16::from(p) * 257).collect();
         let [energy, entropy] = glcm_maps(&l1, w, h, 31, STEP, 8)?;
         let hu = hu_first_map(&l1, w, h, 31, STEP)?;
         let grid: Vec<f64> = tu.iter().map(|u| u / STEP as f64).collect();

@@ -2,7 +2,8 @@
 //! L2 `dls-right`, L3 `sls`, named by each sidecar's `light`) in, one
 //! [`Record`] per frame set out, with `borders_u_px`, `borders_mm`,
 //! `layer_hint`, `pass_height_mm`, the step times and `elapsed_us`
-//! (the method alone, decoding excluded).
+//! (the method alone, decoding excluded). Each frame is narrowed to
+//! 8 bits once on load (the captures are 8-bit files) into a reused buffer.
 //!
 //! A frame set closes at each L3 frame and holds the last three frames of
 //! each light (papers/multipass-fusion-zeng.txt §4, Eq. 1–2). The first sets
@@ -16,8 +17,7 @@ use std::time::Instant;
 
 use data::calib::load_calibration;
 use data::capture::{Capture, load_capture};
-use features::image::GrayImage;
-use features::multipass::{Borders, FrameSet, MultipassDetector, MultipassParams};
+use features::multipass::{Borders, Frame8, FrameSet8, MultipassDetector, MultipassParams};
 use serde_json::{Map, json};
 
 use crate::record::Record;
@@ -40,12 +40,21 @@ fn light_index(name: &str) -> Option<usize> {
     }
 }
 
+/// An 8-bit frame converted once on load (the captures are 8-bit files).
+#[derive(Debug, Default)]
+struct Frame8Buf {
+    width: usize,
+    height: usize,
+    data: Vec<u8>,
+}
+
 /// A tracker over one stream.
 #[derive(Debug)]
 pub struct MultipassTracker {
     detector: MultipassDetector,
-    /// Last frames of each light: (sequence, path, image), oldest first.
-    history: [Vec<(u64, PathBuf, GrayImage)>; 3],
+    /// Last frames of each light: (sequence, path, 8-bit frame), oldest
+    /// first; a frame leaving the history lends its buffer to the next.
+    history: [Vec<(u64, PathBuf, Frame8Buf)>; 3],
     borders: Borders,
     sets_seen: usize,
 }
@@ -85,10 +94,12 @@ impl MultipassTracker {
             return Some(Record::failed(name, "the sidecar has no `sequence`; a stream needs frame numbers"));
         };
         let hist = &mut self.history[li];
-        hist.push((seq, capture.path.clone(), capture.image));
-        if hist.len() > HISTORY {
-            hist.remove(0);
-        }
+        let mut buf = if hist.len() >= HISTORY { hist.remove(0).2 } else { Frame8Buf::default() };
+        let img = &capture.image;
+        (buf.width, buf.height) = (img.width(), img.height());
+        buf.data.clear();
+        buf.data.extend(img.data().iter().map(|&p| ((u32::from(p) + 128) / 257) as u8));
+        hist.push((seq, capture.path.clone(), buf));
         if li != 2 {
             return None;
         }
@@ -115,15 +126,17 @@ impl MultipassTracker {
                 ),
             ));
         }
-        let img = |l: usize, i: usize| self.history[l].get(i).map(|(_, _, g)| g);
+        let img = |l: usize, i: usize| {
+            self.history[l].get(i).map(|(_, _, g)| Frame8 { width: g.width, height: g.height, data: &g.data })
+        };
         let (Some(a1), Some(b1), Some(c1), Some(a2), Some(b2), Some(c2), Some(a3), Some(b3), Some(c3)) =
             (img(0, 0), img(0, 1), img(0, 2), img(1, 0), img(1, 1), img(1, 2), img(2, 0), img(2, 1), img(2, 2))
         else {
             return Some(Record::failed(name, "frame history is incomplete"));
         };
-        let set = FrameSet { l1: [a1, b1, c1], l2: [a2, b2, c2], l3: [a3, b3, c3] };
+        let set = FrameSet8 { l1: [a1, b1, c1], l2: [a2, b2, c2], l3: [a3, b3, c3] };
         let t0 = Instant::now();
-        let r = self.detector.detect(&set, &mut self.borders);
+        let r = self.detector.detect8(&set, &mut self.borders);
         let elapsed_us = t0.elapsed().as_micros() as u64;
         Some(match r {
             Err(e) => Record::failed(name, format!("frame set ending at sequence {seq}: {}", InferError::from(e))),

@@ -69,6 +69,28 @@ pub fn sobel_rows(up: &[u16], mid: &[u16], dn: &[u16], out: &mut [u32]) {
     }
 }
 
+/// [`sobel_rows`] of 8-bit rows in 16-bit arithmetic (`|Gx| + |Gy|` ≤ 2040).
+pub fn sobel_rows_u8(up: &[u8], mid: &[u8], dn: &[u8], out: &mut [u16]) {
+    let w = up.len();
+    if w < 3 || mid.len() != w || dn.len() != w || out.len() < w {
+        return;
+    }
+    out[0] = 0;
+    out[w - 1] = 0;
+    let n = w - 2;
+    let o = &mut out[1..w - 1];
+    let (ul, uc, ur) = (&up[..n], &up[1..n + 1], &up[2..]);
+    let (ml, mr) = (&mid[..n], &mid[2..]);
+    let (dl, dc, dr) = (&dn[..n], &dn[1..n + 1], &dn[2..]);
+    for i in 0..n {
+        let gx = (i16::from(ur[i]) + 2 * i16::from(mr[i]) + i16::from(dr[i]))
+            - (i16::from(ul[i]) + 2 * i16::from(ml[i]) + i16::from(dl[i]));
+        let gy = (i16::from(dl[i]) + 2 * i16::from(dc[i]) + i16::from(dr[i]))
+            - (i16::from(ul[i]) + 2 * i16::from(uc[i]) + i16::from(ur[i]));
+        o[i] = gx.unsigned_abs() + gy.unsigned_abs();
+    }
+}
+
 /// The plain reference Sobel at one pixel (0 on the image border).
 pub fn sobel_reference(img: &[u16], w: usize, h: usize, u: usize, v: usize) -> u32 {
     if u == 0 || v == 0 || u + 1 >= w || v + 1 >= h {
@@ -86,7 +108,8 @@ pub fn sobel_reference(img: &[u16], w: usize, h: usize, u: usize, v: usize) -> u
 #[derive(Debug, Clone)]
 pub struct Directional {
     pub(crate) grad: Vec<u32>,
-    pub(crate) counts: Vec<u32>,
+    /// Column counts of the last frame set.
+    pub counts: Vec<u32>,
     pub(crate) curve: Vec<f64>,
     ring: Vec<u16>,
     /// The filtered column counts of the last frame set (Fig. 13).

@@ -4,7 +4,9 @@
 //! directional-light branch ([`directional`], §5), the structured-light
 //! branch ([`structured`], §6), their fusion ([`fusion`], §7 steps 4–5) and
 //! the 3-D borders by light-plane triangulation through a per-pixel ray table
-//! (§7, Eq. 3–6). The two branches run on two threads.
+//! (§7, Eq. 3–6). Frames are processed as 8 bits (the captures' depth); the
+//! denoising is fused into the two branches' row passes ([`fused`]), which
+//! run on two cores, each over one half of the rows.
 //!
 //! Numeric contract (the floors, checked on simulated streams in
 //! `tests/multipass.rs`): at shift 0 the 3-D border error is at most 0.15 mm
@@ -24,6 +26,7 @@
 
 pub mod denoise;
 pub mod directional;
+pub mod fused;
 pub mod fusion;
 pub mod refine;
 pub mod structured;
@@ -36,7 +39,9 @@ use crate::signal::fir::lowpass_hamming;
 use crate::signal::savgol::savgol_coefficients;
 use crate::{FeatureError, Result};
 use directional::{Directional, DirectionalPeak};
-use structured::{Candidate, Structured};
+use fused::{DlsBand, RidgeBand};
+pub use fused::{Frame8, FrameSet8};
+use structured::{Candidate, RIDGE_OFFSET, Structured};
 
 /// The paper's N: gradient points kept per row (§5).
 pub const TOP_N: usize = 50;
@@ -62,6 +67,8 @@ pub const MAX_SATURATED_FRACTION: f64 = 0.25;
 pub const MAX_BRIDGED_COLUMNS: usize = 20;
 /// Grey value counted as saturated (full scale of 8-bit frames at 16 bits).
 pub const SATURATED: u16 = 65_000;
+/// [`SATURATED`] for 8-bit frames: the smallest `p` with 257 `p` ≥ [`SATURATED`].
+pub const SATURATED_U8: u8 = ((SATURATED as u32 + 256) / 257) as u8;
 /// Robust method: columns fitted on each side of a border by the hinge refinement.
 pub const HINGE_HALF_PX: usize = 16;
 /// Robust method: how far the hinge refinement may move a border (px).
@@ -164,11 +171,12 @@ pub struct FrameSet<'a> {
 /// Time of each step (µs), as the paper reports them (§8).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepTimes {
-    /// Denoising of the three lights (both threads' work added).
+    /// Stand-alone denoising: the paper method's Eq. 1 on L3; 0 where it is
+    /// fused into the branch passes (L1, L2 always, L3 in the robust method).
     pub denoise_us: f64,
-    /// Directional branch after denoising.
+    /// Directional branch with its fused denoising (both cores' work added).
     pub directional_us: f64,
-    /// Structured branch after denoising.
+    /// Structured branch with its fused denoising (both cores' work added).
     pub structured_us: f64,
     /// Fusion, NMS and triangulation.
     pub fusion_us: f64,
@@ -191,21 +199,22 @@ pub struct Borders {
     pub times: StepTimes,
 }
 
-/// The directional-light branch's buffers.
+/// The directional-light branch's buffers: one [`DlsBand`] per core.
 #[derive(Debug, Clone)]
 struct DlsBranch {
-    l1: Vec<u16>,
-    l2: Vec<u16>,
+    bands: [DlsBand; 2],
     saturated: [usize; 2],
     dir: Directional,
     peaks: Vec<DirectionalPeak>,
 }
 
-/// The structured-light branch's buffers.
+/// The structured-light branch's buffers: one [`RidgeBand`] per core
+/// (robust), the denoised L3 image (paper's longest run).
 #[derive(Debug, Clone)]
 struct SlsBranch {
-    l3: Vec<u16>,
-    peak: u16,
+    l3: Vec<u8>,
+    ridge: [RidgeBand; 2],
+    peak: u8,
     saturated: usize,
     st: Structured,
     cands: Vec<Candidate>,
@@ -231,42 +240,54 @@ fn micros(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e6
 }
 
-impl DlsBranch {
-    fn denoise(&mut self, set: &FrameSet<'_>) {
-        let [a, b, c] = set.l1;
-        self.saturated[0] = denoise::max_of_pairwise_minima(a.data(), b.data(), c.data(), &mut self.l1, SATURATED);
-        let [a, b, c] = set.l2;
-        self.saturated[1] = denoise::max_of_pairwise_minima(a.data(), b.data(), c.data(), &mut self.l2, SATURATED);
-    }
+fn data3(f: [Frame8<'_>; 3]) -> [&[u8]; 3] {
+    f.map(|x| x.data)
+}
 
-    fn run(&mut self, p: &MultipassParams, w: usize, h: usize) -> Result<()> {
+impl DlsBranch {
+    /// Adds the bands' counts and saturation, then filters and finds the peaks.
+    fn finish(&mut self, p: &MultipassParams, w: usize, h: usize) -> Result<()> {
+        let [a, b] = &self.bands;
+        self.saturated = [a.saturated[0] + b.saturated[0], a.saturated[1] + b.saturated[1]];
         check_saturation("L1", self.saturated[0], w, h)?;
         check_saturation("L2", self.saturated[1], w, h)?;
-        self.dir.count_columns_of_difference(&self.l1, &self.l2, w, h, p.top_n);
+        for ((c, x), y) in self.dir.counts.iter_mut().zip(&a.counts).zip(&b.counts) {
+            *c = x + y;
+        }
         self.dir.peaks(p.peak_fraction, p.nms_px, p.interval_fraction, &mut self.peaks)
     }
 }
 
 impl SlsBranch {
-    fn denoise(&mut self, set: &FrameSet<'_>) {
-        let [a, b, c] = set.l3;
-        (self.peak, self.saturated) = denoise::minimum_of_three(a.data(), b.data(), c.data(), &mut self.l3, SATURATED);
-    }
-
-    fn run(&mut self, p: &MultipassParams, sign: f64, w: usize, h: usize) -> Result<()> {
+    /// Robust: combines the bands' ridges into the stripe rows and finds the candidates.
+    fn finish_ridge(&mut self, p: &MultipassParams, l3: [&[u8]; 3], sign: f64, w: usize, h: usize) -> Result<()> {
+        let [a, b] = &self.ridge;
+        (self.peak, self.saturated) = (a.peak.max(b.peak), a.saturated + b.saturated);
         check_saturation("L3", self.saturated, w, h)?;
         if self.peak == 0 {
             return Err(FeatureError::not_found("laser stripe", "the denoised L3 image is black"));
         }
-        let robust = p.method == MultipassMethod::Robust;
-        if robust {
-            self.st.thin_ridge(&self.l3, w, h, p.stripe_threshold);
-        } else {
-            let thr = (p.stripe_threshold * f64::from(self.peak)).ceil().max(1.0) as u16;
-            self.st.thin(&self.l3, w, h, thr, false);
+        self.st.ridge_from_bands([a, b], l3, w, h, p.stripe_threshold);
+        self.st.candidates(sign, MAX_BRIDGED_COLUMNS, true, &mut self.cands)
+    }
+
+    /// Paper: Eq. 1 into the L3 image, the threshold at 30 % of its maximum, the longest run.
+    fn run_paper(&mut self, p: &MultipassParams, l3: [&[u8]; 3], sign: f64, w: usize, h: usize) -> Result<f64> {
+        let t0 = Instant::now();
+        self.l3.resize(w * h, 0);
+        let [a, b, c] = l3;
+        (self.peak, self.saturated) = fused::minimum_row([a, b, c], &mut self.l3, SATURATED_U8);
+        let den = micros(t0);
+        check_saturation("L3", self.saturated, w, h)?;
+        if self.peak == 0 {
+            return Err(FeatureError::not_found("laser stripe", "the denoised L3 image is black"));
         }
-        let gap = if robust { MAX_BRIDGED_COLUMNS } else { usize::MAX };
-        self.st.candidates(sign, gap, robust, &mut self.cands)
+        // The 16-bit threshold ⌈0.3 · 257 · peak⌉ on 257 · p, in 8-bit values.
+        let thr16 = (p.stripe_threshold * 257.0 * f64::from(self.peak)).ceil().max(1.0);
+        let thr = ((thr16 + 256.0) / 257.0).floor().min(255.0) as u8;
+        self.st.thin(&self.l3, w, h, thr, false);
+        self.st.candidates(sign, usize::MAX, false, &mut self.cands)?;
+        Ok(den)
     }
 }
 
@@ -285,6 +306,7 @@ pub struct MultipassDetector {
     fine: Vec<f64>,
     fine_d2: Vec<f64>,
     scratch: Vec<f64>,
+    frames8: [Vec<u8>; 9],
 }
 
 impl MultipassDetector {
@@ -294,6 +316,13 @@ impl MultipassDetector {
         let rays = RayTable::new(&calib.camera)?;
         let plane = calib.main_plane()?.clone();
         let (width, height) = (rays.width(), rays.height());
+        if height > fused::MAX_HEIGHT {
+            return Err(FeatureError::Image {
+                width,
+                height,
+                problem: format!("taller than the {} rows the ridge pass holds", fused::MAX_HEIGHT),
+            });
+        }
         if width < params.savgol_window.max(params.fir_taps) || height < 3 {
             return Err(FeatureError::Image {
                 width,
@@ -317,14 +346,14 @@ impl MultipassDetector {
         let n = width * height;
         Ok(Self {
             dls: DlsBranch {
-                l1: vec![0; n],
-                l2: vec![0; n],
+                bands: [DlsBand::new(width), DlsBand::new(width)],
                 saturated: [0; 2],
                 dir: Directional::new(width, &fir)?,
                 peaks: Vec::with_capacity(64),
             },
             sls: SlsBranch {
                 l3: vec![0; n],
+                ridge: [RidgeBand::new(width), RidgeBand::new(width)],
                 peak: 0,
                 saturated: 0,
                 st: Structured::new(width, &sg)?,
@@ -340,6 +369,7 @@ impl MultipassDetector {
             fine: savgol_coefficients(FINE_WINDOW, SAVGOL_ORDER, 2)?,
             fine_d2: Vec::with_capacity(width),
             scratch: Vec::with_capacity(width),
+            frames8: Default::default(),
         })
     }
 
@@ -351,11 +381,6 @@ impl MultipassDetector {
     /// The filtered column counts (Fig. 13) and the signed second derivative (Fig. 16) of the last set.
     pub fn curves(&self) -> (&[f64], &[f64]) {
         (&self.dls.dir.filtered, &self.sls.st.d2)
-    }
-
-    /// The denoised L1, L2 and L3 of the last set.
-    pub fn denoised(&self) -> [&[u16]; 3] {
-        [&self.dls.l1, &self.dls.l2, &self.sls.l3]
     }
 
     fn check_sizes(&self, set: &FrameSet<'_>) -> Result<()> {
@@ -374,22 +399,59 @@ impl MultipassDetector {
         Ok(())
     }
 
-    /// Step 1 alone, on this thread (for benches): Eq. 2 on L1 and L2, Eq. 1 on L3.
-    pub fn step_denoise(&mut self, set: &FrameSet<'_>) -> Result<()> {
-        self.check_sizes(set)?;
-        self.dls.denoise(set);
-        self.sls.denoise(set);
+    fn check_sizes8(&self, set: &FrameSet8<'_>) -> Result<()> {
+        let (w, h) = (self.width, self.height);
+        for (name, frames) in [("L1", &set.l1), ("L2", &set.l2), ("L3", &set.l3)] {
+            for (i, f) in frames.iter().enumerate() {
+                if f.width != w || f.height != h {
+                    return Err(FeatureError::Image {
+                        width: f.width,
+                        height: f.height,
+                        problem: format!("{name} frame t-{} differs from the calibration's {w}x{h}", 2 - i),
+                    });
+                }
+                if f.data.len() != w * h {
+                    return Err(FeatureError::Image {
+                        width: f.width,
+                        height: f.height,
+                        problem: format!("{name} frame t-{} has {} pixels, expected {}", 2 - i, f.data.len(), w * h),
+                    });
+                }
+            }
+        }
         Ok(())
     }
 
-    /// Step 2 alone on the last denoised set (for benches).
-    pub fn step_directional(&mut self) -> Result<()> {
-        self.dls.run(&self.params, self.width, self.height)
+    /// Step 1 alone (for benches and texture maps): Eq. 2 on L1 and L2, Eq. 1
+    /// on L3, into full images `out` (`detect` fuses it into the passes).
+    pub fn step_denoise(&self, set: &FrameSet8<'_>, out: &mut [Vec<u8>; 3]) -> Result<()> {
+        self.check_sizes8(set)?;
+        fused::denoise_images(data3(set.l1), data3(set.l2), data3(set.l3), out);
+        Ok(())
     }
 
-    /// Step 3 alone on the last denoised set (for benches).
-    pub fn step_structured(&mut self) -> Result<()> {
-        self.sls.run(&self.params, self.sign, self.width, self.height)
+    /// Step 2 alone on this thread, its denoising included (for benches).
+    pub fn step_directional(&mut self, set: &FrameSet8<'_>) -> Result<()> {
+        self.check_sizes8(set)?;
+        let (w, h) = (self.width, self.height);
+        let [a, b] = &mut self.dls.bands;
+        a.run(data3(set.l1), data3(set.l2), w, h, 0..h, self.params.top_n, SATURATED_U8);
+        b.run(data3(set.l1), data3(set.l2), w, h, 0..0, self.params.top_n, SATURATED_U8);
+        self.dls.finish(&self.params, w, h)
+    }
+
+    /// Step 3 alone on this thread, its denoising included (for benches).
+    pub fn step_structured(&mut self, set: &FrameSet8<'_>) -> Result<()> {
+        self.check_sizes8(set)?;
+        let (w, h, sign) = (self.width, self.height, self.sign);
+        let l3 = data3(set.l3);
+        if self.params.method == MultipassMethod::Paper {
+            return self.sls.run_paper(&self.params, l3, sign, w, h).map(|_| ());
+        }
+        let [a, b] = &mut self.sls.ridge;
+        a.run(l3, w, h, 0..h, RIDGE_OFFSET, SATURATED_U8);
+        b.run(l3, w, h, 0..0, RIDGE_OFFSET, SATURATED_U8);
+        self.sls.finish_ridge(&self.params, l3, sign, w, h)
     }
 
     /// Steps 4–5 and the triangulation on the last branches' results.
@@ -437,38 +499,74 @@ impl MultipassDetector {
         Ok(())
     }
 
-    /// Detects the borders of one frame set into `out`: the two branches
-    /// (each with its own denoising) on two threads, then the fusion.
+    /// Detects the borders of one frame set of 16-bit images into `out`: they
+    /// are narrowed to 8 bits (exact for 8-bit captures) into the detector's
+    /// buffers, then [`Self::detect8`].
     pub fn detect(&mut self, set: &FrameSet<'_>, out: &mut Borders) -> Result<()> {
         self.check_sizes(set)?;
+        let mut bufs = std::mem::take(&mut self.frames8);
+        let imgs = [set.l1[0], set.l2[0], set.l3[0], set.l1[1], set.l2[1], set.l3[1], set.l1[2], set.l2[2], set.l3[2]];
+        for (b, img) in bufs.iter_mut().zip(imgs) {
+            b.clear();
+            b.extend(img.data().iter().map(|&p| ((u32::from(p) + 128) / 257) as u8));
+        }
+        let (w, h) = (self.width, self.height);
+        let f = |i: usize| Frame8 { width: w, height: h, data: bufs.get(i).map_or(&[][..], |b| &b[..]) };
+        let set8 = FrameSet8 { l1: [f(0), f(3), f(6)], l2: [f(1), f(4), f(7)], l3: [f(2), f(5), f(8)] };
+        let r = self.detect8(&set8, out);
+        self.frames8 = bufs;
+        r
+    }
+
+    /// Detects the borders of one frame set of 8-bit frames into `out`: each
+    /// core runs the fused directional and structured passes
+    /// ([`fused`]) over one half of the rows, then the filters, the
+    /// fusion and the triangulation run on this thread.
+    pub fn detect8(&mut self, set: &FrameSet8<'_>, out: &mut Borders) -> Result<()> {
+        self.check_sizes8(set)?;
         let (w, h, sign) = (self.width, self.height, self.sign);
-        let p = &self.params;
-        let (dls, sls) = (&mut self.dls, &mut self.sls);
-        let (dres, sres) = std::thread::scope(|s| {
-            let structured = s.spawn(move || -> Result<(f64, f64)> {
+        let (l1, l2, l3) = (data3(set.l1), data3(set.l2), data3(set.l3));
+        let (top_n, robust) = (self.params.top_n, self.params.method == MultipassMethod::Robust);
+        let mid = h / 2;
+        let [da, db] = &mut self.dls.bands;
+        let [ra, rb] = &mut self.sls.ridge;
+        let ((ta, sa), other) = std::thread::scope(|s| {
+            let lower = s.spawn(move || {
                 let t0 = Instant::now();
-                sls.denoise(set);
-                let den = micros(t0);
+                db.run(l1, l2, w, h, mid..h, top_n, SATURATED_U8);
                 let t1 = Instant::now();
-                sls.run(p, sign, w, h)?;
-                Ok((den, micros(t1)))
+                if robust {
+                    rb.run(l3, w, h, mid..h, RIDGE_OFFSET, SATURATED_U8);
+                }
+                (t1.duration_since(t0).as_secs_f64() * 1e6, micros(t1))
             });
             let t0 = Instant::now();
-            dls.denoise(set);
-            let den = micros(t0);
+            da.run(l1, l2, w, h, 0..mid, top_n, SATURATED_U8);
             let t1 = Instant::now();
-            let directional = dls.run(p, w, h).map(|()| (den, micros(t1)));
-            let sres = structured.join().unwrap_or_else(|_| {
-                Err(FeatureError::Image { width: w, height: h, problem: "the structured-light thread failed".into() })
-            });
-            (directional, sres)
+            if robust {
+                ra.run(l3, w, h, 0..mid, RIDGE_OFFSET, SATURATED_U8);
+            }
+            ((t1.duration_since(t0).as_secs_f64() * 1e6, micros(t1)), lower.join())
         });
-        let (d_den, d_run) = dres?;
-        let (s_den, s_run) = sres?;
+        let (tb, sb) = other.map_err(|_| FeatureError::Image {
+            width: w,
+            height: h,
+            problem: "the second band's thread failed".into(),
+        })?;
+        let t0 = Instant::now();
+        self.dls.finish(&self.params, w, h)?;
+        let dir_us = ta + tb + micros(t0);
+        let t0 = Instant::now();
+        let mut denoise_us = 0.0;
+        if robust {
+            self.sls.finish_ridge(&self.params, l3, sign, w, h)?;
+        } else {
+            denoise_us = self.sls.run_paper(&self.params, l3, sign, w, h)?;
+        }
+        let st_us = sa + sb + micros(t0) - denoise_us;
         let t0 = Instant::now();
         let r = self.step_fusion(out);
-        out.times =
-            StepTimes { denoise_us: d_den + s_den, directional_us: d_run, structured_us: s_run, fusion_us: micros(t0) };
+        out.times = StepTimes { denoise_us, directional_us: dir_us, structured_us: st_us, fusion_us: micros(t0) };
         r
     }
 

@@ -70,7 +70,7 @@ impl Structured {
     }
 
     /// Thins the stripe of `img` (`w × h`) at `threshold`: the longest run per column.
-    pub fn thin(&mut self, img: &[u16], w: usize, h: usize, threshold: u16, centroid: bool) {
+    pub fn thin(&mut self, img: &[u8], w: usize, h: usize, threshold: u8, centroid: bool) {
         for v in [&mut self.cur_len, &mut self.best_len, &mut self.cur_start, &mut self.best_start] {
             v.iter_mut().for_each(|x| *x = 0);
         }
@@ -157,6 +157,57 @@ impl Structured {
                 continue;
             }
             let at = |r: usize| f64::from(img.get(r * w + u).copied().unwrap_or(0));
+            let bg = 0.5 * (at(r0.saturating_sub(d)) + at(r0 + d));
+            let (mut s, mut sw) = (0.0, 0.0);
+            for r in r0.saturating_sub(RIDGE_HALF)..=(r0 + RIDGE_HALF).min(h.saturating_sub(1)) {
+                let wgt = (at(r) - bg).max(0.0);
+                s += wgt * r as f64;
+                sw += wgt;
+            }
+            self.rows[u] = if sw > 0.0 { s / sw } else { r0 as f64 };
+        }
+    }
+
+    /// [`Self::thin_ridge`] from the ridges of row bands of 8-bit frames
+    /// ([`super::fused::RidgeBand`], upper band first: an equal ridge keeps
+    /// the upper row), with the centroid on Eq1 of the three frames `l3`.
+    pub fn ridge_from_bands(
+        &mut self,
+        bands: [&super::fused::RidgeBand; 2],
+        l3: [&[u8]; 3],
+        w: usize,
+        h: usize,
+        fraction: f64,
+    ) {
+        let d = RIDGE_OFFSET;
+        for u in 0..w.min(self.rows.len()) {
+            let (mut ridge, mut row) = (0i16, 0u16);
+            for b in bands {
+                if let (Some(&r), Some(&v)) = (b.best.get(u), b.best_row.get(u))
+                    && r > ridge
+                {
+                    (ridge, row) = (r, v);
+                }
+            }
+            self.best_len[u] = ridge.max(0) as u32;
+            self.best_start[u] = u32::from(row);
+        }
+        let top = self.best_len.iter().copied().max().unwrap_or(0);
+        let min_ridge = (fraction * f64::from(top)).max(1.0);
+        let [a, b, c] = l3;
+        for u in 0..w.min(self.rows.len()) {
+            let (ridge, r0) = (self.best_len[u], self.best_start[u] as usize);
+            if f64::from(ridge) < min_ridge {
+                self.rows[u] = f64::NAN;
+                continue;
+            }
+            let at = |r: usize| {
+                let i = r * w + u;
+                match (a.get(i), b.get(i), c.get(i)) {
+                    (Some(&x), Some(&y), Some(&z)) => f64::from(x.min(y).min(z)),
+                    _ => 0.0,
+                }
+            };
             let bg = 0.5 * (at(r0.saturating_sub(d)) + at(r0 + d));
             let (mut s, mut sw) = (0.0, 0.0);
             for r in r0.saturating_sub(RIDGE_HALF)..=(r0 + RIDGE_HALF).min(h.saturating_sub(1)) {

@@ -162,6 +162,148 @@ impl TopN {
     }
 }
 
+/// Largest value [`TopNSmall`] distinguishes (larger values are clamped):
+/// the 3×3 Sobel `|Gx| + |Gy|` of 8-bit pixels is at most 2040.
+pub const SMALL_MAX: u16 = 2047;
+const SMALL_LO_BITS: u32 = 5;
+const SMALL_HI_BINS: usize = (SMALL_MAX as usize >> SMALL_LO_BITS) + 1;
+const SMALL_LO_BINS: usize = 1 << SMALL_LO_BITS;
+/// Columns per block of the candidate scan (a block whose maximum is below
+/// the guess is skipped with one vectorised pass).
+const SMALL_BLOCK: usize = 32;
+
+/// [`TopN`] for `u16` values up to [`SMALL_MAX`] (the gradients of 8-bit
+/// frames): the same selection (ties at the N-th value from the left), with a
+/// 64 × 32-bin two-level histogram. The guessed threshold (the previous row's
+/// N-th value × [`GUESS_MARGIN`]) gathers the candidates block by block; the
+/// N-th value is then found among those few and they are marked in column
+/// order, so the result is exact without a sort. A proptest checks it
+/// against [`top_n_reference`].
+#[derive(Debug, Clone)]
+pub struct TopNSmall {
+    hi: Vec<u32>,
+    lo: Vec<u32>,
+    cand: Vec<(u16, u32)>,
+    guess: Option<u16>,
+}
+
+impl Default for TopNSmall {
+    fn default() -> Self {
+        Self { hi: vec![0; SMALL_HI_BINS], lo: vec![0; SMALL_LO_BINS], cand: Vec::with_capacity(256), guess: None }
+    }
+}
+
+/// The `n`-th largest of the values (at least `n` of them) and how many are strictly larger.
+fn nth_largest_small<I: Iterator<Item = u16>>(
+    values: impl Fn() -> I,
+    n: usize,
+    hi: &mut [u32],
+    lo: &mut [u32],
+) -> (u16, usize) {
+    hi.iter_mut().for_each(|h| *h = 0);
+    for v in values() {
+        if let Some(h) = hi.get_mut(usize::from(v >> SMALL_LO_BITS)) {
+            *h += 1;
+        }
+    }
+    let (mut above, mut bin_hi) = (0usize, 0usize);
+    for (b, &c) in hi.iter().enumerate().rev() {
+        if above + c as usize >= n {
+            bin_hi = b;
+            break;
+        }
+        above += c as usize;
+    }
+    lo.iter_mut().for_each(|h| *h = 0);
+    for v in values() {
+        if usize::from(v >> SMALL_LO_BITS) == bin_hi
+            && let Some(h) = lo.get_mut(usize::from(v) & (SMALL_LO_BINS - 1))
+        {
+            *h += 1;
+        }
+    }
+    let mut bin_lo = 0usize;
+    for (b, &c) in lo.iter().enumerate().rev() {
+        if above + c as usize >= n {
+            bin_lo = b;
+            break;
+        }
+        above += c as usize;
+    }
+    (((bin_hi << SMALL_LO_BITS) | bin_lo) as u16, above)
+}
+
+impl TopNSmall {
+    /// Forgets the previous row's threshold (the result never depends on it).
+    pub fn reset(&mut self) {
+        self.guess = None;
+    }
+
+    fn next_guess(nth: u16) -> Option<u16> {
+        (nth > 0).then(|| (f64::from(nth) * GUESS_MARGIN) as u16)
+    }
+
+    /// Adds 1 to `counts[i]` for each of the `n` largest values of `row`.
+    pub fn accumulate(&mut self, row: &[u16], n: usize, counts: &mut [u32]) {
+        if row.len() <= n {
+            for (c, _) in counts.iter_mut().zip(row) {
+                *c += 1;
+            }
+            return;
+        }
+        if n == 0 {
+            return;
+        }
+        if let Some(t) = self.guess
+            && self.gather_above(row, n, t)
+        {
+            let (nth, above) = nth_largest_small(|| self.cand.iter().map(|c| c.0), n, &mut self.hi, &mut self.lo);
+            let mut equal_left = n.saturating_sub(above);
+            for &(v, i) in &self.cand {
+                if v > nth || (v == nth && equal_left > 0) {
+                    equal_left -= usize::from(v == nth);
+                    if let Some(c) = counts.get_mut(i as usize) {
+                        *c += 1;
+                    }
+                }
+            }
+            self.guess = Self::next_guess(nth);
+            return;
+        }
+        let (nth, above) = nth_largest_small(|| row.iter().map(|&v| v.min(SMALL_MAX)), n, &mut self.hi, &mut self.lo);
+        let mut equal_left = n.saturating_sub(above);
+        for (c, &v) in counts.iter_mut().zip(row) {
+            let v = v.min(SMALL_MAX);
+            if v > nth || (v == nth && equal_left > 0) {
+                equal_left -= usize::from(v == nth);
+                *c += 1;
+            }
+        }
+        self.guess = Self::next_guess(nth);
+    }
+
+    /// Gathers the values ≥ `t` in column order; true when between `n` and 4`n` pass.
+    fn gather_above(&mut self, row: &[u16], n: usize, t: u16) -> bool {
+        let cap = GUESS_SLACK * n;
+        self.cand.clear();
+        for (k, block) in row.chunks(SMALL_BLOCK).enumerate() {
+            if block.iter().fold(0u16, |m, &v| m.max(v)) < t {
+                continue;
+            }
+            for (j, &v) in block.iter().enumerate() {
+                let v = v.min(SMALL_MAX);
+                if v >= t {
+                    if self.cand.len() == cap {
+                        return false;
+                    }
+                    self.cand.push((v, (k * SMALL_BLOCK + j) as u32));
+                }
+            }
+        }
+        self.cand.len() >= n
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -198,6 +340,22 @@ mod tests {
                 let (mut fast, mut slow) = (vec![0u32; row.len()], vec![0u32; row.len()]);
                 t.accumulate(&row, n, &mut fast);
                 top_n_reference(&row, n, &mut slow);
+                prop_assert_eq!(fast, slow);
+            }
+        }
+        #[test]
+        fn small_top_n_equals_the_sort(
+            base in proptest::collection::vec(prop_oneof![0u16..8, 0u16..2048], 100..400),
+            jitter in proptest::collection::vec(0u16..300, 400),
+            n in 0usize..80,
+        ) {
+            let mut t = TopNSmall::default();
+            for k in 0..5u16 {
+                let row: Vec<u16> = base.iter().zip(&jitter).map(|(b, j)| (b + (j * (k + 1)) % 300).min(SMALL_MAX)).collect();
+                let wide: Vec<u32> = row.iter().map(|&v| u32::from(v)).collect();
+                let (mut fast, mut slow) = (vec![0u32; row.len()], vec![0u32; row.len()]);
+                t.accumulate(&row, n, &mut fast);
+                top_n_reference(&wide, n, &mut slow);
                 prop_assert_eq!(fast, slow);
             }
         }

@@ -1,0 +1,359 @@
+//! The per-set passes of the method on 8-bit frames, fused and split in row
+//! bands (papers/multipass-fusion-zeng.txt §4–6): the directional pass makes
+//! each row of K = |Eq2(L1) − Eq2(L2)| from the raw frames into a ring of
+//! three rows, takes its Sobel row and ranks it ([`DlsBand`]); the
+//! structured pass makes the rows `r − D`, `r`, `r + D` of Eq1(L3) and keeps
+//! each column's strongest ridge ([`RidgeBand`]). No full-size intermediate
+//! image is written, and two bands of rows run on the two cores; their
+//! counts add up and their ridges combine (an equal ridge keeps the upper
+//! band's row, as the sequential scan does).
+//!
+//! Contract: on frames that are 8-bit captures (the simulator's and the
+//! paper's), the column counts are exactly those of the 16-bit pipeline
+//! (every value is 257 times smaller, so the ranking and its ties are the
+//! same) and saturation is counted at [`super::SATURATED_U8`]. Proptests
+//! check the banded passes against the plain references (Eq. 1–2
+//! reference, [`super::directional::sobel_reference`],
+//! [`crate::signal::rank::top_n_reference`], and
+//! [`super::structured::Structured::thin_ridge`]).
+
+use std::ops::Range;
+
+use super::directional::sobel_rows_u8;
+use crate::signal::rank::TopNSmall;
+
+/// An 8-bit frame: `width × height` row-major pixels.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame8<'a> {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Row-major pixels (`width × height` expected).
+    pub data: &'a [u8],
+}
+
+/// One frame set of 8-bit frames: the last three of each light, oldest first.
+#[derive(Debug, Clone, Copy)]
+pub struct FrameSet8<'a> {
+    /// Left directional light, t−2, t−1, t.
+    pub l1: [Frame8<'a>; 3],
+    /// Right directional light.
+    pub l2: [Frame8<'a>; 3],
+    /// Laser.
+    pub l3: [Frame8<'a>; 3],
+}
+
+fn row_of(f: &[u8], w: usize, r: usize) -> &[u8] {
+    f.get(r * w..(r + 1) * w).unwrap_or(&[])
+}
+
+/// One row of K = |Eq2(L1) − Eq2(L2)| from the rows of the three frames of
+/// each light; returns the saturated pixels (≥ `level`) of Eq2(L1), Eq2(L2).
+pub fn difference_row(l1: [&[u8]; 3], l2: [&[u8]; 3], out: &mut [u8], level: u8) -> [usize; 2] {
+    let ([a, b, c], [d, e, f]) = (l1, l2);
+    let (mut s1, mut s2) = (0usize, 0usize);
+    // Blocks of 32 keep the counts in 8-bit lanes (16 pixels per SSE2 instruction).
+    for ((((((o, a), b), c), d), e), f) in out
+        .chunks_mut(BLOCK)
+        .zip(a.chunks(BLOCK))
+        .zip(b.chunks(BLOCK))
+        .zip(c.chunks(BLOCK))
+        .zip(d.chunks(BLOCK))
+        .zip(e.chunks(BLOCK))
+        .zip(f.chunks(BLOCK))
+    {
+        let (mut t1, mut t2) = (0u8, 0u8);
+        for ((((((o, &a), &b), &c), &d), &e), &f) in o.iter_mut().zip(a).zip(b).zip(c).zip(d).zip(e).zip(f) {
+            let x = b.min(a.max(c));
+            let y = e.min(d.max(f));
+            *o = x.abs_diff(y);
+            t1 += u8::from(x >= level);
+            t2 += u8::from(y >= level);
+        }
+        s1 += usize::from(t1);
+        s2 += usize::from(t2);
+    }
+    [s1, s2]
+}
+
+/// Tallest frame of the ridge pass (its rows are kept in 16 bits).
+pub const MAX_HEIGHT: usize = u16::MAX as usize;
+
+/// Pixels per block of the row kernels (their counts fit 8 bits).
+const BLOCK: usize = 32;
+
+/// One band of rows of the directional pass: its column counts and saturation.
+#[derive(Debug, Clone)]
+pub struct DlsBand {
+    ring: Vec<u8>,
+    grad: Vec<u16>,
+    topn: TopNSmall,
+    /// Column counts of the band's gradient rows.
+    pub counts: Vec<u32>,
+    /// Saturated pixels of Eq2(L1) and Eq2(L2) in the band's rows.
+    pub saturated: [usize; 2],
+}
+
+impl DlsBand {
+    /// Scratch for frames `width` wide.
+    pub fn new(width: usize) -> Self {
+        Self {
+            ring: vec![0; 3 * width],
+            grad: vec![0; width],
+            topn: TopNSmall::default(),
+            counts: vec![0; width],
+            saturated: [0; 2],
+        }
+    }
+
+    /// Counts the `top_n` largest Sobel points of each gradient row whose
+    /// centre lies in `own` (rows 1 ≤ r < h − 1) and the saturation of
+    /// Eq2(L1), Eq2(L2) in the rows of `own`. Frames shorter than `w × h`
+    /// give no counts.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run(
+        &mut self,
+        l1: [&[u8]; 3],
+        l2: [&[u8]; 3],
+        w: usize,
+        h: usize,
+        own: Range<usize>,
+        top_n: usize,
+        level: u8,
+    ) {
+        self.counts.clear();
+        self.counts.resize(w, 0);
+        self.saturated = [0; 2];
+        self.topn.reset();
+        let (c0, c1) = (own.start.max(1), own.end.min(h.saturating_sub(1)));
+        let n = w * h;
+        if c0 >= c1 || w < 3 || l1.iter().chain(&l2).any(|f| f.len() < n) {
+            return;
+        }
+        self.ring.resize(3 * w, 0);
+        self.grad.resize(w, 0);
+        for r in c0 - 1..=c0 {
+            self.k_row(l1, l2, w, r, &own, level);
+        }
+        for r in c0..c1 {
+            self.k_row(l1, l2, w, r + 1, &own, level);
+            let slot = |k: usize| k % 3 * w..(k % 3 + 1) * w;
+            let ring = &self.ring;
+            sobel_rows_u8(&ring[slot(r + 2)], &ring[slot(r)], &ring[slot(r + 1)], &mut self.grad);
+            self.topn.accumulate(&self.grad[1..w - 1], top_n, &mut self.counts[1..w - 1]);
+        }
+    }
+
+    fn k_row(&mut self, l1: [&[u8]; 3], l2: [&[u8]; 3], w: usize, r: usize, own: &Range<usize>, level: u8) {
+        let Some(out) = self.ring.get_mut(r % 3 * w..(r % 3 + 1) * w) else {
+            return;
+        };
+        let s = difference_row(l1.map(|f| row_of(f, w, r)), l2.map(|f| row_of(f, w, r)), out, level);
+        if own.contains(&r) {
+            self.saturated[0] += s[0];
+            self.saturated[1] += s[1];
+        }
+    }
+}
+
+/// Eq. 1 (k = 3) of one row: `out = min(a, b, c)`; returns its maximum and saturated pixels.
+pub fn minimum_row(l3: [&[u8]; 3], out: &mut [u8], level: u8) -> (u8, usize) {
+    let [a, b, c] = l3;
+    let (mut peak, mut count) = (0u8, 0usize);
+    for (((o, a), b), c) in out.chunks_mut(BLOCK).zip(a.chunks(BLOCK)).zip(b.chunks(BLOCK)).zip(c.chunks(BLOCK)) {
+        let mut t = 0u8;
+        for (((o, &x), &y), &z) in o.iter_mut().zip(a).zip(b).zip(c) {
+            let m = x.min(y).min(z);
+            *o = m;
+            peak = peak.max(m);
+            t += u8::from(m >= level);
+        }
+        count += usize::from(t);
+    }
+    (peak, count)
+}
+
+/// One band of rows of the structured pass: each column's strongest ridge
+/// `2p(r) − p(r−D) − p(r+D)` of Eq1(L3) (0 and row 0 where none is positive),
+/// the band's maximum and saturation.
+#[derive(Debug, Clone)]
+pub struct RidgeBand {
+    up: Vec<u8>,
+    mid: Vec<u8>,
+    dn: Vec<u8>,
+    /// Strongest ridge per column.
+    pub best: Vec<i16>,
+    /// Its row (16 bits: eight columns per SSE2 instruction).
+    pub best_row: Vec<u16>,
+    /// Maximum of Eq1(L3) over the band's rows.
+    pub peak: u8,
+    /// Saturated pixels of Eq1(L3) in the band's rows.
+    pub saturated: usize,
+}
+
+impl RidgeBand {
+    /// Scratch for frames `width` wide.
+    pub fn new(width: usize) -> Self {
+        Self {
+            up: vec![0; width],
+            mid: vec![0; width],
+            dn: vec![0; width],
+            best: vec![0; width],
+            best_row: vec![0; width],
+            peak: 0,
+            saturated: 0,
+        }
+    }
+
+    /// Runs over the rows of `own` with the ridge offset `d`.
+    pub fn run(&mut self, l3: [&[u8]; 3], w: usize, h: usize, own: Range<usize>, d: usize, level: u8) {
+        for v in [&mut self.up, &mut self.mid, &mut self.dn] {
+            v.resize(w, 0);
+        }
+        self.best.clear();
+        self.best.resize(w, 0);
+        self.best_row.clear();
+        self.best_row.resize(w, 0);
+        (self.peak, self.saturated) = (0, 0);
+        if l3.iter().any(|f| f.len() < w * h) || h > MAX_HEIGHT {
+            return;
+        }
+        for r in own.start..own.end.min(h) {
+            let (p, s) = minimum_row(l3.map(|f| row_of(f, w, r)), &mut self.mid, level);
+            self.peak = self.peak.max(p);
+            self.saturated += s;
+            if r < d || r + d >= h {
+                continue;
+            }
+            minimum_row(l3.map(|f| row_of(f, w, r - d)), &mut self.up, level);
+            minimum_row(l3.map(|f| row_of(f, w, r + d)), &mut self.dn, level);
+            let r16 = r as u16;
+            for ((((&a, &b), &c), best), row) in
+                self.up.iter().zip(&self.mid).zip(&self.dn).zip(self.best.iter_mut()).zip(self.best_row.iter_mut())
+            {
+                let ridge = (2 * i16::from(b) - i16::from(a) - i16::from(c)).max(0);
+                if ridge > *best {
+                    *best = ridge;
+                    *row = r16;
+                }
+            }
+        }
+    }
+}
+
+/// Eq. 2 on L1 and L2 and Eq. 1 on L3 of 8-bit frames into full images
+/// (the stand-alone denoising step; `detect` fuses it into the passes).
+pub fn denoise_images(l1: [&[u8]; 3], l2: [&[u8]; 3], l3: [&[u8]; 3], out: &mut [Vec<u8>; 3]) {
+    let n = l1.iter().chain(&l2).chain(&l3).map(|f| f.len()).min().unwrap_or(0);
+    for o in out.iter_mut() {
+        o.resize(n, 0);
+    }
+    let [o1, o2, o3] = out;
+    for (o, [a, b, c]) in [(o1, l1), (o2, l2)] {
+        for (((o, &x), &y), &z) in o.iter_mut().zip(a).zip(b).zip(c) {
+            *o = y.min(x.max(z));
+        }
+    }
+    let [a, b, c] = l3;
+    for (((o, &x), &y), &z) in o3.iter_mut().zip(a).zip(b).zip(c) {
+        *o = x.min(y).min(z);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::denoise::reference;
+    use super::super::directional::sobel_reference;
+    use super::super::structured::Structured;
+    use super::super::{SATURATED, SATURATED_U8};
+    use super::*;
+    use crate::signal::rank::top_n_reference;
+    use proptest::prelude::*;
+
+    fn frames(w: usize, h: usize, seed: u64, k: usize) -> Vec<Vec<u8>> {
+        (0..k as u64)
+            .map(|f| {
+                (0..w * h)
+                    .map(|i| {
+                        let x = (seed ^ (f << 40))
+                            .wrapping_mul(6364136223846793005)
+                            .wrapping_add(i as u64 * 1442695040888963407);
+                        // Mostly mid-grey, some saturated pixels.
+                        let v = (x >> 56) as u8;
+                        if v > 250 { 255 } else { v / 2 + (i % 7) as u8 * 10 }
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn wide(f: &[u8]) -> Vec<u16> {
+        f.iter().map(|&p| u16::from(p) * 257).collect()
+    }
+
+    proptest! {
+        #[test]
+        fn banded_directional_pass_equals_the_16_bit_reference(
+            w in 3usize..50, h in 3usize..14, n in 1usize..20, split in 0usize..14, seed in any::<u64>()
+        ) {
+            let f = frames(w, h, seed, 6);
+            let w16: Vec<Vec<u16>> = f.iter().map(|x| wide(x)).collect();
+            let (mut d1, mut d2) = (Vec::new(), Vec::new());
+            reference(&[&w16[0], &w16[1], &w16[2]], true, &mut d1);
+            reference(&[&w16[3], &w16[4], &w16[5]], true, &mut d2);
+            let k: Vec<u16> = d1.iter().zip(&d2).map(|(a, b)| a.abs_diff(*b)).collect();
+            let mut slow = vec![0u32; w];
+            for v in 1..h - 1 {
+                let row: Vec<u32> = (1..w - 1).map(|u| sobel_reference(&k, w, h, u, v)).collect();
+                top_n_reference(&row, n, &mut slow[1..w - 1]);
+            }
+            let mid = split.min(h);
+            let (mut a, mut b) = (DlsBand::new(w), DlsBand::new(w));
+            let l1 = [&f[0][..], &f[1][..], &f[2][..]];
+            let l2 = [&f[3][..], &f[4][..], &f[5][..]];
+            a.run(l1, l2, w, h, 0..mid, n, SATURATED_U8);
+            b.run(l1, l2, w, h, mid..h, n, SATURATED_U8);
+            let fast: Vec<u32> = a.counts.iter().zip(&b.counts).map(|(x, y)| x + y).collect();
+            prop_assert_eq!(fast, slow);
+            prop_assert_eq!(a.saturated[0] + b.saturated[0], d1.iter().filter(|&&v| v >= SATURATED).count());
+            prop_assert_eq!(a.saturated[1] + b.saturated[1], d2.iter().filter(|&&v| v >= SATURATED).count());
+        }
+
+        #[test]
+        fn banded_ridge_equals_the_16_bit_thinning(
+            w in 101usize..140, h in 26usize..60, split in 0usize..60, seed in any::<u64>()
+        ) {
+            let mut f = frames(w, h, seed, 3);
+            // A stripe, so that ridges exist.
+            for (k, fr) in f.iter_mut().enumerate() {
+                for u in 0..w {
+                    let r = (h / 2 + (u * 7 + k) % 5).min(h - 1);
+                    if let Some(p) = fr.get_mut(r * w + u) {
+                        *p = 240;
+                    }
+                }
+            }
+            let w16: Vec<Vec<u16>> = f.iter().map(|x| wide(x)).collect();
+            let mut den = Vec::new();
+            reference(&[&w16[0], &w16[1], &w16[2]], false, &mut den);
+            let sg = vec![0.0; 101];
+            let mut slow = Structured::new(w, &sg).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            // 0.25 of the maximum is exact at both scales.
+            slow.thin_ridge(&den, w, h, 0.25);
+            let mut fast = Structured::new(w, &sg).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let l3 = [&f[0][..], &f[1][..], &f[2][..]];
+            let mid = split.min(h);
+            let (mut a, mut b) = (RidgeBand::new(w), RidgeBand::new(w));
+            a.run(l3, w, h, 0..mid, super::super::structured::RIDGE_OFFSET, SATURATED_U8);
+            b.run(l3, w, h, mid..h, super::super::structured::RIDGE_OFFSET, SATURATED_U8);
+            fast.ridge_from_bands([&a, &b], l3, w, h, 0.25);
+            for (x, y) in fast.rows.iter().zip(&slow.rows) {
+                prop_assert!(x.is_nan() == y.is_nan() && (x.is_nan() || (x - y).abs() < 1e-9), "{x} vs {y}");
+            }
+            let peak = den.iter().copied().max().unwrap_or(0);
+            prop_assert_eq!(u16::from(a.peak.max(b.peak)) * 257, peak);
+            prop_assert_eq!(a.saturated + b.saturated, den.iter().filter(|&&v| v >= SATURATED).count());
+        }
+    }
+}
