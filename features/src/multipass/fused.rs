@@ -229,14 +229,16 @@ impl RidgeBand {
             minimum_row(l3.map(|f| row_of(f, w, r - d)), &mut self.up, level);
             minimum_row(l3.map(|f| row_of(f, w, r + d)), &mut self.dn, level);
             let r16 = r as u16;
-            for ((((&a, &b), &c), best), row) in
-                self.up.iter().zip(&self.mid).zip(&self.dn).zip(self.best.iter_mut()).zip(self.best_row.iter_mut())
-            {
-                let ridge = (2 * i16::from(b) - i16::from(a) - i16::from(c)).max(0);
-                if ridge > *best {
-                    *best = ridge;
-                    *row = r16;
-                }
+            let n = w.min(self.best.len()).min(self.best_row.len());
+            let (up, mid, dn) = (&self.up[..n], &self.mid[..n], &self.dn[..n]);
+            let (best, rows) = (&mut self.best[..n], &mut self.best_row[..n]);
+            // Branch-free, so that it is vectorised.
+            for i in 0..n {
+                let ridge = (2 * i16::from(mid[i]) - i16::from(up[i]) - i16::from(dn[i])).max(0);
+                // All ones where the ridge is stronger (bit masks: no branch, no conditional store).
+                let m = u16::from(ridge > best[i]).wrapping_neg();
+                best[i] = best[i].max(ridge);
+                rows[i] = (r16 & m) | (rows[i] & !m);
             }
         }
     }

@@ -255,11 +255,12 @@ impl TopNSmall {
             return;
         }
         if let Some(t) = self.guess
-            && self.gather_above(row, n, t)
+            && let Some(len) = self.gather_above(row, n, t)
         {
-            let (nth, above) = nth_largest_small(|| self.cand.iter().map(|c| c.0), n, &mut self.hi, &mut self.lo);
+            let cand = self.cand.get(..len).unwrap_or(&[]);
+            let (nth, above) = nth_largest_small(|| cand.iter().map(|c| c.0), n, &mut self.hi, &mut self.lo);
             let mut equal_left = n.saturating_sub(above);
-            for &(v, i) in &self.cand {
+            for &(v, i) in cand {
                 if v > nth || (v == nth && equal_left > 0) {
                     equal_left -= usize::from(v == nth);
                     if let Some(c) = counts.get_mut(i as usize) {
@@ -282,25 +283,28 @@ impl TopNSmall {
         self.guess = Self::next_guess(nth);
     }
 
-    /// Gathers the values ≥ `t` in column order; true when between `n` and 4`n` pass.
-    fn gather_above(&mut self, row: &[u16], n: usize, t: u16) -> bool {
-        let cap = GUESS_SLACK * n;
-        self.cand.clear();
+    /// Gathers the values ≥ `t` in column order (branch-free: each value is
+    /// written, the length grows when it passes); their number when between
+    /// `n` and 4`n` pass.
+    fn gather_above(&mut self, row: &[u16], n: usize, t: u16) -> Option<usize> {
+        if self.cand.len() < row.len() {
+            self.cand.resize(row.len(), (0, 0));
+        }
+        let mut len = 0usize;
         for (k, block) in row.chunks(SMALL_BLOCK).enumerate() {
             if block.iter().fold(0u16, |m, &v| m.max(v)) < t {
                 continue;
             }
             for (j, &v) in block.iter().enumerate() {
                 let v = v.min(SMALL_MAX);
-                if v >= t {
-                    if self.cand.len() == cap {
-                        return false;
-                    }
-                    self.cand.push((v, (k * SMALL_BLOCK + j) as u32));
+                // len ≤ the values seen so far < row.len(): always in the buffer.
+                if let Some(c) = self.cand.get_mut(len) {
+                    *c = (v, (k * SMALL_BLOCK + j) as u32);
                 }
+                len += usize::from(v >= t);
             }
         }
-        self.cand.len() >= n
+        (len >= n && len <= GUESS_SLACK * n).then_some(len)
     }
 }
 
