@@ -68,7 +68,7 @@ pub const MAX_BRIDGED_COLUMNS: usize = 20;
 /// Grey value counted as saturated (full scale of 8-bit frames at 16 bits).
 pub const SATURATED: u16 = 65_000;
 /// [`SATURATED`] for 8-bit frames: the smallest `p` with 257 `p` ≥ [`SATURATED`].
-pub const SATURATED_U8: u8 = ((SATURATED as u32 + 256) / 257) as u8;
+pub const SATURATED_U8: u8 = (SATURATED as u32).div_ceil(257) as u8;
 /// Robust method: columns fitted on each side of a border by the hinge refinement.
 pub const HINGE_HALF_PX: usize = 16;
 /// Robust method: how far the hinge refinement may move a border (px).
