@@ -90,7 +90,7 @@ pub struct NuggetParams {
     pub method: NuggetMethod,
     /// Gradient threshold as a fraction of the 99.5th percentile of the Sobel magnitude (0.3).
     pub grad_fraction: f64,
-    /// Length of the linear structuring elements, in working pixels (5).
+    /// Length of the linear structuring elements, in working pixels (5; at least 3 on the segmentation copy).
     pub dilate_len: usize,
     /// Rays of the sub-pixel contour refinement (120).
     pub rays: usize,
@@ -647,7 +647,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
     for (m, &g) in s.mask.data_mut().iter_mut().zip(&s.grad) {
         *m = u8::from(g > t);
     }
-    dilate_lines(s.mask.data_mut(), cw, ch, params.dilate_len, &mut s.tmp);
+    dilate_lines(s.mask.data_mut(), cw, ch, params.dilate_len.div_ceil(m).max(3), &mut s.tmp);
     fill_holes(s.mask.data_mut(), cw, ch, &mut s.stack);
     clear_border(s.mask.data_mut(), cw, ch, &mut s.stack);
     label_components(&s.mask, &mut s.comps);
