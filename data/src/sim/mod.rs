@@ -87,7 +87,7 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
     std::fs::create_dir_all(&req.out).map_err(|source| DataError::Io { path: req.out.clone(), source })?;
     let sensor = Sensor::draw(&mut rng_for(req.seed, 0), req.shift);
     if let Scene::Nugget(camera) = req.scene {
-        save_calibration(&nugget_calibration(camera), &req.out.join(CALIBRATION_FILE))?;
+        save_calibration(&nugget::calibration(camera), &req.out.join(CALIBRATION_FILE))?;
     } else if req.scene != Scene::Profile {
         save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
     }
@@ -138,7 +138,7 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
     };
     let stem = format!("{prefix}_{i:05}");
     if let Scene::Nugget(camera) = req.scene {
-        return write_nugget(req, camera, &mut rng, i, &stem);
+        return nugget::write_nugget(req, camera, &mut rng, i, &stem);
     }
     if req.scene == Scene::Profile {
         let p = profile::simulate_profile(&mut rng, shift);
@@ -239,50 +239,6 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
     };
     save_sidecar(&path, &sidecar)?;
     Ok((path, label))
-}
-
-/// The calibration of nugget captures: a flat scale, no laser planes.
-fn nugget_calibration(camera: nugget::NuggetCamera) -> features::camera::Calibration {
-    let (w, h) = camera.size();
-    let f = 2.0 * h as f64;
-    features::camera::Calibration {
-        mm_per_px: Some(camera.mm_per_px()),
-        camera: features::camera::Camera {
-            width: w as u32,
-            height: h as u32,
-            fx: f,
-            fy: f,
-            cx: (w as f64 - 1.0) / 2.0,
-            cy: (h as f64 - 1.0) / 2.0,
-            distortion: vec![0.0; 5],
-        },
-        laser_planes: Vec::new(),
-        tool_from_camera: None,
-    }
-}
-
-fn write_nugget(
-    req: &SimRequest,
-    camera: nugget::NuggetCamera,
-    rng: &mut ChaCha8Rng,
-    i: usize,
-    stem: &str,
-) -> Result<(PathBuf, String)> {
-    let n = nugget::simulate_nugget(rng, camera, req.shift, i);
-    let gray = features::image::GrayImage::from_u8(n.width, n.height, &n.dn)
-        .map_err(|e| DataError::Encode { path: req.out.join(stem), problem: e.to_string() })?;
-    let path = req.out.join(format!("{stem}.png"));
-    save_png8(&gray, &path)?;
-    let sidecar = Sidecar {
-        kind: Kind::Nugget,
-        calibration: Some(CALIBRATION_FILE.into()),
-        light: Some("ring".into()),
-        sequence: Some(i as u64),
-        timestamp_us: None,
-        truth: Some(n.truth()),
-    };
-    save_sidecar(&path, &sidecar)?;
-    Ok((path, n.mode.to_string()))
 }
 
 /// The directory a simulated capture's calibration lives in.

@@ -17,7 +17,12 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
 
+use std::path::PathBuf;
+
 use super::noise::{ValueNoise, gauss, gaussian_blur, uniform};
+use super::{CALIBRATION_FILE, SimRequest};
+use crate::capture::{Kind, Sidecar, save_png8, save_sidecar};
+use crate::{DataError, Result};
 
 /// Sheet thicknesses of the paper's Table 3 (mm, each of two sheets).
 pub const THICKNESS_MM: [f64; 8] = [1.0, 1.12, 1.25, 1.4, 1.5, 1.6, 1.8, 2.0];
@@ -393,6 +398,50 @@ pub fn simulate_nugget(rng: &mut ChaCha8Rng, camera: NuggetCamera, shift: u8, in
         })
         .collect();
     Nugget { width: w, height: h, dn, mode, outer, inner, thickness_mm: t }
+}
+
+/// The calibration of nugget captures: a flat scale, no laser planes.
+pub(super) fn calibration(camera: NuggetCamera) -> features::camera::Calibration {
+    let (w, h) = camera.size();
+    let f = 2.0 * h as f64;
+    features::camera::Calibration {
+        mm_per_px: Some(camera.mm_per_px()),
+        camera: features::camera::Camera {
+            width: w as u32,
+            height: h as u32,
+            fx: f,
+            fy: f,
+            cx: (w as f64 - 1.0) / 2.0,
+            cy: (h as f64 - 1.0) / 2.0,
+            distortion: vec![0.0; 5],
+        },
+        laser_planes: Vec::new(),
+        tool_from_camera: None,
+    }
+}
+
+pub(super) fn write_nugget(
+    req: &SimRequest,
+    camera: NuggetCamera,
+    rng: &mut ChaCha8Rng,
+    i: usize,
+    stem: &str,
+) -> Result<(PathBuf, String)> {
+    let n = simulate_nugget(rng, camera, req.shift, i);
+    let gray = features::image::GrayImage::from_u8(n.width, n.height, &n.dn)
+        .map_err(|e| DataError::Encode { path: req.out.join(stem), problem: e.to_string() })?;
+    let path = req.out.join(format!("{stem}.png"));
+    save_png8(&gray, &path)?;
+    let sidecar = Sidecar {
+        kind: Kind::Nugget,
+        calibration: Some(CALIBRATION_FILE.into()),
+        light: Some("ring".into()),
+        sequence: Some(i as u64),
+        timestamp_us: None,
+        truth: Some(n.truth()),
+    };
+    save_sidecar(&path, &sidecar)?;
+    Ok((path, n.mode.to_string()))
 }
 
 #[cfg(test)]
