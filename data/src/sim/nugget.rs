@@ -487,7 +487,7 @@ mod fit_tests {
     /// The outer ellipse on simulated nuggets (shift 0): centre within 1 px,
     /// axes within 2 %, at both camera sizes.
     #[test]
-    fn outer_ellipse_is_found_on_simulated_nuggets() -> Result<(), Box<dyn std::error::Error>> {
+    fn outer_ellipse_is_found_on_simulated_nuggets() -> std::result::Result<(), Box<dyn std::error::Error>> {
         let mut s = NuggetScratch::new();
         let p = NuggetParams::default();
         let (mut worst_c, mut worst_ax) = (0.0f64, 0.0f64);
