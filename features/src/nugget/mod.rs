@@ -165,6 +165,7 @@ pub struct NuggetMeasurement {
 pub struct NuggetScratch {
     w: usize,
     h: usize,
+    acc: Vec<u32>,
     work: Vec<f32>,
     smooth: Vec<f32>,
     coarse: Vec<f32>,
@@ -234,8 +235,43 @@ fn check_exposure(img: &GrayImage) -> Result<()> {
     Ok(())
 }
 
-/// Reduces by `k` (box average) into DN (0–255 floats).
-fn reduce(img: &GrayImage, k: usize, out: &mut Vec<f32>) -> (usize, usize) {
+/// Reduces by `k` (box average) into DN (0–255 floats): one pass over the
+/// input, the block sums in integers (`acc`, reused), then one scale per
+/// output pixel. Equal to [`reduce_reference`] (the sums are exact either way).
+fn reduce(img: &GrayImage, k: usize, acc: &mut Vec<u32>, out: &mut Vec<f32>) -> (usize, usize) {
+    let (w, h) = (img.width() / k, img.height() / k);
+    out.clear();
+    out.resize(w * h, 0.0);
+    acc.clear();
+    acc.resize(w, 0);
+    let scale = 1.0 / (257.0 * (k * k) as f32);
+    let src = img.data();
+    let iw = img.width();
+    for (v, row) in out.chunks_exact_mut(w.max(1)).enumerate().take(h) {
+        acc.iter_mut().for_each(|a| *a = 0);
+        for dv in 0..k {
+            let base = (v * k + dv) * iw;
+            let Some(line) = src.get(base..base + w * k) else { continue };
+            if k == 2 {
+                for (a, pair) in acc.iter_mut().zip(line.chunks_exact(2)) {
+                    *a += u32::from(pair[0]) + u32::from(pair[1]);
+                }
+            } else {
+                for (a, chunk) in acc.iter_mut().zip(line.chunks_exact(k)) {
+                    *a += chunk.iter().map(|&p| u32::from(p)).sum::<u32>();
+                }
+            }
+        }
+        for (o, &a) in row.iter_mut().zip(acc.iter()) {
+            *o = a as f32 * scale;
+        }
+    }
+    (w, h)
+}
+
+/// The plain reduction (the reference of [`reduce`]'s proptest).
+#[cfg(test)]
+fn reduce_reference(img: &GrayImage, k: usize, out: &mut Vec<f32>) -> (usize, usize) {
     let (w, h) = (img.width() / k, img.height() / k);
     out.clear();
     out.resize(w * h, 0.0);
@@ -314,24 +350,53 @@ fn median9(p: [f32; 9]) -> f32 {
     p4.min(p2)
 }
 
-/// 3×3 median (impulse noise: salt and pepper, dust), borders copied.
+/// 3×3 median (impulse noise: salt and pepper, dust), borders copied. The
+/// nine neighbours come from shifted row slices of equal length, so the
+/// loop has no bounds checks and vectorises.
 pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     out.clear();
     out.extend_from_slice(src);
     if w < 3 || h < 3 || src.len() < w * h {
         return;
     }
+    let n = w - 2;
     for v in 1..h - 1 {
         let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
-        let o = &mut out[v * w..(v + 1) * w];
-        for u in 1..w - 1 {
-            o[u] = median9([up[u - 1], up[u], up[u + 1], mid[u - 1], mid[u], mid[u + 1], dn[u - 1], dn[u], dn[u + 1]]);
+        let o = &mut out[v * w + 1..v * w + 1 + n];
+        let (u0, u1, u2) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
+        let (m0, m1, m2) = (&mid[..n], &mid[1..n + 1], &mid[2..n + 2]);
+        let (d0, d1, d2) = (&dn[..n], &dn[1..n + 1], &dn[2..n + 2]);
+        for i in 0..n {
+            o[i] = median9([u0[i], u1[i], u2[i], m0[i], m1[i], m2[i], d0[i], d1[i], d2[i]]);
         }
     }
 }
 
-/// 3×3 binomial smoothing, borders copied.
+/// 3×3 binomial smoothing, borders copied; shifted row slices (no bounds
+/// checks), the same sum in the same order as [`smooth3_reference`].
 fn smooth3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend_from_slice(src);
+    if w < 3 || h < 3 || src.len() < w * h {
+        return;
+    }
+    let n = w - 2;
+    for v in 1..h - 1 {
+        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
+        let o = &mut out[v * w + 1..v * w + 1 + n];
+        let (u0, u1, u2) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
+        let (m0, m1, m2) = (&mid[..n], &mid[1..n + 1], &mid[2..n + 2]);
+        let (d0, d1, d2) = (&dn[..n], &dn[1..n + 1], &dn[2..n + 2]);
+        for i in 0..n {
+            let s = u0[i] + 2.0 * u1[i] + u2[i] + 2.0 * (m0[i] + 2.0 * m1[i] + m2[i]) + d0[i] + 2.0 * d1[i] + d2[i];
+            o[i] = s / 16.0;
+        }
+    }
+}
+
+/// The plain smoothing (the reference of [`smooth3`]'s proptest).
+#[cfg(test)]
+fn smooth3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     out.clear();
     out.extend_from_slice(src);
     for v in 1..h.saturating_sub(1) {
@@ -519,6 +584,9 @@ fn trimmed_fit(
     Some((el, rms))
 }
 
+/// Rays with a limit stop at this normalised radius of the limiting ellipse.
+const LIMIT_RHO: f64 = 0.97;
+
 /// Which way the intensity steps at an edge, going outwards.
 #[derive(Clone, Copy, PartialEq)]
 enum Step {
@@ -546,6 +614,18 @@ fn ray_edges(
     out: &mut Vec<[f64; 2]>,
 ) {
     out.clear();
+    // The limit's frame once (its rotation's sine and cosine), then ρ² per sample.
+    let lim = limit.map(|l| {
+        let (ls, lc) = l.angle_deg.to_radians().sin_cos();
+        (l.cx, l.cy, lc, ls, 1.0 / l.a, 1.0 / l.b)
+    });
+    let beyond = |x: f64, y: f64| {
+        lim.is_some_and(|(lx, ly, lc, ls, ia, ib)| {
+            let (du, dv) = (x - lx, y - ly);
+            let (p, q) = ((lc * du + ls * dv) * ia, (-ls * du + lc * dv) * ib);
+            p * p + q * q > LIMIT_RHO * LIMIT_RHO
+        })
+    };
     for k in 0..rays {
         let theta = k as f64 * std::f64::consts::TAU / rays as f64;
         let (s, c) = theta.sin_cos();
@@ -557,7 +637,7 @@ fn ray_edges(
         for i in 0..=n {
             let t = ra + i as f64 * ds;
             let (x, y) = (centre[0] + t * c, centre[1] + t * s);
-            if limit.is_some_and(|l| l.rho(x, y) > 0.97) {
+            if beyond(x, y) {
                 break;
             }
             match bilinear(img, w, h, x, y) {
@@ -615,7 +695,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
     params.validate()?;
     check_exposure(img)?;
     let k = img.height().div_ceil(params.work_height).max(1);
-    let (w, h) = reduce(img, k, &mut s.work);
+    let (w, h) = reduce(img, k, &mut s.acc, &mut s.work);
     s.w = w;
     s.h = h;
     if w < MIN_SIDE_PX / 2 || h < MIN_SIDE_PX / 2 {
@@ -936,6 +1016,29 @@ mod median_tests {
     use proptest::prelude::*;
 
     proptest! {
+        #[test]
+        fn reduction_matches_the_reference(
+            vals in proptest::collection::vec(any::<u16>(), 13 * 11),
+            k in 1usize..5,
+        ) {
+            let Ok(img) = GrayImage::new(13, 11, vals) else { return Err(TestCaseError::fail("image")) };
+            let (mut a, mut b, mut acc) = (Vec::new(), Vec::new(), Vec::new());
+            let fast = reduce(&img, k, &mut acc, &mut a);
+            let plain = reduce_reference(&img, k, &mut b);
+            prop_assert_eq!(fast, plain);
+            prop_assert_eq!(a, b);
+        }
+
+        #[test]
+        fn smoothing_matches_the_reference(
+            vals in proptest::collection::vec(0.0f32..255.0, 9 * 6),
+        ) {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            smooth3(&vals, 9, 6, &mut a);
+            smooth3_reference(&vals, 9, 6, &mut b);
+            prop_assert_eq!(a, b);
+        }
+
         #[test]
         fn median_matches_sorting(vals in proptest::collection::vec(0.0f32..255.0, 7 * 5)) {
             let mut out = Vec::new();

@@ -40,6 +40,7 @@ pub struct ReliefScratch {
     vals: [Vec<f32>; BINS],
     all: Vec<f32>,
     mask: Vec<u8>,
+    bins: Vec<u8>,
     stack: Vec<usize>,
     integral: Vec<f64>,
     blocks: Vec<[f64; 3]>,
@@ -127,10 +128,11 @@ impl Frame {
         Self { cx: e.cx, cy: e.cy, c, s, ia: 1.0 / e.a, ib: 1.0 / e.b }
     }
 
-    fn rho(&self, u: f64, v: f64) -> f64 {
+    /// The squared normalised radius (no square root, for band tests).
+    fn rho2(&self, u: f64, v: f64) -> f64 {
         let (du, dv) = (u - self.cx, v - self.cy);
         let (x, y) = ((self.c * du + self.s * dv) * self.ia, (-self.s * du + self.c * dv) * self.ib);
-        (x * x + y * y).sqrt()
+        x * x + y * y
     }
 }
 
@@ -167,13 +169,23 @@ pub(crate) fn relief(
         b.clear();
     }
     let (u0, u1, v0, v1) = bbox(inner, 1.0, w, h);
+    let (bw, bh) = (u1 - u0 + 1, v1 - v0 + 1);
+    // Each box pixel's radial bin (OUTSIDE beyond FUSION_RHO), found once.
+    const OUTSIDE: u8 = u8::MAX;
+    let fusion2 = FUSION_RHO * FUSION_RHO;
+    s.bins.clear();
+    s.bins.resize(bw * bh, OUTSIDE);
     for v in v0..=v1 {
         for u in u0..=u1 {
-            let rho = fi.rho(u as f64, v as f64);
-            if rho < FUSION_RHO {
-                let bin = ((rho / FUSION_RHO) * BINS as f64) as usize;
-                if let Some(b) = s.vals.get_mut(bin.min(BINS - 1)) {
+            let rho2 = fi.rho2(u as f64, v as f64);
+            if rho2 < fusion2 {
+                let bin = ((rho2.sqrt() / FUSION_RHO) * BINS as f64) as usize;
+                let bin = bin.min(BINS - 1);
+                if let Some(b) = s.vals.get_mut(bin) {
                     b.push(px(u, v));
+                }
+                if let Some(c) = s.bins.get_mut((v - v0) * bw + (u - u0)) {
+                    *c = bin as u8;
                 }
             }
         }
@@ -182,24 +194,15 @@ pub(crate) fn relief(
     for (l, b) in level.iter_mut().zip(s.vals.iter_mut()) {
         *l = median(b);
     }
-    let (bw, bh) = (u1 - u0 + 1, v1 - v0 + 1);
     // Troughs, then ridges, over the same box.
     for pass in 0..2 {
         s.mask.clear();
         s.mask.resize(bw * bh, 0);
-        for v in v0..=v1 {
-            for u in u0..=u1 {
-                let rho = fi.rho(u as f64, v as f64);
-                if rho >= FUSION_RHO {
-                    continue;
-                }
-                let bin = (((rho / FUSION_RHO) * BINS as f64) as usize).min(BINS - 1);
-                let d = px(u, v) - level[bin];
-                let on = if pass == 0 { d < -t } else { d > t };
-                if on && let Some(m) = s.mask.get_mut((v - v0) * bw + (u - u0)) {
-                    *m = 1;
-                }
-            }
+        for (j, (m, &bin)) in s.mask.iter_mut().zip(&s.bins).enumerate() {
+            let Some(&lv) = level.get(usize::from(bin)) else { continue };
+            let d = px(u0 + j % bw, v0 + j / bw) - lv;
+            let on = if pass == 0 { d < -t } else { d > t };
+            *m = u8::from(on);
         }
         let b = blobs(&mut s.mask, bw, bh, &mut s.stack);
         if pass == 0 {
@@ -213,10 +216,11 @@ pub(crate) fn relief(
     }
     s.all.clear();
     let (su0, su1, sv0, sv1) = bbox(outer, SPATTER_BAND[1], w, h);
+    let band2 = [SPATTER_BAND[0] * SPATTER_BAND[0], SPATTER_BAND[1] * SPATTER_BAND[1]];
     for v in (sv0..=sv1).step_by(2) {
         for u in (su0..=su1).step_by(2) {
-            let ro = fo.rho(u as f64, v as f64);
-            if ro > SPATTER_BAND[0] && ro < SPATTER_BAND[1] {
+            let ro = fo.rho2(u as f64, v as f64);
+            if ro > band2[0] && ro < band2[1] {
                 s.all.push(px(u, v));
             }
         }
@@ -243,8 +247,8 @@ pub(crate) fn relief(
     for v in 0..bh2 {
         for u in 0..bw2 {
             let (x, y) = ((su0 + u) as f64, (sv0 + v) as f64);
-            let ro = fo.rho(x, y);
-            if !(ro > SPATTER_BAND[0] && ro < SPATTER_BAND[1]) {
+            let ro = fo.rho2(x, y);
+            if !(ro > band2[0] && ro < band2[1]) {
                 continue;
             }
             let (a0, a1) = (u.saturating_sub(half), (u + half + 1).min(bw2));
@@ -268,7 +272,7 @@ pub(crate) fn relief(
     for by in 0..h / bs {
         for bx in 0..w / bs {
             let (cx, cy) = ((bx * bs + bs / 2) as f64, (by * bs + bs / 2) as f64);
-            if fo.rho(cx, cy) < SHEET_RHO {
+            if fo.rho2(cx, cy) < SHEET_RHO * SHEET_RHO {
                 continue;
             }
             let mut sum = 0.0;
