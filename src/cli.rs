@@ -33,7 +33,7 @@ impl std::fmt::Display for UsageError {
 
 impl std::error::Error for UsageError {}
 
-fn usage(e: impl std::fmt::Display) -> anyhow::Error {
+pub(crate) fn usage(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::Error::new(UsageError(e.to_string()))
 }
 
@@ -56,6 +56,15 @@ enum Command {
     /// Compare measurements with the truth in a directory.
     #[command(subcommand)]
     Evaluate(EvaluateCommand),
+    /// Train a learned model.
+    #[command(subcommand)]
+    Train(crate::align_cli::TrainCommand),
+    /// Export a trained model to ONNX.
+    #[command(subcommand)]
+    Export(crate::align_cli::ExportCommand),
+    /// Run exported models (ONNX Runtime) on captures.
+    #[command(subcommand)]
+    Infer(crate::align_cli::InferCommand),
     /// Simulate, measure and evaluate end to end.
     Demo(DemoArgs),
 }
@@ -89,7 +98,7 @@ struct SimulateArgs {
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default)]
-enum OutputFormat {
+pub(crate) enum OutputFormat {
     /// Aligned columns.
     #[default]
     Table,
@@ -214,6 +223,8 @@ enum EvaluateCommand {
         #[arg(long, value_enum, default_value_t)]
         format: OutputFormat,
     },
+    /// Evaluate the alignment CNN on labelled captures and write an HTML report.
+    Align(crate::align_cli::EvaluateAlignArgs),
 }
 
 #[derive(Debug, Args)]
@@ -271,6 +282,10 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(if report.failed() > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
         }
+        Command::Evaluate(EvaluateCommand::Align(a)) => crate::align_cli::evaluate_cmd(&a),
+        Command::Train(c) => crate::align_cli::train_cmd(&c),
+        Command::Export(c) => crate::align_cli::export_cmd(&c),
+        Command::Infer(c) => crate::align_cli::infer_cmd(&c),
         Command::Demo(a) => demo(&a),
     }
 }
@@ -361,6 +376,10 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
         }
         writeln!(out)?;
     }
+    drop(out);
+    let joints = [a.out.join("joint-shift0"), a.out.join("joint-shift1")];
+    crate::align_cli::demo_align(&a.out, a.count, a.seed, &joints)?;
+    let mut out = std::io::stdout().lock();
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", display(&a.out.join("bead-shift0")))?;
     Ok(ExitCode::SUCCESS)
 }

@@ -1,5 +1,6 @@
 //! The `weldsight` command line: parses arguments and calls into the crates.
 
+mod align_cli;
 mod cli;
 mod evaluate;
 

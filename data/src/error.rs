@@ -56,6 +56,14 @@ pub enum DataError {
         /// What is wrong and what was expected.
         problem: String,
     },
+    /// A capture whose content the algorithm cannot use (no stripe, no joint).
+    #[error("{}: {source}", path.display())]
+    Features {
+        /// The capture.
+        path: PathBuf,
+        /// The algorithm's error, which names what was not found.
+        source: features::FeatureError,
+    },
     /// An image could not be encoded for writing.
     #[error("cannot encode image {}: {problem}", path.display())]
     Encode {

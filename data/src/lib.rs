@@ -1,6 +1,7 @@
 //! weldsight's data on disk: calibration files, captures and their sidecars,
 //! datasets, laser-profile CSVs, and the capture simulator (FORMATS.md).
 
+pub mod align;
 pub mod calib;
 pub mod capture;
 pub mod dataset;

@@ -224,7 +224,7 @@ pub fn measure_joint(
 
 /// Index of the last point of the left plate: the split where one quadratic
 /// wall plus a step leaves the least squared residual.
-fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Result<usize> {
+pub(crate) fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Result<usize> {
     let n = points.len();
     let s0 = points.iter().map(|q| q.s).sum::<f64>() / n as f64;
     // Prefix sums of 1, x, x², x³, x⁴, y, xy, x²y, y² (x centred, y = height up).
@@ -266,7 +266,7 @@ fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Result<usize> {
 /// Moves the split into the widest stripe gap within [`SNAP_COLUMNS`] of it:
 /// the least-squares split can land a few columns off an open joint, where
 /// the rounded plate edges bend the stripe.
-fn snap_to_gap(points: &[SectionPoint], split: usize) -> usize {
+pub(crate) fn snap_to_gap(points: &[SectionPoint], split: usize) -> usize {
     let split_u = points.get(split).map_or(0.0, |q| q.u);
     let mut best = (1.5, split);
     for (i, pair) in points.windows(2).enumerate() {
@@ -380,7 +380,7 @@ fn shared_wall_step(
 }
 
 /// Solves a symmetric positive-definite 4×4 system by Cholesky.
-fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
+pub(crate) fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
     let mut l = [[0.0f64; 4]; 4];
     for i in 0..4 {
         for j in 0..=i {

@@ -6,6 +6,7 @@
 //! polynomials), [`camera`] (projection, distortion, triangulation, hand-eye),
 //! and one module per inspection method ([`bead`], [`butt_joint`], [`profile`]).
 
+pub mod align_input;
 pub mod bead;
 pub mod butt_joint;
 pub mod camera;

@@ -30,4 +30,21 @@ pub enum InferError {
         /// Kind in the sidecar.
         found: &'static str,
     },
+    /// A model file or its metadata cannot be used.
+    #[error(transparent)]
+    Model(#[from] models::ModelError),
+    /// The ONNX Runtime library cannot be found or loaded.
+    #[error("ONNX Runtime library: {0}")]
+    OrtLibrary(String),
+    /// ONNX Runtime refused a model or a run.
+    #[error("ONNX Runtime: {0}")]
+    Ort(String),
+    /// A model whose input is not what the preprocessing produces.
+    #[error("model {path}: {problem}")]
+    ModelShape {
+        /// The model file.
+        path: PathBuf,
+        /// The shapes found and expected.
+        problem: String,
+    },
 }

@@ -2,9 +2,11 @@
 //! capture (decode, calibration, method, decision) and the result records
 //! they print (FORMATS.md §4).
 
+pub mod align;
 mod error;
 pub mod measure;
 pub mod record;
+pub mod vessel;
 
 pub use error::InferError;
 

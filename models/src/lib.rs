@@ -1,3 +1,15 @@
-//! weldsight's learned models: the alignment CNN (Burn, behind a feature) and
-//! the fuzzy SVM ensemble arrive with their issues. The crate holds nothing
-//! yet, so that the workspace layout of ARCHITECTURE.md is in place.
+//! weldsight's learned models: the alignment CNN of Cruz et al. (2020) in
+//! Burn (behind the `burn` feature: training and ONNX export), and the
+//! metadata that travels inside its exported ONNX file (always available, so
+//! that the runtime can read a model without compiling Burn).
+
+#[cfg(feature = "burn")]
+pub mod align_cnn;
+pub mod align_meta;
+mod error;
+pub mod onnx_props;
+
+pub use error::ModelError;
+
+/// Result type of this crate.
+pub type Result<T> = std::result::Result<T, ModelError>;

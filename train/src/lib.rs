@@ -1,5 +1,14 @@
-//! weldsight's training and evaluation. For now: accuracy of measurements
-//! against ground truth (the figures `weldsight evaluate measure` prints);
-//! the training loops of the learned models arrive with their issues.
+//! weldsight's training and evaluation: accuracy of measurements against
+//! ground truth (the figures `weldsight evaluate measure` prints), and the
+//! alignment CNN's training loop ([`align`]) and evaluation report
+//! ([`report`]).
 
+pub mod align;
+mod error;
 pub mod metrics;
+pub mod report;
+
+pub use error::TrainError;
+
+/// Result type of this crate's fallible functions.
+pub type Result<T> = std::result::Result<T, TrainError>;

@@ -1,0 +1,372 @@
+//! The input image of the alignment CNN (Cruz et al. 2020, §2.1–2.2): the
+//! laser stripe of a butt joint reduced to a one-pixel line and drawn into a
+//! small image that the CNN classifies as aligned or misaligned.
+//!
+//! The paper binarizes (Bradley–Roth), keeps the biggest object, thins the
+//! line to one pixel per column and feeds the 320×480 binary image to the
+//! CNN. Two things of that chain lose the answer: at an open joint the stripe
+//! splits in two and "biggest object" drops one plate with its step, and a
+//! one-pixel line shrunk to a small input loses the sub-pixel position that
+//! carries a 1 mm step (a few pixels at 640 wide). Here, instead:
+//!
+//! 1. the stripe centre per column: weldsight's sub-pixel ridge centre
+//!    ([`crate::stripe::centre`], default) or the paper's one-pixel line
+//!    ([`crate::stripe::one_pixel`], [`StripeSource::Paper`]); both plates
+//!    are kept, never only the largest object;
+//! 2. the centres are triangulated into the cross-section (mm, from the
+//!    calibration: the input means the same millimetres on every sensor);
+//! 3. the joint is the split of the section where one wall plus a step fits
+//!    best (as [`crate::butt_joint`]), and the window is centred on it;
+//! 4. the wall (offset, slope, curvature; fitted jointly with a step term, so
+//!    that the step does not tilt it) is subtracted, and the level is centred
+//!    between the two plates: the plates lie flat, each at its own height;
+//! 5. the points are drawn as a one-pixel line in a [`INPUT_ROWS`]×[`INPUT_COLS`]
+//!    image, each point a Gaussian of [`LINE_SIGMA_ROWS`] rows in its column:
+//!    the line's row is sub-pixel, read from the intensity profile of the
+//!    column, so the step survives the small input. Columns without stripe
+//!    (the root opening, dropouts) stay black.
+//!
+//! Contract: the image is row-major, `rows × cols` values in `[0, 1]`; row
+//! pitch [`ROW_PITCH_MM`] (up = higher, toward the camera), column pitch
+//! [`COL_PITCH_MM`], centred on the joint. A 1 mm step is 4 rows. Errors:
+//! `NotFound` when the stripe has too few points or does not split into two
+//! plates, `Param` for bad parameters. All buffers are reused across frames.
+
+use crate::butt_joint::{best_split, snap_to_gap, solve4};
+use crate::image::{BradleyRoth, GrayImage};
+use crate::section::{SectionPoint, StripeGeometry, despike, project_to_section, stripe_direction, triangulate};
+use crate::stripe::one_pixel::{OnePixelScratch, paper_stripe};
+use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
+use crate::{FeatureError, Result};
+
+/// Rows of the input image (16 × 0.25 mm: ±2 mm around the level between the plates).
+pub const INPUT_ROWS: usize = 16;
+/// Columns of the input image (32 × 0.75 mm: ±12 mm around the joint).
+pub const INPUT_COLS: usize = 32;
+/// Height of one row (mm).
+pub const ROW_PITCH_MM: f64 = 0.25;
+/// Width of one column across the joint (mm).
+pub const COL_PITCH_MM: f64 = 0.75;
+/// Standard deviation of the drawn line (rows): wide enough that its row is
+/// read to a small fraction of a row from the column's intensity profile.
+pub const LINE_SIGMA_ROWS: f64 = 0.8;
+/// Points this close (mm) to a plate edge are left out of the wall fit (edge rounding).
+pub const EDGE_MARGIN_MM: f64 = 0.6;
+/// Fewest triangulated stripe points.
+const MIN_POINTS: usize = 80;
+/// Fewest points per plate in the wall fit.
+const MIN_FIT_POINTS: usize = 12;
+/// Reweighting passes of the wall fit (points beyond [`OUTLIER_SCALES`] robust scales drop out).
+const FIT_PASSES: usize = 3;
+/// Residual, in robust scales, beyond which a point leaves the wall fit.
+const OUTLIER_SCALES: f64 = 3.0;
+/// Smallest robust scale of the wall fit (mm): the sub-pixel noise floor.
+const MIN_SCALE_MM: f64 = 0.005;
+
+/// Which stripe extractor feeds the input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StripeSource {
+    /// weldsight's sub-pixel ridge centre (default).
+    #[default]
+    Robust,
+    /// The paper's chain: Bradley–Roth, biggest object, one pixel per column.
+    Paper,
+}
+
+impl StripeSource {
+    /// `robust` or `paper`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Robust => "robust",
+            Self::Paper => "paper",
+        }
+    }
+
+    /// Parses [`Self::as_str`].
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "robust" => Some(Self::Robust),
+            "paper" => Some(Self::Paper),
+            _ => None,
+        }
+    }
+}
+
+/// Parameters of [`align_input`]; defaults are the constants above.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AlignInputParams {
+    /// Rows of the image.
+    pub rows: usize,
+    /// Columns of the image.
+    pub cols: usize,
+    /// Row pitch (mm).
+    pub row_pitch_mm: f64,
+    /// Column pitch (mm).
+    pub col_pitch_mm: f64,
+    /// Line width, standard deviation in rows.
+    pub line_sigma_rows: f64,
+    /// Stripe extractor.
+    pub source: StripeSource,
+    /// Ridge parameters of the robust extractor.
+    pub ridge: RidgeParams,
+    /// Threshold of the paper's extractor.
+    pub bradley_roth: BradleyRoth,
+}
+
+impl Default for AlignInputParams {
+    fn default() -> Self {
+        Self {
+            rows: INPUT_ROWS,
+            cols: INPUT_COLS,
+            row_pitch_mm: ROW_PITCH_MM,
+            col_pitch_mm: COL_PITCH_MM,
+            line_sigma_rows: LINE_SIGMA_ROWS,
+            source: StripeSource::Robust,
+            ridge: RidgeParams::default(),
+            bradley_roth: BradleyRoth { bright: true, ..BradleyRoth::default() },
+        }
+    }
+}
+
+impl AlignInputParams {
+    /// Checks the ranges.
+    pub fn validate(&self) -> Result<()> {
+        if !(4..=512).contains(&self.rows) || !(4..=512).contains(&self.cols) {
+            return Err(FeatureError::param(
+                "rows/cols",
+                format!("expected 4..=512 each, got {}x{}", self.rows, self.cols),
+            ));
+        }
+        for (name, v) in [("row_pitch_mm", self.row_pitch_mm), ("col_pitch_mm", self.col_pitch_mm)] {
+            if !(v > 0.0 && v <= 10.0) {
+                return Err(FeatureError::param(name, format!("expected (0, 10] mm, got {v}")));
+            }
+        }
+        if !(self.line_sigma_rows >= 0.25 && self.line_sigma_rows <= 4.0) {
+            return Err(FeatureError::param(
+                "line_sigma_rows",
+                format!("expected [0.25, 4] rows, got {}", self.line_sigma_rows),
+            ));
+        }
+        self.ridge.validate()
+    }
+
+    /// Values in one image.
+    pub fn len(&self) -> usize {
+        self.rows * self.cols
+    }
+
+    /// True for a zero-sized image (never, once validated).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// What [`align_input`] found besides the image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignFrame {
+    /// Joint column in the image (px).
+    pub joint_u: f64,
+    /// Stripe points drawn into the input.
+    pub points: usize,
+}
+
+/// Buffers reused across frames.
+#[derive(Debug, Clone, Default)]
+pub struct AlignScratch {
+    stripe: Stripe,
+    stripe_scratch: StripeScratch,
+    one_pixel: OnePixelScratch,
+    rows: Vec<Option<usize>>,
+    centres: Vec<Option<f64>>,
+    points: Vec<SectionPoint>,
+    xy: Vec<[f64; 2]>,
+    spike: Vec<f64>,
+    moments: Vec<[f64; 9]>,
+    weights: Vec<f64>,
+    resid: Vec<f64>,
+    count: Vec<f32>,
+}
+
+impl AlignScratch {
+    /// Empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// Draws the CNN input of one capture into `out` (`rows × cols`, row-major).
+pub fn align_input(
+    img: &GrayImage,
+    geo: &StripeGeometry,
+    p: &AlignInputParams,
+    s: &mut AlignScratch,
+    out: &mut [f32],
+) -> Result<AlignFrame> {
+    p.validate()?;
+    if out.len() != p.len() {
+        return Err(FeatureError::param("out", format!("expected {} values, got {}", p.len(), out.len())));
+    }
+    geo.check_size(img.width(), img.height())?;
+    match p.source {
+        StripeSource::Robust => {
+            extract_stripe(img, &p.ridge, &mut s.stripe_scratch, &mut s.stripe)?;
+            triangulate(&s.stripe.centres, geo, &mut s.points);
+        }
+        StripeSource::Paper => {
+            paper_stripe(img, &p.bradley_roth, &mut s.one_pixel, &mut s.rows)?;
+            s.centres.clear();
+            s.centres.extend(s.rows.iter().map(|r| r.map(|v| v as f64)));
+            triangulate(&s.centres, geo, &mut s.points);
+        }
+    }
+    if s.points.len() < MIN_POINTS {
+        return Err(FeatureError::not_found(
+            "laser stripe",
+            format!("only {} stripe points triangulated, expected at least {MIN_POINTS}", s.points.len()),
+        ));
+    }
+    let dir = stripe_direction(&s.points, &mut s.xy)
+        .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
+    project_to_section(&mut s.points, &dir);
+    despike(&mut s.points, &mut s.spike);
+    let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
+    let (Some(last_l), Some(first_r)) = (s.points.get(split), s.points.get(split + 1)) else {
+        return Err(FeatureError::not_found("butt joint", "the stripe does not split into two plates"));
+    };
+    let (edge_l, edge_r) = (last_l.s, first_r.s);
+    let joint_s = 0.5 * (edge_l + edge_r);
+    let joint_u = 0.5 * (last_l.u + first_r.u);
+    let half = 0.5 * p.cols as f64 * p.col_pitch_mm;
+    let (wall, step) = wall_fit(&s.points, joint_s, [edge_l, edge_r], half, &mut s.weights, &mut s.resid)?;
+    // Draw: left plate at −step/2, right at +step/2 after the wall is removed.
+    out.fill(0.0);
+    s.count.clear();
+    s.count.resize(p.cols, 0.0);
+    let centre_row = 0.5 * p.rows as f64 - 0.5;
+    let inv2s2 = 1.0 / (2.0 * p.line_sigma_rows * p.line_sigma_rows);
+    let reach = (3.0 * p.line_sigma_rows).ceil() as isize;
+    let mut drawn = 0;
+    for q in &s.points {
+        let x = q.s - joint_s;
+        let c = ((x + half) / p.col_pitch_mm).floor();
+        if !(c >= 0.0 && c < p.cols as f64) {
+            continue;
+        }
+        let c = c as usize;
+        // Levelled height: the wall removed, the level halfway between the plates.
+        let y = -q.z - (wall[0] + wall[1] * x + wall[2] * x * x) - 0.5 * step;
+        let r0 = (centre_row - y / p.row_pitch_mm).clamp(0.0, p.rows as f64 - 1.0);
+        let base = r0.round() as isize;
+        for dr in -reach..=reach {
+            let r = base + dr;
+            if r < 0 || r >= p.rows as isize {
+                continue;
+            }
+            let d = r as f64 - r0;
+            if let Some(v) = out.get_mut(r as usize * p.cols + c) {
+                *v += (-(d * d) * inv2s2).exp() as f32;
+            }
+        }
+        if let Some(n) = s.count.get_mut(c) {
+            *n += 1.0;
+        }
+        drawn += 1;
+    }
+    for row in out.chunks_exact_mut(p.cols) {
+        for (v, n) in row.iter_mut().zip(&s.count) {
+            if *n > 0.0 {
+                *v /= n;
+            }
+        }
+    }
+    Ok(AlignFrame { joint_u, points: drawn })
+}
+
+/// Robust least squares of `h = a + b·x + c·x² + m·[right plate]` over the
+/// window `|x| ≤ half` (x from the joint), away from the plate edges; returns
+/// `[a, b, c]` and the step `m`. A right-plate point has `s > joint`.
+fn wall_fit(
+    points: &[SectionPoint],
+    joint_s: f64,
+    edges: [f64; 2],
+    half: f64,
+    weights: &mut Vec<f64>,
+    resid: &mut Vec<f64>,
+) -> Result<([f64; 3], f64)> {
+    weights.clear();
+    let mut counts = [0usize; 2];
+    for q in points {
+        let x = q.s - joint_s;
+        let keep = x.abs() <= half && (q.s < edges[0] - EDGE_MARGIN_MM || q.s > edges[1] + EDGE_MARGIN_MM);
+        if keep {
+            counts[usize::from(q.s > joint_s)] += 1;
+        }
+        weights.push(if keep { 1.0 } else { 0.0 });
+    }
+    if counts[0] < MIN_FIT_POINTS || counts[1] < MIN_FIT_POINTS {
+        return Err(FeatureError::not_found(
+            "butt joint",
+            format!("plates with {} and {} points in the window, expected {MIN_FIT_POINTS} each", counts[0], counts[1]),
+        ));
+    }
+    let mut beta = [0.0; 4];
+    for pass in 0..FIT_PASSES {
+        let mut a = [[0.0; 4]; 4];
+        let mut b = [0.0; 4];
+        for (q, &w) in points.iter().zip(weights.iter()) {
+            if w == 0.0 {
+                continue;
+            }
+            let x = q.s - joint_s;
+            let t = [1.0, x, x * x, if q.s > joint_s { 1.0 } else { 0.0 }];
+            for i in 0..4 {
+                b[i] += w * t[i] * -q.z;
+                for j in 0..4 {
+                    a[i][j] += w * t[i] * t[j];
+                }
+            }
+        }
+        beta = solve4(a, b).ok_or_else(|| FeatureError::not_found("butt joint", "the wall fit is singular"))?;
+        if pass + 1 == FIT_PASSES {
+            break;
+        }
+        resid.clear();
+        for (q, &w) in points.iter().zip(weights.iter()) {
+            if w > 0.0 {
+                resid.push((model(&beta, q, joint_s) + q.z).abs());
+            }
+        }
+        resid.sort_by(f64::total_cmp);
+        let mad = resid.get(resid.len() / 2).copied().unwrap_or(0.0);
+        let cut = OUTLIER_SCALES * (1.4826 * mad).max(MIN_SCALE_MM);
+        for (q, w) in points.iter().zip(weights.iter_mut()) {
+            let x = q.s - joint_s;
+            let in_window = x.abs() <= half && (q.s < edges[0] - EDGE_MARGIN_MM || q.s > edges[1] + EDGE_MARGIN_MM);
+            *w = if in_window && (model(&beta, q, joint_s) + q.z).abs() <= cut { 1.0 } else { 0.0 };
+        }
+    }
+    if !beta.iter().all(|v| v.is_finite()) {
+        return Err(FeatureError::not_found("butt joint", "the wall fit did not converge"));
+    }
+    Ok(([beta[0], beta[1], beta[2]], beta[3]))
+}
+
+fn model(beta: &[f64; 4], q: &SectionPoint, joint_s: f64) -> f64 {
+    let x = q.s - joint_s;
+    beta[0] + beta[1] * x + beta[2] * x * x + if q.s > joint_s { beta[3] } else { 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejects_a_wrong_output_length() {
+        let p = AlignInputParams::default();
+        assert!(p.validate().is_ok());
+        assert_eq!(p.len(), INPUT_ROWS * INPUT_COLS);
+        let bad = AlignInputParams { line_sigma_rows: 0.0, ..AlignInputParams::default() };
+        assert!(bad.validate().is_err());
+    }
+}
