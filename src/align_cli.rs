@@ -416,23 +416,45 @@ pub fn ensure_ort_library() -> Result<PathBuf> {
     Ok(find_ort_library(None)?)
 }
 
+/// Sensors (simulation seeds) of the demo's training set.
+const DEMO_SENSORS: u64 = 4;
+
 /// The demo's part: simulate a training set, train, export, classify the
 /// demo's held-out joint sets and write their reports. `count` scales it.
 pub fn demo_align(out_dir: &Path, count: usize, seed: u64, joint_sets: &[PathBuf]) -> Result<()> {
     let mut o = std::io::stdout().lock();
     let lib = ensure_ort_library()?;
     writeln!(o, "== alignment CNN (ONNX Runtime library {})", lib.display())?;
-    let n_train = (count * 40).clamp(60, 4000);
+    // Several simulated sensors (one per seed) so that the model does not
+    // learn one calibration's look; one manifest over all of them.
+    let n_train = (count * 20).clamp(60, 2000);
     let train_dir = out_dir.join("align-train");
-    let req = data::sim::SimRequest {
-        scene: data::sim::Scene::ButtJoint,
-        count: n_train,
-        seed: seed + 100,
-        shift: 0,
-        out: train_dir.clone(),
-    };
-    data::sim::simulate(&req).with_context(|| format!("simulating {}", train_dir.display()))?;
-    writeln!(o, "simulated {n_train} training captures (shift 0, seed {}) in {}", seed + 100, train_dir.display())?;
+    std::fs::create_dir_all(&train_dir).with_context(|| format!("creating {}", train_dir.display()))?;
+    let mut manifest = String::from("path,label,split\n");
+    for k in 0..DEMO_SENSORS {
+        let part = format!("sensor{k}");
+        let req = data::sim::SimRequest {
+            scene: data::sim::Scene::ButtJoint,
+            count: n_train / DEMO_SENSORS as usize,
+            seed: seed + 100 + k,
+            shift: 0,
+            out: train_dir.join(&part),
+        };
+        let sim = data::sim::simulate(&req).with_context(|| format!("simulating {}", req.out.display()))?;
+        for c in &sim.captures {
+            let label = load_sidecar(c)?.and_then(|s| s.joint_truth()).map(|t| t.label).unwrap_or_default();
+            let name = c.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            manifest.push_str(&format!("{part}/{name},{label},train\n"));
+        }
+    }
+    std::fs::write(train_dir.join("manifest.csv"), manifest)?;
+    writeln!(
+        o,
+        "simulated {n_train} training captures (shift 0, {DEMO_SENSORS} sensors, seeds {}..{}) in {}",
+        seed + 100,
+        seed + 99 + DEMO_SENSORS,
+        train_dir.display()
+    )?;
     let model_dir = out_dir.join("align-model");
     let small = count < 100;
     let p = AlignTrainParams {

@@ -162,7 +162,7 @@ fn burn_ort_and_onnxruntime_python_agree() -> TestResult {
     let py: Value = serde_json::from_slice(&o.stdout)?;
     let p_py: Vec<f64> = py["p"].as_array().ok_or("p")?.iter().filter_map(Value::as_f64).collect();
     assert_eq!(p_py.len(), batch);
-    assert_eq!(py["meta"]["weldsight.input_shape"], "1,16,32", "{py}");
+    assert_eq!(py["meta"]["weldsight.input_shape"], "1,32,16", "{py}");
     assert!(py["shape"][0].is_string(), "batch axis should be symbolic: {py}");
     let mut worst = 0.0f64;
     for ((&a, &b), &c) in p_burn.iter().zip(&p_ort).zip(&p_py) {
@@ -235,7 +235,7 @@ fn bad_models_and_libraries_give_clear_errors() -> TestResult {
     assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
     assert!(stderr(&o).contains("not an ONNX model") && stderr(&o).contains("notes.onnx"), "{}", describe(&o));
     // Another input shape: a model exported with 8 rows but metadata saying 16.
-    // Another input shape: a graph with 8 input rows under the metadata of the 16-row model.
+    // Another input shape: a graph with 8 input rows under the metadata of the 32-row model.
     let device = Device::flex();
     let (_, _, meta) = models::align_cnn::load_bundle(&f.model_dir, &device)?;
     let cfg = models::align_cnn::AlignCnnConfig::new().with_rows(8);
@@ -244,7 +244,7 @@ fn bad_models_and_libraries_give_clear_errors() -> TestResult {
     std::fs::write(&shaped, &bytes)?;
     let o = run(&["infer", "align", "--model", &s(&shaped), &s(&capture)])?;
     assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
-    assert!(stderr(&o).contains("expected [batch, 1, 16, 32]"), "{}", describe(&o));
+    assert!(stderr(&o).contains("expected [batch, 1, 32, 16]"), "{}", describe(&o));
     // Missing library, and a file that is not a library.
     let o =
         run(&["infer", "align", "--model", &s(&f.onnx), "--ort-lib", "/nonexistent/libonnxruntime.so", &s(&capture)])?;

@@ -112,7 +112,7 @@ mod tests {
             wr / w
         };
         // Rows grow downward; the right plate higher means a smaller row.
-        (mean_row(4..p.cols / 2 - 3) - mean_row(p.cols / 2 + 3..p.cols - 4)) * p.row_pitch_mm
+        (mean_row(2..p.cols / 2 - 1) - mean_row(p.cols / 2 + 1..p.cols - 2)) * p.row_pitch_mm
     }
 
     #[test]

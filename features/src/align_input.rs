@@ -28,7 +28,7 @@
 //!
 //! Contract: the image is row-major, `rows × cols` values in `[0, 1]`; row
 //! pitch [`ROW_PITCH_MM`] (up = higher, toward the camera), column pitch
-//! [`COL_PITCH_MM`], centred on the joint. A 1 mm step is 4 rows. Errors:
+//! [`COL_PITCH_MM`], centred on the joint. A 1 mm step is 8 rows. Errors:
 //! `NotFound` when the stripe has too few points or does not split into two
 //! plates, `Param` for bad parameters. All buffers are reused across frames.
 
@@ -39,17 +39,19 @@ use crate::stripe::one_pixel::{OnePixelScratch, paper_stripe};
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
 
-/// Rows of the input image (16 × 0.25 mm: ±2 mm around the level between the plates).
-pub const INPUT_ROWS: usize = 16;
-/// Columns of the input image (32 × 0.75 mm: ±12 mm around the joint).
-pub const INPUT_COLS: usize = 32;
-/// Height of one row (mm).
-pub const ROW_PITCH_MM: f64 = 0.25;
+/// Rows of the input image (32 × 0.125 mm: ±2 mm around the level between the plates).
+pub const INPUT_ROWS: usize = 32;
+/// Columns of the input image (16 × 1.5 mm: ±12 mm around the joint). The
+/// plates are flat once the wall is removed, so columns can be wide; rows
+/// carry the step and are fine.
+pub const INPUT_COLS: usize = 16;
+/// Height of one row (mm): a 1 mm step is 8 rows.
+pub const ROW_PITCH_MM: f64 = 0.125;
 /// Width of one column across the joint (mm).
-pub const COL_PITCH_MM: f64 = 0.75;
+pub const COL_PITCH_MM: f64 = 1.5;
 /// Standard deviation of the drawn line (rows): wide enough that its row is
 /// read to a small fraction of a row from the column's intensity profile.
-pub const LINE_SIGMA_ROWS: f64 = 0.8;
+pub const LINE_SIGMA_ROWS: f64 = 1.0;
 /// Points this close (mm) to a plate edge are left out of the wall fit (edge rounding).
 pub const EDGE_MARGIN_MM: f64 = 0.6;
 /// Fewest triangulated stripe points.
@@ -142,7 +144,7 @@ impl AlignInputParams {
                 return Err(FeatureError::param(name, format!("expected (0, 10] mm, got {v}")));
             }
         }
-        if !(self.line_sigma_rows >= 0.25 && self.line_sigma_rows <= 4.0) {
+        if !(0.25..=4.0).contains(&self.line_sigma_rows) {
             return Err(FeatureError::param(
                 "line_sigma_rows",
                 format!("expected [0.25, 4] rows, got {}", self.line_sigma_rows),
@@ -250,7 +252,7 @@ pub fn align_input(
     for q in &s.points {
         let x = q.s - joint_s;
         let c = ((x + half) / p.col_pitch_mm).floor();
-        if !(c >= 0.0 && c < p.cols as f64) {
+        if !(0.0..p.cols as f64).contains(&c) {
             continue;
         }
         let c = c as usize;
@@ -260,7 +262,7 @@ pub fn align_input(
         let base = r0.round() as isize;
         for dr in -reach..=reach {
             let r = base + dr;
-            if r < 0 || r >= p.rows as isize {
+            if !(0..p.rows as isize).contains(&r) {
                 continue;
             }
             let d = r as f64 - r0;

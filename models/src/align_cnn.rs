@@ -4,14 +4,16 @@
 //!
 //! Input size and model size: the paper's 320×480 input gives a flatten of
 //! 64·160·240 ≈ 2.5 M values and ≈ 315 M weights in the first dense layer.
-//! Here the input is the 16×32 stripe image of [`features::align_input`]-style
+//! Here the input is the 32×16 stripe image of weldsight's `align_input`
 //! preprocessing (the joint window in millimetres, sub-pixel line): the
-//! flatten is 64·8·16 = 8192, the whole model ≈ 1.05 M weights, 4.2 MB in
+//! flatten is 64·16·8 = 8192, the whole model ≈ 1.05 M weights, 4.2 MB in
 //! f32 (≤ 5 MB), and an Adam step at batch 32 takes milliseconds instead of
 //! the ≈ 0.8 s of a 1×64×96 input. The trade-off: the window sees ±12 mm
-//! around the joint at 0.75 mm per column and ±2 mm of height at 0.25 mm per
-//! row; the step is read from the line's intensity profile (sub-pixel), and
-//! steps beyond ±2 mm are drawn at the border rows (still plainly misaligned).
+//! around the joint at 1.5 mm per column (the levelled plates are flat, so
+//! little is lost across) and ±2 mm of height at 0.125 mm per row (a 1 mm
+//! step is 8 rows, read to a fraction of a row from the line's intensity
+//! profile); plates beyond ±2 mm of the middle level (steps over 4 mm) are
+//! drawn at the border rows, still plainly misaligned.
 //!
 //! ONNX: [`AlignCnn::probabilities`] is the exported graph. burn-onnx refuses
 //! `softmax` (and `max_dim`, `mean_dim`, `clamp`), so the softmax is written
@@ -44,14 +46,14 @@ pub const WEIGHTS_FILE: &str = "model.bpk";
 /// File of the metadata in a model directory.
 pub const META_FILE: &str = "meta.json";
 
-/// The network's hyper-parameters (defaults: the paper's layers on a 16×32 input).
+/// The network's hyper-parameters (defaults: the paper's layers on a 32×16 input).
 #[derive(Config, Debug, PartialEq)]
 pub struct AlignCnnConfig {
     /// Input rows.
-    #[config(default = 16)]
+    #[config(default = 32)]
     pub rows: usize,
     /// Input columns.
-    #[config(default = 32)]
+    #[config(default = 16)]
     pub cols: usize,
     /// Convolution filters (the paper: 64).
     #[config(default = 64)]
@@ -197,7 +199,7 @@ mod tests {
     #[test]
     fn default_model_is_under_five_megabytes() {
         let c = AlignCnnConfig::new();
-        assert_eq!(c.flatten_len(), 64 * 8 * 16);
+        assert_eq!(c.flatten_len(), 64 * 16 * 8);
         assert!(c.parameters() * 4 <= 5_000_000, "{} parameters", c.parameters());
     }
 
@@ -207,7 +209,7 @@ mod tests {
         device.seed(7);
         let c = AlignCnnConfig::new();
         let m = c.init(&device).valid();
-        let x = Tensor::<4>::random([4, 1, 16, 32], burn::tensor::Distribution::Default, &device);
+        let x = Tensor::<4>::random([4, 1, 32, 16], burn::tensor::Distribution::Default, &device);
         let p = m.probabilities(x).into_data();
         let v = p.as_slice::<f32>().map_err(|e| ModelError::Backend { what: "read", problem: format!("{e:?}") })?;
         assert_eq!(v.len(), 8);

@@ -148,11 +148,11 @@ mod tests {
 
     fn meta() -> AlignMeta {
         AlignMeta {
-            rows: 16,
-            cols: 32,
-            row_pitch_mm: 0.25,
-            col_pitch_mm: 0.75,
-            line_sigma_rows: 0.8,
+            rows: 32,
+            cols: 16,
+            row_pitch_mm: 0.125,
+            col_pitch_mm: 1.5,
+            line_sigma_rows: 1.0,
             stripe_source: "robust".into(),
             input_mean: 0.05,
             input_std: 0.2,

@@ -277,7 +277,7 @@ fn augment(src: &[f32], dst: &mut [f32], rows: usize, cols: usize, rng: &mut Cha
     for r in 0..rows {
         for c in 0..cols {
             let (sr, sc) = (r as isize - dr, c as isize - dc);
-            let v = if sr < 0 || sc < 0 || sr >= rows as isize || sc >= cols as isize {
+            let v = if !(0..rows as isize).contains(&sr) || !(0..cols as isize).contains(&sc) {
                 0.0
             } else {
                 src.get(sr as usize * cols + sc as usize).copied().unwrap_or(0.0)
