@@ -70,7 +70,7 @@ impl AlignCnnConfig {
     /// Checks the sizes: even input sides (2×2 pooling), at least 4 each.
     pub fn validate(&self) -> crate::Result<()> {
         let bad = |key: &str, problem: String| ModelError::Metadata { key: key.into(), problem };
-        if self.rows < 4 || self.cols < 4 || self.rows % 2 != 0 || self.cols % 2 != 0 {
+        if self.rows < 4 || self.cols < 4 || !self.rows.is_multiple_of(2) || !self.cols.is_multiple_of(2) {
             return Err(bad("rows/cols", format!("expected even sides ≥ 4, got {}x{}", self.rows, self.cols)));
         }
         if self.filters == 0 || self.hidden == 0 {

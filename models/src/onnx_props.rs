@@ -56,8 +56,11 @@ fn get_varint(bytes: &[u8], at: &mut usize) -> Option<u64> {
     None
 }
 
-/// One top-level field: number and, for length-delimited fields, the payload.
-fn fields(bytes: &[u8]) -> Option<Vec<(u64, Option<&[u8]>)>> {
+/// A field: its number and, for length-delimited fields, the payload.
+type Field<'a> = (u64, Option<&'a [u8]>);
+
+/// The fields of one message, in order.
+fn fields(bytes: &[u8]) -> Option<Vec<Field<'_>>> {
     let mut at = 0;
     let mut out = Vec::new();
     while at < bytes.len() {

@@ -147,8 +147,13 @@ pub fn base64(bytes: &[u8]) -> String {
     out
 }
 
+/// A named, coloured series of `(x, y)` points.
+type Series<'a> = (&'a str, &'a str, Vec<(f64, f64)>);
+/// A named, coloured series of bar heights (`None`: no bar).
+type Bars<'a> = (&'a str, &'a str, Vec<Option<f64>>);
+
 /// A line chart: series of `(x, y)` with names and colours, y in `[0, y_max]`.
-fn line_chart(title: &str, x_label: &str, series: &[(&str, &str, Vec<(f64, f64)>)], y_max: f64) -> String {
+fn line_chart(title: &str, x_label: &str, series: &[Series<'_>], y_max: f64) -> String {
     let (w, h, m) = (520.0, 300.0, 44.0);
     let x_max = series.iter().flat_map(|s| s.2.iter().map(|p| p.0)).fold(1.0f64, f64::max);
     let sx = |x: f64| m + x / x_max * (w - 2.0 * m);
@@ -189,7 +194,7 @@ fn line_chart(title: &str, x_label: &str, series: &[(&str, &str, Vec<(f64, f64)>
     s
 }
 
-fn bar_chart(title: &str, labels: &[String], series: &[(&str, &str, Vec<Option<f64>>)], y_min: f64) -> String {
+fn bar_chart(title: &str, labels: &[String], series: &[Bars<'_>], y_min: f64) -> String {
     let (w, h, m) = (720.0, 300.0, 44.0);
     let groups = labels.len().max(1) as f64;
     let gw = (w - 2.0 * m) / groups;
