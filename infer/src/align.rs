@@ -100,11 +100,28 @@ pub fn check_library(path: &Path, from: &str) -> Result<()> {
     }
 }
 
-/// Loads the ONNX Runtime library (once per process) and builds an environment.
+/// The process's ONNX Runtime environment and the library it loaded: ONNX
+/// Runtime allows one environment per process, so it is built once and shared.
+static ENVIRONMENT: std::sync::OnceLock<std::result::Result<(PathBuf, ort::environment::Environment), String>> =
+    std::sync::OnceLock::new();
+
+/// Loads the ONNX Runtime library and builds the environment (once per
+/// process; later calls with another library are refused).
 pub fn ort_environment(lib: &Path) -> Result<ort::environment::Environment> {
     check_library(lib, "the library search")?;
-    let builder = ort::init_from(lib).map_err(|e| InferError::OrtLibrary(format!("{}: {e}", lib.display())))?;
-    builder.build().map_err(|e| InferError::OrtLibrary(format!("{}: {e}", lib.display())))
+    let entry = ENVIRONMENT.get_or_init(|| {
+        let builder = ort::init_from(lib).map_err(|e| format!("{}: {e}", lib.display()))?;
+        builder.build().map(|env| (lib.to_path_buf(), env)).map_err(|e| format!("{}: {e}", lib.display()))
+    });
+    match entry {
+        Ok((loaded, env)) if loaded == lib => Ok(env.clone()),
+        Ok((loaded, _)) => Err(InferError::OrtLibrary(format!(
+            "{} was asked for, but this process already loaded {}",
+            lib.display(),
+            loaded.display()
+        ))),
+        Err(e) => Err(InferError::OrtLibrary(e.clone())),
+    }
 }
 
 /// An exported alignment model in an ONNX Runtime session.
