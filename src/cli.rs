@@ -33,7 +33,7 @@ impl std::fmt::Display for UsageError {
 
 impl std::error::Error for UsageError {}
 
-fn usage(e: impl std::fmt::Display) -> anyhow::Error {
+pub(crate) fn usage(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::Error::new(UsageError(e.to_string()))
 }
 
@@ -62,6 +62,9 @@ enum Command {
     /// Train a learned model.
     #[command(subcommand)]
     Train(TrainCommand),
+    /// Export a trained model to ONNX.
+    #[command(subcommand)]
+    Export(crate::align_cli::ExportCommand),
     /// Run a learned model on captures.
     #[command(subcommand)]
     Infer(InferCommand),
@@ -100,6 +103,8 @@ enum TrackCommand {
 
 #[derive(Debug, Subcommand)]
 enum TrainCommand {
+    #[command(flatten)]
+    Align(crate::align_cli::TrainCommand),
     /// The spot-weld failure-mode ensemble (fuzzy SVMs) on nugget captures.
     Spot {
         /// Dataset directory (captures with sidecars, or ImageFolder / manifest).
@@ -113,6 +118,8 @@ enum TrainCommand {
 
 #[derive(Debug, Subcommand)]
 enum InferCommand {
+    #[command(flatten)]
+    Onnx(crate::align_cli::InferCommand),
     /// Failure mode of nugget captures.
     Spot {
         /// Model file (from `train spot`).
@@ -177,7 +184,7 @@ struct SimulateArgs {
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default)]
-enum OutputFormat {
+pub(crate) enum OutputFormat {
     /// Aligned columns.
     #[default]
     Table,
@@ -325,6 +332,8 @@ enum EvaluateCommand {
         #[arg(long, value_enum, default_value_t)]
         format: OutputFormat,
     },
+    /// Evaluate the alignment CNN on labelled captures and write an HTML report.
+    Align(crate::align_cli::EvaluateAlignArgs),
 }
 
 #[derive(Debug, Args)]
@@ -413,6 +422,10 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(if r.captures.1 > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
         }
+        Command::Evaluate(EvaluateCommand::Align(a)) => crate::align_cli::evaluate_cmd(&a),
+        Command::Train(TrainCommand::Align(c)) => crate::align_cli::train_cmd(&c),
+        Command::Export(c) => crate::align_cli::export_cmd(&c),
+        Command::Infer(InferCommand::Onnx(c)) => crate::align_cli::infer_cmd(&c),
         Command::Train(TrainCommand::Spot { data, out }) => crate::spot::train_spot(&data, &out, false),
         Command::Infer(InferCommand::Spot { model, format, inputs }) => {
             crate::spot::infer_spot(&model, &inputs, format.into())
@@ -524,6 +537,10 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
     }
     writeln!(out)?;
     crate::spot::demo_spot(&a.out, a.count, a.seed, &mut out)?;
+    drop(out);
+    let joints = [a.out.join("joint-shift0"), a.out.join("joint-shift1")];
+    crate::align_cli::demo_align(&a.out, a.count, a.seed, &joints)?;
+    let mut out = std::io::stdout().lock();
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", display(&a.out.join("bead-shift0")))?;
     Ok(ExitCode::SUCCESS)
 }

@@ -8,6 +8,7 @@
 //! [`narrow_butt`], [`multipass`], [`profile`]); [`texture`] holds GLCM / Hu
 //! texture maps for comparison.
 
+pub mod align_input;
 pub mod bead;
 pub mod butt_joint;
 pub mod camera;

@@ -32,7 +32,7 @@ pub enum InferError {
     },
     /// A spot-weld model that cannot be used.
     #[error("model {path}: {source}")]
-    Model {
+    SpotModel {
         /// The model file.
         path: PathBuf,
         /// What is wrong with it.
@@ -49,4 +49,21 @@ pub enum InferError {
     /// A feature vector the model refuses.
     #[error(transparent)]
     Classify(#[from] models::fsvm::ModelError),
+    /// A model file or its metadata cannot be used.
+    #[error(transparent)]
+    Model(#[from] models::ModelError),
+    /// The ONNX Runtime library cannot be found or loaded.
+    #[error("ONNX Runtime library: {0}")]
+    OrtLibrary(String),
+    /// ONNX Runtime refused a model or a run.
+    #[error("ONNX Runtime: {0}")]
+    Ort(String),
+    /// A model whose input is not what the preprocessing produces.
+    #[error("model {path}: {problem}")]
+    ModelShape {
+        /// The model file.
+        path: PathBuf,
+        /// The shapes found and expected.
+        problem: String,
+    },
 }

@@ -2,12 +2,14 @@
 //! capture (decode, calibration, method, decision) and the result records
 //! they print (FORMATS.md §4).
 
+pub mod align;
 mod error;
 pub mod measure;
 pub mod multipass;
 pub mod narrow_butt;
 pub mod record;
 pub mod spot;
+pub mod vessel;
 
 pub use error::InferError;
 

@@ -24,7 +24,7 @@ pub const SPOT_COLUMNS: &[&str] = &["failure_mode", "elapsed_us"];
 pub fn load_model(path: &Path) -> Result<SpotEnsemble> {
     let text =
         std::fs::read_to_string(path).map_err(|source| InferError::ModelFile { path: path.to_path_buf(), source })?;
-    SpotEnsemble::from_json(&text).map_err(|source| InferError::Model { path: path.to_path_buf(), source })
+    SpotEnsemble::from_json(&text).map_err(|source| InferError::SpotModel { path: path.to_path_buf(), source })
 }
 
 /// A spot-weld station: one model, buffers reused.

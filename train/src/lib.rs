@@ -1,7 +1,17 @@
 //! weldsight's training and evaluation: accuracy of measurements against
 //! ground truth (the figures `weldsight evaluate measure` prints), and the
-//! spot-weld failure-mode ensemble ([`spot`], [`spot_report`]).
+//! alignment CNN's training loop ([`align`]) and evaluation report
+//! ([`report`]), and the spot-weld failure-mode ensemble ([`spot`],
+//! [`spot_report`]).
 
+pub mod align;
+mod error;
 pub mod metrics;
+pub mod report;
 pub mod spot;
 pub mod spot_report;
+
+pub use error::TrainError;
+
+/// Result type of this crate's fallible functions.
+pub type Result<T> = std::result::Result<T, TrainError>;
