@@ -304,12 +304,39 @@ fn reduce_f32(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec<f32>) -> 
         for dv in 0..m {
             let base = (v * m + dv) * w;
             if let Some(line) = src.get(base..base + cw * m) {
-                for (o, chunk) in row.iter_mut().zip(line.chunks_exact(m)) {
-                    *o += chunk.iter().sum::<f32>();
+                if m == 2 {
+                    for (o, pair) in row.iter_mut().zip(line.chunks_exact(2)) {
+                        *o += pair[0] + pair[1];
+                    }
+                } else {
+                    for (o, chunk) in row.iter_mut().zip(line.chunks_exact(m)) {
+                        *o += chunk.iter().sum::<f32>();
+                    }
                 }
             }
         }
         row.iter_mut().for_each(|o| *o *= scale);
+    }
+    (cw, ch)
+}
+
+/// The plain float reduction (the reference of [`reduce_f32`]'s proptest).
+#[cfg(test)]
+fn reduce_f32_reference(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec<f32>) -> (usize, usize) {
+    let (cw, ch) = (w / m, h / m);
+    out.clear();
+    out.resize(cw * ch, 0.0);
+    let scale = 1.0 / (m * m) as f32;
+    for v in 0..ch {
+        for u in 0..cw {
+            let mut sum = 0.0f32;
+            for dv in 0..m {
+                for du in 0..m {
+                    sum += src[(v * m + dv) * w + u * m + du];
+                }
+            }
+            out[v * cw + u] = sum * scale;
+        }
     }
     (cw, ch)
 }
@@ -1027,6 +1054,18 @@ mod median_tests {
             let plain = reduce_reference(&img, k, &mut b);
             prop_assert_eq!(fast, plain);
             prop_assert_eq!(a, b);
+        }
+
+        #[test]
+        fn float_reduction_matches_the_reference(
+            vals in proptest::collection::vec(0.0f32..255.0, 13 * 11),
+            m in 1usize..5,
+        ) {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            prop_assert_eq!(reduce_f32(&vals, 13, 11, m, &mut a), reduce_f32_reference(&vals, 13, 11, m, &mut b));
+            for (x, y) in a.iter().zip(&b) {
+                prop_assert!((x - y).abs() <= 1e-4 * y.abs().max(1.0), "{} vs {}", x, y);
+            }
         }
 
         #[test]

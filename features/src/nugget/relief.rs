@@ -232,13 +232,15 @@ pub(crate) fn relief(
     s.integral.clear();
     s.integral.resize(iw * (bh2 + 1), 0.0);
     for v in 0..bh2 {
+        let start = (sv0 + v) * w + su0;
+        let src = img.get(start..start + bw2).unwrap_or(&[]);
+        let (prev, cur) = s.integral.split_at_mut((v + 1) * iw);
+        let above = prev.get(v * iw + 1..(v + 1) * iw).unwrap_or(&[]);
+        let here = cur.get_mut(1..iw).unwrap_or(&mut []);
         let mut row = 0.0;
-        for u in 0..bw2 {
-            row += f64::from(px(su0 + u, sv0 + v));
-            let above = s.integral.get(v * iw + u + 1).copied().unwrap_or(0.0);
-            if let Some(c) = s.integral.get_mut((v + 1) * iw + u + 1) {
-                *c = above + row;
-            }
+        for ((c, &a), &p) in here.iter_mut().zip(above).zip(src) {
+            row += f64::from(p);
+            *c = a + row;
         }
     }
     let half = (0.12 * outer.a).max(3.0) as usize;
