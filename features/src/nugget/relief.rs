@@ -198,11 +198,16 @@ pub(crate) fn relief(
     for pass in 0..2 {
         s.mask.clear();
         s.mask.resize(bw * bh, 0);
-        for (j, (m, &bin)) in s.mask.iter_mut().zip(&s.bins).enumerate() {
-            let Some(&lv) = level.get(usize::from(bin)) else { continue };
-            let d = px(u0 + j % bw, v0 + j / bw) - lv;
-            let on = if pass == 0 { d < -t } else { d > t };
-            *m = u8::from(on);
+        // Row by row (no division per pixel).
+        for (r, (mrow, brow)) in s.mask.chunks_exact_mut(bw).zip(s.bins.chunks_exact(bw)).enumerate() {
+            let start = (v0 + r) * w + u0;
+            let src = img.get(start..start + bw).unwrap_or(&[]);
+            for ((m, &bin), &p) in mrow.iter_mut().zip(brow).zip(src) {
+                let Some(&lv) = level.get(usize::from(bin)) else { continue };
+                let d = p - lv;
+                let on = if pass == 0 { d < -t } else { d > t };
+                *m = u8::from(on);
+            }
         }
         let b = blobs(&mut s.mask, bw, bh, &mut s.stack);
         if pass == 0 {
