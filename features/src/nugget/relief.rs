@@ -198,11 +198,16 @@ pub(crate) fn relief(
     for pass in 0..2 {
         s.mask.clear();
         s.mask.resize(bw * bh, 0);
-        for (j, (m, &bin)) in s.mask.iter_mut().zip(&s.bins).enumerate() {
-            let Some(&lv) = level.get(usize::from(bin)) else { continue };
-            let d = px(u0 + j % bw, v0 + j / bw) - lv;
-            let on = if pass == 0 { d < -t } else { d > t };
-            *m = u8::from(on);
+        // Row by row (no division per pixel).
+        for (r, (mrow, brow)) in s.mask.chunks_exact_mut(bw).zip(s.bins.chunks_exact(bw)).enumerate() {
+            let start = (v0 + r) * w + u0;
+            let src = img.get(start..start + bw).unwrap_or(&[]);
+            for ((m, &bin), &p) in mrow.iter_mut().zip(brow).zip(src) {
+                let Some(&lv) = level.get(usize::from(bin)) else { continue };
+                let d = p - lv;
+                let on = if pass == 0 { d < -t } else { d > t };
+                *m = u8::from(on);
+            }
         }
         let b = blobs(&mut s.mask, bw, bh, &mut s.stack);
         if pass == 0 {
@@ -232,13 +237,15 @@ pub(crate) fn relief(
     s.integral.clear();
     s.integral.resize(iw * (bh2 + 1), 0.0);
     for v in 0..bh2 {
+        let start = (sv0 + v) * w + su0;
+        let src = img.get(start..start + bw2).unwrap_or(&[]);
+        let (prev, cur) = s.integral.split_at_mut((v + 1) * iw);
+        let above = prev.get(v * iw + 1..(v + 1) * iw).unwrap_or(&[]);
+        let here = cur.get_mut(1..iw).unwrap_or(&mut []);
         let mut row = 0.0;
-        for u in 0..bw2 {
-            row += f64::from(px(su0 + u, sv0 + v));
-            let above = s.integral.get(v * iw + u + 1).copied().unwrap_or(0.0);
-            if let Some(c) = s.integral.get_mut((v + 1) * iw + u + 1) {
-                *c = above + row;
-            }
+        for ((c, &a), &p) in here.iter_mut().zip(above).zip(src) {
+            row += f64::from(p);
+            *c = a + row;
         }
     }
     let half = (0.12 * outer.a).max(3.0) as usize;
