@@ -224,12 +224,13 @@ mod tests {
         #[test]
         fn agrees_with_imageproc(
             (w, h, blocks) in (24usize..72, 24usize..60).prop_flat_map(|(w, h)| {
-                (Just(w), Just(h), proptest::collection::vec((0usize..64, 0usize..56, 4usize..30, 4usize..30, prop_oneof![0u8..=40, 215u8..=255]), 1..6))
+                (Just(w), Just(h), proptest::collection::vec((0usize..64, 0usize..56, 4usize..30, 4usize..30, prop_oneof![0u8..=10, 245u8..=255]), 1..6))
             }),
             noise_seed in 0u64..1000,
         ) {
-            // Blocks contrast with the background by ≥ 88, so edge strengths sit far
-            // from the threshold and rounding cannot flip them.
+            // Blocks contrast with the background by ≥ 117 and with each other by
+            // ≤ 10 or ≥ 235, so every edge strength sits far from the threshold
+            // and rounding cannot flip it.
             let mut px = vec![128u8; w * h];
             for &(x0, y0, bw, bh, val) in &blocks {
                 for v in y0.min(h)..(y0 + bh).min(h) {
