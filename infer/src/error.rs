@@ -38,6 +38,14 @@ pub enum InferError {
         /// What is wrong with it.
         source: models::fsvm::ModelError,
     },
+    /// A spot-weld model trained on other features than the chain extracts.
+    #[error("spot-weld model: its features ({found}) are not the ones weldsight extracts ({expected})")]
+    ModelFeatures {
+        /// The features the model was trained on.
+        found: String,
+        /// The features of the nugget chain.
+        expected: String,
+    },
     /// A spot-weld model file that cannot be read.
     #[error("model {path}: {source}")]
     ModelFile {

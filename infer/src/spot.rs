@@ -41,11 +41,10 @@ impl SpotStation {
     pub fn new(model: SpotEnsemble, params: NuggetParams) -> Result<Self> {
         params.validate()?;
         if model.feature_names.iter().map(String::as_str).ne(FEATURE_NAMES.iter().copied()) {
-            return Err(InferError::Calibration(format!(
-                "the model's features ({}) are not the ones weldsight extracts ({})",
-                model.feature_names.join(", "),
-                FEATURE_NAMES.join(", ")
-            )));
+            return Err(InferError::ModelFeatures {
+                found: model.feature_names.join(", "),
+                expected: FEATURE_NAMES.join(", "),
+            });
         }
         Ok(Self { model, params, scratch: NuggetScratch::new(), z: Vec::new() })
     }
@@ -103,4 +102,35 @@ pub fn fields(m: &NuggetMeasurement, p: &Prediction, elapsed_us: u64) -> Map<Str
     f.insert("features".into(), Value::Object(feats));
     f.insert("elapsed_us".into(), json!(elapsed_us));
     f
+}
+
+#[cfg(test)]
+mod tests {
+    use models::fsvm::FsvmParams;
+    use models::fsvm::ensemble::DEFAULT_GROUPS;
+
+    use super::*;
+
+    /// A model trained on another feature set (here two made-up features) is
+    /// refused with an error naming both feature lists, not a calibration error.
+    #[test]
+    fn a_model_of_other_features_is_refused() -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let modes = ["deformed", "skidding", "normal", "expulsion", "blowhole", "pitting", "crack"];
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for (i, m) in modes.iter().enumerate() {
+            for j in 0..4 {
+                x.push(vec![i as f64 + 0.1 * j as f64, (i * i) as f64 - 0.2 * j as f64]);
+                y.push(m.to_string());
+            }
+        }
+        let model = SpotEnsemble::train(&x, &y, &["width", "height"], &DEFAULT_GROUPS, &FsvmParams::for_dim(2))?;
+        match SpotStation::new(model, NuggetParams::default()) {
+            Err(InferError::ModelFeatures { found, expected }) => {
+                assert_eq!(found, "width, height");
+                assert!(expected.starts_with("centre_offset_e, "), "{expected}");
+                Ok(())
+            }
+            other => Err(format!("expected a feature mismatch, got {other:?}").into()),
+        }
+    }
 }
