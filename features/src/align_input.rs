@@ -34,7 +34,10 @@
 
 use crate::butt_joint::{best_split, snap_to_gap, solve4};
 use crate::image::{BradleyRoth, GrayImage};
-use crate::section::{SectionPoint, StripeGeometry, despike, project_to_section, stripe_direction, triangulate};
+use crate::section::{
+    SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,
+    triangulate,
+};
 use crate::stripe::one_pixel::{OnePixelScratch, paper_stripe};
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
@@ -188,6 +191,7 @@ pub struct AlignScratch {
     weights: Vec<f64>,
     resid: Vec<f64>,
     count: Vec<f32>,
+    stray: StrayScratch,
 }
 
 impl AlignScratch {
@@ -232,6 +236,7 @@ pub fn align_input(
         .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
     project_to_section(&mut s.points, &dir);
     despike(&mut s.points, &mut s.spike);
+    drop_stray_runs(&mut s.points, &mut s.stray);
     let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
     let (Some(last_l), Some(first_r)) = (s.points.get(split), s.points.get(split + 1)) else {
         return Err(FeatureError::not_found("butt joint", "the stripe does not split into two plates"));

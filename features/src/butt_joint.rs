@@ -18,7 +18,10 @@
 
 use crate::fit::{Polynomial, fit_polynomial_robust};
 use crate::image::GrayImage;
-use crate::section::{SectionPoint, StripeGeometry, despike, project_to_section, stripe_direction, triangulate};
+use crate::section::{
+    SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,
+    triangulate,
+};
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
 
@@ -141,6 +144,7 @@ pub struct JointScratch {
     side: Vec<[f64; 2]>,
     weights: Vec<f64>,
     moments: Vec<[f64; 9]>,
+    stray: StrayScratch,
 }
 
 impl JointScratch {
@@ -171,6 +175,7 @@ pub fn measure_joint(
         .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
     project_to_section(&mut s.points, &dir);
     despike(&mut s.points, &mut s.weights);
+    drop_stray_runs(&mut s.points, &mut s.stray);
     let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
     let (left, right) = s.points.split_at(split + 1);
     let (Some(last_l), Some(first_r)) = (left.last(), right.first()) else {

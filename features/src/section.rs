@@ -152,6 +152,122 @@ pub fn despike(points: &mut Vec<SectionPoint>, scratch: &mut Vec<f64>) {
     });
 }
 
+/// A jump along `z` (mm) between consecutive stripe points that starts a new run.
+const RUN_JUMP_MM: f64 = 1.0;
+/// Runs of fewer points may be stray (fewer than a plate needs in the split search).
+const STRAY_MAX_POINTS: usize = 40;
+/// Points of the long runs on each side that a short run is compared with.
+const STRAY_CONTEXT_POINTS: usize = 30;
+/// Fewest context points on a side for its line to count.
+const STRAY_MIN_CONTEXT: usize = 5;
+/// A short run this far (mm) from its context's lines is stray...
+const STRAY_OFFSET_MM: f64 = 1.5;
+/// ...unless its two sides disagree by more than this (mm): then it sits at
+/// a step (the joint) and is kept.
+const STRAY_SIDES_MM: f64 = 1.0;
+
+/// Buffers of [`drop_stray_runs`].
+#[derive(Debug, Clone, Default)]
+pub struct StrayScratch {
+    runs: Vec<[usize; 2]>,
+    long: Vec<bool>,
+    keep: Vec<bool>,
+    level: Vec<f64>,
+    side: Vec<[f64; 2]>,
+}
+
+/// Drops short runs of stripe points that leave the surface and come back
+/// (a glare spot or a reflection read as stripe, a bright border artefact):
+/// [`despike`] removes single points, not clusters of 6–25 columns several
+/// millimetres off, which pull the least-squares split of
+/// [`crate::butt_joint`] onto themselves. The points are cut into runs where
+/// consecutive points jump by more than [`RUN_JUMP_MM`]; a run shorter than
+/// [`STRAY_MAX_POINTS`] is dropped when its median `z` is farther than
+/// [`STRAY_OFFSET_MM`] from the line through the nearest
+/// [`STRAY_CONTEXT_POINTS`] points of long runs on each side, and those two
+/// sides agree within [`STRAY_SIDES_MM`] (one side suffices at the ends).
+/// A short run between two plates at different heights is kept: it may be
+/// the joint's edge. Returns the number of points dropped.
+pub fn drop_stray_runs(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) -> usize {
+    let n = points.len();
+    s.runs.clear();
+    let mut start = 0;
+    for (i, pair) in points.windows(2).enumerate() {
+        if (pair[1].z - pair[0].z).abs() > RUN_JUMP_MM {
+            s.runs.push([start, i + 1]);
+            start = i + 1;
+        }
+    }
+    s.runs.push([start, n]);
+    if s.runs.len() < 2 {
+        return 0;
+    }
+    s.long.clear();
+    s.long.resize(n, false);
+    for &[a, b] in &s.runs {
+        if b - a >= STRAY_MAX_POINTS {
+            s.long.get_mut(a..b).into_iter().flatten().for_each(|l| *l = true);
+        }
+    }
+    s.keep.clear();
+    s.keep.resize(n, true);
+    for &[a, b] in &s.runs {
+        let Some(run) = points.get(a..b) else { continue };
+        if run.len() >= STRAY_MAX_POINTS || run.is_empty() {
+            continue;
+        }
+        s.level.clear();
+        s.level.extend(run.iter().map(|q| q.z));
+        let mid = s.level.len() / 2;
+        s.level.select_nth_unstable_by(mid, f64::total_cmp);
+        let level = s.level.get(mid).copied().unwrap_or(0.0);
+        let centre = run.iter().map(|q| q.s).sum::<f64>() / run.len() as f64;
+        // The line z(s) through each side's nearest long-run points, at the run's centre.
+        let mut refs = [None, None];
+        for (k, slot) in refs.iter_mut().enumerate() {
+            s.side.clear();
+            let long = |i: &usize| s.long.get(*i).copied().unwrap_or(false);
+            let pick = |i: usize| points.get(i).map(|q| [q.s - centre, q.z]);
+            if k == 0 {
+                s.side.extend((0..a).rev().filter(long).take(STRAY_CONTEXT_POINTS).filter_map(pick));
+            } else {
+                s.side.extend((b..n).filter(long).take(STRAY_CONTEXT_POINTS).filter_map(pick));
+            }
+            *slot = line_at_zero(&s.side);
+        }
+        let stray = match refs {
+            [Some(l), Some(r)] => (l - r).abs() <= STRAY_SIDES_MM && (level - 0.5 * (l + r)).abs() > STRAY_OFFSET_MM,
+            [Some(x), None] | [None, Some(x)] => (level - x).abs() > STRAY_OFFSET_MM,
+            [None, None] => false,
+        };
+        if stray {
+            s.keep.get_mut(a..b).into_iter().flatten().for_each(|k| *k = false);
+        }
+    }
+    let before = points.len();
+    let mut i = 0;
+    points.retain(|_| {
+        let keep = s.keep.get(i).copied().unwrap_or(true);
+        i += 1;
+        keep
+    });
+    before - points.len()
+}
+
+/// The least-squares line through `(x, y)` points, evaluated at `x = 0`
+/// (the mean when the `x` do not spread); `None` for too few points.
+fn line_at_zero(pts: &[[f64; 2]]) -> Option<f64> {
+    if pts.len() < STRAY_MIN_CONTEXT {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
+    let sxx: f64 = pts.iter().map(|p| (p[0] - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p[0] - mx) * (p[1] - my)).sum();
+    let slope = if sxx > 1e-12 { sxy / sxx } else { 0.0 };
+    Some(my - slope * mx)
+}
+
 /// A cross-section point `(s, z)` back to the camera frame, on the laser plane.
 pub fn section_to_camera(s: f64, z: f64, dir: &Vec3, plane: &LaserPlane) -> Option<Vec3> {
     // p = s·dir + z·ẑ + w·axis, with the axis ⊥ dir, ẑ; choose w on the plane.
@@ -170,6 +286,49 @@ pub fn section_to_camera(s: f64, z: f64, dir: &Vec3, plane: &LaserPlane) -> Opti
 mod tests {
     use super::*;
     use crate::camera::Camera;
+
+    #[test]
+    fn stray_runs_leave_and_steps_stay() {
+        let mk = |i: usize, z: f64| SectionPoint { u: i as f64, v: 0.0, p: Vec3::zeros(), s: i as f64 * 0.1, z };
+        let wall = |i: usize| 70.0 + 0.01 * i as f64 + 0.0005 * ((i * 7919) % 13) as f64;
+        let mut st = StrayScratch::default();
+        // A glare cluster of 20 points 6 mm off in the middle of a plate, and
+        // 8 border points 20 mm off at the start: both go, nothing else.
+        let mut pts: Vec<SectionPoint> = (0..400)
+            .map(|i| {
+                let off = if (200..220).contains(&i) {
+                    -6.0
+                } else if i < 8 {
+                    -20.0
+                } else {
+                    0.0
+                };
+                mk(i, wall(i) + off)
+            })
+            .collect();
+        assert_eq!(drop_stray_runs(&mut pts, &mut st), 28);
+        assert!(pts.iter().all(|q| (q.z - wall(q.u as usize)).abs() < 1e-12));
+        // A 2.5 mm step with a short run between the plates (the joint's
+        // edge) is kept; so is a clean section.
+        let mut pts: Vec<SectionPoint> = (0..400)
+            .map(|i| {
+                let z = if i < 190 {
+                    wall(i)
+                } else if i < 200 {
+                    wall(i) - 1.25
+                } else {
+                    wall(i) - 2.5
+                };
+                mk(i, z)
+            })
+            .collect();
+        assert_eq!(drop_stray_runs(&mut pts, &mut st), 0);
+        assert_eq!(pts.len(), 400);
+        // A cluster 3 mm below the surface (farther from the camera) goes too.
+        let mut pts: Vec<SectionPoint> =
+            (0..300).map(|i| mk(i, wall(i) + if (100..110).contains(&i) { 3.0 } else { 0.0 })).collect();
+        assert_eq!(drop_stray_runs(&mut pts, &mut st), 10);
+    }
 
     #[test]
     fn despike_drops_spikes_and_runs_up_to_the_window_and_keeps_steps() {
