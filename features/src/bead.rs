@@ -26,7 +26,10 @@
 use crate::camera::{LaserPlane, Vec3};
 use crate::fit::{Polynomial, fit_polynomial, fit_polynomial_robust};
 use crate::image::{BradleyRoth, GrayImage};
-use crate::section::{SectionPoint, StripeGeometry, despike, project_to_section, stripe_direction, triangulate};
+use crate::section::{
+    SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,
+    triangulate,
+};
 use crate::signal::second_difference;
 use crate::stripe::one_pixel::{OnePixelScratch, paper_stripe};
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
@@ -252,6 +255,7 @@ pub struct BeadMeasurement {
 /// Buffers reused across frames.
 #[derive(Debug, Clone, Default)]
 pub struct BeadScratch {
+    stray: StrayScratch,
     stripe: Stripe,
     stripe_scratch: StripeScratch,
     one_pixel: OnePixelScratch,
@@ -323,6 +327,7 @@ fn robust(
     gaps: Vec<[usize; 2]>,
 ) -> Result<BeadMeasurement> {
     despike(&mut s.points, &mut s.weights);
+    drop_stray_runs(&mut s.points, &mut s.stray);
     // Locate the bead; a bump narrower than any bead (a spatter streak or a
     // glare edge the stripe followed) is dropped and the search repeated.
     let mut attempt = 0;
