@@ -10,10 +10,18 @@
 //! [`CrossLaserParams::max_run_px`] and dark again on both sides (a ridge,
 //! not the edge of a glare field); each run's centre votes (θ in 1°
 //! bins, ρ in 2 px bins). The second line must differ from the first by at
-//! least [`MIN_CROSS_ANGLE_DEG`]. Stripe points: along each line, the
+//! least [`MIN_CROSS_ANGLE_DEG`]; each line is then refitted (total least
+//! squares) to the votes within [`REFINE_PX`] of it. Stripe points: at every
+//! [`CrossLaserParams::point_step`]-th column (or row) along each line, the
 //! intensity centroid above the window's minimum across a window of
 //! ±[`CrossLaserParams::window_px`], skipping the crossing and windows whose
-//! peak is below the threshold (the groove, gaps). Each line is matched to
+//! peak is below the threshold (the groove, gaps).
+//!
+//! Speed: the frame is never read densely. The defaults scan every 16th row
+//! and column (≈ 1/8 of the pixels, the columns copied out row by row) and
+//! read the stripe windows at every 2nd position along the two lines; the
+//! Hough accumulator keeps each angle's best cell while voting and is
+//! cleared by un-voting, so it is never scanned or cleared whole. Each line is matched to
 //! the light plane whose stripe direction (the plane's trace on a fronto-
 //! parallel surface) is closest. With `robust` (default), points farther
 //! than [`OUTLIER_SIGMAS`] robust sigmas from the first plane are dropped and
@@ -36,8 +44,13 @@ use crate::{FeatureError, Result};
 pub const THRESHOLD: f64 = 0.3;
 /// Voting threshold ceiling (full scale): a saturated stripe still votes on a bright line.
 const RIDGE_CEILING: u16 = 62_000;
-/// Rows and columns scanned for Hough votes.
-pub const SCAN_STEP: usize = 4;
+/// Rows and columns scanned for Hough votes: every 16th (a stripe across the
+/// frame still crosses dozens of them; the frame is not read densely).
+pub const SCAN_STEP: usize = 16;
+/// Stripe points are taken at every this-many columns (or rows) along a line.
+pub const POINT_STEP: usize = 4;
+/// Votes within this distance (px) of a Hough line refine it.
+const REFINE_PX: f64 = 3.0;
 /// Runs longer than this (px) lie along a stripe, not across it.
 pub const MAX_RUN_PX: usize = 60;
 /// A voting run must be below the threshold this far (px, or its own length) on both sides.
@@ -46,8 +59,9 @@ const RIDGE_GAP_PX: usize = 8;
 pub const WINDOW_PX: usize = 16;
 /// The two stripes of a cross differ by at least this angle.
 pub const MIN_CROSS_ANGLE_DEG: f64 = 30.0;
-/// A line needs at least this many votes (≈ 40 scanned crossings) to be a stripe.
-pub const MIN_VOTES: u32 = 40;
+/// A line needs at least this many votes (scanned crossings) to be a stripe:
+/// at [`SCAN_STEP`] a stripe across the frame has ≈ 40, spatter a few.
+pub const MIN_VOTES: u32 = 12;
 /// Robust refit: points beyond this many robust sigmas (1.4826·MAD) are dropped.
 pub const OUTLIER_SIGMAS: f64 = 4.0;
 /// Robust refit: never drop points closer than this to the plane (mm).
@@ -82,6 +96,8 @@ pub struct CrossLaserParams {
     pub max_run_px: usize,
     /// Centroid half-window (px, ≥ 1).
     pub window_px: usize,
+    /// Stripe points every this-many px along a line (≥ 1).
+    pub point_step: usize,
     /// Least votes of a stripe.
     pub min_votes: u32,
     /// Drop outliers and refit (weldsight's default); `false` is the paper's single fit.
@@ -95,6 +111,7 @@ impl Default for CrossLaserParams {
             scan_step: SCAN_STEP,
             max_run_px: MAX_RUN_PX,
             window_px: WINDOW_PX,
+            point_step: POINT_STEP,
             min_votes: MIN_VOTES,
             robust: true,
         }
@@ -107,8 +124,12 @@ impl CrossLaserParams {
         if !(self.threshold > 0.0 && self.threshold < 1.0) {
             return Err(FeatureError::param("threshold", format!("expected (0, 1), got {}", self.threshold)));
         }
-        for (name, v) in [("scan_step", self.scan_step), ("max_run_px", self.max_run_px), ("window_px", self.window_px)]
-        {
+        for (name, v) in [
+            ("scan_step", self.scan_step),
+            ("max_run_px", self.max_run_px),
+            ("window_px", self.window_px),
+            ("point_step", self.point_step),
+        ] {
             if v == 0 {
                 return Err(FeatureError::param(name, "expected at least 1 px"));
             }
@@ -170,20 +191,30 @@ pub struct CrossLaser {
 /// Buffers of [`measure_cross_laser`].
 #[derive(Debug, Clone, Default)]
 pub struct CrossLaserScratch {
-    acc: Vec<u16>,
+    hough: HoughScratch,
     votes: Vec<[f32; 2]>,
-    trig: Vec<[f64; 2]>,
     resid: Vec<f64>,
     keep: Vec<Vec3>,
     widths: Vec<f64>,
     sorted: Vec<f64>,
     line3: Vec<Vec3>,
     cols: Vec<usize>,
-    col_hist: Vec<u32>,
-    col_thr: Vec<u32>,
-    col_start: Vec<Option<usize>>,
     bits: Vec<u64>,
-    col_prev: Vec<u64>,
+    col_buf: Vec<u16>,
+    window: Vec<u16>,
+}
+
+/// Buffers of the Hough transform.
+#[derive(Debug, Clone, Default)]
+struct HoughScratch {
+    /// Counts per (θ, ρ) cell, all zero between frames.
+    acc: Vec<u16>,
+    /// cos θ, sin θ per angle bin.
+    trig: Vec<[f64; 2]>,
+    /// Per angle: the highest count and its lowest ρ bin.
+    best_of: Vec<(u16, usize)>,
+    /// Cells voted in this frame, zeroed again at its end.
+    touched: Vec<u32>,
 }
 
 impl CrossLaserScratch {
@@ -346,8 +377,9 @@ pub fn measure_cross_laser(
     }
     let thr = (p.threshold * 65535.0) as u16;
     collect_votes(img, p, s);
-    let lines = hough_two(&s.votes, w, h, p.min_votes, &mut s.acc, &mut s.trig);
+    let lines = hough_two(&s.votes, w, h, p.min_votes, &mut s.hough);
     for &(theta, rho, votes) in lines.iter().flatten() {
+        let (theta, rho) = refine_line(&s.votes, (theta, rho));
         out.lines.push(StripeLine { theta, rho, votes, plane: 0, points: Vec::new() });
     }
     if out.lines.len() < 2 {
@@ -370,7 +402,17 @@ pub fn measure_cross_laser(
     let other = [(out.lines[1].theta, out.lines[1].rho), (out.lines[0].theta, out.lines[0].rho)];
     for (k, line) in out.lines.iter_mut().enumerate() {
         let mut buf = std::mem::take(&mut line.points);
-        stripe_points(img, (line.theta, line.rho), other[k], thr, p.window_px, &mut buf, &mut s.widths);
+        stripe_points(
+            img,
+            (line.theta, line.rho),
+            other[k],
+            thr,
+            p.window_px,
+            p.point_step,
+            &mut s.window,
+            &mut buf,
+            &mut s.widths,
+        );
         if p.robust {
             // A stripe cut by the groove or a gap is narrower than the rest,
             // and its centroid is pulled to the side that is left.
@@ -489,7 +531,14 @@ fn line_median(line: &[u16], hist: &mut [u32; 256]) -> u32 {
 fn ridge_runs(line: &[u16], thr: u32, max_run: usize, bits: &mut Vec<u64>, mut place: impl FnMut(f64)) {
     let len = line.len();
     bits.clear();
+    // Most of a line is below the threshold: a chunk is tested first with
+    // one OR of saturating differences (vectorises), and only chunks with a
+    // pixel at or above it are packed bit by bit.
+    let below = u16::try_from(thr.saturating_sub(1)).unwrap_or(u16::MAX);
     bits.extend(line.chunks(64).map(|c| {
+        if thr > 0 && c.iter().fold(0u16, |a, &x| a | x.saturating_sub(below)) == 0 {
+            return 0;
+        }
         let mut m = 0u64;
         for (k, &x) in c.iter().enumerate() {
             m |= u64::from(u32::from(x) >= thr) << k;
@@ -546,132 +595,111 @@ fn collect_votes(img: &GrayImage, p: &CrossLaserParams, s: &mut CrossLaserScratc
     s_cols(img, p, contrast, s);
 }
 
-/// The column half of [`collect_votes`], row-major, into `s.votes`.
+/// The column half of [`collect_votes`], into `s.votes`: the scanned
+/// columns are copied out into contiguous lines, then each is scanned like
+/// a row: its median from every 4th pixel and its ridge runs.
 fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLaserScratch) {
     let (w, h) = (img.width(), img.height());
-    let data = img.data();
-    let cols = &s.cols;
-    let out = &mut s.votes;
-    let n = cols.len();
-    // Per-column medians from every 4th row.
-    let hist = &mut s.col_hist;
-    hist.clear();
-    hist.resize(n * 256, 0);
-    let mut count = 0u32;
-    for v in (0..h).step_by(4) {
-        let Some(row) = img.row(v) else { continue };
-        for (j, &u) in cols.iter().enumerate() {
-            let b = usize::from(row.get(u).copied().unwrap_or(0) >> 8);
-            if let Some(c) = hist.get_mut(j * 256 + b) {
-                *c += 1;
-            }
-        }
-        count += 1;
+    let n = s.cols.len();
+    let buf = &mut s.col_buf;
+    // Every element is written below; only a new size clears.
+    if buf.len() != n * h {
+        buf.clear();
+        buf.resize(n * h, 0);
     }
-    let thr = &mut s.col_thr;
-    thr.clear();
-    thr.extend((0..n).map(|j| {
-        let mut acc = 0u32;
-        let mut m = 0u32;
-        for (b, &c) in hist.get(j * 256..(j + 1) * 256).unwrap_or(&[]).iter().enumerate() {
-            acc += c;
-            if 2 * acc > count {
-                m = (b as u32) << 8;
-                break;
+    // Rows are read in order (a walk down a column would miss the cache at
+    // every pixel: the hardware prefetcher does not follow a row stride);
+    // the writes go to one cache line per column, which stays in L1.
+    for (v, row) in img.data().chunks_exact(w.max(1)).take(h).enumerate() {
+        for (j, &u) in s.cols.iter().enumerate() {
+            if let (Some(d), Some(&x)) = (buf.get_mut(j * h + v), row.get(u)) {
+                *d = x;
             }
         }
-        (m + contrast).min(u32::from(RIDGE_CEILING))
-    }));
-    let start = &mut s.col_start;
-    start.clear();
-    start.resize(n, None);
-    // One bit per scanned column and row; only the columns whose bit changes
-    // from the row above start or end a run.
-    let words = n.div_ceil(64);
-    let (cur, prev) = (&mut s.bits, &mut s.col_prev);
-    prev.clear();
-    prev.resize(words, 0);
-    let at = |u: usize, v: usize| u32::from(data.get(v * w + u).copied().unwrap_or(0));
-    for v in 0..=h {
-        cur.clear();
-        cur.resize(words, 0);
-        if let Some(row) = img.row(v) {
-            for (j, (&u, &t)) in cols.iter().zip(thr.iter()).enumerate() {
-                let on = row.get(u).is_some_and(|&x| u32::from(x) >= t);
-                if let Some(c) = cur.get_mut(j / 64) {
-                    *c |= u64::from(on) << (j % 64);
-                }
-            }
-        }
-        for (wi, (&c, &pv)) in cur.iter().zip(prev.iter()).enumerate() {
-            let mut changed = c ^ pv;
-            while changed != 0 {
-                let b = changed.trailing_zeros() as usize;
-                changed &= changed - 1;
-                let j = wi * 64 + b;
-                let on = (c >> b) & 1 == 1;
-                let (Some(&u), Some(&t)) = (cols.get(j), thr.get(j)) else { continue };
-                let Some(st) = start.get_mut(j) else { continue };
-                match (on, *st) {
-                    (true, None) => *st = Some(v),
-                    (false, Some(s0)) => {
-                        let gap = (v - s0).max(RIDGE_GAP_PX);
-                        let dark = |k: Option<usize>| k.is_some_and(|k| k < h && at(u, k) < t);
-                        if v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
-                            out.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
-                        }
-                        *st = None;
-                    }
-                    _ => {}
-                }
-            }
-        }
-        std::mem::swap(cur, prev);
+    }
+    let mut hist = [0u32; 256];
+    for (col, &u) in buf.chunks_exact(h.max(1)).zip(s.cols.iter()) {
+        let thr = (line_median(col, &mut hist) + contrast).min(u32::from(RIDGE_CEILING));
+        let out = &mut s.votes;
+        ridge_runs(col, thr, p.max_run_px, &mut s.bits, |v| out.push([u as f32, v as f32]));
     }
 }
 
 /// The two strongest Hough lines at least [`MIN_CROSS_ANGLE_DEG`] apart.
+/// `acc` is all zero on entry and on return: each angle's best cell is kept
+/// while voting (the highest count, the lowest ρ bin among equals, as a scan
+/// of the finished accumulator finds), and the cells voted (`touched`) are
+/// zeroed again afterwards, which touches far fewer cells than clearing and
+/// scanning the whole accumulator.
 fn hough_two(
     pts: &[[f32; 2]],
     w: usize,
     h: usize,
     min_votes: u32,
-    acc: &mut Vec<u16>,
-    trig: &mut Vec<[f64; 2]>,
+    hs: &mut HoughScratch,
 ) -> [Option<(f64, f64, u32)>; 2] {
+    let HoughScratch { acc, trig, best_of, touched } = hs;
     let diag = ((w * w + h * h) as f64).sqrt();
     let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
-    acc.clear();
-    acc.resize(THETA_BINS * nrho, 0);
-    trig.clear();
-    trig.extend((0..THETA_BINS).map(|t| {
-        let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
-        [th.cos(), th.sin()]
-    }));
+    // Cell indices are kept as u32 (any image that fits in memory).
+    if u32::try_from(THETA_BINS * nrho).is_err() {
+        return [None, None];
+    }
+    if acc.len() != THETA_BINS * nrho {
+        acc.clear();
+        acc.resize(THETA_BINS * nrho, 0);
+    }
+    if trig.len() != THETA_BINS {
+        trig.clear();
+        trig.extend((0..THETA_BINS).map(|t| {
+            let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
+            [th.cos(), th.sin()]
+        }));
+    }
+    best_of.clear();
+    best_of.resize(THETA_BINS, (0, 0));
+    // Each vote's cell index per angle, in a pass that vectorises, then the
+    // scattered increments. `+ 0.5` and truncation: the argument is
+    // positive, and `round` is a library call on baseline x86-64.
+    // The ρ bin as i32 (a saturating f64 → i32 conversion vectorises; the
+    // bin is below 2^31 for any image that fits in memory).
+    let mut bins = [0i32; THETA_BINS];
+    touched.clear();
     for &[u, v] in pts {
         let (u, v) = (f64::from(u), f64::from(v));
-        for (t, &[c, s]) in trig.iter().enumerate() {
-            // `+ 0.5` and truncation: the argument is positive, and `round`
-            // is a library call on baseline x86-64.
-            let r = ((u * c + v * s + diag) / RHO_STEP + 0.5) as usize;
-            if let Some(a) = acc.get_mut(t * nrho + r) {
+        for (r, &[c, s]) in bins.iter_mut().zip(trig.iter()) {
+            *r = ((u * c + v * s + diag) * (1.0 / RHO_STEP) + 0.5) as i32;
+        }
+        for (t, (&r, b)) in bins.iter().zip(best_of.iter_mut()).enumerate() {
+            let r = r.max(0) as usize;
+            let i = t * nrho + r;
+            if r < nrho
+                && let Some(a) = acc.get_mut(i)
+            {
                 *a = a.saturating_add(1);
+                touched.push(u32::try_from(i).unwrap_or(u32::MAX));
+                if *a > b.0 || (*a == b.0 && r < b.1) {
+                    *b = (*a, r);
+                }
             }
         }
     }
-    let best = |acc: &[u16], skip: Option<usize>| {
+    for &i in touched.iter() {
+        if let Some(a) = acc.get_mut(i as usize) {
+            *a = 0;
+        }
+    }
+    let best = |skip: Option<usize>| {
         let mut b: Option<(usize, usize, u32)> = None;
-        for (t, cells) in acc.chunks_exact(nrho.max(1)).enumerate() {
+        for (t, &(top, r)) in best_of.iter().enumerate() {
             if let Some(t0) = skip {
                 let d = t.abs_diff(t0).min(THETA_BINS - t.abs_diff(t0));
                 if (d as f64) < MIN_CROSS_ANGLE_DEG * THETA_BINS as f64 / 180.0 {
                     continue;
                 }
             }
-            let top16 = cells.iter().copied().max().unwrap_or(0);
-            let top = u32::from(top16);
+            let top = u32::from(top);
             if b.is_none_or(|(_, _, bv)| top > bv) {
-                let r = cells.iter().position(|&a| a == top16).unwrap_or(0);
                 b = Some((t, r, top));
             }
         }
@@ -680,18 +708,58 @@ fn hough_two(
     let to_line = |(t, r, a): (usize, usize, u32)| {
         (t as f64 * std::f64::consts::PI / THETA_BINS as f64, r as f64 * RHO_STEP - diag, a)
     };
-    let first = best(acc, None);
-    let second = first.and_then(|f| best(acc, Some(f.0)));
+    let first = best(None);
+    let second = first.and_then(|f| best(Some(f.0)));
     [first.map(to_line), second.map(to_line)]
 }
 
-/// Sub-pixel points along one line: centroids across it, skipping the crossing.
+/// The total-least-squares line `(θ, ρ)` through the votes within
+/// [`REFINE_PX`] of the Hough line `(θ, ρ)`; the Hough line itself with
+/// fewer than 3 such votes or when the fit turns more than a bin. The
+/// sparse scan leaves each stripe a few dozen votes, too few for the Hough
+/// bins (1°, 2 px) alone to place the line to a pixel at the image's ends.
+fn refine_line(pts: &[[f32; 2]], (theta, rho): (f64, f64)) -> (f64, f64) {
+    let (c, s) = (theta.cos(), theta.sin());
+    let near = |&&[u, v]: &&[f32; 2]| (f64::from(u) * c + f64::from(v) * s - rho).abs() <= REFINE_PX;
+    let (mut n, mut su, mut sv) = (0.0, 0.0, 0.0);
+    for &[u, v] in pts.iter().filter(near) {
+        n += 1.0;
+        su += f64::from(u);
+        sv += f64::from(v);
+    }
+    if n < 3.0 {
+        return (theta, rho);
+    }
+    let (mu, mv) = (su / n, sv / n);
+    let (mut suu, mut svv, mut suv) = (0.0, 0.0, 0.0);
+    for &[u, v] in pts.iter().filter(near) {
+        let (du, dv) = (f64::from(u) - mu, f64::from(v) - mv);
+        suu += du * du;
+        svv += dv * dv;
+        suv += du * dv;
+    }
+    // The normal is the direction of least spread: the angle of the
+    // covariance's major axis plus 90°.
+    let major = 0.5 * (2.0 * suv).atan2(suu - svv);
+    let t = (major + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
+    // θ in [0, π): near 0 the refined line may have ρ of the other sign.
+    if angle_diff(t, theta) > std::f64::consts::PI / THETA_BINS as f64 {
+        return (theta, rho);
+    }
+    (t, mu * t.cos() + mv * t.sin())
+}
+
+/// Sub-pixel points along one line, every `step`-th column (or row) along
+/// it: centroids across it, skipping the crossing. `win_buf` is scratch.
+#[allow(clippy::too_many_arguments)]
 fn stripe_points(
     img: &GrayImage,
     line: (f64, f64),
     other: (f64, f64),
     thr: u16,
     win: usize,
+    step: usize,
+    win_buf: &mut Vec<u16>,
     buf: &mut Vec<[f64; 2]>,
     widths: &mut Vec<f64>,
 ) {
@@ -705,7 +773,7 @@ fn stripe_points(
     let horizontal = s.abs() >= c.abs();
     let n = if horizontal { w } else { h };
     let m = if horizontal { h } else { w };
-    for i in 0..n {
+    for i in (0..n).step_by(step.max(1)) {
         let x = i as f64;
         // Position across the stripe at this column (horizontal) or row.
         let y0 = if horizontal { (rho - x * c) / s } else { (rho - x * s) / c };
@@ -713,10 +781,6 @@ fn stripe_points(
         if (u_at * oc + v_at * os - other.1).abs() < win as f64 + CROSSING_MARGIN_PX {
             continue;
         }
-        let pix = |j: usize| {
-            let idx = if horizontal { j * w + i } else { i * w + j };
-            data.get(idx).copied().unwrap_or(0)
-        };
         // Centroid of the core (above half the window's range), re-centred
         // once so that a Hough line a few pixels off does not truncate the
         // stripe on one side.
@@ -724,42 +788,53 @@ fn stripe_points(
         let mut found = None;
         let mut last_window = None;
         for _ in 0..2 {
-            let mid = centre.round() as isize;
+            // `+ 0.5` and truncation: `round` is a library call on baseline
+            // x86-64; the two differ only below 0, where the window leaves
+            // the image either way.
+            let mid = (centre + 0.5) as isize;
             if last_window == Some(mid) {
                 // The same window again gives the same centroid.
                 break;
             }
             last_window = Some(mid);
-            let lo = centre.round() as isize - win as isize;
-            let hi = centre.round() as isize + win as isize;
+            let lo = mid - win as isize;
+            let hi = mid + win as isize;
             if lo < 0 || hi >= m as isize {
                 found = None;
                 break;
             }
             let (lo, hi) = (lo as usize, hi as usize);
+            win_buf.clear();
+            if horizontal {
+                win_buf.extend((lo..=hi).map(|j| data.get(j * w + i).copied().unwrap_or(0)));
+            } else {
+                win_buf.extend_from_slice(data.get(i * w + lo..=i * w + hi).unwrap_or(&[]));
+            }
             let (mut mn, mut mx) = (u16::MAX, 0u16);
-            for j in lo..=hi {
-                let q = pix(j);
+            for &q in win_buf.iter() {
                 mn = mn.min(q);
                 mx = mx.max(q);
             }
-            if mx < thr {
+            if win_buf.len() != hi + 1 - lo || mx < thr {
                 found = None;
                 break;
             }
-            let half = f64::from(mn) + 0.5 * f64::from(mx - mn);
-            let (mut sw, mut swy, mut above) = (0.0, 0.0, 0usize);
-            for j in lo..=hi {
-                let wgt = (f64::from(pix(j)) - half).max(0.0);
+            // Weights doubled, 2q − (min + max) above half the range, and
+            // positions from the window's start: exact integer sums (a
+            // window of up to 2^13 px fits i64).
+            let half2 = i64::from(mn) + i64::from(mx);
+            let (mut sw, mut swy, mut above) = (0i64, 0i64, 0usize);
+            for (j, &q) in (0i64..).zip(win_buf.iter()) {
+                let wgt = (2 * i64::from(q) - half2).max(0);
                 sw += wgt;
-                swy += wgt * j as f64;
-                above += usize::from(wgt > 0.0);
+                swy += wgt * j;
+                above += usize::from(wgt > 0);
             }
-            if !(sw > 0.0) {
+            if sw <= 0 {
                 found = None;
                 break;
             }
-            centre = swy / sw;
+            centre = lo as f64 + swy as f64 / sw as f64;
             found = Some((centre, above as f64));
         }
         if let Some((y, width)) = found {
@@ -808,9 +883,8 @@ mod tests {
         let out = &mut s.votes;
         let n = cols.len();
         // Per-column medians from every 4th row.
-        let hist = &mut s.col_hist;
-        hist.clear();
-        hist.resize(n * 256, 0);
+        let hist = &mut Vec::new();
+        hist.resize(n * 256, 0u32);
         let mut count = 0u32;
         for v in (0..h).step_by(4) {
             let Some(row) = img.row(v) else { continue };
@@ -822,8 +896,7 @@ mod tests {
             }
             count += 1;
         }
-        let thr = &mut s.col_thr;
-        thr.clear();
+        let thr = &mut Vec::new();
         thr.extend((0..n).map(|j| {
             let mut acc = 0u32;
             let mut m = 0u32;
@@ -836,9 +909,7 @@ mod tests {
             }
             (m + contrast).min(u32::from(RIDGE_CEILING))
         }));
-        let start = &mut s.col_start;
-        start.clear();
-        start.resize(n, None);
+        let start = &mut vec![None; n];
         let at = |u: usize, v: usize| u32::from(data.get(v * w + u).copied().unwrap_or(0));
         for v in 0..=h {
             let row = img.row(v);
@@ -882,6 +953,10 @@ mod tests {
             let mut b = a.clone();
             s_cols(&img, &p, contrast, &mut a);
             s_cols_reference(&img, &p, contrast, &mut b);
+            // The reference emits votes in the order their runs end.
+            let key = |x: &[f32; 2]| (x[0].to_bits(), x[1].to_bits());
+            a.votes.sort_by_key(key);
+            b.votes.sort_by_key(key);
             proptest::prop_assert_eq!(a.votes, b.votes);
         }
     }
