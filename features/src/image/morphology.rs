@@ -76,12 +76,36 @@ fn unpack(bits: &[u64], words: usize, w: usize, h: usize, invert: bool, out: &mu
     for (dst, src) in out.data_mut().chunks_exact_mut(w).zip(bits.chunks_exact(words.max(1))) {
         for (chunk, &word) in dst.chunks_mut(64).zip(src) {
             let word = if invert { !word } else { word };
-            for (k, d) in chunk.iter_mut().enumerate() {
-                *d = ((word >> k) & 1) as u8;
+            // Eight pixels per table look-up: byte k of the word spread to
+            // eight 0/1 bytes.
+            let bytes = word.to_le_bytes();
+            let done = chunk.len() / 8 * 8;
+            let mut parts = chunk.chunks_exact_mut(8);
+            for (d, &b) in (&mut parts).zip(bytes.iter()) {
+                d.copy_from_slice(&SPREAD[usize::from(b)].to_le_bytes());
+            }
+            let rem = parts.into_remainder();
+            for (k, d) in rem.iter_mut().enumerate() {
+                *d = ((word >> (done + k)) & 1) as u8;
             }
         }
     }
 }
+
+/// Byte `b` spread to eight bytes, byte `k` = bit `k` of `b`.
+static SPREAD: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut b = 0;
+    while b < 256 {
+        let mut k = 0;
+        while k < 8 {
+            t[b] |= (((b >> k) & 1) as u64) << (8 * k);
+            k += 1;
+        }
+        b += 1;
+    }
+    t
+};
 
 /// Horizontal dilation by `r` of packed rows, in place (uses `tmp`).
 fn dilate_rows_bits(bits: &mut [u64], words: usize, r: usize, tmp: &mut Vec<u64>) {

@@ -25,7 +25,7 @@
 //!   full frame is first searched coarse to fine: the same chain on a copy
 //!   decimated [`COARSE_FACTOR`]× by block means (areas scaled, closing
 //!   radius 1) picks the groove region, and the full-resolution chain then
-//!   runs on the band of columns it covers, ±[`BAND_MARGIN_PX`]. Tracking
+//!   runs on the band of columns it covers, ±[`COARSE_MARGIN_PX`]. Tracking
 //!   keeps the paper's half-height rows but only the columns of the last
 //!   groove ±[`BAND_MARGIN_PX`]. A band whose groove comes within
 //!   [`BAND_GUARD_PX`] of a cut side, or that finds no groove, falls back to
@@ -68,9 +68,15 @@ const QUARTILE_STEP: usize = 4;
 /// Robust: the full frame is first searched on a copy decimated by this
 /// factor (block means); the narrowest groove (8 px) still covers a block.
 pub const COARSE_FACTOR: usize = 4;
-/// Robust: columns (px) kept on each side of the coarse groove region or of
-/// the last groove (its width included).
-pub const BAND_MARGIN_PX: usize = 96;
+/// Robust: columns (px) kept on each side of the last groove (its width
+/// included) when tracking: the groove may move this far less
+/// [`BAND_GUARD_PX`] between USLS frames (≈ 25 px on the simulated streams)
+/// before the frame falls back to the full search.
+pub const BAND_MARGIN_PX: usize = 64;
+/// Robust: columns (px) kept on each side of the coarse groove region: the
+/// block means place its sides within a block and the coarse closing
+/// another, [`BAND_GUARD_PX`] more is needed, the rest is spare.
+pub const COARSE_MARGIN_PX: usize = 48;
 /// Robust: a groove region nearer than this (px) to a cut side of its band is
 /// searched again on the whole frame (the crossings need their base pixels).
 pub const BAND_GUARD_PX: usize = EDGE_MARGIN_PX + BASE_PX + 1;
@@ -378,8 +384,8 @@ impl GrooveTracker {
         if lo > hi {
             return None;
         }
-        let u0 = (lo * f).saturating_sub(BAND_MARGIN_PX);
-        let u1 = ((hi + 1) * f + BAND_MARGIN_PX).min(iw);
+        let u0 = (lo * f).saturating_sub(COARSE_MARGIN_PX);
+        let u1 = ((hi + 1) * f + COARSE_MARGIN_PX).min(iw);
         (u1 > u0).then_some(Roi { u0, v0: 0, w: u1 - u0, h: ih })
     }
 
@@ -493,8 +499,7 @@ impl GrooveTracker {
         let mut clear = true;
         for v in 0..roi.h {
             let Some(lrow) = labels.get(v * w..(v + 1) * w) else { continue };
-            let (Some(lo), Some(hi)) = (lrow.iter().position(|&l| l == label), lrow.iter().rposition(|&l| l == label))
-            else {
+            let (Some(lo), Some(hi)) = (first_of(lrow, label), last_of(lrow, label)) else {
                 continue;
             };
             if (cut_left && lo < BAND_GUARD_PX) || (cut_right && hi + BAND_GUARD_PX >= w) {
@@ -518,12 +523,29 @@ impl GrooveTracker {
     }
 }
 
+/// The first index of `label` in `row`: eight labels compared at a time
+/// (vectorises), then the one found.
+fn first_of(row: &[u32], label: u32) -> Option<usize> {
+    let c = row.chunks(8).position(|c| c.iter().fold(false, |a, &l| a | (l == label)))?;
+    let chunk = row.get(c * 8..)?;
+    chunk.iter().position(|&l| l == label).map(|k| c * 8 + k)
+}
+
+/// The last index of `label` in `row`, as [`first_of`] from the end.
+fn last_of(row: &[u32], label: u32) -> Option<usize> {
+    let c = row.rchunks(8).position(|c| c.iter().fold(false, |a, &l| a | (l == label)))?;
+    let end = row.len().checked_sub(c * 8)?;
+    row.get(..end)?.iter().rposition(|&l| l == label)
+}
+
 /// Per-label scratch of [`pick_region`].
 #[derive(Debug, Clone, Default)]
 struct StatScratch {
     slot: Vec<bool>,
     perim: Vec<usize>,
     rows: Vec<(usize, usize)>,
+    /// A row of background labels (outside the image).
+    zeros: Vec<u32>,
 }
 
 /// The largest `max_regions` regions of at least `min_area` px (sizes come
@@ -576,31 +598,50 @@ fn region_stats(comps: &Components, (w, h): (usize, usize), s: &mut StatScratch)
     s.perim.resize(n, 0);
     s.rows.clear();
     s.rows.resize(n, (usize::MAX, 0));
+    if s.zeros.len() != w {
+        s.zeros.clear();
+        s.zeros.resize(w, 0);
+    }
     let labels = comps.labels();
     for v in 0..h {
         let Some(row) = labels.get(v * w..(v + 1) * w) else { continue };
-        if row.iter().all(|&l| l == 0) {
-            continue;
-        }
-        let up = if v > 0 { labels.get((v - 1) * w..v * w) } else { None };
-        let down = labels.get((v + 1) * w..(v + 2) * w);
-        for (u, &l) in row.iter().enumerate() {
-            if l == 0 || !s.slot.get(l as usize).copied().unwrap_or(false) {
+        // Outside the image counts as another label (0 never matches a
+        // candidate): the first and last rows and columns are edges.
+        let up = if v > 0 { labels.get((v - 1) * w..v * w) } else { None }.unwrap_or(&s.zeros);
+        let down = labels.get((v + 1) * w..(v + 2) * w).unwrap_or(&s.zeros);
+        let mut last = 0u32;
+        let mut last_ok = false;
+        // Runs of background are skipped eight labels at a time (one OR
+        // that vectorises).
+        for (c, chunk) in row.chunks(8).enumerate() {
+            if chunk.iter().fold(0, |x, &y| x | y) == 0 {
                 continue;
             }
-            let li = l as usize;
-            let edge = u == 0
-                || u + 1 == w
-                || row.get(u - 1) != Some(&l)
-                || row.get(u + 1) != Some(&l)
-                || up.and_then(|r| r.get(u)) != Some(&l)
-                || down.and_then(|r| r.get(u)) != Some(&l);
-            if edge && let Some(p) = s.perim.get_mut(li) {
-                *p += 1;
-            }
-            if let Some(r) = s.rows.get_mut(li) {
-                r.0 = r.0.min(v);
-                r.1 = r.1.max(v);
+            for (k, &l) in chunk.iter().enumerate() {
+                if l == 0 {
+                    continue;
+                }
+                if l != last {
+                    last = l;
+                    last_ok = s.slot.get(l as usize).copied().unwrap_or(false);
+                }
+                if !last_ok {
+                    continue;
+                }
+                let u = c * 8 + k;
+                let li = l as usize;
+                let left = if u > 0 { row.get(u - 1).copied().unwrap_or(0) } else { 0 };
+                let right = row.get(u + 1).copied().unwrap_or(0);
+                let a = up.get(u).copied().unwrap_or(0);
+                let b = down.get(u).copied().unwrap_or(0);
+                let edge = left != l || right != l || a != l || b != l;
+                if edge && let Some(p) = s.perim.get_mut(li) {
+                    *p += 1;
+                }
+                if let Some(r) = s.rows.get_mut(li) {
+                    r.0 = r.0.min(v);
+                    r.1 = r.1.max(v);
+                }
             }
         }
     }
@@ -695,21 +736,19 @@ fn dark_mask(img: &GrayImage, fraction: f64, hist: &mut Vec<u32>, out: &mut Bina
         let Some(row) = img.row(v) else { continue };
         hist.iter_mut().for_each(|c| *c = 0);
         // Every 4th pixel is plenty for a quartile.
+        let mut total = 0u32;
         for &x in row.iter().step_by(QUARTILE_STEP) {
             if let Some(c) = hist.get_mut(usize::from(x >> 8)) {
                 *c += 1;
             }
+            total += 1;
         }
         let target = (w.div_ceil(QUARTILE_STEP) * 3 / 4) as u32;
-        let mut acc = 0u32;
-        let mut q = 255usize;
-        for (i, &c) in hist.iter().enumerate() {
-            acc += c;
-            if acc > target {
-                q = i;
-                break;
-            }
-        }
+        // The smallest bin whose cumulative count exceeds `target` (255 if
+        // none), found from the bright end: the base metal is bright, so
+        // only the top few bins are visited. Below bin i the cumulative
+        // count is `total - above - hist[i]`.
+        let q = quantile_bin(hist, total, target);
         let thr = ((q as f64 + 0.5) * 256.0 * fraction) as u32;
         if let Some(dst) = data.get_mut(v * w..(v + 1) * w) {
             for (d, &x) in dst.iter_mut().zip(row) {
@@ -717,6 +756,24 @@ fn dark_mask(img: &GrayImage, fraction: f64, hist: &mut Vec<u32>, out: &mut Bina
             }
         }
     }
+}
+
+/// The smallest bin of `hist` (`total` counts) whose cumulative count
+/// exceeds `target`, 255 if none; searched from the bright end: the base
+/// metal is bright, so only the top few bins are visited. Below bin i the
+/// cumulative count is `total - above - hist[i]`.
+fn quantile_bin(hist: &[u32], total: u32, target: u32) -> usize {
+    if total <= target {
+        return 255;
+    }
+    let mut above = 0u32;
+    for (i, &c) in hist.iter().enumerate().rev() {
+        if total - above - c <= target {
+            return i;
+        }
+        above += c;
+    }
+    255
 }
 
 /// Sub-pixel half-level crossings around the span `lo..=hi` of a row:
@@ -738,9 +795,20 @@ fn subpixel_crossings(row: &[u16], lo: usize, hi: usize) -> Option<(f64, f64)> {
         (None, Some(r)) => (r, r),
         (None, None) => return None,
     };
-    // Floor: the darkest 3-pixel mean inside the span.
+    // Floor: the darkest 3-pixel mean inside the span. The integer sums
+    // find the darkest positions (no division per pixel); the mean is then
+    // taken in floating point there, as it always was, so the floor is the
+    // same to the bit.
+    if hi >= w {
+        return None;
+    }
+    let sum3 = |u: usize| {
+        let q = |k: usize| u32::from(row.get(k).copied().unwrap_or(0));
+        q(u.saturating_sub(1)) + q(u) + q((u + 1).min(w - 1))
+    };
+    let least = (lo..=hi).map(sum3).min()?;
     let mut floor = f64::INFINITY;
-    for u in lo..=hi {
+    for u in (lo..=hi).filter(|&u| sum3(u) <= least + 2) {
         let m = (at(u.saturating_sub(1))? + at(u)? + at((u + 1).min(w - 1))?) / 3.0;
         floor = floor.min(m);
     }
@@ -771,26 +839,28 @@ fn subpixel_crossings(row: &[u16], lo: usize, hi: usize) -> Option<(f64, f64)> {
 /// Separation degree J = |μ₁ − μ₂| / √(σ₁² + σ₂²) of the base metal (every
 /// pixel of the ROI outside the groove region) and the groove region.
 fn separation(img: &GrayImage, comps: &Components, label: u32) -> f64 {
-    // Integer sums of 8-bit values: exact, and vectorisable.
+    // Integer sums of 8-bit values: exact, and vectorisable. Within a chunk
+    // of 4096 pixels the sums fit u32 (4096 · 255² < 2³²), four lanes wide.
     let (mut s, mut ss, mut n) = ([0u64; 2], [0u64; 2], [0u64; 2]);
     for (px, lb) in img.data().chunks(4096).zip(comps.labels().chunks(4096)) {
-        let (mut s1, mut ss1, mut n1) = (0u64, 0u64, 0u64);
-        let (mut s0, mut ss0) = (0u64, 0u64);
+        let (mut s1, mut ss1, mut n1) = (0u32, 0u32, 0u32);
+        let (mut s0, mut ss0) = (0u32, 0u32);
         for (&x, &l) in px.iter().zip(lb) {
-            let x = u64::from(x >> 8);
-            let g = u64::from(l == label);
-            s1 += x * g;
-            ss1 += x * x * g;
+            let x = u32::from(x >> 8);
+            let g = u32::from(l == label);
+            let xg = x * g;
+            s1 += xg;
+            ss1 += xg * x;
             n1 += g;
             s0 += x;
             ss0 += x * x;
         }
-        s[1] += s1;
-        ss[1] += ss1;
-        n[1] += n1;
-        s[0] += s0 - s1;
-        ss[0] += ss0 - ss1;
-        n[0] += px.len() as u64 - n1;
+        s[1] += u64::from(s1);
+        ss[1] += u64::from(ss1);
+        n[1] += u64::from(n1);
+        s[0] += u64::from(s0 - s1);
+        ss[0] += u64::from(ss0 - ss1);
+        n[0] += px.len() as u64 - u64::from(n1);
     }
     let stats = |k: usize| {
         let nn = n[k].max(1) as f64;
@@ -837,6 +907,41 @@ mod tests {
             }
         }
         GrayImage::from_u8(w, h, &px)
+    }
+
+    /// The plain upward scan [`quantile_bin`] replaces.
+    fn quantile_bin_reference(hist: &[u32], target: u32) -> usize {
+        let mut acc = 0u32;
+        for (i, &c) in hist.iter().enumerate() {
+            acc += c;
+            if acc > target {
+                return i;
+            }
+        }
+        255
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn first_and_last_of_match_position(
+            row in proptest::collection::vec(0u32..4, 0..70),
+            label in 0u32..4,
+        ) {
+            proptest::prop_assert_eq!(first_of(&row, label), row.iter().position(|&l| l == label));
+            proptest::prop_assert_eq!(last_of(&row, label), row.iter().rposition(|&l| l == label));
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn quantile_bin_matches_reference(
+            hist in proptest::collection::vec(proptest::prop_oneof![proptest::prelude::Just(0u32), 0u32..20], 256),
+            frac in 0.0f64..1.2,
+        ) {
+            let total: u32 = hist.iter().sum();
+            let target = (f64::from(total) * frac) as u32;
+            proptest::prop_assert_eq!(quantile_bin(&hist, total, target), quantile_bin_reference(&hist, target));
+        }
     }
 
     proptest::proptest! {
