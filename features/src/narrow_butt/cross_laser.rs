@@ -49,6 +49,8 @@ const RIDGE_CEILING: u16 = 62_000;
 pub const SCAN_STEP: usize = 16;
 /// Stripe points are taken at every this-many columns (or rows) along a line.
 pub const POINT_STEP: usize = 4;
+/// Rows copied out per block by the column scan.
+const GATHER_ROWS: usize = 16;
 /// Votes within this distance (px) of a Hough line refine it.
 const REFINE_PX: f64 = 3.0;
 /// Runs longer than this (px) lie along a stripe, not across it.
@@ -607,13 +609,18 @@ fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLas
         buf.clear();
         buf.resize(n * h, 0);
     }
-    // Rows are read in order (a walk down a column would miss the cache at
-    // every pixel: the hardware prefetcher does not follow a row stride);
-    // the writes go to one cache line per column, which stays in L1.
-    for (v, row) in img.data().chunks_exact(w.max(1)).take(h).enumerate() {
+    // In blocks of rows, down each column within the block: the writes are
+    // contiguous, and the cache lines of a block's rows (two scanned columns
+    // share one) stay in L1 across the columns, where a walk down whole
+    // columns would load each line twice.
+    let data = img.data();
+    for v0 in (0..h).step_by(GATHER_ROWS) {
+        let v1 = (v0 + GATHER_ROWS).min(h);
+        let rows = data.get(v0 * w..v1 * w).unwrap_or(&[]);
         for (j, &u) in s.cols.iter().enumerate() {
-            if let (Some(d), Some(&x)) = (buf.get_mut(j * h + v), row.get(u)) {
-                *d = x;
+            let Some(col) = buf.get_mut(j * h + v0..j * h + v1) else { continue };
+            for (d, row) in col.iter_mut().zip(rows.chunks_exact(w.max(1))) {
+                *d = row.get(u).copied().unwrap_or(0);
             }
         }
     }

@@ -609,40 +609,34 @@ fn region_stats(comps: &Components, (w, h): (usize, usize), s: &mut StatScratch)
         // candidate): the first and last rows and columns are edges.
         let up = if v > 0 { labels.get((v - 1) * w..v * w) } else { None }.unwrap_or(&s.zeros);
         let down = labels.get((v + 1) * w..(v + 2) * w).unwrap_or(&s.zeros);
-        let mut last = 0u32;
-        let mut last_ok = false;
-        // Runs of background are skipped eight labels at a time (one OR
-        // that vectorises).
-        for (c, chunk) in row.chunks(8).enumerate() {
-            if chunk.iter().fold(0, |x, &y| x | y) == 0 {
+        // Run by run: a run's two end pixels are edges (their left or right
+        // neighbour differs), an interior pixel is one when the pixel above
+        // or below differs. Background is skipped eight labels at a time.
+        let mut u = 0;
+        while u < w {
+            if row.get(u..u + 8).is_some_and(|c| c.iter().fold(0, |x, &y| x | y) == 0) {
+                u += 8;
                 continue;
             }
-            for (k, &l) in chunk.iter().enumerate() {
-                if l == 0 {
-                    continue;
-                }
-                if l != last {
-                    last = l;
-                    last_ok = s.slot.get(l as usize).copied().unwrap_or(false);
-                }
-                if !last_ok {
-                    continue;
-                }
-                let u = c * 8 + k;
+            let Some(&l) = row.get(u) else { break };
+            let len = row.get(u..).map_or(0, |r| r.iter().position(|&x| x != l).unwrap_or(r.len())).max(1);
+            let end = u + len;
+            if l != 0 && s.slot.get(l as usize).copied().unwrap_or(false) {
                 let li = l as usize;
-                let left = if u > 0 { row.get(u - 1).copied().unwrap_or(0) } else { 0 };
-                let right = row.get(u + 1).copied().unwrap_or(0);
-                let a = up.get(u).copied().unwrap_or(0);
-                let b = down.get(u).copied().unwrap_or(0);
-                let edge = left != l || right != l || a != l || b != l;
-                if edge && let Some(p) = s.perim.get_mut(li) {
-                    *p += 1;
+                let mut edges = len.min(2);
+                if len > 2 {
+                    let (a, b) = (up.get(u + 1..end - 1).unwrap_or(&[]), down.get(u + 1..end - 1).unwrap_or(&[]));
+                    edges += a.iter().zip(b).filter(|&(&x, &y)| x != l || y != l).count();
+                }
+                if let Some(p) = s.perim.get_mut(li) {
+                    *p += edges;
                 }
                 if let Some(r) = s.rows.get_mut(li) {
                     r.0 = r.0.min(v);
                     r.1 = r.1.max(v);
                 }
             }
+            u = end;
         }
     }
 }
@@ -806,11 +800,17 @@ fn subpixel_crossings(row: &[u16], lo: usize, hi: usize) -> Option<(f64, f64)> {
         let q = |k: usize| u32::from(row.get(k).copied().unwrap_or(0));
         q(u.saturating_sub(1)) + q(u) + q((u + 1).min(w - 1))
     };
-    let least = (lo..=hi).map(sum3).min()?;
-    let mut floor = f64::INFINITY;
-    for u in (lo..=hi).filter(|&u| sum3(u) <= least + 2) {
-        let m = (at(u.saturating_sub(1))? + at(u)? + at((u + 1).min(w - 1))?) / 3.0;
-        floor = floor.min(m);
+    // One pass: a position is evaluated in floating point when its sum is
+    // within 2 of the least so far; every position within 2 of the final
+    // least is among them, and the others evaluated are larger.
+    let (mut least, mut floor) = (u32::MAX, f64::INFINITY);
+    for u in lo..=hi {
+        let s3 = sum3(u);
+        if s3 <= least.saturating_add(2) {
+            least = least.min(s3);
+            let m = (at(u.saturating_sub(1))? + at(u)? + at((u + 1).min(w - 1))?) / 3.0;
+            floor = floor.min(m);
+        }
     }
     if !(bl - floor >= MIN_CONTRAST && br - floor >= MIN_CONTRAST) {
         return None;
@@ -907,6 +907,57 @@ mod tests {
             }
         }
         GrayImage::from_u8(w, h, &px)
+    }
+
+    /// The per-pixel loop [`region_stats`] replaces.
+    fn region_stats_reference(
+        comps: &Components,
+        (w, h): (usize, usize),
+        slot: &[bool],
+    ) -> (Vec<usize>, Vec<(usize, usize)>) {
+        let n = comps.count() + 1;
+        let (mut perim, mut rows) = (vec![0usize; n], vec![(usize::MAX, 0usize); n]);
+        let labels = comps.labels();
+        let at = |u: isize, v: isize| {
+            if u < 0 || v < 0 || u as usize >= w || v as usize >= h { 0 } else { labels[v as usize * w + u as usize] }
+        };
+        for v in 0..h as isize {
+            for u in 0..w as isize {
+                let l = at(u, v);
+                if l == 0 || !slot[l as usize] {
+                    continue;
+                }
+                if at(u - 1, v) != l || at(u + 1, v) != l || at(u, v - 1) != l || at(u, v + 1) != l {
+                    perim[l as usize] += 1;
+                }
+                let r = &mut rows[l as usize];
+                r.0 = r.0.min(v as usize);
+                r.1 = r.1.max(v as usize);
+            }
+        }
+        (perim, rows)
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn region_stats_match_reference(
+            (w, h, px) in proptest::strategy::Strategy::prop_flat_map((1usize..40, 1usize..30), |(w, h)| {
+                (proptest::prelude::Just(w), proptest::prelude::Just(h), proptest::collection::vec(proptest::bool::weighted(0.5), w * h))
+            }),
+            skip in 0u32..4,
+        ) {
+            let bin = BinaryImage::from_vec(w, h, px.iter().map(|&b| u8::from(b)).collect())
+                .map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let mut comps = Components::new();
+            label_components(&bin, &mut comps);
+            // Every label but every `skip`-th is a candidate.
+            let slot = (0..=comps.count()).map(|l| l > 0 && (skip == 0 || !(l as u32).is_multiple_of(skip + 1))).collect();
+            let mut s = StatScratch { slot, ..StatScratch::default() };
+            region_stats(&comps, (w, h), &mut s);
+            let (perim, rows) = region_stats_reference(&comps, (w, h), &s.slot);
+            proptest::prop_assert_eq!(s.perim, perim);
+            proptest::prop_assert_eq!(s.rows, rows);
+        }
     }
 
     /// The plain upward scan [`quantile_bin`] replaces.
