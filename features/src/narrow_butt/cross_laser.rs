@@ -11,23 +11,23 @@
 //! not the edge of a glare field); each run's centre votes (θ in 1°
 //! bins, ρ in 2 px bins). The second line must differ from the first by at
 //! least [`MIN_CROSS_ANGLE_DEG`]; each line is then refitted (total least
-//! squares) to the votes within [`REFINE_PX`] of it. Stripe points: at every
+//! squares) to the votes within 3 px of it. Stripe points: at every
 //! [`CrossLaserParams::point_step`]-th column (or row) along each line, the
 //! intensity centroid above the window's minimum across a window of
 //! ±[`CrossLaserParams::window_px`], skipping the crossing and windows whose
-//! peak is below the threshold (the groove, gaps).
-//!
-//! Speed: the frame is never read densely. The defaults scan every 16th row
-//! and column (≈ 1/8 of the pixels, the columns copied out row by row) and
-//! read the stripe windows at every 2nd position along the two lines; the
-//! Hough accumulator keeps each angle's best cell while voting and is
-//! cleared by un-voting, so it is never scanned or cleared whole. Each line is matched to
+//! peak is below the threshold (the groove, gaps). Each line is matched to
 //! the light plane whose stripe direction (the plane's trace on a fronto-
 //! parallel surface) is closest. With `robust` (default), points farther
 //! than [`OUTLIER_SIGMAS`] robust sigmas from the first plane are dropped and
 //! the plane refitted, which removes spatter caught in a stripe window, and
 //! cross-sections narrower than [`TRUNCATED_WIDTH`] of the line's median
 //! (a stripe cut lengthwise by the groove) are dropped first.
+//!
+//! Speed: the defaults scan every 16th row and column (≈ 1/8 of the
+//! pixels; the scanned columns are copied out in blocks of 16 rows) and read
+//! the stripe windows at every 4th position along the two lines; the Hough
+//! accumulator keeps each angle's best cell while voting and is cleared by
+//! un-voting the cells touched, so it is never scanned or cleared whole.
 //!
 //! Contract: planes `normal · X = d_mm` in the camera frame with `d_mm > 0`
 //! and a unit normal; the fit's `rms_mm` is the RMS point-to-plane distance.
