@@ -762,10 +762,10 @@ fn quantile_bin(hist: &[u32], total: u32, target: u32) -> usize {
     }
     let mut above = 0u32;
     for (i, &c) in hist.iter().enumerate().rev() {
-        if total - above - c <= target {
+        if total.saturating_sub(above).saturating_sub(c) <= target {
             return i;
         }
-        above += c;
+        above = above.saturating_add(c);
     }
     255
 }
