@@ -3,10 +3,12 @@
 //! each row of K = |Eq2(L1) − Eq2(L2)| from the raw frames into a ring of
 //! three rows, takes its Sobel row and ranks it ([`DlsBand`]); the
 //! structured pass makes the rows `r − D`, `r`, `r + D` of Eq1(L3) and keeps
-//! each column's strongest ridge ([`RidgeBand`]). No full-size intermediate
-//! image is written, and two bands of rows run on the two cores; their
+//! each column's strongest ridge ([`RidgeBand`], the rows of Eq1 made once
+//! each into a ring of `2D + 1` rows). No full-size intermediate image is
+//! written. Each core adds blocks of rows (taken in increasing order) to its
+//! own band ([`DlsBand::add_rows`], [`RidgeBand::add_rows`]); the cores'
 //! counts add up and their ridges combine (an equal ridge keeps the upper
-//! band's row, as the sequential scan does).
+//! row, as the sequential scan does).
 //!
 //! Contract: on frames that are 8-bit captures (the simulator's and the
 //! paper's), the column counts are exactly those of the 16-bit pipeline
@@ -122,17 +124,46 @@ impl DlsBand {
         top_n: usize,
         level: u8,
     ) {
+        self.reset(w);
+        self.add_rows(l1, l2, w, h, own, top_n, level);
+    }
+
+    /// Clears the counts and the saturation (before the first [`Self::add_rows`]).
+    pub fn reset(&mut self, w: usize) {
         self.counts.clear();
         self.counts.resize(w, 0);
         self.saturated = [0; 2];
         self.topn.reset();
+    }
+
+    /// [`Self::run`] without clearing: adds the rows of `own` to the counts
+    /// and saturation of the rows added before (a core's blocks of rows).
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_rows(
+        &mut self,
+        l1: [&[u8]; 3],
+        l2: [&[u8]; 3],
+        w: usize,
+        h: usize,
+        own: Range<usize>,
+        top_n: usize,
+        level: u8,
+    ) {
         let (c0, c1) = (own.start.max(1), own.end.min(h.saturating_sub(1)));
         let n = w * h;
-        if c0 >= c1 || w < 3 || l1.iter().chain(&l2).any(|f| f.len() < n) {
+        if w < 3 || self.counts.len() != w || l1.iter().chain(&l2).any(|f| f.len() < n) {
             return;
         }
         self.ring.resize(3 * w, 0);
         self.grad.resize(w, 0);
+        if c0 >= c1 {
+            // No gradient row: only the saturation of the band's rows.
+            for r in own.start..own.end.min(h) {
+                self.k_row(l1, l2, w, r, &own, level);
+            }
+            return;
+        }
+        // Rows c0 − 1 ..= c1 are made once each: every row of `own` is counted once.
         for r in c0 - 1..=c0 {
             self.k_row(l1, l2, w, r, &own, level);
         }
@@ -176,12 +207,11 @@ pub fn minimum_row(l3: [&[u8]; 3], out: &mut [u8], level: u8) -> (u8, usize) {
 
 /// One band of rows of the structured pass: each column's strongest ridge
 /// `2p(r) − p(r−D) − p(r+D)` of Eq1(L3) (0 and row 0 where none is positive),
-/// the band's maximum and saturation.
+/// the band's maximum and saturation. The rows of Eq1 are made once each into
+/// a ring of `2D + 1` rows.
 #[derive(Debug, Clone)]
 pub struct RidgeBand {
-    up: Vec<u8>,
-    mid: Vec<u8>,
-    dn: Vec<u8>,
+    ring: Vec<u8>,
     /// Strongest ridge per column.
     pub best: Vec<i16>,
     /// Its row (16 bits: eight columns per SSE2 instruction).
@@ -196,9 +226,7 @@ impl RidgeBand {
     /// Scratch for frames `width` wide.
     pub fn new(width: usize) -> Self {
         Self {
-            up: vec![0; width],
-            mid: vec![0; width],
-            dn: vec![0; width],
+            ring: vec![0; (2 * super::structured::RIDGE_OFFSET + 1) * width],
             best: vec![0; width],
             best_row: vec![0; width],
             peak: 0,
@@ -208,29 +236,50 @@ impl RidgeBand {
 
     /// Runs over the rows of `own` with the ridge offset `d`.
     pub fn run(&mut self, l3: [&[u8]; 3], w: usize, h: usize, own: Range<usize>, d: usize, level: u8) {
-        for v in [&mut self.up, &mut self.mid, &mut self.dn] {
-            v.resize(w, 0);
-        }
+        self.reset(w);
+        self.add_rows(l3, w, h, own, d, level);
+    }
+
+    /// Clears the ridges, the maximum and the saturation.
+    pub fn reset(&mut self, w: usize) {
         self.best.clear();
         self.best.resize(w, 0);
         self.best_row.clear();
         self.best_row.resize(w, 0);
         (self.peak, self.saturated) = (0, 0);
-        if l3.iter().any(|f| f.len() < w * h) || h > MAX_HEIGHT {
+    }
+
+    /// [`Self::run`] without clearing: adds the rows of `own`, which must lie
+    /// below the rows added before (an equal ridge keeps the earlier row).
+    pub fn add_rows(&mut self, l3: [&[u8]; 3], w: usize, h: usize, own: Range<usize>, d: usize, level: u8) {
+        let end = own.end.min(h);
+        if l3.iter().any(|f| f.len() < w * h) || h > MAX_HEIGHT || own.start >= end || self.best.len() != w {
             return;
         }
-        for r in own.start..own.end.min(h) {
-            let (p, s) = minimum_row(l3.map(|f| row_of(f, w, r)), &mut self.mid, level);
-            self.peak = self.peak.max(p);
-            self.saturated += s;
-            if r < d || r + d >= h {
-                continue;
+        let slots = 2 * d + 1;
+        self.ring.resize(slots * w, 0);
+        // Ridge centres of the band and the rows of Eq1 they and the band need.
+        let (lo, hi) = (own.start.max(d), end.min(h.saturating_sub(d)));
+        let (first, last) = if lo < hi { (own.start.min(lo - d), end.max(hi + d)) } else { (own.start, end) };
+        for q in first..last {
+            let slot = q % slots * w;
+            let Some(out) = self.ring.get_mut(slot..slot + w) else {
+                return;
+            };
+            let (p, s) = minimum_row(l3.map(|f| row_of(f, w, q)), out, level);
+            if own.start <= q && q < end {
+                self.peak = self.peak.max(p);
+                self.saturated += s;
             }
-            minimum_row(l3.map(|f| row_of(f, w, r - d)), &mut self.up, level);
-            minimum_row(l3.map(|f| row_of(f, w, r + d)), &mut self.dn, level);
+            // Row q completes the ridge of centre q − D.
+            let Some(r) = q.checked_sub(d).filter(|r| lo <= *r && *r < hi) else {
+                continue;
+            };
+            let at = |k: usize| self.ring.get(k % slots * w..(k % slots + 1) * w).unwrap_or(&[]);
+            let (up, mid, dn) = (at(r - d), at(r), at(q));
             let r16 = r as u16;
-            let n = w.min(self.best.len()).min(self.best_row.len());
-            let (up, mid, dn) = (&self.up[..n], &self.mid[..n], &self.dn[..n]);
+            let n = w.min(up.len()).min(mid.len()).min(dn.len());
+            let (up, mid, dn) = (&up[..n], &mid[..n], &dn[..n]);
             let (best, rows) = (&mut self.best[..n], &mut self.best_row[..n]);
             // Branch-free, so that it is vectorised.
             for i in 0..n {
@@ -320,6 +369,49 @@ mod tests {
             prop_assert_eq!(fast, slow);
             prop_assert_eq!(a.saturated[0] + b.saturated[0], d1.iter().filter(|&&v| v >= SATURATED).count());
             prop_assert_eq!(a.saturated[1] + b.saturated[1], d2.iter().filter(|&&v| v >= SATURATED).count());
+        }
+
+        #[test]
+        fn blocks_shared_by_two_cores_equal_one_pass(
+            w in 101usize..130, h in 26usize..70, blocks in 1usize..9, who in any::<u16>(), seed in any::<u64>()
+        ) {
+            // Blocks of rows handed to two bands in some order (each band's in
+            // increasing order), as `detect8`'s two cores take them.
+            let f = frames(w, h, seed, 9);
+            let l1 = [&f[0][..], &f[1][..], &f[2][..]];
+            let l2 = [&f[3][..], &f[4][..], &f[5][..]];
+            let l3 = [&f[6][..], &f[7][..], &f[8][..]];
+            let d = super::super::structured::RIDGE_OFFSET;
+            let (mut one, mut r1) = (DlsBand::new(w), RidgeBand::new(w));
+            one.run(l1, l2, w, h, 0..h, 7, SATURATED_U8);
+            r1.run(l3, w, h, 0..h, d, SATURATED_U8);
+            let mut bands = [DlsBand::new(w), DlsBand::new(w)];
+            let mut ridges = [RidgeBand::new(w), RidgeBand::new(w)];
+            for (b, r) in bands.iter_mut().zip(ridges.iter_mut()) {
+                b.reset(w);
+                r.reset(w);
+            }
+            for k in 0..blocks {
+                let i = usize::from(who >> (k % 16) & 1);
+                let rows = k * h / blocks..(k + 1) * h / blocks;
+                bands[i].add_rows(l1, l2, w, h, rows.clone(), 7, SATURATED_U8);
+                ridges[i].add_rows(l3, w, h, rows, d, SATURATED_U8);
+            }
+            let [a, b] = &bands;
+            let counts: Vec<u32> = a.counts.iter().zip(&b.counts).map(|(x, y)| x + y).collect();
+            prop_assert_eq!(counts, one.counts.clone());
+            prop_assert_eq!([a.saturated[0] + b.saturated[0], a.saturated[1] + b.saturated[1]], one.saturated);
+            let sg = vec![0.0; 101];
+            let mut fast = Structured::new(w, &sg).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let mut slow = Structured::new(w, &sg).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            let [x, y] = &ridges;
+            // Either order of the two bands gives the one pass's ridges.
+            fast.ridge_from_bands([y, x], l3, w, h, 0.25);
+            slow.ridge_from_bands([&r1, &RidgeBand::new(w)], l3, w, h, 0.25);
+            for (p, q) in fast.rows.iter().zip(&slow.rows) {
+                prop_assert!(p.is_nan() == q.is_nan() && (p.is_nan() || (p - q).abs() < 1e-12), "{p} vs {q}");
+            }
+            prop_assert_eq!((x.peak.max(y.peak), x.saturated + y.saturated), (r1.peak, r1.saturated));
         }
 
         #[test]

@@ -6,7 +6,7 @@
 //! the 3-D borders by light-plane triangulation through a per-pixel ray table
 //! (§7, Eq. 3–6). Frames are processed as 8 bits (the captures' depth); the
 //! denoising is fused into the two branches' row passes ([`fused`]), which
-//! run on two cores, each over one half of the rows.
+//! run on two cores that share out blocks of rows from one counter.
 //!
 //! Numeric contract (the floors, checked on simulated streams in
 //! `tests/multipass.rs`): at shift 0 the 3-D border error is at most 0.15 mm
@@ -31,6 +31,7 @@ pub mod fusion;
 pub mod refine;
 pub mod structured;
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use crate::camera::{Calibration, LaserPlane, RayTable};
@@ -77,6 +78,11 @@ pub const HINGE_SEARCH_PX: f64 = 14.0;
 pub const FINE_WINDOW: usize = 31;
 /// A pass whose mean height is this much above the lowest pass is an upper-layer pass (mm).
 pub const LAYER_STEP_MM: f64 = 0.6;
+
+/// Blocks of rows of the directional pass that the two cores share out (`detect8`).
+const DLS_BLOCKS: usize = 24;
+/// Blocks of rows of the structured (ridge) pass that the two cores share out.
+const RIDGE_BLOCKS: usize = 6;
 
 /// Which variant of the method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -199,7 +205,7 @@ pub struct Borders {
     pub times: StepTimes,
 }
 
-/// The directional-light branch's buffers: one [`DlsBand`] per core.
+/// The directional-light branch's buffers: one [`DlsBand`] per core (its blocks of rows).
 #[derive(Debug, Clone)]
 struct DlsBranch {
     bands: [DlsBand; 2],
@@ -518,35 +524,53 @@ impl MultipassDetector {
         r
     }
 
-    /// Detects the borders of one frame set of 8-bit frames into `out`: each
-    /// core runs the fused directional and structured passes
-    /// ([`fused`]) over one half of the rows, then the filters, the
-    /// fusion and the triangulation run on this thread.
+    /// Detects the borders of one frame set of 8-bit frames into `out`: two
+    /// cores run the fused structured and directional passes ([`fused`]) over
+    /// blocks of rows that each takes in turn from one counter (a core that
+    /// starts late takes fewer), then the filters, the fusion and the
+    /// triangulation run on this thread.
     pub fn detect8(&mut self, set: &FrameSet8<'_>, out: &mut Borders) -> Result<()> {
         self.check_sizes8(set)?;
         let (w, h, sign) = (self.width, self.height, self.sign);
         let (l1, l2, l3) = (data3(set.l1), data3(set.l2), data3(set.l3));
         let (top_n, robust) = (self.params.top_n, self.params.method == MultipassMethod::Robust);
-        let mid = h / 2;
+        // Blocks of rows taken in turn by both cores from one counter: a
+        // core that starts late (a thread is scheduled after the others
+        // runnable on its core) takes fewer, so the set never waits for a
+        // fixed half. Ridge blocks (their ring costs 2D rows each) first.
+        let ridge_blocks = if robust { RIDGE_BLOCKS } else { 0 };
+        let next = AtomicUsize::new(0);
+        let work = |dls: &mut DlsBand, ridge: &mut RidgeBand| {
+            dls.reset(w);
+            ridge.reset(w);
+            let (mut t_dls, mut t_ridge) = (0.0, 0.0);
+            loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let t0 = Instant::now();
+                if k < ridge_blocks {
+                    ridge.add_rows(
+                        l3,
+                        w,
+                        h,
+                        k * h / ridge_blocks..(k + 1) * h / ridge_blocks,
+                        RIDGE_OFFSET,
+                        SATURATED_U8,
+                    );
+                    t_ridge += micros(t0);
+                } else if k < ridge_blocks + DLS_BLOCKS {
+                    let k = k - ridge_blocks;
+                    dls.add_rows(l1, l2, w, h, k * h / DLS_BLOCKS..(k + 1) * h / DLS_BLOCKS, top_n, SATURATED_U8);
+                    t_dls += micros(t0);
+                } else {
+                    return (t_dls, t_ridge);
+                }
+            }
+        };
         let [da, db] = &mut self.dls.bands;
         let [ra, rb] = &mut self.sls.ridge;
         let ((ta, sa), other) = std::thread::scope(|s| {
-            let lower = s.spawn(move || {
-                let t0 = Instant::now();
-                db.run(l1, l2, w, h, mid..h, top_n, SATURATED_U8);
-                let t1 = Instant::now();
-                if robust {
-                    rb.run(l3, w, h, mid..h, RIDGE_OFFSET, SATURATED_U8);
-                }
-                (t1.duration_since(t0).as_secs_f64() * 1e6, micros(t1))
-            });
-            let t0 = Instant::now();
-            da.run(l1, l2, w, h, 0..mid, top_n, SATURATED_U8);
-            let t1 = Instant::now();
-            if robust {
-                ra.run(l3, w, h, 0..mid, RIDGE_OFFSET, SATURATED_U8);
-            }
-            ((t1.duration_since(t0).as_secs_f64() * 1e6, micros(t1)), lower.join())
+            let lower = s.spawn(|| work(db, rb));
+            (work(da, ra), lower.join())
         });
         let (tb, sb) = other.map_err(|_| FeatureError::Image {
             width: w,

@@ -169,8 +169,9 @@ impl Structured {
     }
 
     /// [`Self::thin_ridge`] from the ridges of row bands of 8-bit frames
-    /// ([`super::fused::RidgeBand`], upper band first: an equal ridge keeps
-    /// the upper row), with the centroid on Eq1 of the three frames `l3`.
+    /// ([`super::fused::RidgeBand`], each over rows added in increasing
+    /// order: an equal ridge keeps the upper row, as one scan over all rows
+    /// does), with the centroid on Eq1 of the three frames `l3`.
     pub fn ridge_from_bands(
         &mut self,
         bands: [&super::fused::RidgeBand; 2],
@@ -184,7 +185,7 @@ impl Structured {
             let (mut ridge, mut row) = (0i16, 0u16);
             for b in bands {
                 if let (Some(&r), Some(&v)) = (b.best.get(u), b.best_row.get(u))
-                    && r > ridge
+                    && (r > ridge || (r == ridge && v < row))
                 {
                     (ridge, row) = (r, v);
                 }

@@ -283,28 +283,39 @@ impl TopNSmall {
         self.guess = Self::next_guess(nth);
     }
 
-    /// Gathers the values ≥ `t` in column order (branch-free: each value is
-    /// written, the length grows when it passes); their number when between
-    /// `n` and 4`n` pass.
+    /// Gathers the values ≥ `t` in column order: a block of [`SMALL_BLOCK`]
+    /// columns whose maximum is below `t` is skipped (one vectorised pass),
+    /// another gives a bit mask of its passing columns and one step per set
+    /// bit (a few candidates per block, not a write per column); their
+    /// number when between `n` and 4`n` pass (more: `None` at once).
     fn gather_above(&mut self, row: &[u16], n: usize, t: u16) -> Option<usize> {
-        if self.cand.len() < row.len() {
-            self.cand.resize(row.len(), (0, 0));
+        let cap = GUESS_SLACK * n;
+        if self.cand.len() < cap {
+            self.cand.resize(cap, (0, 0));
         }
+        // `t` ≤ SMALL_MAX, so `v ≥ t` ⇔ `min(v, SMALL_MAX) ≥ t`.
+        let t = t.min(SMALL_MAX);
+        let cand = self.cand.get_mut(..cap)?;
         let mut len = 0usize;
         for (k, block) in row.chunks(SMALL_BLOCK).enumerate() {
             if block.iter().fold(0u16, |m, &v| m.max(v)) < t {
                 continue;
             }
+            let mut mask = 0u32;
             for (j, &v) in block.iter().enumerate() {
-                let v = v.min(SMALL_MAX);
-                // len ≤ the values seen so far < row.len(): always in the buffer.
-                if let Some(c) = self.cand.get_mut(len) {
-                    *c = (v, (k * SMALL_BLOCK + j) as u32);
-                }
-                len += usize::from(v >= t);
+                mask |= u32::from(v >= t) << j;
+            }
+            while mask != 0 {
+                let j = mask.trailing_zeros() as usize;
+                mask &= mask - 1;
+                // More than 4n pass: the radix select is cheaper.
+                let c = cand.get_mut(len)?;
+                let v = block.get(j).copied().unwrap_or(0).min(SMALL_MAX);
+                *c = (v, (k * SMALL_BLOCK + j) as u32);
+                len += 1;
             }
         }
-        (len >= n && len <= GUESS_SLACK * n).then_some(len)
+        (len >= n).then_some(len)
     }
 }
 
