@@ -54,27 +54,49 @@ fn row_of(f: &[u8], w: usize, r: usize) -> &[u8] {
 /// each light; returns the saturated pixels (≥ `level`) of Eq2(L1), Eq2(L2).
 pub fn difference_row(l1: [&[u8]; 3], l2: [&[u8]; 3], out: &mut [u8], level: u8) -> [usize; 2] {
     let ([a, b, c], [d, e, f]) = (l1, l2);
+    let n = [a.len(), b.len(), c.len(), d.len(), e.len(), f.len(), out.len()].into_iter().min().unwrap_or(0);
+    let (a, b, c, d, e, f) = (&a[..n], &b[..n], &c[..n], &d[..n], &e[..n], &f[..n]);
+    let out = &mut out[..n];
     let (mut s1, mut s2) = (0usize, 0usize);
-    // Blocks of 32 keep the counts in 8-bit lanes (16 pixels per SSE2 instruction).
-    for ((((((o, a), b), c), d), e), f) in out
-        .chunks_mut(BLOCK)
-        .zip(a.chunks(BLOCK))
-        .zip(b.chunks(BLOCK))
-        .zip(c.chunks(BLOCK))
-        .zip(d.chunks(BLOCK))
-        .zip(e.chunks(BLOCK))
-        .zip(f.chunks(BLOCK))
-    {
+    // Blocks of 32 of fixed length (arrays: no bounds check) keep the counts
+    // in 8-bit lanes, 16 pixels per SSE2 instruction; the tail pixel by pixel.
+    let mut o_blocks = out.chunks_exact_mut(BLOCK);
+    let mut blocks = a
+        .chunks_exact(BLOCK)
+        .zip(b.chunks_exact(BLOCK))
+        .zip(c.chunks_exact(BLOCK))
+        .zip(d.chunks_exact(BLOCK))
+        .zip(e.chunks_exact(BLOCK))
+        .zip(f.chunks_exact(BLOCK));
+    for (o, (((((a, b), c), d), e), f)) in o_blocks.by_ref().zip(blocks.by_ref()) {
+        let arr = |s: &[u8]| -> Option<[u8; BLOCK]> { s.try_into().ok() };
+        let (Some(a), Some(b), Some(c), Some(d), Some(e), Some(f)) = (arr(a), arr(b), arr(c), arr(d), arr(e), arr(f))
+        else {
+            continue;
+        };
+        let Ok(o) = <&mut [u8; BLOCK]>::try_from(o) else {
+            continue;
+        };
         let (mut t1, mut t2) = (0u8, 0u8);
-        for ((((((o, &a), &b), &c), &d), &e), &f) in o.iter_mut().zip(a).zip(b).zip(c).zip(d).zip(e).zip(f) {
-            let x = b.min(a.max(c));
-            let y = e.min(d.max(f));
-            *o = x.abs_diff(y);
+        for j in 0..BLOCK {
+            let x = b[j].min(a[j].max(c[j]));
+            let y = e[j].min(d[j].max(f[j]));
+            o[j] = x.abs_diff(y);
             t1 += u8::from(x >= level);
             t2 += u8::from(y >= level);
         }
         s1 += usize::from(t1);
         s2 += usize::from(t2);
+    }
+    let tail = n - n % BLOCK;
+    for (i, o) in o_blocks.into_remainder().iter_mut().enumerate() {
+        let k = tail + i;
+        let px = |s: &[u8]| s.get(k).copied().unwrap_or(0);
+        let x = px(b).min(px(a).max(px(c)));
+        let y = px(e).min(px(d).max(px(f)));
+        *o = x.abs_diff(y);
+        s1 += usize::from(x >= level);
+        s2 += usize::from(y >= level);
     }
     [s1, s2]
 }
@@ -191,16 +213,37 @@ impl DlsBand {
 /// Eq. 1 (k = 3) of one row: `out = min(a, b, c)`; returns its maximum and saturated pixels.
 pub fn minimum_row(l3: [&[u8]; 3], out: &mut [u8], level: u8) -> (u8, usize) {
     let [a, b, c] = l3;
+    let n = [a.len(), b.len(), c.len(), out.len()].into_iter().min().unwrap_or(0);
+    let (a, b, c, out) = (&a[..n], &b[..n], &c[..n], &mut out[..n]);
     let (mut peak, mut count) = (0u8, 0usize);
-    for (((o, a), b), c) in out.chunks_mut(BLOCK).zip(a.chunks(BLOCK)).zip(b.chunks(BLOCK)).zip(c.chunks(BLOCK)) {
-        let mut t = 0u8;
-        for (((o, &x), &y), &z) in o.iter_mut().zip(a).zip(b).zip(c) {
-            let m = x.min(y).min(z);
-            *o = m;
-            peak = peak.max(m);
+    // As in [`difference_row`]: fixed blocks vectorise, the tail pixel by pixel.
+    let mut o_blocks = out.chunks_exact_mut(BLOCK);
+    let mut blocks = a.chunks_exact(BLOCK).zip(b.chunks_exact(BLOCK)).zip(c.chunks_exact(BLOCK));
+    for (o, ((a, b), c)) in o_blocks.by_ref().zip(blocks.by_ref()) {
+        let arr = |s: &[u8]| -> Option<[u8; BLOCK]> { s.try_into().ok() };
+        let (Some(a), Some(b), Some(c)) = (arr(a), arr(b), arr(c)) else {
+            continue;
+        };
+        let Ok(o) = <&mut [u8; BLOCK]>::try_from(o) else {
+            continue;
+        };
+        let (mut t, mut p) = (0u8, 0u8);
+        for j in 0..BLOCK {
+            let m = a[j].min(b[j]).min(c[j]);
+            o[j] = m;
+            p = p.max(m);
             t += u8::from(m >= level);
         }
+        peak = peak.max(p);
         count += usize::from(t);
+    }
+    let tail = n - n % BLOCK;
+    for (i, o) in o_blocks.into_remainder().iter_mut().enumerate() {
+        let px = |s: &[u8]| s.get(tail + i).copied().unwrap_or(0);
+        let m = px(a).min(px(b)).min(px(c));
+        *o = m;
+        peak = peak.max(m);
+        count += usize::from(m >= level);
     }
     (peak, count)
 }
