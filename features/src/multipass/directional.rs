@@ -69,8 +69,13 @@ pub fn sobel_rows(up: &[u16], mid: &[u16], dn: &[u16], out: &mut [u32]) {
     }
 }
 
-/// [`sobel_rows`] of 8-bit rows in 16-bit arithmetic (`|Gx| + |Gy|` ≤ 2040).
+/// [`sobel_rows`] of 8-bit rows in 16-bit arithmetic (`|Gx| + |Gy|` ≤ 2040),
+/// separably over blocks of 32 centres: the vertical sums `up + 2 mid + dn`
+/// and differences `dn − up` of 34 columns, then `Gx = V[i+1] − V[i−1]` and
+/// `Gy = D[i−1] + 2 D[i] + D[i+1]` (fixed-size arrays: vectorised); the tail
+/// column by column.
 pub fn sobel_rows_u8(up: &[u8], mid: &[u8], dn: &[u8], out: &mut [u16]) {
+    const B: usize = 32;
     let w = up.len();
     if w < 3 || mid.len() != w || dn.len() != w || out.len() < w {
         return;
@@ -78,11 +83,32 @@ pub fn sobel_rows_u8(up: &[u8], mid: &[u8], dn: &[u8], out: &mut [u16]) {
     out[0] = 0;
     out[w - 1] = 0;
     let n = w - 2;
-    let o = &mut out[1..w - 1];
-    let (ul, uc, ur) = (&up[..n], &up[1..n + 1], &up[2..]);
-    let (ml, mr) = (&mid[..n], &mid[2..]);
-    let (dl, dc, dr) = (&dn[..n], &dn[1..n + 1], &dn[2..]);
-    for i in 0..n {
+    let whole = n - n % B;
+    for (k, o) in out[1..1 + whole].chunks_exact_mut(B).enumerate() {
+        let i = k * B;
+        let arr = |s: &[u8]| -> Option<[u8; B + 2]> { s.get(i..i + B + 2).and_then(|x| x.try_into().ok()) };
+        let (Some(u), Some(m), Some(d)) = (arr(up), arr(mid), arr(dn)) else {
+            continue;
+        };
+        let Ok(o) = <&mut [u16; B]>::try_from(o) else {
+            continue;
+        };
+        let (mut v, mut dv) = ([0i16; B + 2], [0i16; B + 2]);
+        for j in 0..B + 2 {
+            v[j] = i16::from(u[j]) + 2 * i16::from(m[j]) + i16::from(d[j]);
+            dv[j] = i16::from(d[j]) - i16::from(u[j]);
+        }
+        for j in 0..B {
+            let gx = v[j + 2] - v[j];
+            let gy = dv[j] + 2 * dv[j + 1] + dv[j + 2];
+            o[j] = gx.unsigned_abs() + gy.unsigned_abs();
+        }
+    }
+    let o = &mut out[1 + whole..w - 1];
+    let (ul, uc, ur) = (&up[whole..n], &up[whole + 1..n + 1], &up[whole + 2..]);
+    let (ml, mr) = (&mid[whole..n], &mid[whole + 2..]);
+    let (dl, dc, dr) = (&dn[whole..n], &dn[whole + 1..n + 1], &dn[whole + 2..]);
+    for i in 0..n - whole {
         let gx = (i16::from(ur[i]) + 2 * i16::from(mr[i]) + i16::from(dr[i]))
             - (i16::from(ul[i]) + 2 * i16::from(ml[i]) + i16::from(dl[i]));
         let gy = (i16::from(dl[i]) + 2 * i16::from(dc[i]) + i16::from(dr[i]))
@@ -239,6 +265,19 @@ mod tests {
             let stored = d.counts.clone();
             d.count_columns_of_difference(&a, &b, w, h, n);
             prop_assert_eq!(stored, d.counts.clone());
+        }
+
+        #[test]
+        fn sobel_rows_u8_equals_the_reference(
+            w in 3usize..140, seed in any::<u64>()
+        ) {
+            let img: Vec<u8> = (0..w * 3).map(|i| (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407) >> 56) as u8).collect();
+            let wide: Vec<u16> = img.iter().map(|&p| u16::from(p)).collect();
+            let mut row = vec![0u16; w];
+            sobel_rows_u8(&img[..w], &img[w..2 * w], &img[2 * w..], &mut row);
+            for u in 0..w {
+                prop_assert_eq!(u32::from(row[u]), sobel_reference(&wide, w, 3, u, 1));
+            }
         }
 
         #[test]
