@@ -168,6 +168,7 @@ pub struct NuggetScratch {
     acc: Vec<u32>,
     work: Vec<f32>,
     smooth: Vec<f32>,
+    cols: Vec<f32>,
     coarse: Vec<f32>,
     grad: Vec<f32>,
     mask: BinaryImage,
@@ -341,10 +342,75 @@ fn reduce_f32_reference(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec
     (cw, ch)
 }
 
+/// Smaller of two (one `minps`: no NaN handling, the inputs are finite).
+#[inline(always)]
+fn lo(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
+/// Larger of two (one `maxps`).
+#[inline(always)]
+fn hi(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// Median of three.
+#[inline(always)]
+fn med3(a: f32, b: f32, c: f32) -> f32 {
+    hi(lo(a, b), lo(hi(a, b), c))
+}
+
+/// 3×3 median (impulse noise: salt and pepper, dust), borders copied.
+///
+/// The median of nine is the median of (the largest of the three column
+/// minima, the median of the column medians, the smallest of the column
+/// maxima), the last stage of Paeth's network (Graphics Gems, 1990); each
+/// column of three is sorted once per output row (in `cols`, reused) and
+/// serves three windows, so a pixel costs 18 min/max instead of the
+/// network's 38. Shifted slices of equal length keep both loops free of
+/// bounds checks so that they vectorise; min/max are plain comparisons
+/// (`minps`/`maxps`), exact for finite inputs (the reduced image is). Equal
+/// to [`median3_reference`] (the network per pixel), proptest below.
+pub fn median3(src: &[f32], w: usize, h: usize, cols: &mut Vec<f32>, out: &mut Vec<f32>) {
+    out.clear();
+    out.extend_from_slice(src);
+    if w < 3 || h < 3 || src.len() < w * h {
+        return;
+    }
+    cols.clear();
+    cols.resize(3 * w, 0.0);
+    let n = w - 2;
+    for v in 1..h - 1 {
+        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
+        let (cl, rest) = cols.split_at_mut(w);
+        let (cm, ch) = rest.split_at_mut(w);
+        let ch = &mut ch[..w];
+        for i in 0..w {
+            let (a, b, c) = (up[i], mid[i], dn[i]);
+            let (l, m) = (lo(a, b), hi(a, b));
+            let (m, x) = (lo(m, c), hi(m, c));
+            let (l, m) = (lo(l, m), hi(l, m));
+            cl[i] = l;
+            cm[i] = m;
+            ch[i] = x;
+        }
+        let o = &mut out[v * w + 1..v * w + 1 + n];
+        let (l0, l1, l2) = (&cl[..n], &cl[1..n + 1], &cl[2..n + 2]);
+        let (m0, m1, m2) = (&cm[..n], &cm[1..n + 1], &cm[2..n + 2]);
+        let (h0, h1, h2) = (&ch[..n], &ch[1..n + 1], &ch[2..n + 2]);
+        for i in 0..n {
+            let a = hi(hi(l0[i], l1[i]), l2[i]);
+            let b = med3(m0[i], m1[i], m2[i]);
+            let c = lo(lo(h0[i], h1[i]), h2[i]);
+            o[i] = med3(a, b, c);
+        }
+    }
+}
+
 /// Median of nine by the 19-exchange network of Paeth (Graphics Gems, 1990),
 /// branch-free (min/max).
+#[cfg(test)]
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn median9(p: [f32; 9]) -> f32 {
     let [mut p0, mut p1, mut p2, mut p3, mut p4, mut p5, mut p6, mut p7, mut p8] = p;
     macro_rules! s {
@@ -377,10 +443,10 @@ fn median9(p: [f32; 9]) -> f32 {
     p4.min(p2)
 }
 
-/// 3×3 median (impulse noise: salt and pepper, dust), borders copied. The
-/// nine neighbours come from shifted row slices of equal length, so the
-/// loop has no bounds checks and vectorises.
-pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
+/// The 3×3 median by the network per pixel (the reference of [`median3`]'s
+/// proptest), borders copied.
+#[cfg(test)]
+fn median3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     out.clear();
     out.extend_from_slice(src);
     if w < 3 || h < 3 || src.len() < w * h {
@@ -733,7 +799,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         });
     }
     if params.method == NuggetMethod::Robust {
-        median3(&s.work, w, h, &mut s.smooth);
+        median3(&s.work, w, h, &mut s.cols, &mut s.smooth);
         std::mem::swap(&mut s.work, &mut s.smooth);
     }
     smooth3(&s.work, w, h, &mut s.smooth);
@@ -1079,9 +1145,30 @@ mod median_tests {
         }
 
         #[test]
+        fn median_matches_the_network(
+            (w, h, vals) in (1usize..12, 1usize..9).prop_flat_map(|(w, h)| {
+                // Few levels, so that windows hold ties.
+                (Just(w), Just(h), proptest::collection::vec((0u8..6).prop_map(|x| f32::from(x) * 0.25), w * h))
+            }),
+        ) {
+            let (mut a, mut b, mut cols) = (Vec::new(), Vec::new(), Vec::new());
+            median3(&vals, w, h, &mut cols, &mut a);
+            median3_reference(&vals, w, h, &mut b);
+            prop_assert_eq!(a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), b.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        }
+
+        #[test]
+        fn median_matches_the_network_on_any_levels(vals in proptest::collection::vec(0.0f32..255.0, 17 * 6)) {
+            let (mut a, mut b, mut cols) = (Vec::new(), Vec::new(), Vec::new());
+            median3(&vals, 17, 6, &mut cols, &mut a);
+            median3_reference(&vals, 17, 6, &mut b);
+            prop_assert_eq!(a, b);
+        }
+
+        #[test]
         fn median_matches_sorting(vals in proptest::collection::vec(0.0f32..255.0, 7 * 5)) {
-            let mut out = Vec::new();
-            median3(&vals, 7, 5, &mut out);
+            let (mut out, mut cols) = (Vec::new(), Vec::new());
+            median3(&vals, 7, 5, &mut cols, &mut out);
             for v in 1..4 {
                 for u in 1..6 {
                     let mut n: Vec<f32> = (0..9).map(|k| vals[(v + k / 3 - 1) * 7 + u + k % 3 - 1]).collect();
