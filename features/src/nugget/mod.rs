@@ -554,8 +554,65 @@ pub fn dilate_lines(mask: &mut [u8], w: usize, h: usize, len: usize, tmp: &mut V
     }
 }
 
-/// Flood fill from the border over pixels equal to `value`, marking them 2.
+/// Flood fill from the border over pixels equal to `value`, marking them 2
+/// (4-connected). Scanline fill: a seed grows into its whole run along the
+/// row, and each run seeds the runs of `value` it touches in the rows above
+/// and below, so a pixel is tested a few times instead of being pushed by
+/// each of its four neighbours (and no division per pixel). The filled set is
+/// the 4-connected component of the border seeds, whatever the order:
+/// equal to [`flood_from_border_reference`] (proptest).
 fn flood_from_border(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut Vec<usize>) {
+    if w == 0 || h == 0 || mask.len() < w * h {
+        return;
+    }
+    stack.clear();
+    for u in 0..w {
+        stack.push(u);
+        stack.push((h - 1) * w + u);
+    }
+    for v in 0..h {
+        stack.push(v * w);
+        stack.push(v * w + w - 1);
+    }
+    while let Some(i) = stack.pop() {
+        if mask.get(i) != Some(&value) {
+            continue;
+        }
+        let (v, row0) = (i / w, i - i % w);
+        let Some(row) = mask.get_mut(row0..row0 + w) else { continue };
+        let u = i - row0;
+        // The run through u.
+        let mut a = u;
+        while a > 0 && row[a - 1] == value {
+            a -= 1;
+        }
+        let mut b = u;
+        while b + 1 < w && row[b + 1] == value {
+            b += 1;
+        }
+        row[a..=b].iter_mut().for_each(|m| *m = 2);
+        // One seed per run of `value` in the neighbouring rows over [a, b].
+        for nv in [v.wrapping_sub(1), v + 1] {
+            if nv >= h {
+                continue;
+            }
+            let base = nv * w;
+            let Some(next) = mask.get(base + a..=base + b) else { continue };
+            let mut inside = false;
+            for (k, &m) in next.iter().enumerate() {
+                let on = m == value;
+                if on && !inside {
+                    stack.push(base + a + k);
+                }
+                inside = on;
+            }
+        }
+    }
+}
+
+/// The plain flood fill, pixel by pixel (the reference of [`flood_from_border`]'s proptest).
+#[cfg(test)]
+fn flood_from_border_reference(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut Vec<usize>) {
     stack.clear();
     for u in 0..w {
         stack.push(u);
@@ -1052,6 +1109,22 @@ mod tests {
             let mut tmp = Vec::new();
             dilate_lines(&mut m, 12, 9, len, &mut tmp);
             prop_assert_eq!(m, dilate_reference(&bits, 12, 9, len));
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn scanline_flood_matches_the_reference(
+            (w, h, bits) in (1usize..14, 1usize..11).prop_flat_map(|(w, h)| {
+                (Just(w), Just(h), proptest::collection::vec(0u8..2, w * h))
+            }),
+            value in 0u8..2,
+        ) {
+            let (mut a, mut b) = (bits.clone(), bits);
+            let (mut s1, mut s2) = (Vec::new(), Vec::new());
+            flood_from_border(&mut a, w, h, value, &mut s1);
+            flood_from_border_reference(&mut b, w, h, value, &mut s2);
+            prop_assert_eq!(a, b);
         }
     }
 

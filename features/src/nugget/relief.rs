@@ -43,6 +43,7 @@ pub struct ReliefScratch {
     bins: Vec<u8>,
     stack: Vec<usize>,
     integral: Vec<f64>,
+    rho: Vec<f64>,
     blocks: Vec<[f64; 3]>,
 }
 
@@ -251,21 +252,29 @@ pub(crate) fn relief(
     let half = (0.12 * outer.a).max(3.0) as usize;
     s.mask.clear();
     s.mask.resize(bw2 * bh2, 0);
-    for v in 0..bh2 {
-        for u in 0..bw2 {
-            let (x, y) = ((su0 + u) as f64, (sv0 + v) as f64);
-            let ro = fo.rho2(x, y);
+    s.rho.clear();
+    s.rho.resize(bw2, 0.0);
+    let at = |row: &[f64], uu: usize| row.get(uu).copied().unwrap_or(0.0);
+    for (v, mrow) in s.mask.chunks_exact_mut(bw2).enumerate() {
+        let y = (sv0 + v) as f64;
+        // The row's normalised radii first (the same expression as
+        // Frame::rho2, in a loop that vectorises), then the band's pixels.
+        for (u, r) in s.rho.iter_mut().enumerate() {
+            *r = fo.rho2((su0 + u) as f64, y);
+        }
+        let (b0, b1) = (v.saturating_sub(half), (v + half + 1).min(bh2));
+        let top = s.integral.get(b0 * iw..(b0 + 1) * iw).unwrap_or(&[]);
+        let bottom = s.integral.get(b1 * iw..(b1 + 1) * iw).unwrap_or(&[]);
+        let start = (sv0 + v) * w + su0;
+        let src = img.get(start..start + bw2).unwrap_or(&[]);
+        for (u, ((m, &ro), &p)) in mrow.iter_mut().zip(&s.rho).zip(src).enumerate() {
             if !(ro > band2[0] && ro < band2[1]) {
                 continue;
             }
             let (a0, a1) = (u.saturating_sub(half), (u + half + 1).min(bw2));
-            let (b0, b1) = (v.saturating_sub(half), (v + half + 1).min(bh2));
-            let at = |uu: usize, vv: usize| s.integral.get(vv * iw + uu).copied().unwrap_or(0.0);
-            let sum = at(a1, b1) - at(a0, b1) - at(a1, b0) + at(a0, b0);
+            let sum = at(bottom, a1) - at(bottom, a0) - at(top, a1) + at(top, a0);
             let mean = sum / ((a1 - a0) * (b1 - b0)) as f64;
-            if (f64::from(px(su0 + u, sv0 + v)) - mean).abs() > f64::from(t)
-                && let Some(m) = s.mask.get_mut(v * bw2 + u)
-            {
+            if (f64::from(p) - mean).abs() > f64::from(t) {
                 *m = 1;
             }
         }
@@ -284,8 +293,10 @@ pub(crate) fn relief(
             }
             let mut sum = 0.0;
             for v in by * bs..(by + 1) * bs {
-                for u in (bx * bs..(bx + 1) * bs).step_by(2) {
-                    sum += f64::from(px(u, v));
+                let start = v * w + bx * bs;
+                let row = img.get(start..start + bs).unwrap_or(&[]);
+                for &p in row.iter().step_by(2) {
+                    sum += f64::from(p);
                 }
             }
             s.blocks.push([cx / w as f64 - 0.5, cy / h as f64 - 0.5, sum / (bs * bs.div_ceil(2)) as f64]);
