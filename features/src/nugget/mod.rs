@@ -198,11 +198,25 @@ fn check_exposure(img: &GrayImage) -> Result<()> {
             problem: format!("too small; expected at least {MIN_SIDE_PX}x{MIN_SIDE_PX} pixels"),
         });
     }
+    // Four interleaved histograms, summed after: runs of equal pixels do
+    // not chain each increment on the one before (store forwarding).
+    let mut hists = [[0usize; 256]; 4];
+    // Every 7th pixel, as four per chunk of 28.
+    let chunks = img.data().chunks_exact(28);
+    let rest = chunks.remainder();
+    let [h0, h1, h2, h3] = &mut hists;
+    for c in chunks {
+        h0[usize::from(c[0] >> 8)] += 1;
+        h1[usize::from(c[7] >> 8)] += 1;
+        h2[usize::from(c[14] >> 8)] += 1;
+        h3[usize::from(c[21] >> 8)] += 1;
+    }
+    for &p in rest.iter().step_by(7) {
+        h0[usize::from(p >> 8)] += 1;
+    }
     let mut hist = [0usize; 256];
-    for &p in img.data().iter().step_by(7) {
-        if let Some(c) = hist.get_mut(usize::from(p >> 8)) {
-            *c += 1;
-        }
+    for (i, bin) in hist.iter_mut().enumerate() {
+        *bin = hists.iter().map(|h| h[i]).sum();
     }
     let n: usize = hist.iter().sum();
     let sat_bin = (SATURATED_LEVEL * 255.0) as usize;
@@ -237,30 +251,41 @@ fn check_exposure(img: &GrayImage) -> Result<()> {
 }
 
 /// Reduces by `k` (box average) into DN (0–255 floats): one pass over the
-/// input, the block sums in integers (`acc`, reused), then one scale per
+/// input, the block sums in integers (`acc`, reused; at k = 2 the two rows
+/// of a block are read together, no accumulator), then one scale per
 /// output pixel. Equal to [`reduce_reference`] (the sums are exact either way).
 fn reduce(img: &GrayImage, k: usize, acc: &mut Vec<u32>, out: &mut Vec<f32>) -> (usize, usize) {
     let (w, h) = (img.width() / k, img.height() / k);
-    out.clear();
+    // Every element is written below: no clearing (no memset per frame).
     out.resize(w * h, 0.0);
     acc.clear();
     acc.resize(w, 0);
     let scale = 1.0 / (257.0 * (k * k) as f32);
     let src = img.data();
     let iw = img.width();
+    if k == 2 {
+        // Both input rows at once: the four-pixel sums straight into the
+        // output (the same integer sums, no accumulator to clear per row).
+        for (v, row) in out.chunks_exact_mut(w.max(1)).enumerate().take(h) {
+            let base = 2 * v * iw;
+            let (Some(l0), Some(l1)) = (src.get(base..base + 2 * w), src.get(base + iw..base + iw + 2 * w)) else {
+                row.iter_mut().for_each(|o| *o = 0.0);
+                continue;
+            };
+            for ((o, p), q) in row.iter_mut().zip(l0.chunks_exact(2)).zip(l1.chunks_exact(2)) {
+                let a = u32::from(p[0]) + u32::from(p[1]) + u32::from(q[0]) + u32::from(q[1]);
+                *o = a as f32 * scale;
+            }
+        }
+        return (w, h);
+    }
     for (v, row) in out.chunks_exact_mut(w.max(1)).enumerate().take(h) {
         acc.iter_mut().for_each(|a| *a = 0);
         for dv in 0..k {
             let base = (v * k + dv) * iw;
             let Some(line) = src.get(base..base + w * k) else { continue };
-            if k == 2 {
-                for (a, pair) in acc.iter_mut().zip(line.chunks_exact(2)) {
-                    *a += u32::from(pair[0]) + u32::from(pair[1]);
-                }
-            } else {
-                for (a, chunk) in acc.iter_mut().zip(line.chunks_exact(k)) {
-                    *a += chunk.iter().map(|&p| u32::from(p)).sum::<u32>();
-                }
+            for (a, chunk) in acc.iter_mut().zip(line.chunks_exact(k)) {
+                *a += chunk.iter().map(|&p| u32::from(p)).sum::<u32>();
             }
         }
         for (o, &a) in row.iter_mut().zip(acc.iter()) {
@@ -342,6 +367,28 @@ fn reduce_f32_reference(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec
     (cw, ch)
 }
 
+/// Makes `out` the length of `src` and copies what a 3×3 filter leaves
+/// unwritten: the first and last rows and columns (and anything past
+/// `w·h`); the interior is left to the filter, so that no frame copies the
+/// whole image. `false` (and `out` a full copy) when the image is smaller
+/// than 3×3 or `src` shorter than `w·h`.
+fn copy_border(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) -> bool {
+    if w < 3 || h < 3 || src.len() < w * h {
+        out.clear();
+        out.extend_from_slice(src);
+        return false;
+    }
+    out.resize(src.len(), 0.0);
+    let last = (h - 1) * w;
+    out[..w].copy_from_slice(&src[..w]);
+    out[last..].copy_from_slice(&src[last..]);
+    for v in 1..h - 1 {
+        out[v * w] = src[v * w];
+        out[v * w + w - 1] = src[v * w + w - 1];
+    }
+    true
+}
+
 /// Smaller of two (one `minps`: no NaN handling, the inputs are finite).
 #[inline(always)]
 fn lo(a: f32, b: f32) -> f32 {
@@ -372,9 +419,7 @@ fn med3(a: f32, b: f32, c: f32) -> f32 {
 /// (`minps`/`maxps`), exact for finite inputs (the reduced image is). Equal
 /// to [`median3_reference`] (the network per pixel), proptest below.
 pub fn median3(src: &[f32], w: usize, h: usize, cols: &mut Vec<f32>, out: &mut Vec<f32>) {
-    out.clear();
-    out.extend_from_slice(src);
-    if w < 3 || h < 3 || src.len() < w * h {
+    if !copy_border(src, w, h, out) {
         return;
     }
     cols.clear();
@@ -468,9 +513,7 @@ fn median3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
 /// 3×3 binomial smoothing, borders copied; shifted row slices (no bounds
 /// checks), the same sum in the same order as [`smooth3_reference`].
 fn smooth3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    out.clear();
-    out.extend_from_slice(src);
-    if w < 3 || h < 3 || src.len() < w * h {
+    if !copy_border(src, w, h, out) {
         return;
     }
     let n = w - 2;
@@ -509,10 +552,18 @@ fn smooth3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
 
 /// Sobel magnitude `|gx| + |gy|`; border pixels 0.
 pub fn sobel_l1(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    out.clear();
-    out.resize(w * h, 0.0);
     if w < 3 || h < 3 || src.len() < w * h {
+        out.clear();
+        out.resize(w * h, 0.0);
         return;
+    }
+    // The interior is written below; only the border is zeroed.
+    out.resize(w * h, 0.0);
+    out[..w].iter_mut().for_each(|x| *x = 0.0);
+    out[(h - 1) * w..].iter_mut().for_each(|x| *x = 0.0);
+    for v in 1..h - 1 {
+        out[v * w] = 0.0;
+        out[v * w + w - 1] = 0.0;
     }
     for v in 1..h - 1 {
         let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);

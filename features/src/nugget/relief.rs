@@ -235,8 +235,11 @@ pub(crate) fn relief(
     // Spatter: deviation from the local box mean in the band outside the contour.
     let (bw2, bh2) = (su1 - su0 + 1, sv1 - sv0 + 1);
     let iw = bw2 + 1;
-    s.integral.clear();
+    // Row 0 and column 0 are zero; every other cell is written below (no
+    // clearing of the whole table per frame).
     s.integral.resize(iw * (bh2 + 1), 0.0);
+    s.integral.iter_mut().take(iw).for_each(|x| *x = 0.0);
+    s.integral.iter_mut().step_by(iw).for_each(|x| *x = 0.0);
     for v in 0..bh2 {
         let start = (sv0 + v) * w + su0;
         let src = img.get(start..start + bw2).unwrap_or(&[]);
