@@ -270,15 +270,38 @@ pub(crate) fn relief(
         let bottom = s.integral.get(b1 * iw..(b1 + 1) * iw).unwrap_or(&[]);
         let start = (sv0 + v) * w + su0;
         let src = img.get(start..start + bw2).unwrap_or(&[]);
-        for (u, ((m, &ro), &p)) in mrow.iter_mut().zip(&s.rho).zip(src).enumerate() {
-            if !(ro > band2[0] && ro < band2[1]) {
-                continue;
-            }
+        let tf = f64::from(t);
+        let spatter = |ro: f64, p: f32, sum: f64, count: usize| {
+            let in_band = ro > band2[0] && ro < band2[1];
+            in_band & ((f64::from(p) - sum / count as f64).abs() > tf)
+        };
+        // Near the box's left and right sides the window is cut (scalar);
+        // in between it is 2·half+1 wide, its corners are shifted slices of
+        // the table's rows, and the loop is branch-free (it vectorises).
+        let mid = half.min(bw2)..bw2.saturating_sub(half).max(half.min(bw2));
+        for u in (0..mid.start).chain(mid.end..bw2) {
             let (a0, a1) = (u.saturating_sub(half), (u + half + 1).min(bw2));
             let sum = at(bottom, a1) - at(bottom, a0) - at(top, a1) + at(top, a0);
-            let mean = sum / ((a1 - a0) * (b1 - b0)) as f64;
-            if (f64::from(p) - mean).abs() > f64::from(t) {
-                *m = 1;
+            if let (Some(m), Some(&ro), Some(&p)) = (mrow.get_mut(u), s.rho.get(u), src.get(u)) {
+                *m = u8::from(spatter(ro, p, sum, (a1 - a0) * (b1 - b0)));
+            }
+        }
+        let n = mid.len();
+        let count = (2 * half + 1) * (b1 - b0);
+        let lo = mid.start - half;
+        let hi = mid.start + half + 1;
+        if let (Some(m), Some(rho), Some(src), Some(bh), Some(bl), Some(th), Some(tl)) = (
+            mrow.get_mut(mid.clone()),
+            s.rho.get(mid.clone()),
+            src.get(mid.clone()),
+            bottom.get(hi..hi + n),
+            bottom.get(lo..lo + n),
+            top.get(hi..hi + n),
+            top.get(lo..lo + n),
+        ) {
+            for i in 0..n.min(m.len()).min(rho.len()).min(src.len()) {
+                let sum = bh[i] - bl[i] - th[i] + tl[i];
+                m[i] = u8::from(spatter(rho[i], src[i], sum, count));
             }
         }
     }
