@@ -240,9 +240,32 @@ pub(crate) fn relief(
     s.integral.resize(iw * (bh2 + 1), 0.0);
     s.integral.iter_mut().take(iw).for_each(|x| *x = 0.0);
     s.integral.iter_mut().step_by(iw).for_each(|x| *x = 0.0);
-    for v in 0..bh2 {
+    // Two rows per pass: each row's running sum is a chain of dependent
+    // additions, two chains side by side keep the adder busy (the same
+    // additions in the same order as one row at a time).
+    let src_row = |v: usize| {
         let start = (sv0 + v) * w + su0;
-        let src = img.get(start..start + bw2).unwrap_or(&[]);
+        img.get(start..start + bw2).unwrap_or(&[])
+    };
+    let mut v = 0;
+    while v + 1 < bh2 {
+        let (src0, src1) = (src_row(v), src_row(v + 1));
+        let (prev, cur) = s.integral.split_at_mut((v + 1) * iw);
+        let above = prev.get(v * iw + 1..(v + 1) * iw).unwrap_or(&[]);
+        let (c0, c1) = cur.split_at_mut(iw.min(cur.len()));
+        let here0 = c0.get_mut(1..iw).unwrap_or(&mut []);
+        let here1 = c1.get_mut(1..iw).unwrap_or(&mut []);
+        let (mut r0, mut r1) = (0.0, 0.0);
+        for ((((x0, x1), &a), &p0), &p1) in here0.iter_mut().zip(here1.iter_mut()).zip(above).zip(src0).zip(src1) {
+            r0 += f64::from(p0);
+            *x0 = a + r0;
+            r1 += f64::from(p1);
+            *x1 = *x0 + r1;
+        }
+        v += 2;
+    }
+    if v < bh2 {
+        let src = src_row(v);
         let (prev, cur) = s.integral.split_at_mut((v + 1) * iw);
         let above = prev.get(v * iw + 1..(v + 1) * iw).unwrap_or(&[]);
         let here = cur.get_mut(1..iw).unwrap_or(&mut []);
