@@ -179,6 +179,7 @@ pub struct NuggetScratch {
     kept: Vec<[f64; 2]>,
     dist: Vec<f64>,
     profile: Vec<f32>,
+    deriv: Vec<f32>,
     relief: relief::ReliefScratch,
 }
 
@@ -738,7 +739,9 @@ fn bilinear(img: &[f32], w: usize, h: usize, x: f64, y: f64) -> Option<f32> {
     if !(x >= 0.0 && y >= 0.0 && x < (w - 1) as f64 && y < (h - 1) as f64) {
         return None;
     }
-    let (u, v) = (x as usize, y as usize);
+    // 0 ≤ x, y < side − 1 here: through i64 the truncation is one
+    // instruction (the same value as `as usize`).
+    let (u, v) = (x as i64 as usize, y as i64 as usize);
     let (fx, fy) = ((x - u as f64) as f32, (y - v as f64) as f32);
     let i = v * w + u;
     let (a, b, c, d) = (*img.get(i)?, *img.get(i + 1)?, *img.get(i + w)?, *img.get(i + w + 1)?);
@@ -812,6 +815,7 @@ fn ray_edges(
     outermost: bool,
     limit: Option<&Ellipse>,
     profile: &mut Vec<f32>,
+    deriv: &mut Vec<f32>,
     out: &mut Vec<[f64; 2]>,
 ) {
     out.clear();
@@ -849,16 +853,21 @@ fn ray_edges(
         if profile.len() < 5 {
             continue;
         }
-        // Derivative by the central difference over ±1 px (±2 samples).
+        // Derivative by the central difference over ±1 px (±2 samples),
+        // once per sample into `deriv` (0 where a neighbour is missing).
         let sign = if step == Step::Brighter { 1.0 } else { -1.0 };
-        let d = |i: usize| -> f32 {
-            match (profile.get(i + 2), i.checked_sub(2).and_then(|j| profile.get(j))) {
-                (Some(a), Some(b)) => sign * (a - b),
-                _ => 0.0,
+        deriv.clear();
+        deriv.resize(profile.len(), 0.0);
+        if let (Some(ahead), Some(behind), Some(dst)) =
+            (profile.get(4..), profile.get(..profile.len() - 4), deriv.get_mut(2..profile.len() - 2))
+        {
+            for ((o, &a), &b) in dst.iter_mut().zip(ahead).zip(behind) {
+                *o = sign * (a - b);
             }
-        };
+        }
+        let d = |i: usize| -> f32 { deriv.get(i).copied().unwrap_or(0.0) };
         let m = profile.len() - 2;
-        let best = (2..m).map(d).fold(0.0f32, f32::max);
+        let best = deriv.get(2..m).unwrap_or(&[]).iter().copied().fold(0.0f32, f32::max);
         if !(best > 2.0) {
             continue;
         }
@@ -1020,6 +1029,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
                 false,
                 None,
                 &mut s.profile,
+                &mut s.deriv,
                 &mut pts,
             );
             if let Some((e, rms)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
@@ -1058,6 +1068,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         true,
         Some(&outer),
         &mut s.profile,
+        &mut s.deriv,
         &mut pts,
     );
     pts.retain(rect_limit);
@@ -1084,6 +1095,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
             false,
             Some(&outer),
             &mut s.profile,
+            &mut s.deriv,
             &mut pts,
         );
         if let Some((e, _)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
