@@ -579,28 +579,38 @@ pub fn sobel_l1(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
 
 /// Dilation of a binary row-major mask by a centred line of `len` pixels,
 /// horizontal then vertical (the paper's two linear structuring elements).
+/// Each pass is an OR of shifted copies (row slices horizontally, whole rows
+/// vertically), so both loops are branch-free and vectorise; equal to the
+/// per-pixel reference (proptest `dilation_matches_the_reference`).
 pub fn dilate_lines(mask: &mut [u8], w: usize, h: usize, len: usize, tmp: &mut Vec<u8>) {
     let r = len / 2;
     tmp.clear();
     tmp.resize(w * h, 0);
-    for v in 0..h {
-        let row = &mask[v * w..(v + 1) * w];
-        let out = &mut tmp[v * w..(v + 1) * w];
-        for (u, &m) in row.iter().enumerate() {
-            if m != 0 {
-                let (a, b) = (u.saturating_sub(r), (u + r).min(w - 1));
-                out[a..=b].iter_mut().for_each(|x| *x = 1);
+    if w == 0 || h == 0 || mask.len() < w * h {
+        return;
+    }
+    for (row, out) in mask.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        // out[u] = OR of row[u − r ..= u + r] (clipped): each shift d adds
+        // row[u + d] to out[u] and row[u − d] to out[u].
+        for (o, &m) in out.iter_mut().zip(row) {
+            *o = u8::from(m != 0);
+        }
+        for d in 1..=r.min(w - 1) {
+            for (o, &m) in out[..w - d].iter_mut().zip(&row[d..]) {
+                *o |= u8::from(m != 0);
+            }
+            for (o, &m) in out[d..].iter_mut().zip(&row[..w - d]) {
+                *o |= u8::from(m != 0);
             }
         }
     }
-    mask.iter_mut().for_each(|x| *x = 0);
     for v in 0..h {
-        for u in 0..w {
-            if tmp[v * w + u] != 0 {
-                let (a, b) = (v.saturating_sub(r), (v + r).min(h - 1));
-                for vv in a..=b {
-                    mask[vv * w + u] = 1;
-                }
+        let (a, b) = (v.saturating_sub(r), (v + r).min(h - 1));
+        let out = &mut mask[v * w..(v + 1) * w];
+        out.iter_mut().for_each(|x| *x = 0);
+        for src in tmp[a * w..(b + 1) * w].chunks_exact(w) {
+            for (o, &t) in out.iter_mut().zip(src) {
+                *o |= t;
             }
         }
     }
