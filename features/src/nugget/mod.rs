@@ -180,6 +180,8 @@ pub struct NuggetScratch {
     dist: Vec<f64>,
     profile: Vec<f32>,
     deriv: Vec<f32>,
+    col_top: Vec<u32>,
+    col_bottom: Vec<u32>,
     relief: relief::ReliefScratch,
 }
 
@@ -721,8 +723,11 @@ pub fn clear_border(mask: &mut [u8], w: usize, h: usize, stack: &mut Vec<usize>)
     }
 }
 
+/// The `q` quantile of non-negative finite values by a 1024-bin histogram
+/// (plain comparisons for the maximum and truncation through i32: the same
+/// values as `f32::max` and `as usize` on such inputs, in fewer instructions).
 fn percentile(values: &[f32], q: f64) -> f32 {
-    let max = values.iter().copied().fold(0.0f32, f32::max);
+    let max = values.iter().copied().fold(0.0f32, hi);
     if !(max > 0.0) {
         return 0.0;
     }
@@ -730,7 +735,7 @@ fn percentile(values: &[f32], q: f64) -> f32 {
     let mut hist = [0usize; BINS];
     let scale = (BINS - 1) as f32 / max;
     for &x in values {
-        if let Some(c) = hist.get_mut((x * scale) as usize) {
+        if let Some(c) = hist.get_mut((x * scale) as i32 as usize) {
             *c += 1;
         }
     }
@@ -975,12 +980,26 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
                     s.points.push([b as f64, v as f64]);
                 }
             }
-            for u in 0..cw {
-                let top = (0..ch).find(|&v| lab(u, v) == label);
-                let bottom = (0..ch).rev().find(|&v| lab(u, v) == label);
-                if let (Some(a), Some(b)) = (top, bottom) {
-                    s.points.push([u as f64, a as f64]);
-                    s.points.push([u as f64, b as f64]);
+            // Per column, the first and last rows holding it: one pass over
+            // the rows (contiguous, branch-free) instead of a strided search
+            // per column.
+            const NONE: u32 = u32::MAX;
+            s.col_top.clear();
+            s.col_top.resize(cw, NONE);
+            s.col_bottom.clear();
+            s.col_bottom.resize(cw, 0);
+            for (v, row) in labels.chunks_exact(cw.max(1)).take(ch).enumerate() {
+                let v = u32::try_from(v).unwrap_or(NONE);
+                for ((t, b), &l) in s.col_top.iter_mut().zip(s.col_bottom.iter_mut()).zip(row) {
+                    let hit = l == label;
+                    *t = (*t).min(if hit { v } else { NONE });
+                    *b = if hit { v } else { *b };
+                }
+            }
+            for (u, (&a, &b)) in s.col_top.iter().zip(&s.col_bottom).enumerate() {
+                if a != NONE {
+                    s.points.push([u as f64, f64::from(a)]);
+                    s.points.push([u as f64, f64::from(b)]);
                 }
             }
         }
