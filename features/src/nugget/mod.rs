@@ -168,6 +168,7 @@ pub struct NuggetScratch {
     acc: Vec<u32>,
     work: Vec<f32>,
     smooth: Vec<f32>,
+    cols: Vec<f32>,
     coarse: Vec<f32>,
     grad: Vec<f32>,
     mask: BinaryImage,
@@ -178,6 +179,9 @@ pub struct NuggetScratch {
     kept: Vec<[f64; 2]>,
     dist: Vec<f64>,
     profile: Vec<f32>,
+    deriv: Vec<f32>,
+    col_top: Vec<u32>,
+    col_bottom: Vec<u32>,
     relief: relief::ReliefScratch,
 }
 
@@ -197,11 +201,25 @@ fn check_exposure(img: &GrayImage) -> Result<()> {
             problem: format!("too small; expected at least {MIN_SIDE_PX}x{MIN_SIDE_PX} pixels"),
         });
     }
+    // Four interleaved histograms, summed after: runs of equal pixels do
+    // not chain each increment on the one before (store forwarding).
+    let mut hists = [[0usize; 256]; 4];
+    // Every 7th pixel, as four per chunk of 28.
+    let chunks = img.data().chunks_exact(28);
+    let rest = chunks.remainder();
+    let [h0, h1, h2, h3] = &mut hists;
+    for c in chunks {
+        h0[usize::from(c[0] >> 8)] += 1;
+        h1[usize::from(c[7] >> 8)] += 1;
+        h2[usize::from(c[14] >> 8)] += 1;
+        h3[usize::from(c[21] >> 8)] += 1;
+    }
+    for &p in rest.iter().step_by(7) {
+        h0[usize::from(p >> 8)] += 1;
+    }
     let mut hist = [0usize; 256];
-    for &p in img.data().iter().step_by(7) {
-        if let Some(c) = hist.get_mut(usize::from(p >> 8)) {
-            *c += 1;
-        }
+    for (i, bin) in hist.iter_mut().enumerate() {
+        *bin = hists.iter().map(|h| h[i]).sum();
     }
     let n: usize = hist.iter().sum();
     let sat_bin = (SATURATED_LEVEL * 255.0) as usize;
@@ -236,30 +254,41 @@ fn check_exposure(img: &GrayImage) -> Result<()> {
 }
 
 /// Reduces by `k` (box average) into DN (0–255 floats): one pass over the
-/// input, the block sums in integers (`acc`, reused), then one scale per
+/// input, the block sums in integers (`acc`, reused; at k = 2 the two rows
+/// of a block are read together, no accumulator), then one scale per
 /// output pixel. Equal to [`reduce_reference`] (the sums are exact either way).
 fn reduce(img: &GrayImage, k: usize, acc: &mut Vec<u32>, out: &mut Vec<f32>) -> (usize, usize) {
     let (w, h) = (img.width() / k, img.height() / k);
-    out.clear();
+    // Every element is written below: no clearing (no memset per frame).
     out.resize(w * h, 0.0);
     acc.clear();
     acc.resize(w, 0);
     let scale = 1.0 / (257.0 * (k * k) as f32);
     let src = img.data();
     let iw = img.width();
+    if k == 2 {
+        // Both input rows at once: the four-pixel sums straight into the
+        // output (the same integer sums, no accumulator to clear per row).
+        for (v, row) in out.chunks_exact_mut(w.max(1)).enumerate().take(h) {
+            let base = 2 * v * iw;
+            let (Some(l0), Some(l1)) = (src.get(base..base + 2 * w), src.get(base + iw..base + iw + 2 * w)) else {
+                row.iter_mut().for_each(|o| *o = 0.0);
+                continue;
+            };
+            for ((o, p), q) in row.iter_mut().zip(l0.chunks_exact(2)).zip(l1.chunks_exact(2)) {
+                let a = u32::from(p[0]) + u32::from(p[1]) + u32::from(q[0]) + u32::from(q[1]);
+                *o = a as f32 * scale;
+            }
+        }
+        return (w, h);
+    }
     for (v, row) in out.chunks_exact_mut(w.max(1)).enumerate().take(h) {
         acc.iter_mut().for_each(|a| *a = 0);
         for dv in 0..k {
             let base = (v * k + dv) * iw;
             let Some(line) = src.get(base..base + w * k) else { continue };
-            if k == 2 {
-                for (a, pair) in acc.iter_mut().zip(line.chunks_exact(2)) {
-                    *a += u32::from(pair[0]) + u32::from(pair[1]);
-                }
-            } else {
-                for (a, chunk) in acc.iter_mut().zip(line.chunks_exact(k)) {
-                    *a += chunk.iter().map(|&p| u32::from(p)).sum::<u32>();
-                }
+            for (a, chunk) in acc.iter_mut().zip(line.chunks_exact(k)) {
+                *a += chunk.iter().map(|&p| u32::from(p)).sum::<u32>();
             }
         }
         for (o, &a) in row.iter_mut().zip(acc.iter()) {
@@ -341,10 +370,95 @@ fn reduce_f32_reference(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec
     (cw, ch)
 }
 
+/// Makes `out` the length of `src` and copies what a 3×3 filter leaves
+/// unwritten: the first and last rows and columns (and anything past
+/// `w·h`); the interior is left to the filter, so that no frame copies the
+/// whole image. `false` (and `out` a full copy) when the image is smaller
+/// than 3×3 or `src` shorter than `w·h`.
+fn copy_border(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) -> bool {
+    if w < 3 || h < 3 || src.len() < w * h {
+        out.clear();
+        out.extend_from_slice(src);
+        return false;
+    }
+    out.resize(src.len(), 0.0);
+    let last = (h - 1) * w;
+    out[..w].copy_from_slice(&src[..w]);
+    out[last..].copy_from_slice(&src[last..]);
+    for v in 1..h - 1 {
+        out[v * w] = src[v * w];
+        out[v * w + w - 1] = src[v * w + w - 1];
+    }
+    true
+}
+
+/// Smaller of two (one `minps`: no NaN handling, the inputs are finite).
+#[inline(always)]
+fn lo(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
+/// Larger of two (one `maxps`).
+#[inline(always)]
+fn hi(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// Median of three.
+#[inline(always)]
+fn med3(a: f32, b: f32, c: f32) -> f32 {
+    hi(lo(a, b), lo(hi(a, b), c))
+}
+
+/// 3×3 median (impulse noise: salt and pepper, dust), borders copied.
+///
+/// The median of nine is the median of (the largest of the three column
+/// minima, the median of the column medians, the smallest of the column
+/// maxima), the last stage of Paeth's network (Graphics Gems, 1990); each
+/// column of three is sorted once per output row (in `cols`, reused) and
+/// serves three windows, so a pixel costs 18 min/max instead of the
+/// network's 38. Shifted slices of equal length keep both loops free of
+/// bounds checks so that they vectorise; min/max are plain comparisons
+/// (`minps`/`maxps`), exact for finite inputs (the reduced image is). Equal
+/// to [`median3_reference`] (the network per pixel), proptest below.
+pub fn median3(src: &[f32], w: usize, h: usize, cols: &mut Vec<f32>, out: &mut Vec<f32>) {
+    if !copy_border(src, w, h, out) {
+        return;
+    }
+    cols.clear();
+    cols.resize(3 * w, 0.0);
+    let n = w - 2;
+    for v in 1..h - 1 {
+        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
+        let (cl, rest) = cols.split_at_mut(w);
+        let (cm, ch) = rest.split_at_mut(w);
+        let ch = &mut ch[..w];
+        for i in 0..w {
+            let (a, b, c) = (up[i], mid[i], dn[i]);
+            let (l, m) = (lo(a, b), hi(a, b));
+            let (m, x) = (lo(m, c), hi(m, c));
+            let (l, m) = (lo(l, m), hi(l, m));
+            cl[i] = l;
+            cm[i] = m;
+            ch[i] = x;
+        }
+        let o = &mut out[v * w + 1..v * w + 1 + n];
+        let (l0, l1, l2) = (&cl[..n], &cl[1..n + 1], &cl[2..n + 2]);
+        let (m0, m1, m2) = (&cm[..n], &cm[1..n + 1], &cm[2..n + 2]);
+        let (h0, h1, h2) = (&ch[..n], &ch[1..n + 1], &ch[2..n + 2]);
+        for i in 0..n {
+            let a = hi(hi(l0[i], l1[i]), l2[i]);
+            let b = med3(m0[i], m1[i], m2[i]);
+            let c = lo(lo(h0[i], h1[i]), h2[i]);
+            o[i] = med3(a, b, c);
+        }
+    }
+}
+
 /// Median of nine by the 19-exchange network of Paeth (Graphics Gems, 1990),
 /// branch-free (min/max).
+#[cfg(test)]
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn median9(p: [f32; 9]) -> f32 {
     let [mut p0, mut p1, mut p2, mut p3, mut p4, mut p5, mut p6, mut p7, mut p8] = p;
     macro_rules! s {
@@ -377,10 +491,10 @@ fn median9(p: [f32; 9]) -> f32 {
     p4.min(p2)
 }
 
-/// 3×3 median (impulse noise: salt and pepper, dust), borders copied. The
-/// nine neighbours come from shifted row slices of equal length, so the
-/// loop has no bounds checks and vectorises.
-pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
+/// The 3×3 median by the network per pixel (the reference of [`median3`]'s
+/// proptest), borders copied.
+#[cfg(test)]
+fn median3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     out.clear();
     out.extend_from_slice(src);
     if w < 3 || h < 3 || src.len() < w * h {
@@ -402,9 +516,7 @@ pub fn median3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
 /// 3×3 binomial smoothing, borders copied; shifted row slices (no bounds
 /// checks), the same sum in the same order as [`smooth3_reference`].
 fn smooth3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    out.clear();
-    out.extend_from_slice(src);
-    if w < 3 || h < 3 || src.len() < w * h {
+    if !copy_border(src, w, h, out) {
         return;
     }
     let n = w - 2;
@@ -443,10 +555,18 @@ fn smooth3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
 
 /// Sobel magnitude `|gx| + |gy|`; border pixels 0.
 pub fn sobel_l1(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    out.clear();
-    out.resize(w * h, 0.0);
     if w < 3 || h < 3 || src.len() < w * h {
+        out.clear();
+        out.resize(w * h, 0.0);
         return;
+    }
+    // The interior is written below; only the border is zeroed.
+    out.resize(w * h, 0.0);
+    out[..w].iter_mut().for_each(|x| *x = 0.0);
+    out[(h - 1) * w..].iter_mut().for_each(|x| *x = 0.0);
+    for v in 1..h - 1 {
+        out[v * w] = 0.0;
+        out[v * w + w - 1] = 0.0;
     }
     for v in 1..h - 1 {
         let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
@@ -461,35 +581,102 @@ pub fn sobel_l1(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
 
 /// Dilation of a binary row-major mask by a centred line of `len` pixels,
 /// horizontal then vertical (the paper's two linear structuring elements).
+/// Each pass is an OR of shifted copies (row slices horizontally, whole rows
+/// vertically), so both loops are branch-free and vectorise; equal to the
+/// per-pixel reference (proptest `dilation_matches_the_reference`).
 pub fn dilate_lines(mask: &mut [u8], w: usize, h: usize, len: usize, tmp: &mut Vec<u8>) {
     let r = len / 2;
     tmp.clear();
     tmp.resize(w * h, 0);
-    for v in 0..h {
-        let row = &mask[v * w..(v + 1) * w];
-        let out = &mut tmp[v * w..(v + 1) * w];
-        for (u, &m) in row.iter().enumerate() {
-            if m != 0 {
-                let (a, b) = (u.saturating_sub(r), (u + r).min(w - 1));
-                out[a..=b].iter_mut().for_each(|x| *x = 1);
+    if w == 0 || h == 0 || mask.len() < w * h {
+        return;
+    }
+    for (row, out) in mask.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        // out[u] = OR of row[u − r ..= u + r] (clipped): each shift d adds
+        // row[u + d] to out[u] and row[u − d] to out[u].
+        for (o, &m) in out.iter_mut().zip(row) {
+            *o = u8::from(m != 0);
+        }
+        for d in 1..=r.min(w - 1) {
+            for (o, &m) in out[..w - d].iter_mut().zip(&row[d..]) {
+                *o |= u8::from(m != 0);
+            }
+            for (o, &m) in out[d..].iter_mut().zip(&row[..w - d]) {
+                *o |= u8::from(m != 0);
             }
         }
     }
-    mask.iter_mut().for_each(|x| *x = 0);
     for v in 0..h {
-        for u in 0..w {
-            if tmp[v * w + u] != 0 {
-                let (a, b) = (v.saturating_sub(r), (v + r).min(h - 1));
-                for vv in a..=b {
-                    mask[vv * w + u] = 1;
-                }
+        let (a, b) = (v.saturating_sub(r), (v + r).min(h - 1));
+        let out = &mut mask[v * w..(v + 1) * w];
+        out.iter_mut().for_each(|x| *x = 0);
+        for src in tmp[a * w..(b + 1) * w].chunks_exact(w) {
+            for (o, &t) in out.iter_mut().zip(src) {
+                *o |= t;
             }
         }
     }
 }
 
-/// Flood fill from the border over pixels equal to `value`, marking them 2.
+/// Flood fill from the border over pixels equal to `value`, marking them 2
+/// (4-connected). Scanline fill: a seed grows into its whole run along the
+/// row, and each run seeds the runs of `value` it touches in the rows above
+/// and below, so a pixel is tested a few times instead of being pushed by
+/// each of its four neighbours (and no division per pixel). The filled set is
+/// the 4-connected component of the border seeds, whatever the order:
+/// equal to [`flood_from_border_reference`] (proptest).
 fn flood_from_border(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut Vec<usize>) {
+    if w == 0 || h == 0 || mask.len() < w * h {
+        return;
+    }
+    stack.clear();
+    for u in 0..w {
+        stack.push(u);
+        stack.push((h - 1) * w + u);
+    }
+    for v in 0..h {
+        stack.push(v * w);
+        stack.push(v * w + w - 1);
+    }
+    while let Some(i) = stack.pop() {
+        if mask.get(i) != Some(&value) {
+            continue;
+        }
+        let (v, row0) = (i / w, i - i % w);
+        let Some(row) = mask.get_mut(row0..row0 + w) else { continue };
+        let u = i - row0;
+        // The run through u.
+        let mut a = u;
+        while a > 0 && row[a - 1] == value {
+            a -= 1;
+        }
+        let mut b = u;
+        while b + 1 < w && row[b + 1] == value {
+            b += 1;
+        }
+        row[a..=b].iter_mut().for_each(|m| *m = 2);
+        // One seed per run of `value` in the neighbouring rows over [a, b].
+        for nv in [v.wrapping_sub(1), v + 1] {
+            if nv >= h {
+                continue;
+            }
+            let base = nv * w;
+            let Some(next) = mask.get(base + a..=base + b) else { continue };
+            let mut inside = false;
+            for (k, &m) in next.iter().enumerate() {
+                let on = m == value;
+                if on && !inside {
+                    stack.push(base + a + k);
+                }
+                inside = on;
+            }
+        }
+    }
+}
+
+/// The plain flood fill, pixel by pixel (the reference of [`flood_from_border`]'s proptest).
+#[cfg(test)]
+fn flood_from_border_reference(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut Vec<usize>) {
     stack.clear();
     for u in 0..w {
         stack.push(u);
@@ -536,8 +723,11 @@ pub fn clear_border(mask: &mut [u8], w: usize, h: usize, stack: &mut Vec<usize>)
     }
 }
 
+/// The `q` quantile of non-negative finite values by a 1024-bin histogram
+/// (plain comparisons for the maximum and truncation through i32: the same
+/// values as `f32::max` and `as usize` on such inputs, in fewer instructions).
 fn percentile(values: &[f32], q: f64) -> f32 {
-    let max = values.iter().copied().fold(0.0f32, f32::max);
+    let max = values.iter().copied().fold(0.0f32, hi);
     if !(max > 0.0) {
         return 0.0;
     }
@@ -545,7 +735,7 @@ fn percentile(values: &[f32], q: f64) -> f32 {
     let mut hist = [0usize; BINS];
     let scale = (BINS - 1) as f32 / max;
     for &x in values {
-        if let Some(c) = hist.get_mut((x * scale) as usize) {
+        if let Some(c) = hist.get_mut((x * scale) as i32 as usize) {
             *c += 1;
         }
     }
@@ -564,7 +754,9 @@ fn bilinear(img: &[f32], w: usize, h: usize, x: f64, y: f64) -> Option<f32> {
     if !(x >= 0.0 && y >= 0.0 && x < (w - 1) as f64 && y < (h - 1) as f64) {
         return None;
     }
-    let (u, v) = (x as usize, y as usize);
+    // 0 ≤ x, y < side − 1 here: through i64 the truncation is one
+    // instruction (the same value as `as usize`).
+    let (u, v) = (x as i64 as usize, y as i64 as usize);
     let (fx, fy) = ((x - u as f64) as f32, (y - v as f64) as f32);
     let i = v * w + u;
     let (a, b, c, d) = (*img.get(i)?, *img.get(i + 1)?, *img.get(i + w)?, *img.get(i + w + 1)?);
@@ -638,6 +830,7 @@ fn ray_edges(
     outermost: bool,
     limit: Option<&Ellipse>,
     profile: &mut Vec<f32>,
+    deriv: &mut Vec<f32>,
     out: &mut Vec<[f64; 2]>,
 ) {
     out.clear();
@@ -675,16 +868,21 @@ fn ray_edges(
         if profile.len() < 5 {
             continue;
         }
-        // Derivative by the central difference over ±1 px (±2 samples).
+        // Derivative by the central difference over ±1 px (±2 samples),
+        // once per sample into `deriv` (0 where a neighbour is missing).
         let sign = if step == Step::Brighter { 1.0 } else { -1.0 };
-        let d = |i: usize| -> f32 {
-            match (profile.get(i + 2), i.checked_sub(2).and_then(|j| profile.get(j))) {
-                (Some(a), Some(b)) => sign * (a - b),
-                _ => 0.0,
+        deriv.clear();
+        deriv.resize(profile.len(), 0.0);
+        if let (Some(ahead), Some(behind), Some(dst)) =
+            (profile.get(4..), profile.get(..profile.len() - 4), deriv.get_mut(2..profile.len() - 2))
+        {
+            for ((o, &a), &b) in dst.iter_mut().zip(ahead).zip(behind) {
+                *o = sign * (a - b);
             }
-        };
+        }
+        let d = |i: usize| -> f32 { deriv.get(i).copied().unwrap_or(0.0) };
         let m = profile.len() - 2;
-        let best = (2..m).map(d).fold(0.0f32, f32::max);
+        let best = deriv.get(2..m).unwrap_or(&[]).iter().copied().fold(0.0f32, f32::max);
         if !(best > 2.0) {
             continue;
         }
@@ -733,7 +931,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         });
     }
     if params.method == NuggetMethod::Robust {
-        median3(&s.work, w, h, &mut s.smooth);
+        median3(&s.work, w, h, &mut s.cols, &mut s.smooth);
         std::mem::swap(&mut s.work, &mut s.smooth);
     }
     smooth3(&s.work, w, h, &mut s.smooth);
@@ -782,12 +980,26 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
                     s.points.push([b as f64, v as f64]);
                 }
             }
-            for u in 0..cw {
-                let top = (0..ch).find(|&v| lab(u, v) == label);
-                let bottom = (0..ch).rev().find(|&v| lab(u, v) == label);
-                if let (Some(a), Some(b)) = (top, bottom) {
-                    s.points.push([u as f64, a as f64]);
-                    s.points.push([u as f64, b as f64]);
+            // Per column, the first and last rows holding it: one pass over
+            // the rows (contiguous, branch-free) instead of a strided search
+            // per column.
+            const NONE: u32 = u32::MAX;
+            s.col_top.clear();
+            s.col_top.resize(cw, NONE);
+            s.col_bottom.clear();
+            s.col_bottom.resize(cw, 0);
+            for (v, row) in labels.chunks_exact(cw.max(1)).take(ch).enumerate() {
+                let v = u32::try_from(v).unwrap_or(NONE);
+                for ((t, b), &l) in s.col_top.iter_mut().zip(s.col_bottom.iter_mut()).zip(row) {
+                    let hit = l == label;
+                    *t = (*t).min(if hit { v } else { NONE });
+                    *b = if hit { v } else { *b };
+                }
+            }
+            for (u, (&a, &b)) in s.col_top.iter().zip(&s.col_bottom).enumerate() {
+                if a != NONE {
+                    s.points.push([u as f64, f64::from(a)]);
+                    s.points.push([u as f64, f64::from(b)]);
                 }
             }
         }
@@ -846,6 +1058,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
                 false,
                 None,
                 &mut s.profile,
+                &mut s.deriv,
                 &mut pts,
             );
             if let Some((e, rms)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
@@ -884,6 +1097,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         true,
         Some(&outer),
         &mut s.profile,
+        &mut s.deriv,
         &mut pts,
     );
     pts.retain(rect_limit);
@@ -910,6 +1124,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
             false,
             Some(&outer),
             &mut s.profile,
+            &mut s.deriv,
             &mut pts,
         );
         if let Some((e, _)) = trimmed_fit(&pts, params.trim, &mut s.kept, &mut s.dist) {
@@ -986,6 +1201,22 @@ mod tests {
             let mut tmp = Vec::new();
             dilate_lines(&mut m, 12, 9, len, &mut tmp);
             prop_assert_eq!(m, dilate_reference(&bits, 12, 9, len));
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn scanline_flood_matches_the_reference(
+            (w, h, bits) in (1usize..14, 1usize..11).prop_flat_map(|(w, h)| {
+                (Just(w), Just(h), proptest::collection::vec(0u8..2, w * h))
+            }),
+            value in 0u8..2,
+        ) {
+            let (mut a, mut b) = (bits.clone(), bits);
+            let (mut s1, mut s2) = (Vec::new(), Vec::new());
+            flood_from_border(&mut a, w, h, value, &mut s1);
+            flood_from_border_reference(&mut b, w, h, value, &mut s2);
+            prop_assert_eq!(a, b);
         }
     }
 
@@ -1079,9 +1310,30 @@ mod median_tests {
         }
 
         #[test]
+        fn median_matches_the_network(
+            (w, h, vals) in (1usize..12, 1usize..9).prop_flat_map(|(w, h)| {
+                // Few levels, so that windows hold ties.
+                (Just(w), Just(h), proptest::collection::vec((0u8..6).prop_map(|x| f32::from(x) * 0.25), w * h))
+            }),
+        ) {
+            let (mut a, mut b, mut cols) = (Vec::new(), Vec::new(), Vec::new());
+            median3(&vals, w, h, &mut cols, &mut a);
+            median3_reference(&vals, w, h, &mut b);
+            prop_assert_eq!(a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), b.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        }
+
+        #[test]
+        fn median_matches_the_network_on_any_levels(vals in proptest::collection::vec(0.0f32..255.0, 17 * 6)) {
+            let (mut a, mut b, mut cols) = (Vec::new(), Vec::new(), Vec::new());
+            median3(&vals, 17, 6, &mut cols, &mut a);
+            median3_reference(&vals, 17, 6, &mut b);
+            prop_assert_eq!(a, b);
+        }
+
+        #[test]
         fn median_matches_sorting(vals in proptest::collection::vec(0.0f32..255.0, 7 * 5)) {
-            let mut out = Vec::new();
-            median3(&vals, 7, 5, &mut out);
+            let (mut out, mut cols) = (Vec::new(), Vec::new());
+            median3(&vals, 7, 5, &mut cols, &mut out);
             for v in 1..4 {
                 for u in 1..6 {
                     let mut n: Vec<f32> = (0..9).map(|k| vals[(v + k / 3 - 1) * 7 + u + k % 3 - 1]).collect();

@@ -43,6 +43,7 @@ pub struct ReliefScratch {
     bins: Vec<u8>,
     stack: Vec<usize>,
     integral: Vec<f64>,
+    rho: Vec<f64>,
     blocks: Vec<[f64; 3]>,
 }
 
@@ -234,11 +235,37 @@ pub(crate) fn relief(
     // Spatter: deviation from the local box mean in the band outside the contour.
     let (bw2, bh2) = (su1 - su0 + 1, sv1 - sv0 + 1);
     let iw = bw2 + 1;
-    s.integral.clear();
+    // Row 0 and column 0 are zero; every other cell is written below (no
+    // clearing of the whole table per frame).
     s.integral.resize(iw * (bh2 + 1), 0.0);
-    for v in 0..bh2 {
+    s.integral.iter_mut().take(iw).for_each(|x| *x = 0.0);
+    s.integral.iter_mut().step_by(iw).for_each(|x| *x = 0.0);
+    // Two rows per pass: each row's running sum is a chain of dependent
+    // additions, two chains side by side keep the adder busy (the same
+    // additions in the same order as one row at a time).
+    let src_row = |v: usize| {
         let start = (sv0 + v) * w + su0;
-        let src = img.get(start..start + bw2).unwrap_or(&[]);
+        img.get(start..start + bw2).unwrap_or(&[])
+    };
+    let mut v = 0;
+    while v + 1 < bh2 {
+        let (src0, src1) = (src_row(v), src_row(v + 1));
+        let (prev, cur) = s.integral.split_at_mut((v + 1) * iw);
+        let above = prev.get(v * iw + 1..(v + 1) * iw).unwrap_or(&[]);
+        let (c0, c1) = cur.split_at_mut(iw.min(cur.len()));
+        let here0 = c0.get_mut(1..iw).unwrap_or(&mut []);
+        let here1 = c1.get_mut(1..iw).unwrap_or(&mut []);
+        let (mut r0, mut r1) = (0.0, 0.0);
+        for ((((x0, x1), &a), &p0), &p1) in here0.iter_mut().zip(here1.iter_mut()).zip(above).zip(src0).zip(src1) {
+            r0 += f64::from(p0);
+            *x0 = a + r0;
+            r1 += f64::from(p1);
+            *x1 = *x0 + r1;
+        }
+        v += 2;
+    }
+    if v < bh2 {
+        let src = src_row(v);
         let (prev, cur) = s.integral.split_at_mut((v + 1) * iw);
         let above = prev.get(v * iw + 1..(v + 1) * iw).unwrap_or(&[]);
         let here = cur.get_mut(1..iw).unwrap_or(&mut []);
@@ -251,22 +278,53 @@ pub(crate) fn relief(
     let half = (0.12 * outer.a).max(3.0) as usize;
     s.mask.clear();
     s.mask.resize(bw2 * bh2, 0);
-    for v in 0..bh2 {
-        for u in 0..bw2 {
-            let (x, y) = ((su0 + u) as f64, (sv0 + v) as f64);
-            let ro = fo.rho2(x, y);
-            if !(ro > band2[0] && ro < band2[1]) {
-                continue;
-            }
+    s.rho.clear();
+    s.rho.resize(bw2, 0.0);
+    let at = |row: &[f64], uu: usize| row.get(uu).copied().unwrap_or(0.0);
+    for (v, mrow) in s.mask.chunks_exact_mut(bw2).enumerate() {
+        let y = (sv0 + v) as f64;
+        // The row's normalised radii first (the same expression as
+        // Frame::rho2, in a loop that vectorises), then the band's pixels.
+        for (u, r) in s.rho.iter_mut().enumerate() {
+            *r = fo.rho2((su0 + u) as f64, y);
+        }
+        let (b0, b1) = (v.saturating_sub(half), (v + half + 1).min(bh2));
+        let top = s.integral.get(b0 * iw..(b0 + 1) * iw).unwrap_or(&[]);
+        let bottom = s.integral.get(b1 * iw..(b1 + 1) * iw).unwrap_or(&[]);
+        let start = (sv0 + v) * w + su0;
+        let src = img.get(start..start + bw2).unwrap_or(&[]);
+        let tf = f64::from(t);
+        let spatter = |ro: f64, p: f32, sum: f64, count: usize| {
+            let in_band = ro > band2[0] && ro < band2[1];
+            in_band & ((f64::from(p) - sum / count as f64).abs() > tf)
+        };
+        // Near the box's left and right sides the window is cut (scalar);
+        // in between it is 2·half+1 wide, its corners are shifted slices of
+        // the table's rows, and the loop is branch-free (it vectorises).
+        let mid = half.min(bw2)..bw2.saturating_sub(half).max(half.min(bw2));
+        for u in (0..mid.start).chain(mid.end..bw2) {
             let (a0, a1) = (u.saturating_sub(half), (u + half + 1).min(bw2));
-            let (b0, b1) = (v.saturating_sub(half), (v + half + 1).min(bh2));
-            let at = |uu: usize, vv: usize| s.integral.get(vv * iw + uu).copied().unwrap_or(0.0);
-            let sum = at(a1, b1) - at(a0, b1) - at(a1, b0) + at(a0, b0);
-            let mean = sum / ((a1 - a0) * (b1 - b0)) as f64;
-            if (f64::from(px(su0 + u, sv0 + v)) - mean).abs() > f64::from(t)
-                && let Some(m) = s.mask.get_mut(v * bw2 + u)
-            {
-                *m = 1;
+            let sum = at(bottom, a1) - at(bottom, a0) - at(top, a1) + at(top, a0);
+            if let (Some(m), Some(&ro), Some(&p)) = (mrow.get_mut(u), s.rho.get(u), src.get(u)) {
+                *m = u8::from(spatter(ro, p, sum, (a1 - a0) * (b1 - b0)));
+            }
+        }
+        let n = mid.len();
+        let count = (2 * half + 1) * (b1 - b0);
+        let lo = mid.start - half;
+        let hi = mid.start + half + 1;
+        if let (Some(m), Some(rho), Some(src), Some(bh), Some(bl), Some(th), Some(tl)) = (
+            mrow.get_mut(mid.clone()),
+            s.rho.get(mid.clone()),
+            src.get(mid.clone()),
+            bottom.get(hi..hi + n),
+            bottom.get(lo..lo + n),
+            top.get(hi..hi + n),
+            top.get(lo..lo + n),
+        ) {
+            for i in 0..n.min(m.len()).min(rho.len()).min(src.len()) {
+                let sum = bh[i] - bl[i] - th[i] + tl[i];
+                m[i] = u8::from(spatter(rho[i], src[i], sum, count));
             }
         }
     }
@@ -284,8 +342,10 @@ pub(crate) fn relief(
             }
             let mut sum = 0.0;
             for v in by * bs..(by + 1) * bs {
-                for u in (bx * bs..(bx + 1) * bs).step_by(2) {
-                    sum += f64::from(px(u, v));
+                let start = v * w + bx * bs;
+                let row = img.get(start..start + bs).unwrap_or(&[]);
+                for &p in row.iter().step_by(2) {
+                    sum += f64::from(p);
                 }
             }
             s.blocks.push([cx / w as f64 - 0.5, cy / h as f64 - 0.5, sum / (bs * bs.div_ceil(2)) as f64]);
