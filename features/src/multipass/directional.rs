@@ -74,6 +74,7 @@ pub fn sobel_rows(up: &[u16], mid: &[u16], dn: &[u16], out: &mut [u32]) {
 /// and differences `dn − up` of 34 columns, then `Gx = V[i+1] − V[i−1]` and
 /// `Gy = D[i−1] + 2 D[i] + D[i+1]` (fixed-size arrays: vectorised); the tail
 /// column by column.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 pub fn sobel_rows_u8(up: &[u8], mid: &[u8], dn: &[u8], out: &mut [u16]) {
     const B: usize = 32;
     let w = up.len();

@@ -18,6 +18,10 @@
 //! reference, [`super::directional::sobel_reference`],
 //! [`crate::signal::rank::top_n_reference`], and
 //! [`super::structured::Structured::thin_ridge`]).
+//!
+//! The row kernels are also compiled for AVX2 by the `multiversion` crate and
+//! picked at run time (CPUs without AVX2 run the SSE2 build of the same
+//! code): integer arithmetic only, so both builds give the same values.
 
 use std::ops::Range;
 
@@ -52,6 +56,7 @@ fn row_of(f: &[u8], w: usize, r: usize) -> &[u8] {
 
 /// One row of K = |Eq2(L1) − Eq2(L2)| from the rows of the three frames of
 /// each light; returns the saturated pixels (≥ `level`) of Eq2(L1), Eq2(L2).
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 pub fn difference_row(l1: [&[u8]; 3], l2: [&[u8]; 3], out: &mut [u8], level: u8) -> [usize; 2] {
     let ([a, b, c], [d, e, f]) = (l1, l2);
     let n = [a.len(), b.len(), c.len(), d.len(), e.len(), f.len(), out.len()].into_iter().min().unwrap_or(0);
@@ -211,6 +216,7 @@ impl DlsBand {
 }
 
 /// Eq. 1 (k = 3) of one row: `out = min(a, b, c)`; returns its maximum and saturated pixels.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 pub fn minimum_row(l3: [&[u8]; 3], out: &mut [u8], level: u8) -> (u8, usize) {
     let [a, b, c] = l3;
     let n = [a.len(), b.len(), c.len(), out.len()].into_iter().min().unwrap_or(0);
@@ -324,20 +330,31 @@ impl RidgeBand {
             let n = w.min(up.len()).min(mid.len()).min(dn.len());
             let (up, mid, dn) = (&up[..n], &mid[..n], &dn[..n]);
             let (best, rows) = (&mut self.best[..n], &mut self.best_row[..n]);
-            // Branch-free, so that it is vectorised.
-            for i in 0..n {
-                let ridge = (2 * i16::from(mid[i]) - i16::from(up[i]) - i16::from(dn[i])).max(0);
-                // All ones where the ridge is stronger (bit masks: no branch, no conditional store).
-                let m = u16::from(ridge > best[i]).wrapping_neg();
-                best[i] = best[i].max(ridge);
-                rows[i] = (r16 & m) | (rows[i] & !m);
-            }
+            ridge_row([up, mid, dn], r16, best, rows);
         }
+    }
+}
+
+/// Keeps each column's stronger of its best ridge and `2 mid − up − dn` of
+/// row `r` (an equal ridge keeps the earlier row); slices of equal length.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn ridge_row(rows3: [&[u8]; 3], r: u16, best: &mut [i16], rows: &mut [u16]) {
+    let [up, mid, dn] = rows3;
+    let n = [up.len(), mid.len(), dn.len(), best.len(), rows.len()].into_iter().min().unwrap_or(0);
+    let (up, mid, dn, best, rows) = (&up[..n], &mid[..n], &dn[..n], &mut best[..n], &mut rows[..n]);
+    // Branch-free, so that it is vectorised.
+    for i in 0..n {
+        let ridge = (2 * i16::from(mid[i]) - i16::from(up[i]) - i16::from(dn[i])).max(0);
+        // All ones where the ridge is stronger (bit masks: no branch, no conditional store).
+        let m = u16::from(ridge > best[i]).wrapping_neg();
+        best[i] = best[i].max(ridge);
+        rows[i] = (r & m) | (rows[i] & !m);
     }
 }
 
 /// Eq. 2 on L1 and L2 and Eq. 1 on L3 of 8-bit frames into full images
 /// (the stand-alone denoising step; `detect` fuses it into the passes).
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 pub fn denoise_images(l1: [&[u8]; 3], l2: [&[u8]; 3], l3: [&[u8]; 3], out: &mut [Vec<u8>; 3]) {
     let n = l1.iter().chain(&l2).chain(&l3).map(|f| f.len()).min().unwrap_or(0);
     for o in out.iter_mut() {
