@@ -26,8 +26,9 @@
 //! Speed: the defaults scan every 16th row and column (≈ 1/8 of the
 //! pixels; the scanned columns are copied out in blocks of 16 rows) and read
 //! the stripe windows at every 4th position along the two lines; the Hough
-//! accumulator keeps each angle's best cell while voting and is cleared by
-//! un-voting the cells touched, so it is never scanned or cleared whole.
+//! accumulator is filled one angle at a time into a single ρ row that stays
+//! in L1, keeping each angle's best cell while voting and cleared by
+//! un-voting, so no (θ, ρ) array is scattered over, scanned or cleared.
 //!
 //! Contract: planes `normal · X = d_mm` in the camera frame with `d_mm > 0`
 //! and a unit normal; the fit's `rms_mm` is the RMS point-to-plane distance.
@@ -209,14 +210,17 @@ pub struct CrossLaserScratch {
 /// Buffers of the Hough transform.
 #[derive(Debug, Clone, Default)]
 struct HoughScratch {
-    /// Counts per (θ, ρ) cell, all zero between frames.
+    /// Counts per ρ cell of one angle, all zero between angles.
     acc: Vec<u16>,
     /// cos θ, sin θ per angle bin.
     trig: Vec<[f64; 2]>,
     /// Per angle: the highest count and its lowest ρ bin.
     best_of: Vec<(u16, usize)>,
-    /// Cells voted in this frame, zeroed again at its end.
-    touched: Vec<u32>,
+    /// The votes' coordinates.
+    us: Vec<f64>,
+    vs: Vec<f64>,
+    /// The votes' ρ bins at one angle.
+    bins: Vec<i32>,
 }
 
 impl CrossLaserScratch {
@@ -633,11 +637,12 @@ fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLas
 }
 
 /// The two strongest Hough lines at least [`MIN_CROSS_ANGLE_DEG`] apart.
-/// `acc` is all zero on entry and on return: each angle's best cell is kept
-/// while voting (the highest count, the lowest ρ bin among equals, as a scan
-/// of the finished accumulator finds), and the cells voted (`touched`) are
-/// zeroed again afterwards, which touches far fewer cells than clearing and
-/// scanning the whole accumulator.
+/// The accumulator is filled one angle at a time: all votes' ρ bins for
+/// that angle (a pass that vectorises), their increments into that angle's
+/// row alone (a few KB that stay in L1, where voting every angle per point
+/// scatters over the whole (θ, ρ) array), that angle's best cell (the
+/// highest count, the lowest ρ bin among equals, as a scan of the finished
+/// accumulator finds), and the row zeroed again by un-voting its cells.
 fn hough_two(
     pts: &[[f32; 2]],
     w: usize,
@@ -645,16 +650,16 @@ fn hough_two(
     min_votes: u32,
     hs: &mut HoughScratch,
 ) -> [Option<(f64, f64, u32)>; 2] {
-    let HoughScratch { acc, trig, best_of, touched } = hs;
+    let HoughScratch { acc, trig, best_of, us, vs, bins } = hs;
     let diag = ((w * w + h * h) as f64).sqrt();
     let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
-    // Cell indices are kept as u32 (any image that fits in memory).
+    // Cell indices of the whole (θ, ρ) array fit u32 (any image that fits in memory).
     if u32::try_from(THETA_BINS * nrho).is_err() {
         return [None, None];
     }
-    if acc.len() != THETA_BINS * nrho {
+    if acc.len() != nrho {
         acc.clear();
-        acc.resize(THETA_BINS * nrho, 0);
+        acc.resize(nrho, 0);
     }
     if trig.len() != THETA_BINS {
         trig.clear();
@@ -664,37 +669,36 @@ fn hough_two(
         }));
     }
     best_of.clear();
-    best_of.resize(THETA_BINS, (0, 0));
-    // Each vote's cell index per angle, in a pass that vectorises, then the
-    // scattered increments. `+ 0.5` and truncation: the argument is
-    // positive, and `round` is a library call on baseline x86-64.
-    // The ρ bin as i32 (a saturating f64 → i32 conversion vectorises; the
-    // bin is below 2^31 for any image that fits in memory).
-    let mut bins = [0i32; THETA_BINS];
-    touched.clear();
-    for &[u, v] in pts {
-        let (u, v) = (f64::from(u), f64::from(v));
-        for (r, &[c, s]) in bins.iter_mut().zip(trig.iter()) {
+    us.clear();
+    us.extend(pts.iter().map(|p| f64::from(p[0])));
+    vs.clear();
+    vs.extend(pts.iter().map(|p| f64::from(p[1])));
+    bins.clear();
+    bins.resize(pts.len(), 0);
+    for &[c, s] in trig.iter() {
+        // `+ 0.5` and truncation: the argument is positive, and `round` is
+        // a library call on baseline x86-64. The ρ bin as i32 (a saturating
+        // f64 → i32 conversion vectorises; the bin is below 2^31 for any
+        // image that fits in memory).
+        for ((r, &u), &v) in bins.iter_mut().zip(us.iter()).zip(vs.iter()) {
             *r = ((u * c + v * s + diag) * (1.0 / RHO_STEP) + 0.5) as i32;
         }
-        for (t, (&r, b)) in bins.iter().zip(best_of.iter_mut()).enumerate() {
+        let mut b = (0u16, 0usize);
+        for &r in bins.iter() {
             let r = r.max(0) as usize;
-            let i = t * nrho + r;
-            if r < nrho
-                && let Some(a) = acc.get_mut(i)
-            {
+            if let Some(a) = acc.get_mut(r) {
                 *a = a.saturating_add(1);
-                touched.push(u32::try_from(i).unwrap_or(u32::MAX));
                 if *a > b.0 || (*a == b.0 && r < b.1) {
-                    *b = (*a, r);
+                    b = (*a, r);
                 }
             }
         }
-    }
-    for &i in touched.iter() {
-        if let Some(a) = acc.get_mut(i as usize) {
-            *a = 0;
+        for &r in bins.iter() {
+            if let Some(a) = acc.get_mut(r.max(0) as usize) {
+                *a = 0;
+            }
         }
+        best_of.push(b);
     }
     let best = |skip: Option<usize>| {
         let mut b: Option<(usize, usize, u32)> = None;
@@ -937,6 +941,121 @@ mod tests {
                     _ => {}
                 }
             }
+        }
+    }
+
+    /// The one-point-at-a-time Hough [`hough_two`] replaces: the two strongest Hough lines at least [`MIN_CROSS_ANGLE_DEG`] apart.
+    /// `acc` is all zero on entry and on return: each angle's best cell is kept
+    /// while voting (the highest count, the lowest ρ bin among equals, as a scan
+    /// of the finished accumulator finds), and the cells voted (`touched`) are
+    /// zeroed again afterwards, which touches far fewer cells than clearing and
+    /// scanning the whole accumulator.
+    fn hough_two_reference(pts: &[[f32; 2]], w: usize, h: usize, min_votes: u32) -> [Option<(f64, f64, u32)>; 2] {
+        let (mut acc, mut trig, mut best_of, mut touched) =
+            (Vec::<u16>::new(), Vec::<[f64; 2]>::new(), Vec::<(u16, usize)>::new(), Vec::<u32>::new());
+        let (acc, trig, best_of, touched) = (&mut acc, &mut trig, &mut best_of, &mut touched);
+        let diag = ((w * w + h * h) as f64).sqrt();
+        let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
+        // Cell indices are kept as u32 (any image that fits in memory).
+        if u32::try_from(THETA_BINS * nrho).is_err() {
+            return [None, None];
+        }
+        if acc.len() != THETA_BINS * nrho {
+            acc.clear();
+            acc.resize(THETA_BINS * nrho, 0);
+        }
+        if trig.len() != THETA_BINS {
+            trig.clear();
+            trig.extend((0..THETA_BINS).map(|t| {
+                let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
+                [th.cos(), th.sin()]
+            }));
+        }
+        best_of.clear();
+        best_of.resize(THETA_BINS, (0, 0));
+        // Each vote's cell index per angle, in a pass that vectorises, then the
+        // scattered increments. `+ 0.5` and truncation: the argument is
+        // positive, and `round` is a library call on baseline x86-64.
+        // The ρ bin as i32 (a saturating f64 → i32 conversion vectorises; the
+        // bin is below 2^31 for any image that fits in memory).
+        let mut bins = [0i32; THETA_BINS];
+        touched.clear();
+        for &[u, v] in pts {
+            let (u, v) = (f64::from(u), f64::from(v));
+            for (r, &[c, s]) in bins.iter_mut().zip(trig.iter()) {
+                *r = ((u * c + v * s + diag) * (1.0 / RHO_STEP) + 0.5) as i32;
+            }
+            for (t, (&r, b)) in bins.iter().zip(best_of.iter_mut()).enumerate() {
+                let r = r.max(0) as usize;
+                let i = t * nrho + r;
+                if r < nrho
+                    && let Some(a) = acc.get_mut(i)
+                {
+                    *a = a.saturating_add(1);
+                    touched.push(u32::try_from(i).unwrap_or(u32::MAX));
+                    if *a > b.0 || (*a == b.0 && r < b.1) {
+                        *b = (*a, r);
+                    }
+                }
+            }
+        }
+        for &i in touched.iter() {
+            if let Some(a) = acc.get_mut(i as usize) {
+                *a = 0;
+            }
+        }
+        let best = |skip: Option<usize>| {
+            let mut b: Option<(usize, usize, u32)> = None;
+            for (t, &(top, r)) in best_of.iter().enumerate() {
+                if let Some(t0) = skip {
+                    let d = t.abs_diff(t0).min(THETA_BINS - t.abs_diff(t0));
+                    if (d as f64) < MIN_CROSS_ANGLE_DEG * THETA_BINS as f64 / 180.0 {
+                        continue;
+                    }
+                }
+                let top = u32::from(top);
+                if b.is_none_or(|(_, _, bv)| top > bv) {
+                    b = Some((t, r, top));
+                }
+            }
+            b.filter(|&(_, _, a)| a >= min_votes)
+        };
+        let to_line = |(t, r, a): (usize, usize, u32)| {
+            (t as f64 * std::f64::consts::PI / THETA_BINS as f64, r as f64 * RHO_STEP - diag, a)
+        };
+        let first = best(None);
+        let second = first.and_then(|f| best(Some(f.0)));
+        [first.map(to_line), second.map(to_line)]
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn hough_matches_reference(
+            w in 1usize..400, h in 1usize..400, seed in 0u64..10_000, n in 0usize..300, min_votes in 0u32..20,
+        ) {
+            // Points on two random lines plus scattered ones.
+            let mut r = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let mut next = move || {
+                r = r.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((r >> 33) as f64) / f64::from(1u32 << 31)
+            };
+            let (a0, a1, b0, b1) = (next(), next(), next(), next());
+            let pts: Vec<[f32; 2]> = (0..n)
+                .map(|i| {
+                    let t = next();
+                    let (u, v) = match i % 3 {
+                        0 => (t * w as f64, (a0 + (a1 - 0.5) * t) * h as f64),
+                        1 => ((b0 + (b1 - 0.5) * t) * w as f64, t * h as f64),
+                        _ => (next() * w as f64, t * h as f64),
+                    };
+                    [(u.round() / 2.0) as f32 * 2.0, (v * 2.0).round() as f32 / 2.0]
+                })
+                .collect();
+            let mut hs = HoughScratch::default();
+            let got = hough_two(&pts, w, h, min_votes, &mut hs);
+            proptest::prop_assert_eq!(got, hough_two_reference(&pts, w, h, min_votes));
+            // Reused scratch gives the same again.
+            proptest::prop_assert_eq!(hough_two(&pts, w, h, min_votes, &mut hs), got);
         }
     }
 
