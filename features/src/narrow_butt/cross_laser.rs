@@ -24,7 +24,8 @@
 //! (a stripe cut lengthwise by the groove) are dropped first.
 //!
 //! Speed: the defaults scan every 16th row and column (≈ 1/8 of the
-//! pixels; the scanned columns are copied out in blocks of 16 rows) and read
+//! pixels; every 2nd row of the scanned columns is copied out, in blocks,
+//! and only the stretches above the threshold re-read densely) and read
 //! the stripe windows at every 4th position along the two lines; the Hough
 //! accumulator is filled one angle at a time into a single ρ row that stays
 //! in L1, keeping each angle's best cell while voting and cleared by
@@ -52,6 +53,9 @@ pub const SCAN_STEP: usize = 16;
 pub const POINT_STEP: usize = 4;
 /// Rows copied out per block by the column scan.
 const GATHER_ROWS: usize = 16;
+/// The column scan copies every this-many rows (1, 2 or 4: the median
+/// takes every 4th pixel of a column).
+const COL_ROW_STEP: usize = 2;
 /// Votes within this distance (px) of a Hough line refine it.
 const REFINE_PX: f64 = 3.0;
 /// Runs longer than this (px) lie along a stripe, not across it.
@@ -510,9 +514,14 @@ pub fn measure_cross_laser(
 
 /// Median (high byte) of every 4th value of a scan line, at full scale.
 fn line_median(line: &[u16], hist: &mut [u32; 256]) -> u32 {
+    line_median_step(line, 4, hist)
+}
+
+/// Median (high byte) of every `step`-th value of `line`, at full scale.
+fn line_median_step(line: &[u16], step: usize, hist: &mut [u32; 256]) -> u32 {
     hist.iter_mut().for_each(|h| *h = 0);
     let mut n = 0u32;
-    for &x in line.iter().step_by(4) {
+    for &x in line.iter().step_by(step.max(1)) {
         if let Some(h) = hist.get_mut(usize::from(x >> 8)) {
             *h += 1;
         }
@@ -601,38 +610,84 @@ fn collect_votes(img: &GrayImage, p: &CrossLaserParams, s: &mut CrossLaserScratc
     s_cols(img, p, contrast, s);
 }
 
-/// The column half of [`collect_votes`], into `s.votes`: the scanned
-/// columns are copied out into contiguous lines, then each is scanned like
-/// a row: its median from every 4th pixel and its ridge runs.
+/// The column half of [`collect_votes`], into `s.votes`: every
+/// [`COL_ROW_STEP`]-th row of the scanned columns is copied out into
+/// contiguous lines (the rows in between are not read, which halves the
+/// frame's cache lines touched), each line's median is taken from every 4th
+/// pixel of the column (all of them copied), and each stretch of copied
+/// pixels at or above the threshold is re-read at full resolution down the
+/// column, where its runs are found and checked exactly as a row's. A run
+/// of one pixel on a row that is not copied is the only one not seen.
 fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLaserScratch) {
     let (w, h) = (img.width(), img.height());
     let n = s.cols.len();
+    let hs = h.div_ceil(COL_ROW_STEP);
     let buf = &mut s.col_buf;
     // Every element is written below; only a new size clears.
-    if buf.len() != n * h {
+    if buf.len() != n * hs {
         buf.clear();
-        buf.resize(n * h, 0);
+        buf.resize(n * hs, 0);
     }
-    // In blocks of rows, down each column within the block: the writes are
-    // contiguous, and the cache lines of a block's rows (two scanned columns
-    // share one) stay in L1 across the columns, where a walk down whole
-    // columns would load each line twice.
+    // In blocks of copied rows, down each column within the block: the
+    // writes are contiguous, and the cache lines of a block's rows (two
+    // scanned columns share one) stay in L1 across the columns.
     let data = img.data();
-    for v0 in (0..h).step_by(GATHER_ROWS) {
-        let v1 = (v0 + GATHER_ROWS).min(h);
-        let rows = data.get(v0 * w..v1 * w).unwrap_or(&[]);
+    let at = |u: usize, v: usize| data.get(v * w + u).copied().unwrap_or(0);
+    for k0 in (0..hs).step_by(GATHER_ROWS) {
+        let k1 = (k0 + GATHER_ROWS).min(hs);
+        let rows = data.get(k0 * COL_ROW_STEP * w..(k1 * COL_ROW_STEP).min(h) * w).unwrap_or(&[]);
         for (j, &u) in s.cols.iter().enumerate() {
-            let Some(col) = buf.get_mut(j * h + v0..j * h + v1) else { continue };
-            for (d, row) in col.iter_mut().zip(rows.chunks_exact(w.max(1))) {
+            let Some(col) = buf.get_mut(j * hs + k0..j * hs + k1) else { continue };
+            for (d, row) in col.iter_mut().zip(rows.chunks(w.max(1)).step_by(COL_ROW_STEP)) {
                 *d = row.get(u).copied().unwrap_or(0);
             }
         }
     }
     let mut hist = [0u32; 256];
-    for (col, &u) in buf.chunks_exact(h.max(1)).zip(s.cols.iter()) {
-        let thr = (line_median(col, &mut hist) + contrast).min(u32::from(RIDGE_CEILING));
-        let out = &mut s.votes;
-        ridge_runs(col, thr, p.max_run_px, &mut s.bits, |v| out.push([u as f32, v as f32]));
+    let below = |x: u16, thr: u32| u32::from(x) < thr;
+    for (col, &u) in buf.chunks_exact(hs.max(1)).zip(s.cols.iter()) {
+        let thr = (line_median_step(col, 4 / COL_ROW_STEP, &mut hist) + contrast).min(u32::from(RIDGE_CEILING));
+        let dark = |v: Option<usize>| v.is_some_and(|v| v < h && below(at(u, v), thr));
+        // Chunks of 64 copied pixels below the threshold are skipped with
+        // one OR of saturating differences (vectorises); `done` is where
+        // the last stretch ended.
+        let floor = u16::try_from(thr.saturating_sub(1)).unwrap_or(u16::MAX);
+        let mut done = 0;
+        for (c0, c) in (0..).step_by(64).zip(col.chunks(64)) {
+            if thr > 0 && c.iter().fold(0u16, |a, &x| a | x.saturating_sub(floor)) == 0 {
+                continue;
+            }
+            for k in done.max(c0)..c0 + c.len() {
+                if k < done || col.get(k).is_none_or(|&x| below(x, thr)) {
+                    continue;
+                }
+                // A stretch of copied pixels at or above it: k..ke.
+                let mut ke = k + 1;
+                while col.get(ke).is_some_and(|&x| !below(x, thr)) {
+                    ke += 1;
+                }
+                done = ke;
+                // Its runs at full resolution lie within the rows between the
+                // copied ones below the threshold on either side.
+                let lo = (k * COL_ROW_STEP).saturating_sub(COL_ROW_STEP - 1);
+                let hi = (ke * COL_ROW_STEP).min(h);
+                let mut v = lo;
+                while v < hi {
+                    if below(at(u, v), thr) {
+                        v += 1;
+                        continue;
+                    }
+                    let s0 = v;
+                    while v < h && !below(at(u, v), thr) {
+                        v += 1;
+                    }
+                    let gap = (v - s0).max(RIDGE_GAP_PX);
+                    if v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
+                        s.votes.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -933,7 +988,9 @@ mod tests {
                     (false, Some(s0)) => {
                         let gap = (v - s0).max(RIDGE_GAP_PX);
                         let dark = |k: Option<usize>| k.is_some_and(|k| k < h && at(u, k) < t);
-                        if v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
+                        // The sampled scan does not see a one-pixel run on a row it does not copy.
+                        let unseen = v - s0 == 1 && s0 % COL_ROW_STEP != 0;
+                        if !unseen && v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
                             out.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
                         }
                         *st = None;
