@@ -716,13 +716,7 @@ fn hough_two(
         acc.clear();
         acc.resize(nrho, 0);
     }
-    if trig.len() != THETA_BINS {
-        trig.clear();
-        trig.extend((0..THETA_BINS).map(|t| {
-            let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
-            [th.cos(), th.sin()]
-        }));
-    }
+    angle_table(trig);
     best_of.clear();
     us.clear();
     us.extend(pts.iter().map(|p| f64::from(p[0])));
@@ -755,6 +749,25 @@ fn hough_two(
         }
         best_of.push(b);
     }
+    two_lines(best_of, min_votes, diag)
+}
+
+/// `(cos θ, sin θ)` of the Hough angle bins, made once.
+fn angle_table(trig: &mut Vec<[f64; 2]>) {
+    if trig.len() != THETA_BINS {
+        trig.clear();
+        trig.extend((0..THETA_BINS).map(|t| {
+            let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
+            [th.cos(), th.sin()]
+        }));
+    }
+}
+
+/// The two lines of a Hough transform from each angle's best cell
+/// `(votes, ρ bin)`: the angle with the most votes, then the best angle at
+/// least [`MIN_CROSS_ANGLE_DEG`] from it; each needs `min_votes`. Lines as
+/// `(θ, ρ, votes)`, ρ in pixels from the image origin (`diag` is the ρ offset).
+fn two_lines(best_of: &[(u16, usize)], min_votes: u32, diag: f64) -> [Option<(f64, f64, u32)>; 2] {
     let best = |skip: Option<usize>| {
         let mut b: Option<(usize, usize, u32)> = None;
         for (t, &(top, r)) in best_of.iter().enumerate() {
@@ -1021,13 +1034,7 @@ mod tests {
             acc.clear();
             acc.resize(THETA_BINS * nrho, 0);
         }
-        if trig.len() != THETA_BINS {
-            trig.clear();
-            trig.extend((0..THETA_BINS).map(|t| {
-                let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
-                [th.cos(), th.sin()]
-            }));
-        }
+        angle_table(trig);
         best_of.clear();
         best_of.resize(THETA_BINS, (0, 0));
         // Each vote's cell index per angle, in a pass that vectorises, then the
@@ -1061,28 +1068,7 @@ mod tests {
                 *a = 0;
             }
         }
-        let best = |skip: Option<usize>| {
-            let mut b: Option<(usize, usize, u32)> = None;
-            for (t, &(top, r)) in best_of.iter().enumerate() {
-                if let Some(t0) = skip {
-                    let d = t.abs_diff(t0).min(THETA_BINS - t.abs_diff(t0));
-                    if (d as f64) < MIN_CROSS_ANGLE_DEG * THETA_BINS as f64 / 180.0 {
-                        continue;
-                    }
-                }
-                let top = u32::from(top);
-                if b.is_none_or(|(_, _, bv)| top > bv) {
-                    b = Some((t, r, top));
-                }
-            }
-            b.filter(|&(_, _, a)| a >= min_votes)
-        };
-        let to_line = |(t, r, a): (usize, usize, u32)| {
-            (t as f64 * std::f64::consts::PI / THETA_BINS as f64, r as f64 * RHO_STEP - diag, a)
-        };
-        let first = best(None);
-        let second = first.and_then(|f| best(Some(f.0)));
-        [first.map(to_line), second.map(to_line)]
+        two_lines(best_of, min_votes, diag)
     }
 
     proptest::proptest! {
