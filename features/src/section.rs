@@ -9,7 +9,7 @@
 //! maps the in-plane distances into the cross-section.
 
 use crate::camera::{Calibration, LaserPlane, RayTable, RigidTransform, Vec3};
-use crate::fit::fit_line_total;
+use crate::fit::{fit_line, fit_line_total};
 use crate::{FeatureError, Result};
 
 /// The calibrated geometry of a single-stripe sensor, built once per calibration.
@@ -233,7 +233,7 @@ pub fn drop_stray_runs(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) -> 
             } else {
                 s.side.extend((b..n).filter(long).take(STRAY_CONTEXT_POINTS).filter_map(pick));
             }
-            *slot = line_at_zero(&s.side);
+            *slot = (s.side.len() >= STRAY_MIN_CONTEXT).then(|| fit_line(&s.side)).flatten().map(|l| l.intercept);
         }
         let stray = match refs {
             [Some(l), Some(r)] => (l - r).abs() <= STRAY_SIDES_MM && (level - 0.5 * (l + r)).abs() > STRAY_OFFSET_MM,
@@ -252,20 +252,6 @@ pub fn drop_stray_runs(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) -> 
         keep
     });
     before - points.len()
-}
-
-/// The least-squares line through `(x, y)` points, evaluated at `x = 0`
-/// (the mean when the `x` do not spread); `None` for too few points.
-fn line_at_zero(pts: &[[f64; 2]]) -> Option<f64> {
-    if pts.len() < STRAY_MIN_CONTEXT {
-        return None;
-    }
-    let n = pts.len() as f64;
-    let (mx, my) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
-    let sxx: f64 = pts.iter().map(|p| (p[0] - mx).powi(2)).sum();
-    let sxy: f64 = pts.iter().map(|p| (p[0] - mx) * (p[1] - my)).sum();
-    let slope = if sxx > 1e-12 { sxy / sxx } else { 0.0 };
-    Some(my - slope * mx)
 }
 
 /// A cross-section point `(s, z)` back to the camera frame, on the laser plane.
