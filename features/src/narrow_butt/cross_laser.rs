@@ -55,7 +55,7 @@ pub const POINT_STEP: usize = 4;
 const GATHER_ROWS: usize = 16;
 /// The column scan copies every this-many rows (1, 2 or 4: the median
 /// takes every 4th pixel of a column).
-const COL_ROW_STEP: usize = 2;
+const COL_ROW_STEP: usize = 4;
 /// Votes within this distance (px) of a Hough line refine it.
 const REFINE_PX: f64 = 3.0;
 /// Runs longer than this (px) lie along a stripe, not across it.
@@ -217,12 +217,12 @@ struct HoughScratch {
     /// Counts per ρ cell of one angle, all zero between angles.
     acc: Vec<u16>,
     /// cos θ, sin θ per angle bin.
-    trig: Vec<[f64; 2]>,
+    trig: Vec<[f32; 2]>,
     /// Per angle: the highest count and its lowest ρ bin.
     best_of: Vec<(u16, usize)>,
     /// The votes' coordinates.
-    us: Vec<f64>,
-    vs: Vec<f64>,
+    us: Vec<f32>,
+    vs: Vec<f32>,
     /// The votes' ρ bins at one angle.
     bins: Vec<i32>,
 }
@@ -612,12 +612,13 @@ fn collect_votes(img: &GrayImage, p: &CrossLaserParams, s: &mut CrossLaserScratc
 
 /// The column half of [`collect_votes`], into `s.votes`: every
 /// [`COL_ROW_STEP`]-th row of the scanned columns is copied out into
-/// contiguous lines (the rows in between are not read, which halves the
+/// contiguous lines (the rows in between are not read, which quarters the
 /// frame's cache lines touched), each line's median is taken from every 4th
 /// pixel of the column (all of them copied), and each stretch of copied
 /// pixels at or above the threshold is re-read at full resolution down the
 /// column, where its runs are found and checked exactly as a row's. A run
-/// of one pixel on a row that is not copied is the only one not seen.
+/// that misses every copied row (up to 3 px, far narrower than a stripe
+/// crossing a column) is the only one not seen.
 fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLaserScratch) {
     let (w, h) = (img.width(), img.height());
     let n = s.cols.len();
@@ -682,7 +683,10 @@ fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLas
                         v += 1;
                     }
                     let gap = (v - s0).max(RIDGE_GAP_PX);
-                    if v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
+                    // Only runs through a copied row count, wherever the
+                    // re-read happens to find them.
+                    let copied = (v - 1) / COL_ROW_STEP * COL_ROW_STEP >= s0;
+                    if copied && v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
                         s.votes.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
                     }
                 }
@@ -719,46 +723,58 @@ fn hough_two(
     angle_table(trig);
     best_of.clear();
     us.clear();
-    us.extend(pts.iter().map(|p| f64::from(p[0])));
+    us.extend(pts.iter().map(|p| p[0]));
     vs.clear();
-    vs.extend(pts.iter().map(|p| f64::from(p[1])));
+    vs.extend(pts.iter().map(|p| p[1]));
     bins.clear();
     bins.resize(pts.len(), 0);
-    for &[c, s] in trig.iter() {
-        // `+ 0.5` and truncation: the argument is positive, and `round` is
-        // a library call on baseline x86-64. The ρ bin as i32 (a saturating
-        // f64 → i32 conversion vectorises; the bin is below 2^31 for any
-        // image that fits in memory).
-        for ((r, &u), &v) in bins.iter_mut().zip(us.iter()).zip(vs.iter()) {
-            *r = ((u * c + v * s + diag) * (1.0 / RHO_STEP) + 0.5) as i32;
-        }
-        let mut b = (0u16, 0usize);
-        for &r in bins.iter() {
-            let r = r.max(0) as usize;
-            if let Some(a) = acc.get_mut(r) {
-                *a = a.saturating_add(1);
-                if *a > b.0 || (*a == b.0 && r < b.1) {
-                    b = (*a, r);
-                }
-            }
-        }
-        for &r in bins.iter() {
-            if let Some(a) = acc.get_mut(r.max(0) as usize) {
-                *a = 0;
-            }
-        }
-        best_of.push(b);
+    // Bins are reckoned in f32 (twice as many SIMD lanes as f64): its error
+    // is below 1e-3 px for images up to 4096 px a side, against 2 px bins.
+    let off = diag as f32;
+    for &c_s in trig.iter() {
+        best_of.push(vote_angle(us, vs, c_s, off, bins, acc));
     }
     two_lines(best_of, min_votes, diag)
 }
 
+/// One angle `[cos θ, sin θ]` of [`hough_two`]: every vote's ρ bin (`bins`,
+/// a pass that vectorises), the increments into that angle's ρ row `acc`,
+/// its best cell `(count, ρ bin)`, and `acc` zeroed again by un-voting.
+/// Also built for AVX2 (picked at run time), where the bin pass is twice as
+/// wide; both builds give the same bins.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+fn vote_angle(us: &[f32], vs: &[f32], [c, s]: [f32; 2], off: f32, bins: &mut [i32], acc: &mut [u16]) -> (u16, usize) {
+    // `+ 0.5` and truncation: the argument is positive, and `round` is a
+    // library call on baseline x86-64. The ρ bin as i32 (a saturating
+    // f32 → i32 conversion vectorises).
+    for ((r, &u), &v) in bins.iter_mut().zip(us).zip(vs) {
+        *r = ((u * c + v * s + off) * (1.0 / RHO_STEP as f32) + 0.5) as i32;
+    }
+    let mut b = (0u16, 0usize);
+    for &r in bins.iter() {
+        let r = r.max(0) as usize;
+        if let Some(a) = acc.get_mut(r) {
+            *a = a.saturating_add(1);
+            if *a > b.0 || (*a == b.0 && r < b.1) {
+                b = (*a, r);
+            }
+        }
+    }
+    for &r in bins.iter() {
+        if let Some(a) = acc.get_mut(r.max(0) as usize) {
+            *a = 0;
+        }
+    }
+    b
+}
+
 /// `(cos θ, sin θ)` of the Hough angle bins, made once.
-fn angle_table(trig: &mut Vec<[f64; 2]>) {
+fn angle_table(trig: &mut Vec<[f32; 2]>) {
     if trig.len() != THETA_BINS {
         trig.clear();
         trig.extend((0..THETA_BINS).map(|t| {
             let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
-            [th.cos(), th.sin()]
+            [th.cos() as f32, th.sin() as f32]
         }));
     }
 }
@@ -1001,8 +1017,8 @@ mod tests {
                     (false, Some(s0)) => {
                         let gap = (v - s0).max(RIDGE_GAP_PX);
                         let dark = |k: Option<usize>| k.is_some_and(|k| k < h && at(u, k) < t);
-                        // The sampled scan does not see a one-pixel run on a row it does not copy.
-                        let unseen = v - s0 == 1 && s0 % COL_ROW_STEP != 0;
+                        // The sampled scan does not see a run that misses every row it copies.
+                        let unseen = (v - 1) / COL_ROW_STEP * COL_ROW_STEP < s0;
                         if !unseen && v - s0 <= p.max_run_px && dark(s0.checked_sub(gap)) && dark(Some(v - 1 + gap)) {
                             out.push([u as f32, (s0 + v - 1) as f32 / 2.0]);
                         }
@@ -1022,7 +1038,7 @@ mod tests {
     /// scanning the whole accumulator.
     fn hough_two_reference(pts: &[[f32; 2]], w: usize, h: usize, min_votes: u32) -> [Option<(f64, f64, u32)>; 2] {
         let (mut acc, mut trig, mut best_of, mut touched) =
-            (Vec::<u16>::new(), Vec::<[f64; 2]>::new(), Vec::<(u16, usize)>::new(), Vec::<u32>::new());
+            (Vec::<u16>::new(), Vec::<[f32; 2]>::new(), Vec::<(u16, usize)>::new(), Vec::<u32>::new());
         let (acc, trig, best_of, touched) = (&mut acc, &mut trig, &mut best_of, &mut touched);
         let diag = ((w * w + h * h) as f64).sqrt();
         let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
@@ -1044,10 +1060,10 @@ mod tests {
         // bin is below 2^31 for any image that fits in memory).
         let mut bins = [0i32; THETA_BINS];
         touched.clear();
+        let off = diag as f32;
         for &[u, v] in pts {
-            let (u, v) = (f64::from(u), f64::from(v));
             for (r, &[c, s]) in bins.iter_mut().zip(trig.iter()) {
-                *r = ((u * c + v * s + diag) * (1.0 / RHO_STEP) + 0.5) as i32;
+                *r = ((u * c + v * s + off) * (1.0 / RHO_STEP as f32) + 0.5) as i32;
             }
             for (t, (&r, b)) in bins.iter().zip(best_of.iter_mut()).enumerate() {
                 let r = r.max(0) as usize;
