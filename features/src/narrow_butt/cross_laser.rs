@@ -750,22 +750,26 @@ fn vote_angle(us: &[f32], vs: &[f32], [c, s]: [f32; 2], off: f32, bins: &mut [i3
     for ((r, &u), &v) in bins.iter_mut().zip(us).zip(vs) {
         *r = ((u * c + v * s + off) * (1.0 / RHO_STEP as f32) + 0.5) as i32;
     }
-    let mut b = (0u16, 0usize);
+    // The highest count while voting (a branch-free max), its lowest ρ bin
+    // while un-voting: the cell first read back at that count.
+    let mut top = 0u16;
+    for &r in bins.iter() {
+        if let Some(a) = acc.get_mut(r.max(0) as usize) {
+            *a = a.saturating_add(1);
+            top = top.max(*a);
+        }
+    }
+    let mut best = usize::MAX;
     for &r in bins.iter() {
         let r = r.max(0) as usize;
         if let Some(a) = acc.get_mut(r) {
-            *a = a.saturating_add(1);
-            if *a > b.0 || (*a == b.0 && r < b.1) {
-                b = (*a, r);
+            if *a == top {
+                best = best.min(r);
             }
-        }
-    }
-    for &r in bins.iter() {
-        if let Some(a) = acc.get_mut(r.max(0) as usize) {
             *a = 0;
         }
     }
-    b
+    (top, if top == 0 { 0 } else { best })
 }
 
 /// `(cos θ, sin θ)` of the Hough angle bins, made once.
