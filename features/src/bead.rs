@@ -23,6 +23,7 @@
 //! Contract: millimetres; `toes_px` and `crest_px` are `[u, v]` image points;
 //! a section without a bead above the base metal is a `NotFound` error.
 
+use crate::butt_joint::solve4;
 use crate::camera::{LaserPlane, Vec3};
 use crate::fit::{Polynomial, fit_polynomial, fit_polynomial_robust};
 use crate::image::{BradleyRoth, GrayImage};
@@ -379,10 +380,10 @@ fn robust(
     };
     let pts = &s.sh;
     let width0 = (sr0 - sl0).max(0.5);
-    // Each side's base metal, away from the bead.
+    // The base metal on both sides, away from the bead (see [`base_metal`]).
     let margin = 0.25 * width0;
-    let (base_l, noise_l) = side_base(pts, sl0 - margin - p.base_span_mm, sl0 - margin, &mut s.side, &mut s.weights)?;
-    let (base_r, noise_r) = side_base(pts, sr0 + margin, sr0 + margin + p.base_span_mm, &mut s.side, &mut s.weights)?;
+    let ranges = [[sl0 - margin - p.base_span_mm, sl0 - margin], [sr0 + margin, sr0 + margin + p.base_span_mm]];
+    let (base_l, base_r, noise_l, noise_r) = base_metal(pts, ranges, &mut s.side, &mut s.weights)?;
     let tl = hinge_toe(pts, &base_l, sl0, hmax, 1.0, &mut s.side)?;
     let tr = hinge_toe(pts, &base_r, sr0, hmax, -1.0, &mut s.side)?;
     let toe_l = [tl, base_l.at(tl)];
@@ -481,6 +482,99 @@ fn moving_average(x: &[f64], half: usize, out: &mut Vec<f64>) {
         let slice = x.get(lo..hi).unwrap_or(&[]);
         slice.iter().sum::<f64>() / slice.len().max(1) as f64
     }));
+}
+
+/// The shared wall is rejected for separate fits when its residual scale
+/// exceeds the separate fits' by this factor (plates at an angle: angular
+/// distortion).
+const SHARED_BASE_MAX_SCALE_RATIO: f64 = 1.3;
+
+/// Left and right base metal as polynomials in `s`, and each side's noise:
+/// one wall under the bead (offset, slope, curvature) with a step between
+/// the plates ([`shared_base`]), so neither side's slope and curvature are
+/// extrapolated to its toe from one side's points alone. Each side gets its
+/// own fit ([`side_base`]) when a side is too short for the shared one, or
+/// when the plates meet at an angle: the shared wall then fits markedly
+/// worse than the two sides do ([`SHARED_BASE_MAX_SCALE_RATIO`]).
+fn base_metal(
+    pts: &[[f64; 2]],
+    ranges: [[f64; 2]; 2],
+    rows: &mut Vec<[f64; 2]>,
+    w: &mut Vec<f64>,
+) -> Result<(Polynomial, Polynomial, f64, f64)> {
+    let (bl, nl) = side_base(pts, ranges[0][0], ranges[0][1], rows, w)?;
+    let (br, nr) = side_base(pts, ranges[1][0], ranges[1][1], rows, w)?;
+    match shared_base(pts, ranges, rows, w) {
+        Some((l, r, noise)) if noise <= SHARED_BASE_MAX_SCALE_RATIO * nl.max(nr) => Ok((l, r, noise, noise)),
+        _ => Ok((bl, br, nl, nr)),
+    }
+}
+
+/// Fewest points on each side for [`shared_base`].
+const SHARED_BASE_MIN_POINTS: usize = 12;
+/// Reweighting passes of [`shared_base`].
+const SHARED_BASE_ITERATIONS: usize = 6;
+
+/// Robust (Tukey) least squares of `h = a + b·x + c·x² + m·[right]` over the
+/// points within `ranges` (left, right), `x` from the middle between them:
+/// the left and right base as polynomials in `s`, and the residual scale.
+/// `None` when a side has fewer than [`SHARED_BASE_MIN_POINTS`] or the
+/// system is singular.
+fn shared_base(
+    pts: &[[f64; 2]],
+    ranges: [[f64; 2]; 2],
+    rows: &mut Vec<[f64; 2]>,
+    w: &mut Vec<f64>,
+) -> Option<(Polynomial, Polynomial, f64)> {
+    let x0 = 0.5 * (ranges[0][1] + ranges[1][0]);
+    let inside = |q: &&[f64; 2], r: [f64; 2]| q[0] >= r[0] && q[0] <= r[1];
+    rows.clear();
+    rows.extend(pts.iter().filter(|q| inside(q, ranges[0])).map(|q| [q[0] - x0, q[1]]));
+    let split = rows.len();
+    rows.extend(pts.iter().filter(|q| inside(q, ranges[1])).map(|q| [q[0] - x0, q[1]]));
+    if split < SHARED_BASE_MIN_POINTS || rows.len() - split < SHARED_BASE_MIN_POINTS {
+        return None;
+    }
+    let n = rows.len();
+    w.clear();
+    w.resize(2 * n, 1.0);
+    let (weights, resid) = w.split_at_mut(n);
+    let mut beta = [0.0f64; 4];
+    let mut scale = 0.0;
+    for _ in 0..SHARED_BASE_ITERATIONS {
+        let mut ata = [[0.0f64; 4]; 4];
+        let mut atb = [0.0f64; 4];
+        for (i, (r, wi)) in rows.iter().zip(weights.iter()).enumerate() {
+            let f = [1.0, r[0], r[0] * r[0], if i >= split { 1.0 } else { 0.0 }];
+            for a in 0..4 {
+                atb[a] += wi * f[a] * r[1];
+                for b in 0..4 {
+                    ata[a][b] += wi * f[a] * f[b];
+                }
+            }
+        }
+        beta = solve4(ata, atb)?;
+        for (i, (r, e)) in rows.iter().zip(resid.iter_mut()).enumerate() {
+            let step = if i >= split { beta[3] } else { 0.0 };
+            *e = r[1] - (beta[0] + beta[1] * r[0] + beta[2] * r[0] * r[0] + step);
+        }
+        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
+            *wi = e.abs();
+        }
+        let mid = n / 2;
+        weights.select_nth_unstable_by(mid, f64::total_cmp);
+        scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(1e-6);
+        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
+            let t = e / (crate::fit::TUKEY_C * scale);
+            *wi = if t.abs() < 1.0 { (1.0 - t * t).powi(2) } else { 0.0 };
+        }
+    }
+    if !beta.iter().all(|b| b.is_finite()) {
+        return None;
+    }
+    let left = Polynomial { x0, coeffs: vec![beta[0], beta[1], beta[2]] };
+    let right = Polynomial { x0, coeffs: vec![beta[0] + beta[3], beta[1], beta[2]] };
+    Some((left, right, scale))
 }
 
 fn side_base(
@@ -743,6 +837,58 @@ mod tests {
         assert_eq!(v, Verdict::Reject);
         assert_eq!(reasons.len(), 2);
         assert!(AcceptanceLimits { height_mm: [1.0, 0.5], ..l }.validate().is_err());
+    }
+
+    /// A wall `h = 0.2 + 0.01·s − 0.002·s²` on both sides of a bead between
+    /// 20 and 28 mm, the right plate 0.3 mm higher; 0.01 mm of alternating
+    /// noise and one 2 mm spike (a glare point) on the left.
+    fn stepped_wall(kink: f64) -> Vec<[f64; 2]> {
+        (0..480)
+            .map(|i| i as f64 * 0.1)
+            .filter(|x| !(20.0..28.0).contains(x))
+            .enumerate()
+            .map(|(i, x)| {
+                let wall = 0.2 + 0.01 * x - 0.002 * x * x;
+                let right = if x > 24.0 { 0.3 + kink * (x - 24.0) } else { 0.0 };
+                let noise = if i % 2 == 0 { 0.01 } else { -0.01 };
+                let spike = if i == 50 { 2.0 } else { 0.0 };
+                [x, wall + right + noise + spike]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_shared_base_recovers_wall_and_step() -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let pts = stepped_wall(0.0);
+        let ranges = [[5.0, 19.0], [29.0, 43.0]];
+        let (l, r, noise) = shared_base(&pts, ranges, &mut Vec::new(), &mut Vec::new()).ok_or("no fit")?;
+        for x in [19.5, 20.0, 24.0, 27.5] {
+            let wall = 0.2 + 0.01 * x - 0.002 * x * x;
+            assert!((l.at(x) - wall).abs() < 2e-3, "left at {x}: {} vs {wall}", l.at(x));
+            assert!((r.at(x) - wall - 0.3).abs() < 2e-3, "right at {x}: {} vs {}", r.at(x), wall + 0.3);
+        }
+        assert!(noise < 0.02, "{noise}");
+        // Too few points on a side: no shared fit.
+        assert!(shared_base(&pts, [[5.0, 19.0], [29.0, 29.5]], &mut Vec::new(), &mut Vec::new()).is_none());
+        Ok(())
+    }
+
+    #[test]
+    fn plates_at_an_angle_get_their_own_base() -> std::result::Result<(), Box<dyn std::error::Error>> {
+        // The right plate turns up by 3° from the joint: one wall cannot
+        // follow both, so each side is fitted on its own.
+        let pts = stepped_wall(0.05);
+        let ranges = [[5.0, 19.0], [29.0, 43.0]];
+        let (_, r, nl, nr) = base_metal(&pts, ranges, &mut Vec::new(), &mut Vec::new())?;
+        assert!(nl < 0.02 && nr < 0.02, "{nl} {nr}");
+        let x = 28.5;
+        let want = 0.2 + 0.01 * x - 0.002 * x * x + 0.3 + 0.05 * (x - 24.0);
+        assert!((r.at(x) - want).abs() < 0.01, "right base at {x}: {} vs {want}", r.at(x));
+        // Without the angle the shared wall is kept.
+        let (l, _, nl, nr) = base_metal(&stepped_wall(0.0), ranges, &mut Vec::new(), &mut Vec::new())?;
+        assert_eq!(nl, nr);
+        assert_eq!(l.coeffs.len(), 3);
+        Ok(())
     }
 
     #[test]
