@@ -262,8 +262,13 @@ pub fn preprocess(
     Ok((samples, skipped))
 }
 
-/// Draws one augmented copy of `src` into `dst` (both `rows × cols`).
+/// Draws one augmented copy of `src` into `dst` (both `rows × cols`):
+/// mirrored left–right and up–down at random (the plates swap sides, or the
+/// higher becomes the lower: the size of the step, and so the label, stays),
+/// shifted by up to a row and a column, scaled in brightness, with noise and
+/// sometimes a stripe dropout.
 fn augment(src: &[f32], dst: &mut [f32], rows: usize, cols: usize, rng: &mut ChaCha8Rng, noise: &Normal<f32>) {
+    let (flip_r, flip_c) = (rng.random_bool(0.5), rng.random_bool(0.5));
     let dr = rng.random_range(-1i32..=1) as isize;
     let dc = rng.random_range(-1i32..=1) as isize;
     let gain: f32 = rng.random_range(AUG_BRIGHTNESS[0]..AUG_BRIGHTNESS[1]);
@@ -276,7 +281,8 @@ fn augment(src: &[f32], dst: &mut [f32], rows: usize, cols: usize, rng: &mut Cha
     };
     for r in 0..rows {
         for c in 0..cols {
-            let (sr, sc) = (r as isize - dr, c as isize - dc);
+            let (r0, c0) = (if flip_r { rows - 1 - r } else { r }, if flip_c { cols - 1 - c } else { c });
+            let (sr, sc) = (r0 as isize - dr, c0 as isize - dc);
             let v = if !(0..rows as isize).contains(&sr) || !(0..cols as isize).contains(&sc) {
                 0.0
             } else {
@@ -550,9 +556,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn augmentation_shifts_without_moving_the_step() {
+    fn augmentation_keeps_the_size_of_the_step() {
         // A line at row 2 on the left half and row 5 on the right: after any
-        // augmentation the brightest rows differ by 3 wherever both halves show.
+        // augmentation (mirrored, shifted) the brightest rows of the two
+        // halves differ by 3 wherever both show, and both mirrorings occur.
         let (rows, cols) = (8, 8);
         let mut src = vec![0.0f32; rows * cols];
         for c in 0..cols {
@@ -561,17 +568,20 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let noise = Normal::new(0.0f32, 0.0).unwrap_or_else(|_| unreachable!());
         let mut dst = vec![0.0f32; rows * cols];
-        for _ in 0..20 {
+        let mut signs = std::collections::BTreeSet::new();
+        for _ in 0..40 {
             augment(&src, &mut dst, rows, cols, &mut rng, &noise);
             let peak = |c: usize| {
                 (0..rows)
                     .max_by(|&a, &b| dst[a * cols + c].total_cmp(&dst[b * cols + c]))
                     .filter(|&r| dst[r * cols + c] > 0.0)
             };
-            if let (Some(l), Some(r)) = (peak(2), peak(6)) {
-                assert_eq!(r - l, 3);
+            if let (Some(l), Some(r)) = (peak(1), peak(6)) {
+                assert_eq!(r.abs_diff(l), 3);
+                signs.insert(r > l);
             }
         }
+        assert_eq!(signs.len(), 2, "the step is seen both ways up");
     }
 
     #[test]
