@@ -218,7 +218,9 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
         }
     }
     // Two candidates per column: the strongest band, and the strongest band
-    // not next to it; then the strongest row inside each.
+    // not next to it, or next to it with its strongest row at least 2k rows
+    // from the first (a spatter streak or a reflection just beside the
+    // stripe must not hide it); then the strongest row inside each.
     for i in 0..2 {
         s.best[i].clear();
         s.best[i].resize(w, 0);
@@ -227,26 +229,44 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
     }
     // Band index and value of the two candidates, column by column (i16 lanes).
     s.cand.clear();
-    s.cand.resize(4 * w, 0);
+    s.cand.resize(5 * w, 0);
     let (top, rest) = s.cand.split_at_mut(w);
     let (top_band, rest) = rest.split_at_mut(w);
+    let (top_row, rest) = rest.split_at_mut(w);
     let (second, second_band) = rest.split_at_mut(w);
     top_band.iter_mut().for_each(|b| *b = -1);
     second_band.iter_mut().for_each(|b| *b = -1);
     for b in 0..bands {
-        let Some(max) = s.band_max.get(b * w..(b + 1) * w) else { continue };
+        let (Some(max), Some(arg)) = (s.band_max.get(b * w..(b + 1) * w), s.band_arg.get(b * w..(b + 1) * w)) else {
+            continue;
+        };
         let bi = b as i16;
-        for ((m, t), tb) in max.iter().zip(top.iter_mut()).zip(top_band.iter_mut()) {
+        for ((((m, a), t), tb), tr) in
+            max.iter().zip(arg.iter()).zip(top.iter_mut()).zip(top_band.iter_mut()).zip(top_row.iter_mut())
+        {
             let better = *m > *t;
             *t = if better { *m } else { *t };
             *tb = if better { bi } else { *tb };
+            *tr = if better { *a } else { *tr };
         }
     }
+    let apart = i16::try_from(2 * k).unwrap_or(i16::MAX);
     for b in 0..bands {
-        let Some(max) = s.band_max.get(b * w..(b + 1) * w) else { continue };
+        let (Some(max), Some(arg)) = (s.band_max.get(b * w..(b + 1) * w), s.band_arg.get(b * w..(b + 1) * w)) else {
+            continue;
+        };
         let bi = b as i16;
-        for (((m, tb), sv), sb) in max.iter().zip(top_band.iter()).zip(second.iter_mut()).zip(second_band.iter_mut()) {
-            let better = *m > *sv && (bi - *tb).abs() >= 2;
+        for (((((m, a), tb), tr), sv), sb) in max
+            .iter()
+            .zip(arg.iter())
+            .zip(top_band.iter())
+            .zip(top_row.iter())
+            .zip(second.iter_mut())
+            .zip(second_band.iter_mut())
+        {
+            let db = (bi - *tb).abs();
+            let far = db >= 2 || (db == 1 && (*a - *tr).abs() >= apart);
+            let better = *m > *sv && far;
             *sv = if better { *m } else { *sv };
             *sb = if better { bi } else { *sb };
         }
@@ -523,6 +543,28 @@ mod tests {
         let mut out = Stripe::default();
         extract_stripe(&img, &RidgeParams::default(), &mut StripeScratch::new(), &mut out)?;
         for u in 150..180 {
+            let c = out.centres[u].unwrap_or(0.0);
+            assert!((c - (240.0 + 0.02 * u as f64)).abs() < 0.1, "u {u}: {c}");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_streak_just_above_the_stripe_does_not_hide_it() -> Result<()> {
+        // A brighter streak 3 rows thick over 30 columns, 18 rows above the
+        // stripe: in the band next to the stripe's, so both must stay
+        // candidates for the path to keep to the stripe.
+        let mut img = stripe_image(320, 480, |u| Some(240.0 + 0.02 * u), 1.5)?;
+        for u in 100..130usize {
+            for v in 222..=224usize {
+                if let Some(p) = img.data_mut().get_mut(v * 320 + u) {
+                    *p = 60000;
+                }
+            }
+        }
+        let mut out = Stripe::default();
+        extract_stripe(&img, &RidgeParams::default(), &mut StripeScratch::new(), &mut out)?;
+        for u in 100..130 {
             let c = out.centres[u].unwrap_or(0.0);
             assert!((c - (240.0 + 0.02 * u as f64)).abs() < 0.1, "u {u}: {c}");
         }
