@@ -32,7 +32,8 @@
 //! `NotFound` when the stripe has too few points or does not split into two
 //! plates, `Param` for bad parameters. All buffers are reused across frames.
 
-use crate::butt_joint::{best_split, snap_to_gap, solve4};
+use crate::butt_joint::{best_split, snap_to_gap};
+use crate::fit::solve4;
 use crate::image::{BradleyRoth, GrayImage};
 use crate::section::{
     SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,

@@ -23,9 +23,8 @@
 //! Contract: millimetres; `toes_px` and `crest_px` are `[u, v]` image points;
 //! a section without a bead above the base metal is a `NotFound` error.
 
-use crate::butt_joint::solve4;
 use crate::camera::{LaserPlane, Vec3};
-use crate::fit::{Polynomial, fit_polynomial, fit_polynomial_robust};
+use crate::fit::{Polynomial, fit_polynomial, fit_polynomial_robust, fit_quadratic_step_robust};
 use crate::image::{BradleyRoth, GrayImage};
 use crate::section::{
     SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,
@@ -535,43 +534,7 @@ fn shared_base(
     if split < SHARED_BASE_MIN_POINTS || rows.len() - split < SHARED_BASE_MIN_POINTS {
         return None;
     }
-    let n = rows.len();
-    w.clear();
-    w.resize(2 * n, 1.0);
-    let (weights, resid) = w.split_at_mut(n);
-    let mut beta = [0.0f64; 4];
-    let mut scale = 0.0;
-    for _ in 0..SHARED_BASE_ITERATIONS {
-        let mut ata = [[0.0f64; 4]; 4];
-        let mut atb = [0.0f64; 4];
-        for (i, (r, wi)) in rows.iter().zip(weights.iter()).enumerate() {
-            let f = [1.0, r[0], r[0] * r[0], if i >= split { 1.0 } else { 0.0 }];
-            for a in 0..4 {
-                atb[a] += wi * f[a] * r[1];
-                for b in 0..4 {
-                    ata[a][b] += wi * f[a] * f[b];
-                }
-            }
-        }
-        beta = solve4(ata, atb)?;
-        for (i, (r, e)) in rows.iter().zip(resid.iter_mut()).enumerate() {
-            let step = if i >= split { beta[3] } else { 0.0 };
-            *e = r[1] - (beta[0] + beta[1] * r[0] + beta[2] * r[0] * r[0] + step);
-        }
-        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
-            *wi = e.abs();
-        }
-        let mid = n / 2;
-        weights.select_nth_unstable_by(mid, f64::total_cmp);
-        scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(1e-6);
-        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
-            let t = e / (crate::fit::TUKEY_C * scale);
-            *wi = if t.abs() < 1.0 { (1.0 - t * t).powi(2) } else { 0.0 };
-        }
-    }
-    if !beta.iter().all(|b| b.is_finite()) {
-        return None;
-    }
+    let (beta, scale) = fit_quadratic_step_robust(rows, split, SHARED_BASE_ITERATIONS, w)?;
     let left = Polynomial { x0, coeffs: vec![beta[0], beta[1], beta[2]] };
     let right = Polynomial { x0, coeffs: vec![beta[0] + beta[3], beta[1], beta[2]] };
     Some((left, right, scale))

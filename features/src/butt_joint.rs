@@ -16,7 +16,7 @@
 //! Contract: millimetres; `misalignment_mm` positive when the plate at larger
 //! `u` is higher (closer to the camera), as in FORMATS.md; `gap_mm` ≥ 0.
 
-use crate::fit::{Polynomial, fit_polynomial_robust};
+use crate::fit::{Polynomial, fit_polynomial_robust, fit_quadratic_step_robust, solve4};
 use crate::image::GrayImage;
 use crate::section::{
     SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,
@@ -347,79 +347,7 @@ fn shared_wall_step(
     if split < MIN_POINTS_PER_PLATE || rows.len() - split < MIN_POINTS_PER_PLATE {
         return None;
     }
-    let n = rows.len();
-    w.clear();
-    w.resize(2 * n, 1.0);
-    let (weights, resid) = w.split_at_mut(n);
-    let mut beta = [0.0f64; 4];
-    let mut scale = 0.0;
-    for _ in 0..SHARED_FIT_ITERATIONS {
-        let mut ata = [[0.0f64; 4]; 4];
-        let mut atb = [0.0f64; 4];
-        for (i, (r, wi)) in rows.iter().zip(weights.iter()).enumerate() {
-            let f = [1.0, r[0], r[0] * r[0], if i >= split { 1.0 } else { 0.0 }];
-            for a in 0..4 {
-                atb[a] += wi * f[a] * r[1];
-                for b in 0..4 {
-                    ata[a][b] += wi * f[a] * f[b];
-                }
-            }
-        }
-        beta = solve4(ata, atb)?;
-        for (i, (r, e)) in rows.iter().zip(resid.iter_mut()).enumerate() {
-            let step = if i >= split { beta[3] } else { 0.0 };
-            *e = r[1] - (beta[0] + beta[1] * r[0] + beta[2] * r[0] * r[0] + step);
-        }
-        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
-            *wi = e.abs();
-        }
-        let mid = n / 2;
-        weights.select_nth_unstable_by(mid, f64::total_cmp);
-        scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(1e-6);
-        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
-            let t = e / (crate::fit::TUKEY_C * scale);
-            *wi = if t.abs() < 1.0 { (1.0 - t * t).powi(2) } else { 0.0 };
-        }
-    }
-    beta.iter().all(|b| b.is_finite()).then_some((beta, scale))
-}
-
-/// Solves a symmetric positive-definite 4×4 system by Cholesky.
-pub(crate) fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
-    let mut l = [[0.0f64; 4]; 4];
-    for i in 0..4 {
-        for j in 0..=i {
-            let mut v = a[i][j];
-            for k in 0..j {
-                v -= l[i][k] * l[j][k];
-            }
-            if i == j {
-                if !(v > 1e-12) {
-                    return None;
-                }
-                l[i][i] = v.sqrt();
-            } else {
-                l[i][j] = v / l[j][j];
-            }
-        }
-    }
-    let mut y = [0.0f64; 4];
-    for i in 0..4 {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= l[i][k] * y[k];
-        }
-        y[i] = v / l[i][i];
-    }
-    let mut x = [0.0f64; 4];
-    for i in (0..4).rev() {
-        let mut v = y[i];
-        for k in i + 1..4 {
-            v -= l[k][i] * x[k];
-        }
-        x[i] = v / l[i][i];
-    }
-    Some(x)
+    fit_quadratic_step_robust(rows, split, SHARED_FIT_ITERATIONS, w)
 }
 
 fn plate(
