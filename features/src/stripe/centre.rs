@@ -129,8 +129,10 @@ impl Stripe {
     }
 }
 
-/// Rows of the ridge response per band; each band keeps its column maxima.
-const BAND_ROWS: usize = 6;
+/// Rows of the ridge response per band (12 image rows); each band keeps its
+/// column maxima, so two ridges 12 or more rows apart, a spatter streak
+/// beside the stripe, can both be candidates (18-row bands held one).
+const BAND_ROWS: usize = 4;
 /// The ridge response is evaluated on every `ROW_STEP`-th row (the centroid
 /// then works at full resolution): the stripe is at least ~3 px wide.
 const ROW_STEP: usize = 3;
@@ -145,6 +147,8 @@ pub struct StripeScratch {
     resp: Vec<i16>,
     band_max: Vec<i16>,
     band_arg: Vec<i16>,
+    /// Bands with a response at or above the minimum in some column.
+    band_live: Vec<bool>,
     cand: Vec<i16>,
     score: [Vec<f32>; STATES],
     back: [Vec<u8>; STATES],
@@ -217,6 +221,12 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
             band_update(&s.resp, v as i16, max, arg);
         }
     }
+    // Bands below the minimum response in every column cannot give a
+    // candidate that counts (the path does not emit there): skipped.
+    let min_resp = (p.min_response * 4.0 * f64::from(u16::MAX >> PIXEL_SHIFT)) as i32;
+    let floor = i16::try_from(min_resp).unwrap_or(i16::MAX);
+    s.band_live.clear();
+    s.band_live.extend(s.band_max.chunks(w.max(1)).map(|row| row.iter().fold(i16::MIN, |a, &x| a.max(x)) >= floor));
     // Two candidates per column: the strongest band, and the strongest band
     // not next to it, or next to it with its strongest row at least 2k rows
     // from the first (a spatter streak or a reflection just beside the
@@ -240,6 +250,9 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
         let (Some(max), Some(arg)) = (s.band_max.get(b * w..(b + 1) * w), s.band_arg.get(b * w..(b + 1) * w)) else {
             continue;
         };
+        if !s.band_live.get(b).copied().unwrap_or(false) {
+            continue;
+        }
         let bi = b as i16;
         for ((((m, a), t), tb), tr) in
             max.iter().zip(arg.iter()).zip(top.iter_mut()).zip(top_band.iter_mut()).zip(top_row.iter_mut())
@@ -255,6 +268,9 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
         let (Some(max), Some(arg)) = (s.band_max.get(b * w..(b + 1) * w), s.band_arg.get(b * w..(b + 1) * w)) else {
             continue;
         };
+        if !s.band_live.get(b).copied().unwrap_or(false) {
+            continue;
+        }
         let bi = b as i16;
         for (((((m, a), tb), tr), sv), sb) in max
             .iter()
@@ -292,7 +308,6 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
             s.arg[1][u] = arg1;
         }
     }
-    let min_resp = (p.min_response * 4.0 * f64::from(u16::MAX >> PIXEL_SHIFT)) as i32;
     // Typical response: median of the columns' best responses above the floor.
     s.sorted.clear();
     s.sorted.extend(s.best[0].iter().copied().filter(|&r| r >= min_resp));
@@ -552,7 +567,7 @@ mod tests {
     #[test]
     fn a_streak_just_above_the_stripe_does_not_hide_it() -> Result<()> {
         // A brighter streak 3 rows thick over 30 columns, 18 rows above the
-        // stripe: in the band next to the stripe's, so both must stay
+        // stripe: in a band next to the stripe's, so both must stay
         // candidates for the path to keep to the stripe.
         let mut img = stripe_image(320, 480, |u| Some(240.0 + 0.02 * u), 1.5)?;
         for u in 100..130usize {
@@ -567,6 +582,27 @@ mod tests {
         for u in 100..130 {
             let c = out.centres[u].unwrap_or(0.0);
             assert!((c - (240.0 + 0.02 * u as f64)).abs() < 0.1, "u {u}: {c}");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_streak_14_rows_above_the_stripe_does_not_hide_it() -> Result<()> {
+        // Closer still: a brighter streak 14 rows above a flat stripe, so
+        // near that 18-row bands held both in one band (one maximum each).
+        let mut img = stripe_image(320, 480, |_| Some(256.0), 1.5)?;
+        for u in 100..130usize {
+            for v in 241..=243usize {
+                if let Some(p) = img.data_mut().get_mut(v * 320 + u) {
+                    *p = 60000;
+                }
+            }
+        }
+        let mut out = Stripe::default();
+        extract_stripe(&img, &RidgeParams::default(), &mut StripeScratch::new(), &mut out)?;
+        for u in 100..130 {
+            let c = out.centres[u].unwrap_or(0.0);
+            assert!((c - 256.0).abs() < 0.1, "u {u}: {c}");
         }
         Ok(())
     }
