@@ -36,8 +36,7 @@ use crate::butt_joint::{best_split, snap_to_gap};
 use crate::fit::solve4;
 use crate::image::{BradleyRoth, GrayImage};
 use crate::section::{
-    SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,
-    triangulate,
+    SectionPoint, StrayScratch, StripeGeometry, drop_outliers, project_to_section, stripe_direction, triangulate,
 };
 use crate::stripe::one_pixel::{OnePixelScratch, paper_stripe};
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
@@ -187,7 +186,6 @@ pub struct AlignScratch {
     centres: Vec<Option<f64>>,
     points: Vec<SectionPoint>,
     xy: Vec<[f64; 2]>,
-    spike: Vec<f64>,
     moments: Vec<[f64; 9]>,
     weights: Vec<f64>,
     resid: Vec<f64>,
@@ -236,8 +234,7 @@ pub fn align_input(
     let dir = stripe_direction(&s.points, &mut s.xy)
         .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
     project_to_section(&mut s.points, &dir);
-    despike(&mut s.points, &mut s.spike);
-    drop_stray_runs(&mut s.points, &mut s.stray);
+    drop_outliers(&mut s.points, &mut s.stray);
     let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
     let (Some(last_l), Some(first_r)) = (s.points.get(split), s.points.get(split + 1)) else {
         return Err(FeatureError::not_found("butt joint", "the stripe does not split into two plates"));

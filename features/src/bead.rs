@@ -27,8 +27,7 @@ use crate::camera::{LaserPlane, Vec3};
 use crate::fit::{Polynomial, fit_polynomial, fit_polynomial_robust, fit_quadratic_step_robust};
 use crate::image::{BradleyRoth, GrayImage};
 use crate::section::{
-    SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,
-    triangulate,
+    SectionPoint, StrayScratch, StripeGeometry, drop_outliers, project_to_section, stripe_direction, triangulate,
 };
 use crate::signal::second_difference;
 use crate::stripe::one_pixel::{OnePixelScratch, paper_stripe};
@@ -326,8 +325,7 @@ fn robust(
     p: &BeadParams,
     gaps: Vec<[usize; 2]>,
 ) -> Result<BeadMeasurement> {
-    despike(&mut s.points, &mut s.weights);
-    drop_stray_runs(&mut s.points, &mut s.stray);
+    drop_outliers(&mut s.points, &mut s.stray);
     // Locate the bead; a bump narrower than any bead (a spatter streak or a
     // glare edge the stripe followed) is dropped and the search repeated.
     let mut attempt = 0;

@@ -19,8 +19,7 @@
 use crate::fit::{Polynomial, fit_polynomial_robust, fit_quadratic_step_robust, solve4};
 use crate::image::GrayImage;
 use crate::section::{
-    SectionPoint, StrayScratch, StripeGeometry, despike, drop_stray_runs, project_to_section, stripe_direction,
-    triangulate,
+    SectionPoint, StrayScratch, StripeGeometry, drop_outliers, project_to_section, stripe_direction, triangulate,
 };
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
@@ -174,8 +173,7 @@ pub fn measure_joint(
     let dir = stripe_direction(&s.points, &mut s.xy)
         .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
     project_to_section(&mut s.points, &dir);
-    despike(&mut s.points, &mut s.weights);
-    drop_stray_runs(&mut s.points, &mut s.stray);
+    drop_outliers(&mut s.points, &mut s.stray);
     let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
     let (left, right) = s.points.split_at(split + 1);
     let (Some(last_l), Some(first_r)) = (left.last(), right.first()) else {

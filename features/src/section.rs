@@ -166,14 +166,23 @@ const STRAY_OFFSET_MM: f64 = 1.5;
 /// a step (the joint) and is kept.
 const STRAY_SIDES_MM: f64 = 1.0;
 
-/// Buffers of [`drop_stray_runs`].
+/// Buffers of [`drop_stray_runs`] and [`drop_outliers`].
 #[derive(Debug, Clone, Default)]
 pub struct StrayScratch {
+    spike: Vec<f64>,
     runs: Vec<[usize; 2]>,
     long: Vec<bool>,
     keep: Vec<bool>,
     level: Vec<f64>,
     side: Vec<[f64; 2]>,
+}
+
+/// The outliers of a stripe's section, as every stripe measurement drops
+/// them before fitting: single spikes ([`despike`]), then short stray runs
+/// ([`drop_stray_runs`]).
+pub fn drop_outliers(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) {
+    despike(points, &mut s.spike);
+    drop_stray_runs(points, s);
 }
 
 /// Drops short runs of stripe points that leave the surface and come back
