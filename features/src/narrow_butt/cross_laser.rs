@@ -23,13 +23,13 @@
 //! cross-sections narrower than [`TRUNCATED_WIDTH`] of the line's median
 //! (a stripe cut lengthwise by the groove) are dropped first.
 //!
-//! Speed: the defaults scan every 16th row and column (≈ 1/8 of the
-//! pixels; every 2nd row of the scanned columns is copied out, in blocks,
-//! and only the stretches above the threshold re-read densely) and read
-//! the stripe windows at every 4th position along the two lines; the Hough
-//! accumulator is filled one angle at a time into a single ρ row that stays
-//! in L1, keeping each angle's best cell while voting and cleared by
-//! un-voting, so no (θ, ρ) array is scattered over, scanned or cleared.
+//! Speed: the defaults scan every 16th row and column (every 4th row of
+//! the scanned columns is copied out, in blocks, and only the stretches
+//! above the threshold re-read densely) and read the stripe windows at
+//! every 4th position along the two lines; the Hough accumulator is filled
+//! one angle at a time into a single ρ row that stays in L1, its peak found
+//! while voting and un-voting, so no (θ, ρ) array is scattered over,
+//! scanned or cleared.
 //!
 //! Contract: planes `normal · X = d_mm` in the camera frame with `d_mm > 0`
 //! and a unit normal; the fit's `rms_mm` is the RMS point-to-plane distance.
@@ -712,7 +712,8 @@ fn hough_two(
     let HoughScratch { acc, trig, best_of, us, vs, bins } = hs;
     let diag = ((w * w + h * h) as f64).sqrt();
     let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
-    // Cell indices of the whole (θ, ρ) array fit u32 (any image that fits in memory).
+    // The same bound as the per-point reference, whose cell indices of the
+    // whole (θ, ρ) array are u32 (any image that fits in memory passes).
     if u32::try_from(THETA_BINS * nrho).is_err() {
         return [None, None];
     }
@@ -1060,8 +1061,7 @@ mod tests {
         // Each vote's cell index per angle, in a pass that vectorises, then the
         // scattered increments. `+ 0.5` and truncation: the argument is
         // positive, and `round` is a library call on baseline x86-64.
-        // The ρ bin as i32 (a saturating f64 → i32 conversion vectorises; the
-        // bin is below 2^31 for any image that fits in memory).
+        // The ρ bin as i32, from f32 as in [`vote_angle`].
         let mut bins = [0i32; THETA_BINS];
         touched.clear();
         let off = diag as f32;

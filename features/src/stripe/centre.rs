@@ -564,14 +564,13 @@ mod tests {
         Ok(())
     }
 
-    #[test]
-    fn a_streak_just_above_the_stripe_does_not_hide_it() -> Result<()> {
-        // A brighter streak 3 rows thick over 30 columns, 18 rows above the
-        // stripe: in a band next to the stripe's, so both must stay
-        // candidates for the path to keep to the stripe.
-        let mut img = stripe_image(320, 480, |u| Some(240.0 + 0.02 * u), 1.5)?;
+    /// Draws a brighter streak (3 rows thick, columns 100–129) from row
+    /// `streak_top` above the stripe `row(u)` and checks the stripe is still
+    /// found under it.
+    fn streak_keeps_the_stripe(row: impl Fn(f64) -> f64 + Copy, streak_top: usize) -> Result<()> {
+        let mut img = stripe_image(320, 480, |u| Some(row(u)), 1.5)?;
         for u in 100..130usize {
-            for v in 222..=224usize {
+            for v in streak_top..=streak_top + 2 {
                 if let Some(p) = img.data_mut().get_mut(v * 320 + u) {
                     *p = 60000;
                 }
@@ -581,30 +580,23 @@ mod tests {
         extract_stripe(&img, &RidgeParams::default(), &mut StripeScratch::new(), &mut out)?;
         for u in 100..130 {
             let c = out.centres[u].unwrap_or(0.0);
-            assert!((c - (240.0 + 0.02 * u as f64)).abs() < 0.1, "u {u}: {c}");
+            assert!((c - row(u as f64)).abs() < 0.1, "u {u}: {c}");
         }
         Ok(())
     }
 
     #[test]
+    fn a_streak_just_above_the_stripe_does_not_hide_it() -> Result<()> {
+        // 18 rows above the stripe: in a band next to the stripe's, so both
+        // must stay candidates for the path to keep to the stripe.
+        streak_keeps_the_stripe(|u| 240.0 + 0.02 * u, 222)
+    }
+
+    #[test]
     fn a_streak_14_rows_above_the_stripe_does_not_hide_it() -> Result<()> {
-        // Closer still: a brighter streak 14 rows above a flat stripe, so
-        // near that 18-row bands held both in one band (one maximum each).
-        let mut img = stripe_image(320, 480, |_| Some(256.0), 1.5)?;
-        for u in 100..130usize {
-            for v in 241..=243usize {
-                if let Some(p) = img.data_mut().get_mut(v * 320 + u) {
-                    *p = 60000;
-                }
-            }
-        }
-        let mut out = Stripe::default();
-        extract_stripe(&img, &RidgeParams::default(), &mut StripeScratch::new(), &mut out)?;
-        for u in 100..130 {
-            let c = out.centres[u].unwrap_or(0.0);
-            assert!((c - 256.0).abs() < 0.1, "u {u}: {c}");
-        }
-        Ok(())
+        // Closer still, above a flat stripe: 18-row bands held both in one
+        // band (one maximum each).
+        streak_keeps_the_stripe(|_| 256.0, 241)
     }
 
     #[test]
