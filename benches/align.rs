@@ -18,7 +18,14 @@ use models::align_meta::{AlignMeta, CLASS_NAMES};
 
 fn bench(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("weldsight-bench-align-{}", std::process::id()));
-    let req = SimRequest { scene: Scene::ButtJoint, count: 1, seed: 11, shift: 0, out: dir.clone() };
+    let req = SimRequest {
+        scene: Scene::ButtJoint,
+        count: 1,
+        seed: 11,
+        shift: 0,
+        out: dir.clone(),
+        without: Default::default(),
+    };
     let Some(path) = simulate(&req).ok().and_then(|s| s.captures.first().cloned()) else { return };
     let Ok(capture) = load_capture(&path) else { return };
     let params = AlignInputParams::default();

@@ -15,7 +15,7 @@ use features::section::StripeGeometry;
 
 fn capture(scene: Scene, name: &str) -> Option<(features::image::GrayImage, StripeGeometry)> {
     let out = std::env::temp_dir().join(format!("weldsight-bench-{name}-{}", std::process::id()));
-    let req = SimRequest { scene, count: 1, seed: 7, shift: 0, out: out.clone() };
+    let req = SimRequest { scene, count: 1, seed: 7, shift: 0, out: out.clone(), without: Default::default() };
     let summary = simulate(&req).ok()?;
     let path: PathBuf = summary.captures.first()?.clone();
     let cap = load_capture(&path).ok()?;

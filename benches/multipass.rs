@@ -17,7 +17,14 @@ type Frames = (Vec<Vec<u8>>, usize, usize, features::camera::Calibration);
 
 fn frames() -> Option<Frames> {
     let out = std::env::temp_dir().join(format!("weldsight-bench-mp-{}", std::process::id()));
-    let req = SimRequest { scene: Scene::Multipass, count: 9, seed: 7, shift: 0, out: out.clone() };
+    let req = SimRequest {
+        scene: Scene::Multipass,
+        count: 9,
+        seed: 7,
+        shift: 0,
+        out: out.clone(),
+        without: Default::default(),
+    };
     let summary = simulate(&req).ok()?;
     let imgs = summary.captures.iter().map(|p| load_capture(p).ok().map(|c| c.image)).collect::<Option<Vec<_>>>()?;
     let cal = load_calibration(&out.join(data::sim::CALIBRATION_FILE)).ok()?;

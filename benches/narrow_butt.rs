@@ -18,7 +18,14 @@ use features::narrow_butt::{
 
 fn bench(c: &mut Criterion) {
     let out = std::env::temp_dir().join(format!("weldsight-bench-nb-{}", std::process::id()));
-    let req = SimRequest { scene: Scene::NarrowButt, count: 4, seed: 11, shift: 0, out: out.clone() };
+    let req = SimRequest {
+        scene: Scene::NarrowButt,
+        count: 4,
+        seed: 11,
+        shift: 0,
+        out: out.clone(),
+        without: Default::default(),
+    };
     let Ok(summary) = simulate(&req) else { return };
     let frames: Vec<_> = summary.captures.iter().filter_map(|p| load_capture(p).ok()).map(|c| c.image).collect();
     let Ok(cal) = load_calibration(&out.join(data::sim::CALIBRATION_FILE)) else { return };

@@ -17,9 +17,16 @@ use rand::{Rng, SeedableRng};
 use train::spot::{default_params, extract_dir, train_rows, usable};
 
 fn sim(dir: &Path, camera: NuggetCamera, count: usize, seed: u64) -> Option<Vec<std::path::PathBuf>> {
-    simulate(&SimRequest { scene: Scene::Nugget(camera), count, seed, shift: 0, out: dir.to_path_buf() })
-        .ok()
-        .map(|s| s.captures)
+    simulate(&SimRequest {
+        scene: Scene::Nugget(camera),
+        count,
+        seed,
+        shift: 0,
+        out: dir.to_path_buf(),
+        without: Default::default(),
+    })
+    .ok()
+    .map(|s| s.captures)
 }
 
 fn resample(x: &[Vec<f64>], y: &[String], n: usize, seed: u64) -> (Vec<Vec<f64>>, Vec<String>) {

@@ -439,6 +439,7 @@ pub fn demo_align(out_dir: &Path, count: usize, seed: u64, joint_sets: &[PathBuf
             seed: seed + 100 + k,
             shift: 0,
             out: train_dir.join(&part),
+            without: Default::default(),
         };
         let sim = data::sim::simulate(&req).with_context(|| format!("simulating {}", req.out.display()))?;
         for c in &sim.captures {

@@ -181,6 +181,11 @@ struct SimulateArgs {
     /// Camera of nugget captures.
     #[arg(long, value_enum, default_value_t)]
     camera: NuggetCameraArg,
+    /// Nuisances to leave out of bead and butt-joint captures, comma-separated
+    /// (speckle, texture, glare, spatter, jpeg, tilt, roll); the rest of each
+    /// capture is the same as with every nuisance, so the two sets compare.
+    #[arg(long, value_parser = data::sim::Nuisances::parse, default_value = "")]
+    without: data::sim::Nuisances,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default)]
@@ -369,7 +374,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 None if scene == Scene::Multipass => 30,
                 None => a.count,
             };
-            let req = SimRequest { scene, count, seed: a.seed, shift: a.shift, out: a.out.clone() };
+            let req = SimRequest { scene, count, seed: a.seed, shift: a.shift, out: a.out.clone(), without: a.without };
             let summary = simulate(&req)?;
             println!("wrote {} captures to {}", summary.captures.len(), a.out.display());
             Ok(ExitCode::SUCCESS)
@@ -508,8 +513,14 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
     let mut out = std::io::stdout().lock();
     for (i, (name, scene, shift)) in sets.iter().enumerate() {
         let dir = a.out.join(name);
-        let req =
-            SimRequest { scene: *scene, count: a.count, seed: a.seed + i as u64, shift: *shift, out: dir.clone() };
+        let req = SimRequest {
+            scene: *scene,
+            count: a.count,
+            seed: a.seed + i as u64,
+            shift: *shift,
+            out: dir.clone(),
+            without: Default::default(),
+        };
         simulate(&req).with_context(|| format!("simulating {}", dir.display()))?;
         writeln!(out, "== {name}: {} simulated captures in {}", a.count, dir.display())?;
         let methods: &[EvalMethod] =
@@ -524,7 +535,14 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
     // Multi-pass stream: a few frame sets, more with --count.
     let frames = 3 * (2 + a.count.div_ceil(10));
     let dir = a.out.join("multipass-shift0");
-    let req = SimRequest { scene: Scene::Multipass, count: frames, seed: a.seed + 100, shift: 0, out: dir.clone() };
+    let req = SimRequest {
+        scene: Scene::Multipass,
+        count: frames,
+        seed: a.seed + 100,
+        shift: 0,
+        out: dir.clone(),
+        without: Default::default(),
+    };
     simulate(&req).with_context(|| format!("simulating {}", dir.display()))?;
     writeln!(out, "== multipass-shift0: {frames} simulated frames in {}", dir.display())?;
     for (name, method) in [

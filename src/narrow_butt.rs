@@ -100,6 +100,7 @@ pub fn demo(root: &Path, count: usize, seed: u64, out: &mut dyn Write) -> Result
             seed: seed + 100 + k as u64,
             shift,
             out: dir.clone(),
+            without: Default::default(),
         };
         simulate(&req).with_context(|| format!("simulating {}", dir.display()))?;
         writeln!(out, "== {name}: {frames} simulated frames (USLS and cross laser) in {}", dir.display())?;

@@ -170,7 +170,14 @@ pub fn demo_spot(out_dir: &Path, count: usize, seed: u64, out: &mut dyn Write) -
     ];
     for (name, n, shift, s) in sets {
         let dir = out_dir.join(name);
-        let req = SimRequest { scene: Scene::Nugget(NuggetCamera::Vga), count: n, seed: s, shift, out: dir.clone() };
+        let req = SimRequest {
+            scene: Scene::Nugget(NuggetCamera::Vga),
+            count: n,
+            seed: s,
+            shift,
+            out: dir.clone(),
+            without: Default::default(),
+        };
         simulate(&req).with_context(|| format!("simulating {}", dir.display()))?;
         writeln!(out, "== {name}: {n} simulated nugget captures in {}", dir.display())?;
     }

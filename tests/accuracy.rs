@@ -35,7 +35,8 @@ fn sim(
     shift: u8,
     dir: &Path,
 ) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
-    Ok(simulate(&SimRequest { scene, count, seed, shift, out: dir.to_path_buf() })?.captures)
+    Ok(simulate(&SimRequest { scene, count, seed, shift, out: dir.to_path_buf(), without: Default::default() })?
+        .captures)
 }
 
 fn mean(v: &[f64]) -> f64 {

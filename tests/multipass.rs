@@ -25,7 +25,14 @@ fn scratch(tag: &str) -> PathBuf {
 fn stream(tag: &str, seed: u64, shift: u8, frames: usize) -> std::result::Result<PathBuf, Box<dyn Error>> {
     let out = scratch(tag);
     let _ = std::fs::remove_dir_all(&out);
-    simulate(&SimRequest { scene: Scene::Multipass, count: frames, seed, shift, out: out.clone() })?;
+    simulate(&SimRequest {
+        scene: Scene::Multipass,
+        count: frames,
+        seed,
+        shift,
+        out: out.clone(),
+        without: Default::default(),
+    })?;
     Ok(out)
 }
 

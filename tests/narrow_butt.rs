@@ -63,7 +63,14 @@ fn json_lines(o: &Output) -> Result<Vec<Value>, Box<dyn Error>> {
 }
 
 fn sim(dir: &Path, frames: usize, seed: u64, shift: u8) -> TestResult {
-    simulate(&SimRequest { scene: Scene::NarrowButt, count: frames, seed, shift, out: dir.to_path_buf() })?;
+    simulate(&SimRequest {
+        scene: Scene::NarrowButt,
+        count: frames,
+        seed,
+        shift,
+        out: dir.to_path_buf(),
+        without: Default::default(),
+    })?;
     Ok(())
 }
 

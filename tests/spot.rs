@@ -36,7 +36,14 @@ impl Drop for TempDir {
 }
 
 fn sim(dir: &Path, count: usize, seed: u64, shift: u8) -> TestResult {
-    simulate(&SimRequest { scene: Scene::Nugget(NuggetCamera::Vga), count, seed, shift, out: dir.to_path_buf() })?;
+    simulate(&SimRequest {
+        scene: Scene::Nugget(NuggetCamera::Vga),
+        count,
+        seed,
+        shift,
+        out: dir.to_path_buf(),
+        without: Default::default(),
+    })?;
     Ok(())
 }
 

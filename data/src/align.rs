@@ -118,7 +118,14 @@ mod tests {
     #[test]
     fn the_drawn_step_is_the_true_misalignment() -> TestResult {
         let out = std::env::temp_dir().join(format!("weldsight-align-input-{}", std::process::id()));
-        let req = SimRequest { scene: Scene::ButtJoint, count: 24, seed: 91, shift: 0, out: out.clone() };
+        let req = SimRequest {
+            scene: Scene::ButtJoint,
+            count: 24,
+            seed: 91,
+            shift: 0,
+            out: out.clone(),
+            without: Default::default(),
+        };
         let sim = simulate(&req)?;
         let p = AlignInputParams::default();
         let mut pre = AlignPreprocessor::new(p.clone(), None)?;
@@ -148,7 +155,14 @@ mod tests {
     #[test]
     fn a_dark_frame_is_a_clear_error() -> TestResult {
         let out = std::env::temp_dir().join(format!("weldsight-align-dark-{}", std::process::id()));
-        let req = SimRequest { scene: Scene::ButtJoint, count: 1, seed: 92, shift: 0, out: out.clone() };
+        let req = SimRequest {
+            scene: Scene::ButtJoint,
+            count: 1,
+            seed: 92,
+            shift: 0,
+            out: out.clone(),
+            without: Default::default(),
+        };
         let sim = simulate(&req)?;
         let path = sim.captures.first().ok_or("capture")?;
         let mut pre = AlignPreprocessor::new(AlignInputParams::default(), None)?;

@@ -381,6 +381,8 @@ pub struct Conditions {
     pub jpeg_quality: Option<u8>,
     /// Seed of the texture fields.
     pub texture_seed: u64,
+    /// Steel texture and scratches in the ambient image (false: uniform steel).
+    pub texture: bool,
 }
 
 impl Conditions {
@@ -429,6 +431,7 @@ impl Conditions {
             dropouts,
             jpeg_quality: hard.then(|| rng.random_range(55..=85)),
             texture_seed: rng.random(),
+            texture: true,
         }
     }
 }
@@ -443,6 +446,9 @@ pub struct Render {
     /// Row-major DN values, already quantised to integers in 0..=255.
     pub dn: Vec<u8>,
 }
+
+/// Ambient factor of the steel when its texture is switched off (about the textured mean).
+const UNIFORM_STEEL: f64 = 0.9;
 
 /// Renders one capture of `surface` seen by `sensor` at `pose`.
 pub fn render<R: Rng>(rng: &mut R, surface: &dyn Surface, sensor: &Sensor, pose: &Pose, cond: &Conditions) -> Render {
@@ -464,7 +470,11 @@ pub fn render<R: Rng>(rng: &mut R, surface: &dyn Surface, sensor: &Sensor, pose:
             let nominal = ray * (pose.standoff_mm / (pose.tilt.inverse() * ray).z.max(1e-6));
             let [x0, y0, _] = pose.to_world(&nominal);
             let hole = surface.height(x0, y0).is_none();
-            let tex = 0.6 + 0.5 * texture.fractal(x0 * 0.6, y0 * 0.6, 3) + 0.25 * scratches.at(x0 * 0.2, y0 * 8.0);
+            let tex = if cond.texture {
+                0.6 + 0.5 * texture.fractal(x0 * 0.6, y0 * 0.6, 3) + 0.25 * scratches.at(x0 * 0.2, y0 * 8.0)
+            } else {
+                UNIFORM_STEEL
+            };
             let mut value =
                 if hole { 0.1 * cond.ambient_dn } else { cond.ambient_dn * tex * surface.reflectance(x0, y0).min(1.2) };
             // Laser: intersect the ray with the height field near the sheet.

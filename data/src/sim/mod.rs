@@ -61,6 +61,82 @@ pub struct SimRequest {
     pub shift: u8,
     /// Output directory (created).
     pub out: PathBuf,
+    /// Nuisances left out of the captures (none by default).
+    pub without: Nuisances,
+}
+
+/// Nuisances of the laser-stripe captures (bead, butt joint) that a
+/// simulation can leave out, to measure what each one costs a method.
+///
+/// Every random choice is still drawn, in the same order, and then
+/// dropped: a set without a nuisance holds the same scenes, truth, poses and
+/// the rest of the conditions as the full set of that seed, so the two can
+/// be compared capture by capture.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Nuisances {
+    /// Laser speckle (contrast 0).
+    pub speckle: bool,
+    /// Steel texture and scratches (uniform steel).
+    pub texture: bool,
+    /// Glare blobs.
+    pub glare: bool,
+    /// Spatter dots and streaks.
+    pub spatter: bool,
+    /// JPEG storage (PNG instead).
+    pub jpeg: bool,
+    /// The camera's tilt to the wall, about all three axes.
+    pub tilt: bool,
+    /// Only the tilt's roll, about the axis across the weld: a rotation of
+    /// the wall about the stripe itself, which a single stripe cannot see.
+    pub roll: bool,
+}
+
+impl Nuisances {
+    /// Parses a comma-separated list (`speckle,texture,glare,spatter,jpeg,tilt,roll`).
+    pub fn parse(list: &str) -> std::result::Result<Self, String> {
+        let mut n = Self::default();
+        for name in list.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+            match name {
+                "speckle" => n.speckle = true,
+                "texture" => n.texture = true,
+                "glare" => n.glare = true,
+                "spatter" => n.spatter = true,
+                "jpeg" => n.jpeg = true,
+                "tilt" => n.tilt = true,
+                "roll" => n.roll = true,
+                other => {
+                    return Err(format!(
+                        "unknown nuisance `{other}`; expected speckle, texture, glare, spatter, jpeg, tilt or roll"
+                    ));
+                }
+            }
+        }
+        Ok(n)
+    }
+
+    fn apply(&self, pose: &mut Pose, cond: &mut Conditions) {
+        if self.speckle {
+            cond.speckle_contrast = 0.0;
+        }
+        if self.texture {
+            cond.texture = false;
+        }
+        if self.glare {
+            cond.glare.clear();
+        }
+        if self.spatter {
+            cond.spatter.clear();
+        }
+        if self.jpeg {
+            cond.jpeg_quality = None;
+        }
+        if self.tilt {
+            pose.tilt = nalgebra::Rotation3::identity();
+        } else if self.roll {
+            let (_, pitch, yaw) = pose.tilt.euler_angles();
+            pose.tilt = nalgebra::Rotation3::from_euler_angles(0.0, pitch, yaw);
+        }
+    }
 }
 
 /// What a simulation wrote.
@@ -88,6 +164,12 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
         return Err(DataError::Dataset {
             path: req.out.clone(),
             problem: format!("shift {} does not exist; expected 0 or 1", req.shift),
+        });
+    }
+    if req.without != Nuisances::default() && !matches!(req.scene, Scene::Bead | Scene::ButtJoint) {
+        return Err(DataError::Dataset {
+            path: req.out.clone(),
+            problem: "nuisances can be left out of bead and butt-joint captures only".into(),
         });
     }
     std::fs::create_dir_all(&req.out).map_err(|source| DataError::Io { path: req.out.clone(), source })?;
@@ -174,9 +256,10 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
         save_sidecar(&path, &sidecar)?;
         return Ok((path, label));
     }
-    let pose = Pose::draw(&mut rng, sensor, shift);
+    let mut pose = Pose::draw(&mut rng, sensor, shift);
     let (w, h) = (sensor.camera.width as usize, sensor.camera.height as usize);
-    let cond = Conditions::draw(&mut rng, shift, w, h);
+    let mut cond = Conditions::draw(&mut rng, shift, w, h);
+    req.without.apply(&mut pose, &mut cond);
     let (surface, truth, label, kind): (Box<dyn Surface>, serde_json::Value, String, Kind) = match req.scene {
         Scene::ButtJoint => {
             let joint = JointScene::draw(&mut rng, shift);
@@ -264,4 +347,58 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
 /// The directory a simulated capture's calibration lives in.
 pub fn calibration_of(dir: &Path) -> PathBuf {
     dir.join(CALIBRATION_FILE)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::capture::load_sidecar;
+
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+    fn set(name: &str, scene: Scene, without: Nuisances) -> Result<(PathBuf, SimSummary)> {
+        let out = std::env::temp_dir().join(format!("weldsight-nuisance-{name}-{}", std::process::id()));
+        let req = SimRequest { scene, count: 3, seed: 5, shift: 1, out: out.clone(), without };
+        let sim = simulate(&req)?;
+        Ok((out, sim))
+    }
+
+    #[test]
+    fn a_set_without_nuisances_holds_the_same_scenes() -> TestResult {
+        let image_only =
+            Nuisances { speckle: true, texture: true, glare: true, spatter: true, jpeg: true, ..Nuisances::default() };
+        let (full_dir, full) = set("full", Scene::ButtJoint, Nuisances::default())?;
+        let (clean_dir, clean) = set("clean", Scene::ButtJoint, image_only)?;
+        let (roll_dir, roll) = set("roll", Scene::ButtJoint, Nuisances { roll: true, ..Nuisances::default() })?;
+        for ((a, b), c) in full.captures.iter().zip(&clean.captures).zip(&roll.captures) {
+            // JPEG at shift 1, PNG without it.
+            assert_eq!(a.extension().and_then(|e| e.to_str()), Some("jpg"));
+            assert_eq!(b.extension().and_then(|e| e.to_str()), Some("png"));
+            let (ta, tb, tc) = (load_sidecar(a)?, load_sidecar(b)?, load_sidecar(c)?);
+            let (ta, tb, tc) = (ta.ok_or("sidecar")?.truth, tb.ok_or("sidecar")?.truth, tc.ok_or("sidecar")?.truth);
+            // Only the image changes: the scene, the pose and so the truth are the same.
+            assert_eq!(ta, tb, "{}", a.display());
+            // Without the roll the scene is the same, seen from another pose.
+            let (ta, tc) = (ta.ok_or("truth")?, tc.ok_or("truth")?);
+            assert_eq!(ta["misalignment_mm"], tc["misalignment_mm"]);
+            assert_eq!(ta["gap_mm"], tc["gap_mm"]);
+            assert_ne!(ta["joint_px"], tc["joint_px"], "{}: the roll was not removed", c.display());
+        }
+        for d in [full_dir, clean_dir, roll_dir] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn nuisance_lists_are_checked() {
+        assert_eq!(
+            Nuisances::parse("speckle, roll"),
+            Ok(Nuisances { speckle: true, roll: true, ..Nuisances::default() })
+        );
+        assert_eq!(Nuisances::parse(""), Ok(Nuisances::default()));
+        assert!(Nuisances::parse("speckle,fog").is_err_and(|e| e.contains("`fog`")));
+        let e = set("profile", Scene::Profile, Nuisances { glare: true, ..Nuisances::default() });
+        assert!(e.is_err_and(|e| e.to_string().contains("bead and butt-joint captures only")));
+    }
 }
