@@ -222,6 +222,27 @@ const IRLS_ITERATIONS: usize = 6;
 /// The reweighting stops when the fit moves less than this (relative to the scale).
 const IRLS_TOLERANCE: f64 = 1e-4;
 
+/// One reweighting step of the robust fits: the residual scale
+/// (1.4826 · median |residual|, at least `min_scale`) and Tukey's biweight of
+/// each residual at [`TUKEY_C`] scales, written to `weights` (as long as
+/// `resid`). Returns the scale.
+fn tukey_reweight(resid: &[f64], weights: &mut [f64], min_scale: f64) -> f64 {
+    if weights.is_empty() {
+        return min_scale;
+    }
+    for (w, e) in weights.iter_mut().zip(resid) {
+        *w = e.abs();
+    }
+    let mid = weights.len() / 2;
+    weights.select_nth_unstable_by(mid, f64::total_cmp);
+    let scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(min_scale);
+    for (w, e) in weights.iter_mut().zip(resid) {
+        let t = e / (TUKEY_C * scale);
+        *w = if t.abs() < 1.0 { (1.0 - t * t).powi(2) } else { 0.0 };
+    }
+    scale
+}
+
 /// Robust polynomial by iteratively reweighted least squares with Tukey's
 /// biweight and a MAD scale; points far from the bulk (a bead over the base
 /// metal, spatter) get weight zero. Returns the fit and the robust residual
@@ -235,15 +256,9 @@ pub fn fit_polynomial_robust(points: &[[f64; 2]], degree: usize, scratch: &mut V
     let (weights, resid) = scratch.split_at_mut(n);
     for _ in 0..IRLS_ITERATIONS {
         for (r, p) in resid.iter_mut().zip(points) {
-            *r = (p[1] - fit.at(p[0])).abs();
+            *r = p[1] - fit.at(p[0]);
         }
-        let mid = n / 2;
-        resid.select_nth_unstable_by(mid, f64::total_cmp);
-        scale = (1.4826 * resid.get(mid).copied().unwrap_or(0.0)).max(1e-9);
-        for (w, p) in weights.iter_mut().zip(points) {
-            let r = (p[1] - fit.at(p[0])) / (TUKEY_C * scale);
-            *w = if r.abs() < 1.0 { (1.0 - r * r).powi(2) } else { 0.0 };
-        }
+        scale = tukey_reweight(resid, weights, 1e-9);
         let next = fit_polynomial(points, Some(weights), degree)?;
         let moved =
             points.iter().step_by((n / 16).max(1)).map(|p| (next.at(p[0]) - fit.at(p[0])).abs()).fold(0.0, f64::max);
@@ -294,16 +309,7 @@ pub fn fit_quadratic_step_robust(
             let step = if i >= split { beta[3] } else { 0.0 };
             *e = r[1] - (beta[0] + beta[1] * r[0] + beta[2] * r[0] * r[0] + step);
         }
-        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
-            *wi = e.abs();
-        }
-        let mid = n / 2;
-        weights.select_nth_unstable_by(mid, f64::total_cmp);
-        scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(1e-6);
-        for (wi, e) in weights.iter_mut().zip(resid.iter()) {
-            let t = e / (TUKEY_C * scale);
-            *wi = if t.abs() < 1.0 { (1.0 - t * t).powi(2) } else { 0.0 };
-        }
+        scale = tukey_reweight(resid, weights, 1e-6);
     }
     beta.iter().all(|b| b.is_finite()).then_some((beta, scale))
 }
