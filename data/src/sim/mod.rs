@@ -91,25 +91,31 @@ pub struct Nuisances {
     pub roll: bool,
 }
 
+/// The switch of one nuisance in a [`Nuisances`].
+type NuisanceFlag = fn(&mut Nuisances) -> &mut bool;
+
+/// The nuisances by name, as `--without` takes them.
+const NUISANCE_NAMES: [(&str, NuisanceFlag); 7] = [
+    ("speckle", |n| &mut n.speckle),
+    ("texture", |n| &mut n.texture),
+    ("glare", |n| &mut n.glare),
+    ("spatter", |n| &mut n.spatter),
+    ("jpeg", |n| &mut n.jpeg),
+    ("tilt", |n| &mut n.tilt),
+    ("roll", |n| &mut n.roll),
+];
+
 impl Nuisances {
-    /// Parses a comma-separated list (`speckle,texture,glare,spatter,jpeg,tilt,roll`).
+    /// Parses a comma-separated list of [`NUISANCE_NAMES`] (`speckle,texture,glare,spatter,jpeg,tilt,roll`).
     pub fn parse(list: &str) -> std::result::Result<Self, String> {
         let mut n = Self::default();
         for name in list.split(',').map(str::trim).filter(|x| !x.is_empty()) {
-            match name {
-                "speckle" => n.speckle = true,
-                "texture" => n.texture = true,
-                "glare" => n.glare = true,
-                "spatter" => n.spatter = true,
-                "jpeg" => n.jpeg = true,
-                "tilt" => n.tilt = true,
-                "roll" => n.roll = true,
-                other => {
-                    return Err(format!(
-                        "unknown nuisance `{other}`; expected speckle, texture, glare, spatter, jpeg, tilt or roll"
-                    ));
-                }
-            }
+            let Some((_, flag)) = NUISANCE_NAMES.iter().find(|(known, _)| *known == name) else {
+                let names: Vec<&str> = NUISANCE_NAMES.iter().map(|(known, _)| *known).collect();
+                let (last, rest) = names.split_last().unwrap_or((&"", &[]));
+                return Err(format!("unknown nuisance `{name}`; expected {} or {last}", rest.join(", ")));
+            };
+            *flag(&mut n) = true;
         }
         Ok(n)
     }
@@ -397,7 +403,13 @@ mod tests {
             Ok(Nuisances { speckle: true, roll: true, ..Nuisances::default() })
         );
         assert_eq!(Nuisances::parse(""), Ok(Nuisances::default()));
-        assert!(Nuisances::parse("speckle,fog").is_err_and(|e| e.contains("`fog`")));
+        assert_eq!(
+            Nuisances::parse("speckle,fog"),
+            Err("unknown nuisance `fog`; expected speckle, texture, glare, spatter, jpeg, tilt or roll".into())
+        );
+        for (name, _) in NUISANCE_NAMES {
+            assert_ne!(Nuisances::parse(name), Ok(Nuisances::default()), "{name}");
+        }
         let e = set("profile", Scene::Profile, Nuisances { glare: true, ..Nuisances::default() });
         assert!(e.is_err_and(|e| e.to_string().contains("bead and butt-joint captures only")));
     }
