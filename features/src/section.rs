@@ -163,7 +163,7 @@ const STRAY_MIN_CONTEXT: usize = 5;
 /// A short run this far (mm) from its context's lines is stray...
 const STRAY_OFFSET_MM: f64 = 1.5;
 /// ...unless its two sides disagree by more than this (mm): then it sits at
-/// a step (the joint) and is kept.
+/// a step (the joint) and is kept if its level is between the two sides'.
 const STRAY_SIDES_MM: f64 = 1.0;
 
 /// Buffers of [`drop_stray_runs`] and [`drop_outliers`].
@@ -195,8 +195,9 @@ pub fn drop_outliers(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) {
 /// [`STRAY_OFFSET_MM`] from the line through the nearest
 /// [`STRAY_CONTEXT_POINTS`] points of long runs on each side, and those two
 /// sides agree within [`STRAY_SIDES_MM`] (one side suffices at the ends).
-/// A short run between two plates at different heights is kept: it may be
-/// the joint's edge. Returns the number of points dropped.
+/// A short run between two plates at different heights is kept when its
+/// level lies between theirs (within [`STRAY_OFFSET_MM`]): it may be the
+/// joint's edge. Returns the number of points dropped.
 pub fn drop_stray_runs(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) -> usize {
     let n = points.len();
     s.runs.clear();
@@ -245,7 +246,10 @@ pub fn drop_stray_runs(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) -> 
             *slot = (s.side.len() >= STRAY_MIN_CONTEXT).then(|| fit_line(&s.side)).flatten().map(|l| l.intercept);
         }
         let stray = match refs {
-            [Some(l), Some(r)] => (l - r).abs() <= STRAY_SIDES_MM && (level - 0.5 * (l + r)).abs() > STRAY_OFFSET_MM,
+            [Some(l), Some(r)] if (l - r).abs() <= STRAY_SIDES_MM => (level - 0.5 * (l + r)).abs() > STRAY_OFFSET_MM,
+            // At a step, a joint edge lies between the two plates' levels; a
+            // run far outside both (a spatter streak beside the joint) is not one.
+            [Some(l), Some(r)] => level < l.min(r) - STRAY_OFFSET_MM || level > l.max(r) + STRAY_OFFSET_MM,
             [Some(x), None] | [None, Some(x)] => (level - x).abs() > STRAY_OFFSET_MM,
             [None, None] => false,
         };
@@ -319,6 +323,22 @@ mod tests {
             .collect();
         assert_eq!(drop_stray_runs(&mut pts, &mut st), 0);
         assert_eq!(pts.len(), 400);
+        // At a 1.6 mm step, a spatter streak of 22 points 15 mm off both
+        // plates, right before the joint, is not the joint's edge: it goes.
+        let mut pts: Vec<SectionPoint> = (0..400)
+            .map(|i| {
+                let z = if i < 178 {
+                    wall(i)
+                } else if i < 200 {
+                    wall(i) - 15.0
+                } else {
+                    wall(i) - 1.6
+                };
+                mk(i, z)
+            })
+            .collect();
+        assert_eq!(drop_stray_runs(&mut pts, &mut st), 22);
+        assert!(pts.iter().all(|q| (q.z - wall(q.u as usize)).abs() < 1e-12 || q.u >= 200.0));
         // A cluster 3 mm below the surface (farther from the camera) goes too.
         let mut pts: Vec<SectionPoint> =
             (0..300).map(|i| mk(i, wall(i) + if (100..110).contains(&i) { 3.0 } else { 0.0 })).collect();
