@@ -111,6 +111,54 @@ fn joint_misalignment_and_labels_match_truth_at_shift_0() -> TestResult {
     Ok(())
 }
 
+/// The joint's image column and row from a simulated capture's sidecar.
+fn joint_px(capture: &Path) -> Result<[f64; 2], Box<dyn std::error::Error>> {
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(capture.with_extension("json"))?)?;
+    let px = |k: usize| v["truth"]["joint_px"][k].as_f64().ok_or("sidecar without joint_px");
+    Ok([px(0)?, px(1)?])
+}
+
+/// Saturates columns `u0..u1` of the capture over ±25 rows around row `v`, in place.
+fn paint_glare(capture: &Path, u0: u32, u1: u32, v: f64) -> TestResult {
+    let mut img = image::open(capture)?.to_luma8();
+    let rows = (v - 25.0).max(0.0) as u32..((v + 25.0) as u32).min(img.height());
+    for y in rows {
+        for x in u0..u1.min(img.width()) {
+            img.put_pixel(x, y, image::Luma([255]));
+        }
+    }
+    img.save(capture)?;
+    Ok(())
+}
+
+#[test]
+fn glare_over_the_joint_fails_the_capture_and_glare_on_a_plate_does_not() -> TestResult {
+    let dir = TempDir::new("jointglare");
+    let paths = sim(Scene::ButtJoint, 2, 606_060, 0, &dir.0)?;
+    let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
+    let (Some(over), Some(beside)) = (paths.first(), paths.get(1)) else {
+        return Err("two captures expected".into());
+    };
+    // Saturated from 60 columns left of the joint up to it: the left plate's
+    // edge and the gap are hidden, and the capture must say so.
+    let [u, v] = joint_px(over)?;
+    paint_glare(over, (u - 60.0) as u32, (u - 1.0) as u32, v)?;
+    let r = station.measure(over);
+    let error = r.error.clone().unwrap_or_default();
+    assert!(!r.is_ok() && error.contains("glare hides the joint"), "{:?}", r.to_json());
+    // The same glare 100 columns away from the joint leaves a plate gap the
+    // fits bridge: the joint is measured as before.
+    let truth = load_sidecar(beside)?.and_then(|s| s.joint_truth()).ok_or("simulated capture without truth")?;
+    let [u, v] = joint_px(beside)?;
+    paint_glare(beside, (u - 160.0) as u32, (u - 100.0) as u32, v)?;
+    let r = station.measure(beside);
+    let m = r.number("misalignment_mm").ok_or_else(|| format!("not measured: {:?}", r.error))?;
+    let g = r.number("gap_mm").ok_or("no gap")?;
+    assert!((m - truth.misalignment_mm).abs() < 0.05, "misalignment {m:.3} mm, truth {:.3}", truth.misalignment_mm);
+    assert!((g - truth.gap_mm).abs() < 0.5, "gap {g:.3} mm, truth {:.3}", truth.gap_mm);
+    Ok(())
+}
+
 #[test]
 fn hand_eye_calibration_maps_the_crest_to_the_tool_frame() -> TestResult {
     let dir = TempDir::new("handeye");

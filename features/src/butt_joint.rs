@@ -17,7 +17,7 @@
 //! `u` is higher (closer to the camera), as in FORMATS.md; `gap_mm` ≥ 0.
 
 use crate::fit::{Polynomial, fit_polynomial_robust, fit_quadratic_step_robust, solve4};
-use crate::image::GrayImage;
+use crate::image::{FULL_SCALE, GrayImage};
 use crate::section::{
     SectionPoint, StrayScratch, StripeGeometry, drop_outliers, project_to_section, stripe_direction, triangulate,
 };
@@ -43,6 +43,11 @@ const SNAP_COLUMNS: f64 = 12.0;
 const EDGE_TYPICAL_POINTS: usize = 40;
 /// The edge is where the response falls to this fraction of the plate's typical response.
 const EDGE_RESPONSE_FRACTION: f32 = 0.5;
+/// A pixel at or above this fraction of full scale is saturated (glare).
+const GLARE_LEVEL: f64 = 0.97;
+/// A joint whose stripe gap is saturated along more than this fraction is
+/// not measured: glare hides its edges.
+const MAX_WASHED_OUT_FRACTION: f64 = 0.5;
 
 /// The paper's two classes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -181,6 +186,21 @@ pub fn measure_joint(
     };
     // Edges to a fraction of a column from the ridge response.
     let open = first_r.u - last_l.u > 1.5;
+    // A stripe gap at the joint that glare washes out hides the plate edges:
+    // its width is the glare's, not the root opening's.
+    let washed = washed_out_fraction(img, last_l, first_r);
+    if washed > MAX_WASHED_OUT_FRACTION {
+        return Err(FeatureError::not_found(
+            "butt joint",
+            format!(
+                "glare hides the joint: the image is saturated along {:.0} % of the stripe gap at columns {:.0}-{:.0}, \
+                 so the plate edges and the gap cannot be seen",
+                100.0 * washed,
+                last_l.u,
+                first_r.u
+            ),
+        ));
+    }
     let (edge_l, edge_r) = if open {
         (edge(left, &s.stripe, -1.0), edge(right, &s.stripe, 1.0))
     } else {
@@ -281,6 +301,29 @@ pub(crate) fn snap_to_gap(points: &[SectionPoint], split: usize) -> usize {
         }
     }
     best.1
+}
+
+/// Fraction of the columns strictly between two stripe points where the
+/// image is saturated ([`GLARE_LEVEL`]) on the line joining them: 0 when
+/// they are adjacent columns.
+fn washed_out_fraction(img: &GrayImage, a: &SectionPoint, b: &SectionPoint) -> f64 {
+    let (u0, u1) = (a.u.floor() as i64 + 1, b.u.ceil() as i64 - 1);
+    if u1 < u0 || b.u - a.u < 1e-9 {
+        return 0.0;
+    }
+    let level = (GLARE_LEVEL * f64::from(FULL_SCALE)) as u16;
+    let (mut total, mut washed) = (0usize, 0usize);
+    for u in u0..=u1 {
+        let v = a.v + (b.v - a.v) * (u as f64 - a.u) / (b.u - a.u);
+        if u < 0 || !(v >= 0.0) {
+            continue;
+        }
+        if let Some(px) = img.get(u as usize, v.round() as usize) {
+            total += 1;
+            washed += usize::from(px >= level);
+        }
+    }
+    if total == 0 { 0.0 } else { washed as f64 / total as f64 }
 }
 
 /// Edge of a plate along `s`: `dir` −1 for the left plate (edge at its end),
