@@ -19,7 +19,10 @@
 //!    best (as [`crate::butt_joint`]), and the window is centred on it;
 //! 4. the wall (offset, slope, curvature; fitted jointly with a step term, so
 //!    that the step does not tilt it) is subtracted, and the level is centred
-//!    between the two plates: the plates lie flat, each at its own height;
+//!    between the two plates: the plates lie flat, each at its own height.
+//!    The fit is the geometric measurement's own (`butt_joint`'s robust
+//!    shared wall over [`WALL_SPAN_MM`] of each plate, wider than the drawn
+//!    window), so the step the CNN sees is the best the section gives;
 //! 5. the points are drawn as a one-pixel line in a [`INPUT_ROWS`]×[`INPUT_COLS`]
 //!    image, each point a Gaussian of [`LINE_SIGMA_ROWS`] rows in its column:
 //!    the line's row is sub-pixel, read from the intensity profile of the
@@ -32,8 +35,7 @@
 //! `NotFound` when the stripe has too few points or does not split into two
 //! plates, `Param` for bad parameters. All buffers are reused across frames.
 
-use crate::butt_joint::{best_split, snap_to_gap};
-use crate::fit::solve4;
+use crate::butt_joint::{best_split, shared_wall_step, snap_to_gap};
 use crate::image::{BradleyRoth, GrayImage};
 use crate::section::{
     SectionPoint, StrayScratch, StripeGeometry, drop_outliers, project_to_section, stripe_direction, triangulate,
@@ -59,14 +61,10 @@ pub const LINE_SIGMA_ROWS: f64 = 1.0;
 pub const EDGE_MARGIN_MM: f64 = 0.6;
 /// Fewest triangulated stripe points.
 const MIN_POINTS: usize = 80;
-/// Fewest points per plate in the wall fit.
-const MIN_FIT_POINTS: usize = 12;
-/// Reweighting passes of the wall fit (points beyond [`OUTLIER_SCALES`] robust scales drop out).
-const FIT_PASSES: usize = 3;
-/// Residual, in robust scales, beyond which a point leaves the wall fit.
-const OUTLIER_SCALES: f64 = 3.0;
-/// Smallest robust scale of the wall fit (mm): the sub-pixel noise floor.
-const MIN_SCALE_MM: f64 = 0.005;
+/// Plate span (mm) from each edge that the wall is fitted on, as the
+/// geometric joint measurement's default ([`crate::butt_joint::DEFAULT_FIT_SPAN_MM`]):
+/// wider than the drawn window, so the step is the measurement's.
+pub const WALL_SPAN_MM: f64 = crate::butt_joint::DEFAULT_FIT_SPAN_MM;
 
 /// Which stripe extractor feeds the input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -188,7 +186,7 @@ pub struct AlignScratch {
     xy: Vec<[f64; 2]>,
     moments: Vec<[f64; 9]>,
     weights: Vec<f64>,
-    resid: Vec<f64>,
+    rows_fit: Vec<[f64; 2]>,
     count: Vec<f32>,
     stray: StrayScratch,
 }
@@ -243,7 +241,23 @@ pub fn align_input(
     let joint_s = 0.5 * (edge_l + edge_r);
     let joint_u = 0.5 * (last_l.u + first_r.u);
     let half = 0.5 * p.cols as f64 * p.col_pitch_mm;
-    let (wall, step) = wall_fit(&s.points, joint_s, [edge_l, edge_r], half, &mut s.weights, &mut s.resid)?;
+    let (left, right) = s.points.split_at(split + 1);
+    let (beta, _) = shared_wall_step(
+        left,
+        right,
+        [edge_l, edge_r],
+        joint_s,
+        [EDGE_MARGIN_MM, WALL_SPAN_MM],
+        &mut s.rows_fit,
+        &mut s.weights,
+    )
+    .ok_or_else(|| {
+        FeatureError::not_found(
+            "butt joint",
+            format!("a plate has too few stripe points within {WALL_SPAN_MM} mm of the joint"),
+        )
+    })?;
+    let (wall, step) = ([beta[0], beta[1], beta[2]], beta[3]);
     // Draw: left plate at −step/2, right at +step/2 after the wall is removed.
     out.fill(0.0);
     s.count.clear();
@@ -286,80 +300,6 @@ pub fn align_input(
         }
     }
     Ok(AlignFrame { joint_u, points: drawn })
-}
-
-/// Robust least squares of `h = a + b·x + c·x² + m·[right plate]` over the
-/// window `|x| ≤ half` (x from the joint), away from the plate edges; returns
-/// `[a, b, c]` and the step `m`. A right-plate point has `s > joint`.
-fn wall_fit(
-    points: &[SectionPoint],
-    joint_s: f64,
-    edges: [f64; 2],
-    half: f64,
-    weights: &mut Vec<f64>,
-    resid: &mut Vec<f64>,
-) -> Result<([f64; 3], f64)> {
-    weights.clear();
-    let mut counts = [0usize; 2];
-    for q in points {
-        let x = q.s - joint_s;
-        let keep = x.abs() <= half && (q.s < edges[0] - EDGE_MARGIN_MM || q.s > edges[1] + EDGE_MARGIN_MM);
-        if keep {
-            counts[usize::from(q.s > joint_s)] += 1;
-        }
-        weights.push(if keep { 1.0 } else { 0.0 });
-    }
-    if counts[0] < MIN_FIT_POINTS || counts[1] < MIN_FIT_POINTS {
-        return Err(FeatureError::not_found(
-            "butt joint",
-            format!("plates with {} and {} points in the window, expected {MIN_FIT_POINTS} each", counts[0], counts[1]),
-        ));
-    }
-    let mut beta = [0.0; 4];
-    for pass in 0..FIT_PASSES {
-        let mut a = [[0.0; 4]; 4];
-        let mut b = [0.0; 4];
-        for (q, &w) in points.iter().zip(weights.iter()) {
-            if w == 0.0 {
-                continue;
-            }
-            let x = q.s - joint_s;
-            let t = [1.0, x, x * x, if q.s > joint_s { 1.0 } else { 0.0 }];
-            for i in 0..4 {
-                b[i] += w * t[i] * -q.z;
-                for j in 0..4 {
-                    a[i][j] += w * t[i] * t[j];
-                }
-            }
-        }
-        beta = solve4(a, b).ok_or_else(|| FeatureError::not_found("butt joint", "the wall fit is singular"))?;
-        if pass + 1 == FIT_PASSES {
-            break;
-        }
-        resid.clear();
-        for (q, &w) in points.iter().zip(weights.iter()) {
-            if w > 0.0 {
-                resid.push((model(&beta, q, joint_s) + q.z).abs());
-            }
-        }
-        resid.sort_by(f64::total_cmp);
-        let mad = resid.get(resid.len() / 2).copied().unwrap_or(0.0);
-        let cut = OUTLIER_SCALES * (1.4826 * mad).max(MIN_SCALE_MM);
-        for (q, w) in points.iter().zip(weights.iter_mut()) {
-            let x = q.s - joint_s;
-            let in_window = x.abs() <= half && (q.s < edges[0] - EDGE_MARGIN_MM || q.s > edges[1] + EDGE_MARGIN_MM);
-            *w = if in_window && (model(&beta, q, joint_s) + q.z).abs() <= cut { 1.0 } else { 0.0 };
-        }
-    }
-    if !beta.iter().all(|v| v.is_finite()) {
-        return Err(FeatureError::not_found("butt joint", "the wall fit did not converge"));
-    }
-    Ok(([beta[0], beta[1], beta[2]], beta[3]))
-}
-
-fn model(beta: &[f64; 4], q: &SectionPoint, joint_s: f64) -> f64 {
-    let x = q.s - joint_s;
-    beta[0] + beta[1] * x + beta[2] * x * x + if q.s > joint_s { beta[3] } else { 0.0 }
 }
 
 #[cfg(test)]

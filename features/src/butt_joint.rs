@@ -213,20 +213,27 @@ pub fn measure_joint(
     // slope, curvature) and a step term, so neither plate's curvature is
     // extrapolated on its own across the joint. Two separate plate fits are
     // the fallback when one side is too short for it.
-    let (step, slope, heights, noise) =
-        match shared_wall_step(left, right, [edge_l, edge_r], joint_s, p, &mut s.side, &mut s.weights) {
-            Some((beta, scale)) => {
-                let wall = |x: f64| beta[0] + beta[1] * x + beta[2] * x * x;
-                let (xl, xr) = (edge_l - joint_s, edge_r - joint_s);
-                (beta[3], beta[1], [wall(xl), wall(xr) + beta[3]], [scale, scale])
-            }
-            None => {
-                let (fl, nl) = plate(left, edge_l - p.fit_span_mm, edge_l - margin, &mut s.side, &mut s.weights)?;
-                let (fr, nr) = plate(right, edge_r + margin, edge_r + p.fit_span_mm, &mut s.side, &mut s.weights)?;
-                let step = fr.at(joint_s) - fl.at(joint_s);
-                (step, 0.5 * (fl.slope(joint_s) + fr.slope(joint_s)), [fl.at(edge_l), fr.at(edge_r)], [nl, nr])
-            }
-        };
+    let (step, slope, heights, noise) = match shared_wall_step(
+        left,
+        right,
+        [edge_l, edge_r],
+        joint_s,
+        [margin, p.fit_span_mm],
+        &mut s.side,
+        &mut s.weights,
+    ) {
+        Some((beta, scale)) => {
+            let wall = |x: f64| beta[0] + beta[1] * x + beta[2] * x * x;
+            let (xl, xr) = (edge_l - joint_s, edge_r - joint_s);
+            (beta[3], beta[1], [wall(xl), wall(xr) + beta[3]], [scale, scale])
+        }
+        None => {
+            let (fl, nl) = plate(left, edge_l - p.fit_span_mm, edge_l - margin, &mut s.side, &mut s.weights)?;
+            let (fr, nr) = plate(right, edge_r + margin, edge_r + p.fit_span_mm, &mut s.side, &mut s.weights)?;
+            let step = fr.at(joint_s) - fl.at(joint_s);
+            (step, 0.5 * (fl.slope(joint_s) + fr.slope(joint_s)), [fl.at(edge_l), fr.at(edge_r)], [nl, nr])
+        }
+    };
     let misalignment = step / (1.0 + slope * slope).sqrt();
     let gap = ((edge_r - edge_l) * (1.0 + slope * slope).sqrt()).max(0.0);
     if !(misalignment.is_finite() && gap.is_finite()) {
@@ -367,21 +374,24 @@ fn edge(plate: &[SectionPoint], stripe: &Stripe, dir: f64) -> f64 {
 }
 
 /// Robust least squares of `h = a + b·x + c·x² + m·[right plate]` (x from
-/// the joint); returns `[a, b, c, m]` and the robust residual scale.
+/// the joint) over each plate's points between `margin` and `span` (mm) from
+/// its edge; returns `[a, b, c, m]` and the robust residual scale. The
+/// alignment CNN's input levels the section with the same fit
+/// ([`crate::align_input`]), so the step it is drawn with is this one.
 #[allow(clippy::too_many_arguments)]
-fn shared_wall_step(
+pub(crate) fn shared_wall_step(
     left: &[SectionPoint],
     right: &[SectionPoint],
     edges: [f64; 2],
     joint_s: f64,
-    p: &JointParams,
+    [margin, span]: [f64; 2],
     rows: &mut Vec<[f64; 2]>,
     w: &mut Vec<f64>,
 ) -> Option<([f64; 4], f64)> {
     // Left-plate rows first, then the right plate's from index `split`.
     rows.clear();
-    let in_left = |q: &&SectionPoint| q.s >= edges[0] - p.fit_span_mm && q.s <= edges[0] - p.edge_margin_mm;
-    let in_right = |q: &&SectionPoint| q.s >= edges[1] + p.edge_margin_mm && q.s <= edges[1] + p.fit_span_mm;
+    let in_left = |q: &&SectionPoint| q.s >= edges[0] - span && q.s <= edges[0] - margin;
+    let in_right = |q: &&SectionPoint| q.s >= edges[1] + margin && q.s <= edges[1] + span;
     rows.extend(left.iter().filter(in_left).map(|q| [q.s - joint_s, -q.z]));
     let split = rows.len();
     rows.extend(right.iter().filter(in_right).map(|q| [q.s - joint_s, -q.z]));
