@@ -5,13 +5,16 @@
 //! Method (weldsight's): the sub-pixel ridge stripe is triangulated into the
 //! cross-section; the joint is the split of the section where one quadratic
 //! wall plus a step leaves the least residual (found in O(n) with prefix sums
-//! of moments, after the despiking of [`crate::section::despike`]), which lands in the stripe's gap at an open
-//! joint and at the step at a closed one. Each plate then gets a robust
-//! (Tukey) quadratic away from its rounded edge; each edge is located to a
-//! fraction of a column where the stripe's ridge response falls to half the
-//! plate's typical response. The misalignment is the difference of the two
-//! plate surfaces at the joint centre, along their mean normal; the gap is
-//! the distance between the edges along the stripe.
+//! of moments, after the outliers of [`crate::section::drop_outliers`] are
+//! gone), which lands in the stripe's gap at an open joint and at the step
+//! at a closed one. When glare saturates most of that gap, the capture fails:
+//! the edges are not in the image. The two plates then get one robust
+//! (Tukey) wall (offset, slope, curvature) with a step between them, fitted
+//! away from their rounded edges (one quadratic per plate when a side is too
+//! short); each edge is located to a fraction of a column where the stripe's
+//! ridge response falls to half the plate's typical response. The
+//! misalignment is the step at the joint centre, along the wall's normal; the
+//! gap is the distance between the edges along the stripe.
 //!
 //! Contract: millimetres; `misalignment_mm` positive when the plate at larger
 //! `u` is higher (closer to the camera), as in FORMATS.md; `gap_mm` ≥ 0.
