@@ -512,26 +512,52 @@ pub fn stream_accuracy(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record>,
 }
 
 impl StreamAccuracy {
-    /// A table for people.
+    /// A table for people; a quantity no frame gave reads "none measured", not NaN.
     pub fn table(&self) -> String {
+        let stat = |x: [f64; 2], digits: usize| {
+            if x.iter().any(|v| v.is_nan()) {
+                "none measured".to_string()
+            } else {
+                format!("median {:.*}, max {:.*}", digits, x[0], digits, x[1])
+            }
+        };
         format!(
             "frames: {} USLS, {} laser, {} failed\n\
-             groove centre error (px, {} rows): median {:.3}, max {:.3}\n\
-             groove point 3-D error (mm): median {:.4}, max {:.4}\n\
-             plane normal error (deg): median {:.3}, max {:.3}\n\
-             groove width error (mm): median {:.4}, max {:.4}\n",
+             groove centre error (px, {} rows): {}\n\
+             groove point 3-D error (mm): {}\n\
+             plane normal error (deg): {}\n\
+             groove width error (mm): {}\n",
             self.usls_frames,
             self.laser_frames,
             self.failed,
             self.rows,
-            self.centre_err_px[0],
-            self.centre_err_px[1],
-            self.point_err_mm[0],
-            self.point_err_mm[1],
-            self.normal_err_deg[0],
-            self.normal_err_deg[1],
-            self.width_err_mm[0],
-            self.width_err_mm[1],
+            stat(self.centre_err_px, 3),
+            stat(self.point_err_mm, 4),
+            stat(self.normal_err_deg, 3),
+            stat(self.width_err_mm, 4),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_quantity_no_frame_gave_reads_none_measured() {
+        let mut v: Vec<f64> = Vec::new();
+        let acc = StreamAccuracy {
+            laser_frames: 3,
+            failed: 3,
+            centre_err_px: med_max(&mut v),
+            point_err_mm: med_max(&mut v),
+            normal_err_deg: med_max(&mut [0.031, 0.041, 0.02]),
+            width_err_mm: med_max(&mut v),
+            ..StreamAccuracy::default()
+        };
+        let t = acc.table();
+        assert!(!t.contains("NaN"), "{t}");
+        assert!(t.contains("groove centre error (px, 0 rows): none measured"), "{t}");
+        assert!(t.contains("plane normal error (deg): median 0.031, max 0.041"), "{t}");
     }
 }
