@@ -57,8 +57,9 @@ pub const COL_PITCH_MM: f64 = 1.5;
 /// Standard deviation of the drawn line (rows): wide enough that its row is
 /// read to a small fraction of a row from the column's intensity profile.
 pub const LINE_SIGMA_ROWS: f64 = 1.0;
-/// Points this close (mm) to a plate edge are left out of the wall fit (edge rounding).
-pub const EDGE_MARGIN_MM: f64 = 0.6;
+/// Points this close (mm) to a plate edge are left out of the wall fit (edge
+/// rounding), as in the geometric joint measurement.
+pub const EDGE_MARGIN_MM: f64 = crate::butt_joint::DEFAULT_EDGE_MARGIN_MM;
 /// Fewest triangulated stripe points.
 const MIN_POINTS: usize = 80;
 /// Plate span (mm) from each edge that the wall is fitted on, as the

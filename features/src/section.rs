@@ -309,34 +309,31 @@ mod tests {
         assert!(pts.iter().all(|q| (q.z - wall(q.u as usize)).abs() < 1e-12));
         // A 2.5 mm step with a short run between the plates (the joint's
         // edge) is kept; so is a clean section.
-        let mut pts: Vec<SectionPoint> = (0..400)
-            .map(|i| {
-                let z = if i < 190 {
-                    wall(i)
-                } else if i < 200 {
-                    wall(i) - 1.25
-                } else {
-                    wall(i) - 2.5
-                };
-                mk(i, z)
-            })
-            .collect();
+        // 400 points: the left plate, a short run `off` from it from `start`
+        // to point 200, and the right plate `step` from it after.
+        let stepped = |start: usize, off: f64, step: f64| -> Vec<SectionPoint> {
+            (0..400)
+                .map(|i| {
+                    mk(
+                        i,
+                        wall(i)
+                            + if i < start {
+                                0.0
+                            } else if i < 200 {
+                                off
+                            } else {
+                                step
+                            },
+                    )
+                })
+                .collect()
+        };
+        let mut pts = stepped(190, -1.25, -2.5);
         assert_eq!(drop_stray_runs(&mut pts, &mut st), 0);
         assert_eq!(pts.len(), 400);
         // At a 1.6 mm step, a spatter streak of 22 points 15 mm off both
         // plates, right before the joint, is not the joint's edge: it goes.
-        let mut pts: Vec<SectionPoint> = (0..400)
-            .map(|i| {
-                let z = if i < 178 {
-                    wall(i)
-                } else if i < 200 {
-                    wall(i) - 15.0
-                } else {
-                    wall(i) - 1.6
-                };
-                mk(i, z)
-            })
-            .collect();
+        let mut pts = stepped(178, -15.0, -1.6);
         assert_eq!(drop_stray_runs(&mut pts, &mut st), 22);
         assert!(pts.iter().all(|q| (q.z - wall(q.u as usize)).abs() < 1e-12 || q.u >= 200.0));
         // A cluster 3 mm below the surface (farther from the camera) goes too.
