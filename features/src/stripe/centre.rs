@@ -188,6 +188,43 @@ fn band_update(resp: &[i16], v: i16, max: &mut [i16], arg: &mut [i16]) {
     }
 }
 
+/// Keeps, per column, the strongest band so far: its response, index and
+/// row (`top`, `band`, `row`), with `i16` masks so that it vectorises.
+fn top_update(max: &[i16], arg: &[i16], bi: i16, [top, band, row]: [&mut [i16]; 3]) {
+    let n = max.len().min(arg.len()).min(top.len()).min(band.len()).min(row.len());
+    let (max, arg, top, band, row) = (&max[..n], &arg[..n], &mut top[..n], &mut band[..n], &mut row[..n]);
+    for i in 0..n {
+        let mask = -i16::from(max[i] > top[i]);
+        top[i] = (max[i] & mask) | (top[i] & !mask);
+        band[i] = (bi & mask) | (band[i] & !mask);
+        row[i] = (arg[i] & mask) | (row[i] & !mask);
+    }
+}
+
+/// Keeps, per column, the strongest band so far that is far enough from the
+/// top band (`top_band`, `top_row`): two or more bands away, or the next
+/// band with its row at least `apart` rows from the top's; masks as in
+/// [`top_update`].
+fn second_update(
+    max: &[i16],
+    arg: &[i16],
+    bi: i16,
+    apart: i16,
+    [top_band, top_row]: [&[i16]; 2],
+    [second, band]: [&mut [i16]; 2],
+) {
+    let n = max.len().min(arg.len()).min(top_band.len()).min(top_row.len()).min(second.len()).min(band.len());
+    let (max, arg, top_band, top_row, second, band) =
+        (&max[..n], &arg[..n], &top_band[..n], &top_row[..n], &mut second[..n], &mut band[..n]);
+    for i in 0..n {
+        let db = (bi - top_band[i]).abs();
+        let far = (db >= 2) | ((db == 1) & ((arg[i] - top_row[i]).abs() >= apart));
+        let mask = -i16::from((max[i] > second[i]) & far);
+        second[i] = (max[i] & mask) | (second[i] & !mask);
+        band[i] = (bi & mask) | (band[i] & !mask);
+    }
+}
+
 /// Extracts the stripe of a roughly horizontal laser line (one crossing per column).
 pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, out: &mut Stripe) -> Result<()> {
     p.validate()?;
@@ -253,15 +290,7 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
         if !s.band_live.get(b).copied().unwrap_or(false) {
             continue;
         }
-        let bi = b as i16;
-        for ((((m, a), t), tb), tr) in
-            max.iter().zip(arg.iter()).zip(top.iter_mut()).zip(top_band.iter_mut()).zip(top_row.iter_mut())
-        {
-            let better = *m > *t;
-            *t = if better { *m } else { *t };
-            *tb = if better { bi } else { *tb };
-            *tr = if better { *a } else { *tr };
-        }
+        top_update(max, arg, b as i16, [&mut *top, &mut *top_band, &mut *top_row]);
     }
     let apart = i16::try_from(2 * k).unwrap_or(i16::MAX);
     for b in 0..bands {
@@ -271,21 +300,7 @@ pub fn extract_stripe(img: &GrayImage, p: &RidgeParams, s: &mut StripeScratch, o
         if !s.band_live.get(b).copied().unwrap_or(false) {
             continue;
         }
-        let bi = b as i16;
-        for (((((m, a), tb), tr), sv), sb) in max
-            .iter()
-            .zip(arg.iter())
-            .zip(top_band.iter())
-            .zip(top_row.iter())
-            .zip(second.iter_mut())
-            .zip(second_band.iter_mut())
-        {
-            let db = (bi - *tb).abs();
-            let far = db >= 2 || (db == 1 && (*a - *tr).abs() >= apart);
-            let better = *m > *sv && far;
-            *sv = if better { *m } else { *sv };
-            *sb = if better { bi } else { *sb };
-        }
+        second_update(max, arg, b as i16, apart, [&*top_band, &*top_row], [&mut *second, &mut *second_band]);
     }
     let data = img.data();
     for u in 0..w {
@@ -489,19 +504,25 @@ fn centroid(data: &[u16], w: usize, h: usize, u: usize, row: usize, half: usize)
         if pass == 1 && (centre - row as f32).abs() < 0.5 {
             break;
         }
-        let c = centre.round() as isize;
-        let lo = (c - half as isize).max(0) as usize;
-        let hi = ((c + half as isize).max(0) as usize).min(h - 1);
-        let at = |v: usize| data.get(v * w + u).map_or(0.0, |&x| f32::from(x));
+        // `centre` is not negative: adding ½ and truncating rounds it.
+        let c = (centre + 0.5) as usize;
+        let lo = c.saturating_sub(half);
+        let hi = (c + half).min(h - 1);
+        // The window's pixels, one column of the row-major image.
+        let column = data.get(lo * w + u..)?;
+        let window = column.iter().step_by(w.max(1)).take(hi + 1 - lo.min(hi + 1));
         // A linear background between the window's ends: glare and
         // vignetting gradients do not pull the centre toward the bright side.
+        let at = |v: usize| data.get(v * w + u).map_or(0.0, |&x| f32::from(x));
         let (b0, b1) = (at(lo), at(hi));
         let slope = if hi > lo { (b1 - b0) / (hi - lo) as f32 } else { 0.0 };
         let (mut sw, mut swv) = (0.0f32, 0.0f32);
-        for v in lo..=hi {
-            let x = (at(v) - (b0 + slope * (v - lo) as f32)).max(0.0);
+        let mut offset = 0.0f32;
+        for &px in window {
+            let x = (f32::from(px) - (b0 + slope * offset)).max(0.0);
             sw += x;
-            swv += x * (v - lo) as f32;
+            swv += x * offset;
+            offset += 1.0;
         }
         if !(sw > 0.0) {
             return None;
