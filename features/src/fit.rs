@@ -159,24 +159,21 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
     }
     let x0 = swx / sw;
     let scale = points.iter().map(|p| (p[0] - x0).abs()).fold(0.0, f64::max).max(1e-12);
-    const N: usize = MAX_DEGREE + 1;
     let mut sums = [0.0f64; 2 * N - 1];
     let mut rhs = [0.0f64; N];
-    for (i, p) in points.iter().enumerate() {
-        let w = weights.and_then(|w| w.get(i)).copied().unwrap_or(1.0);
-        if !(w > 0.0) {
-            continue;
-        }
-        let t = (p[0] - x0) / scale;
-        let mut tk = w;
-        for k in 0..2 * m - 1 {
-            sums[k] += tk;
-            if k < m {
-                rhs[k] += tk * p[1];
-            }
-            tk *= t;
-        }
-    }
+    // One accumulation loop per degree, so each is unrolled for its own
+    // number of sums (the same operations in the same order as a loop over
+    // a run-time degree).
+    let acc = match m {
+        1 => power_sums::<1>,
+        2 => power_sums::<2>,
+        3 => power_sums::<3>,
+        4 => power_sums::<4>,
+        5 => power_sums::<5>,
+        6 => power_sums::<6>,
+        _ => power_sums::<N>,
+    };
+    acc(points, weights, x0, scale, &mut sums, &mut rhs);
     // Cholesky of the m×m Hankel matrix A[a][b] = sums[a + b].
     let mut l = [[0.0f64; N]; N];
     for a in 0..m {
@@ -213,6 +210,37 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
     }
     let coeffs: Vec<f64> = (0..m).map(|k| c[k] / scale.powi(k as i32)).collect();
     coeffs.iter().all(|c| c.is_finite()).then_some(Polynomial { x0, coeffs })
+}
+
+/// Coefficients of the largest polynomial [`fit_polynomial`] takes.
+const N: usize = MAX_DEGREE + 1;
+
+/// The weighted power sums `Σ w·tᵏ` (k < 2M − 1) and `Σ w·tᵏ·y` (k < M) of
+/// [`fit_polynomial`], with `t = (x − x0) / scale`; points of weight 0 or
+/// less are left out.
+fn power_sums<const M: usize>(
+    points: &[[f64; 2]],
+    weights: Option<&[f64]>,
+    x0: f64,
+    scale: f64,
+    sums: &mut [f64; 2 * N - 1],
+    rhs: &mut [f64; N],
+) {
+    for (i, p) in points.iter().enumerate() {
+        let w = weights.and_then(|w| w.get(i)).copied().unwrap_or(1.0);
+        if !(w > 0.0) {
+            continue;
+        }
+        let t = (p[0] - x0) / scale;
+        let mut tk = w;
+        for k in 0..(2 * M - 1).min(2 * N - 1) {
+            sums[k] += tk;
+            if k < M.min(N) {
+                rhs[k] += tk * p[1];
+            }
+            tk *= t;
+        }
+    }
 }
 
 /// Tukey biweight tuning constant (95 % efficiency under Gaussian noise).
@@ -297,9 +325,10 @@ pub fn fit_quadratic_step_robust(
         let mut atb = [0.0f64; 4];
         for (i, (r, wi)) in rows.iter().zip(weights.iter()).enumerate() {
             let f = [1.0, r[0], r[0] * r[0], if i >= split { 1.0 } else { 0.0 }];
+            // The lower triangle only: that is what `solve4` reads.
             for a in 0..4 {
                 atb[a] += wi * f[a] * r[1];
-                for b in 0..4 {
+                for b in 0..=a {
                     ata[a][b] += wi * f[a] * f[b];
                 }
             }
@@ -314,7 +343,42 @@ pub fn fit_quadratic_step_robust(
     beta.iter().all(|b| b.is_finite()).then_some((beta, scale))
 }
 
-/// Solves a symmetric positive-definite 4×4 system by Cholesky.
+/// Lower Cholesky factor of a symmetric positive-definite 3×3 matrix, with
+/// the reciprocals of its diagonal in place of the diagonal (for
+/// [`forward3`]); `None` when a pivot is not positive.
+pub(crate) fn cholesky3(a: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let mut l = [[0.0f64; 3]; 3];
+    let mut diag = [0.0f64; 3];
+    for i in 0..3 {
+        for j in 0..=i {
+            let mut v = a[i][j];
+            for k in 0..j {
+                v -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if !(v > 1e-12) {
+                    return None;
+                }
+                diag[i] = v.sqrt();
+                l[i][i] = 1.0 / diag[i];
+            } else {
+                l[i][j] = v / diag[j];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// Solves `L·z = b` for a factor from [`cholesky3`].
+pub(crate) fn forward3(l: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
+    let z0 = b[0] * l[0][0];
+    let z1 = (b[1] - l[1][0] * z0) * l[1][1];
+    let z2 = (b[2] - l[2][0] * z0 - l[2][1] * z1) * l[2][2];
+    [z0, z1, z2]
+}
+
+/// Solves a symmetric positive-definite 4×4 system by Cholesky; reads only
+/// the lower triangle of `a`.
 pub(crate) fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
     let mut l = [[0.0f64; 4]; 4];
     for i in 0..4 {
