@@ -19,7 +19,7 @@
 //! Contract: millimetres; `misalignment_mm` positive when the plate at larger
 //! `u` is higher (closer to the camera), as in FORMATS.md; `gap_mm` ≥ 0.
 
-use crate::fit::{Polynomial, fit_polynomial_robust, fit_quadratic_step_robust, solve4};
+use crate::fit::{Polynomial, cholesky3, fit_polynomial_robust, fit_quadratic_step_robust, forward3};
 use crate::image::{FULL_SCALE, GrayImage};
 use crate::section::{
     SectionPoint, StrayScratch, StripeGeometry, drop_outliers, project_to_section, stripe_direction, triangulate,
@@ -273,27 +273,34 @@ pub(crate) fn best_split(points: &[SectionPoint], m: &mut Vec<[f64; 9]>) -> Resu
         }
         m.push(acc);
     }
-    let total = acc;
-    // Cost of one wall (quadratic) plus a step after point i: the 4×4 normal
-    // equations come from the totals and the right part's sums of 1, x, x², y.
+    let t = acc;
+    let too_few = || FeatureError::not_found("butt joint", "too few stripe points on one side");
+    // Cost of one wall (quadratic) plus a step after point i. Its 4×4 normal
+    // equations [[G, r], [rᵀ, r₀]] share the wall block G (the totals of 1,
+    // x, …, x⁴) at every split; only r, the right part's sums of 1, x, x²,
+    // and its sum of y change. With G = L·Lᵀ factored once, z = L⁻¹·r and
+    // y = L⁻¹·(Σy, Σxy, Σx²y), the residual is
+    //   Σy² − y·y − (r_y − z·y)² / (r₀ − z·z),
+    // the last pivot of the 4×4 Cholesky, without factoring it per split.
+    let l = cholesky3([[t[0], t[1], t[2]], [t[1], t[2], t[3]], [t[2], t[3], t[4]]]).ok_or_else(too_few)?;
+    let y = forward3(&l, [t[5], t[6], t[7]]);
+    let wall_cost = t[8] - (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]);
     let mut best = (f64::INFINITY, None);
     for i in MIN_SPLIT_POINTS - 1..n.saturating_sub(MIN_SPLIT_POINTS) {
-        let Some(left) = m.get(i + 1).copied() else { continue };
-        let r = |k: usize| total[k] - left[k];
-        let a = [
-            [total[0], total[1], total[2], r(0)],
-            [total[1], total[2], total[3], r(1)],
-            [total[2], total[3], total[4], r(2)],
-            [r(0), r(1), r(2), r(0)],
-        ];
-        let b = [total[5], total[6], total[7], r(5)];
-        let Some(beta) = solve4(a, b) else { continue };
-        let cost = total[8] - beta.iter().zip(&b).map(|(x, y)| x * y).sum::<f64>();
+        let Some(left) = m.get(i + 1) else { continue };
+        let r = |k: usize| t[k] - left[k];
+        let z = forward3(&l, [r(0), r(1), r(2)]);
+        let pivot = r(0) - (z[0] * z[0] + z[1] * z[1] + z[2] * z[2]);
+        if !(pivot > 1e-12) {
+            continue;
+        }
+        let e = r(5) - (z[0] * y[0] + z[1] * y[1] + z[2] * y[2]);
+        let cost = wall_cost - e * e / pivot;
         if cost < best.0 {
             best = (cost, Some(i));
         }
     }
-    best.1.ok_or_else(|| FeatureError::not_found("butt joint", "too few stripe points on one side"))
+    best.1.ok_or_else(too_few)
 }
 
 /// Moves the split into the widest stripe gap within [`SNAP_COLUMNS`] of it:
@@ -426,4 +433,51 @@ fn plate(
     let degree = if span > 8.0 { 2 } else { 1 };
     fit_polynomial_robust(side, degree, w)
         .ok_or_else(|| FeatureError::not_found("plate", "the plate could not be fitted"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Vec3;
+    use nalgebra::{DMatrix, DVector};
+
+    /// Residual sum of squares of one quadratic wall plus a step after point
+    /// `split`, by an SVD least-squares solve of the design matrix: the
+    /// reference for `best_split`'s shared-factor shortcut.
+    fn reference_cost(points: &[SectionPoint], split: usize) -> f64 {
+        let n = points.len();
+        let s0 = points.iter().map(|q| q.s).sum::<f64>() / n as f64;
+        let a = DMatrix::from_fn(n, 4, |i, j| {
+            let x = points[i].s - s0;
+            [1.0, x, x * x, if i > split { 1.0 } else { 0.0 }][j]
+        });
+        let b = DVector::from_fn(n, |i, _| -points[i].z);
+        let beta = a.clone().svd(true, true).solve(&b, 1e-12).unwrap_or_else(|_| DVector::zeros(4));
+        (b - a * beta).norm_squared()
+    }
+
+    #[test]
+    fn best_split_is_the_least_squares_split() -> Result<()> {
+        // A curved wall, a step after point `at` and a deterministic ripple
+        // of up to 20 µm as noise; the least-squares split of the reference
+        // must be found, and for clear steps it is the true one.
+        for (at, step) in [(116usize, 0.4), (60, -0.25), (150, 0.05), (100, 0.0)] {
+            let points: Vec<SectionPoint> = (0..200)
+                .map(|i| {
+                    let s = i as f64 * 0.1 - 10.0;
+                    let noise = 0.02 * ((i as f64 * 12.9898).sin() * 43_758.545).fract();
+                    let z = 70.0 - (0.002 * s * s + 0.01 * s) - if i > at { step } else { 0.0 } + noise;
+                    SectionPoint { u: i as f64, v: 0.0, p: Vec3::zeros(), s, z }
+                })
+                .collect();
+            let split = best_split(&points, &mut Vec::new())?;
+            let reference = (MIN_SPLIT_POINTS - 1..points.len() - MIN_SPLIT_POINTS)
+                .min_by(|&a, &b| reference_cost(&points, a).total_cmp(&reference_cost(&points, b)));
+            assert_eq!(Some(split), reference, "step {step} after {at}");
+            if step != 0.0 {
+                assert_eq!(split, at, "step {step}");
+            }
+        }
+        Ok(())
+    }
 }
