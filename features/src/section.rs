@@ -152,18 +152,26 @@ pub fn despike(points: &mut Vec<SectionPoint>, scratch: &mut Vec<f64>) {
     });
 }
 
-/// A jump along `z` (mm) between consecutive stripe points that starts a new run.
-const RUN_JUMP_MM: f64 = 1.0;
+/// A jump along `z` (mm) between consecutive stripe points that starts a new
+/// run: more than a bead flank rises between two columns, or across a
+/// dropout of a few (a 45° flank across 5 missing columns of 0.1 mm: 0.5 mm).
+const RUN_JUMP_MM: f64 = 0.6;
 /// Runs of fewer points may be stray (fewer than a plate needs in the split search).
 const STRAY_MAX_POINTS: usize = 40;
 /// Points of the long runs on each side that a short run is compared with.
 const STRAY_CONTEXT_POINTS: usize = 30;
 /// Fewest context points on a side for its line to count.
 const STRAY_MIN_CONTEXT: usize = 5;
-/// A short run this far (mm) from its context's lines is stray...
+/// A short run this far (mm) from the level where its two sides' lines
+/// meet it, when they agree, is stray: the surface does not leave itself
+/// by 0.8 mm for a few millimetres and come back (a spatter streak or a
+/// reflection 1–1.5 mm over a bead's crest had been read as its crest).
+const STRAY_BRIDGE_MM: f64 = 0.8;
+/// With one side only (at the section's ends), or at a step, a short run
+/// this far (mm) from the side's line, or outside the two sides' levels, is stray.
 const STRAY_OFFSET_MM: f64 = 1.5;
-/// ...unless its two sides disagree by more than this (mm): then it sits at
-/// a step (the joint) and is kept if its level is between the two sides'.
+/// Two sides that disagree by more than this (mm) make a step (the joint):
+/// a short run between them is kept if its level is between the two sides'.
 const STRAY_SIDES_MM: f64 = 1.0;
 
 /// Buffers of [`drop_stray_runs`] and [`drop_outliers`].
@@ -192,9 +200,10 @@ pub fn drop_outliers(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) {
 /// [`crate::butt_joint`] onto themselves. The points are cut into runs where
 /// consecutive points jump by more than [`RUN_JUMP_MM`]; a run shorter than
 /// [`STRAY_MAX_POINTS`] is dropped when its median `z` is farther than
-/// [`STRAY_OFFSET_MM`] from the line through the nearest
+/// [`STRAY_BRIDGE_MM`] from the lines through the nearest
 /// [`STRAY_CONTEXT_POINTS`] points of long runs on each side, and those two
-/// sides agree within [`STRAY_SIDES_MM`] (one side suffices at the ends).
+/// sides agree within [`STRAY_SIDES_MM`] (one side suffices at the ends,
+/// with [`STRAY_OFFSET_MM`]).
 /// A short run between two plates at different heights is kept when its
 /// level lies between theirs (within [`STRAY_OFFSET_MM`]): it may be the
 /// joint's edge. Returns the number of points dropped.
@@ -246,7 +255,7 @@ pub fn drop_stray_runs(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) -> 
             *slot = (s.side.len() >= STRAY_MIN_CONTEXT).then(|| fit_line(&s.side)).flatten().map(|l| l.intercept);
         }
         let stray = match refs {
-            [Some(l), Some(r)] if (l - r).abs() <= STRAY_SIDES_MM => (level - 0.5 * (l + r)).abs() > STRAY_OFFSET_MM,
+            [Some(l), Some(r)] if (l - r).abs() <= STRAY_SIDES_MM => (level - 0.5 * (l + r)).abs() > STRAY_BRIDGE_MM,
             // At a step, a joint edge lies between the two plates' levels; a
             // run far outside both (a spatter streak beside the joint) is not one.
             [Some(l), Some(r)] => level < l.min(r) - STRAY_OFFSET_MM || level > l.max(r) + STRAY_OFFSET_MM,
@@ -340,6 +349,22 @@ mod tests {
         let mut pts: Vec<SectionPoint> =
             (0..300).map(|i| mk(i, wall(i) + if (100..110).contains(&i) { 3.0 } else { 0.0 })).collect();
         assert_eq!(drop_stray_runs(&mut pts, &mut st), 10);
+        // A streak of 20 points 0.9 mm over a sloped surface (a reflection
+        // over a bead's flank, whose crest it had become) goes; the slope,
+        // and a smooth 1.5 mm bump 6 mm wide, stay.
+        let bump = |i: usize| {
+            let x = (i as f64 - 220.0) / 30.0;
+            if x.abs() < 1.0 { -1.5 * (1.0 - x * x) } else { 0.0 }
+        };
+        let sloped = |i: usize| wall(i) - 0.03 * i as f64 + bump(i);
+        let mut pts: Vec<SectionPoint> =
+            (0..300).map(|i| mk(i, sloped(i) + if (100..120).contains(&i) { -0.9 } else { 0.0 })).collect();
+        assert_eq!(drop_stray_runs(&mut pts, &mut st), 20);
+        assert!(pts.iter().all(|q| (q.z - sloped(q.u as usize)).abs() < 1e-12));
+        // The bump's flanks across dropouts of 4 columns are not cut off.
+        let mut pts: Vec<SectionPoint> =
+            (0..300).filter(|i| !(195..199).contains(i) && !(241..245).contains(i)).map(|i| mk(i, sloped(i))).collect();
+        assert_eq!(drop_stray_runs(&mut pts, &mut st), 0);
     }
 
     #[test]
