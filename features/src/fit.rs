@@ -343,45 +343,11 @@ pub fn fit_quadratic_step_robust(
     beta.iter().all(|b| b.is_finite()).then_some((beta, scale))
 }
 
-/// Lower Cholesky factor of a symmetric positive-definite 3×3 matrix, with
-/// the reciprocals of its diagonal in place of the diagonal (for
-/// [`forward3`]); `None` when a pivot is not positive.
-pub(crate) fn cholesky3(a: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let mut l = [[0.0f64; 3]; 3];
-    let mut diag = [0.0f64; 3];
-    for i in 0..3 {
-        for j in 0..=i {
-            let mut v = a[i][j];
-            for k in 0..j {
-                v -= l[i][k] * l[j][k];
-            }
-            if i == j {
-                if !(v > 1e-12) {
-                    return None;
-                }
-                diag[i] = v.sqrt();
-                l[i][i] = 1.0 / diag[i];
-            } else {
-                l[i][j] = v / diag[j];
-            }
-        }
-    }
-    Some(l)
-}
-
-/// Solves `L·z = b` for a factor from [`cholesky3`].
-pub(crate) fn forward3(l: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
-    let z0 = b[0] * l[0][0];
-    let z1 = (b[1] - l[1][0] * z0) * l[1][1];
-    let z2 = (b[2] - l[2][0] * z0 - l[2][1] * z1) * l[2][2];
-    [z0, z1, z2]
-}
-
-/// Solves a symmetric positive-definite 4×4 system by Cholesky; reads only
-/// the lower triangle of `a`.
-pub(crate) fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
-    let mut l = [[0.0f64; 4]; 4];
-    for i in 0..4 {
+/// Lower Cholesky factor `L` (`A = L·Lᵀ`) of a symmetric positive-definite
+/// N×N matrix, from its lower triangle; `None` when a pivot is not above 1e-12.
+fn cholesky<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
+    let mut l = [[0.0f64; N]; N];
+    for i in 0..N {
         for j in 0..=i {
             let mut v = a[i][j];
             for k in 0..j {
@@ -397,6 +363,31 @@ pub(crate) fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
             }
         }
     }
+    Some(l)
+}
+
+/// [`cholesky`] of a 3×3 matrix with the reciprocals of its diagonal in
+/// place of the diagonal, for [`forward3`].
+pub(crate) fn cholesky3(a: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let mut l = cholesky(&a)?;
+    for (i, row) in l.iter_mut().enumerate() {
+        row[i] = 1.0 / row[i];
+    }
+    Some(l)
+}
+
+/// Solves `L·z = b` for a factor from [`cholesky3`].
+pub(crate) fn forward3(l: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
+    let z0 = b[0] * l[0][0];
+    let z1 = (b[1] - l[1][0] * z0) * l[1][1];
+    let z2 = (b[2] - l[2][0] * z0 - l[2][1] * z1) * l[2][2];
+    [z0, z1, z2]
+}
+
+/// Solves a symmetric positive-definite 4×4 system by Cholesky; reads only
+/// the lower triangle of `a`.
+pub(crate) fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
+    let l = cholesky(&a)?;
     let mut y = [0.0f64; 4];
     for i in 0..4 {
         let mut v = b[i];
