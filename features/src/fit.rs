@@ -159,8 +159,8 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
     }
     let x0 = swx / sw;
     let scale = points.iter().map(|p| (p[0] - x0).abs()).fold(0.0, f64::max).max(1e-12);
-    let mut sums = [0.0f64; 2 * N - 1];
-    let mut rhs = [0.0f64; N];
+    let mut sums = [0.0f64; 2 * MAX_COEFFS - 1];
+    let mut rhs = [0.0f64; MAX_COEFFS];
     // One accumulation loop per degree, so each is unrolled for its own
     // number of sums (the same operations in the same order as a loop over
     // a run-time degree).
@@ -171,11 +171,11 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
         4 => power_sums::<4>,
         5 => power_sums::<5>,
         6 => power_sums::<6>,
-        _ => power_sums::<N>,
+        _ => power_sums::<MAX_COEFFS>,
     };
     acc(points, weights, x0, scale, &mut sums, &mut rhs);
     // Cholesky of the m×m Hankel matrix A[a][b] = sums[a + b].
-    let mut l = [[0.0f64; N]; N];
+    let mut l = [[0.0f64; MAX_COEFFS]; MAX_COEFFS];
     for a in 0..m {
         for b in 0..=a {
             let mut v = sums[a + b];
@@ -192,7 +192,7 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
             }
         }
     }
-    let mut y = [0.0f64; N];
+    let mut y = [0.0f64; MAX_COEFFS];
     for a in 0..m {
         let mut v = rhs[a];
         for k in 0..a {
@@ -200,7 +200,7 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
         }
         y[a] = v / l[a][a];
     }
-    let mut c = [0.0f64; N];
+    let mut c = [0.0f64; MAX_COEFFS];
     for a in (0..m).rev() {
         let mut v = y[a];
         for k in a + 1..m {
@@ -213,7 +213,7 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
 }
 
 /// Coefficients of the largest polynomial [`fit_polynomial`] takes.
-const N: usize = MAX_DEGREE + 1;
+const MAX_COEFFS: usize = MAX_DEGREE + 1;
 
 /// The weighted power sums `Σ w·tᵏ` (k < 2M − 1) and `Σ w·tᵏ·y` (k < M) of
 /// [`fit_polynomial`], with `t = (x − x0) / scale`; points of weight 0 or
@@ -223,8 +223,8 @@ fn power_sums<const M: usize>(
     weights: Option<&[f64]>,
     x0: f64,
     scale: f64,
-    sums: &mut [f64; 2 * N - 1],
-    rhs: &mut [f64; N],
+    sums: &mut [f64; 2 * MAX_COEFFS - 1],
+    rhs: &mut [f64; MAX_COEFFS],
 ) {
     for (i, p) in points.iter().enumerate() {
         let w = weights.and_then(|w| w.get(i)).copied().unwrap_or(1.0);
@@ -233,9 +233,9 @@ fn power_sums<const M: usize>(
         }
         let t = (p[0] - x0) / scale;
         let mut tk = w;
-        for k in 0..(2 * M - 1).min(2 * N - 1) {
+        for k in 0..(2 * M - 1).min(2 * MAX_COEFFS - 1) {
             sums[k] += tk;
-            if k < M.min(N) {
+            if k < M.min(MAX_COEFFS) {
                 rhs[k] += tk * p[1];
             }
             tk *= t;

@@ -510,7 +510,7 @@ fn centroid(data: &[u16], w: usize, h: usize, u: usize, row: usize, half: usize)
         let hi = (c + half).min(h - 1);
         // The window's pixels, one column of the row-major image.
         let column = data.get(lo * w + u..)?;
-        let window = column.iter().step_by(w.max(1)).take(hi + 1 - lo.min(hi + 1));
+        let window = column.iter().step_by(w.max(1)).take((hi + 1).saturating_sub(lo));
         // A linear background between the window's ends: glare and
         // vignetting gradients do not pull the centre toward the bright side.
         let at = |v: usize| data.get(v * w + u).map_or(0.0, |&x| f32::from(x));
