@@ -68,8 +68,9 @@ const TOE_COARSE_STEP_MM: f64 = 0.1;
 const TOE_SCAN_RANGE_MM: f64 = 0.8;
 /// Base metal kept before a toe in its hinge fit (mm).
 const HINGE_BASE_MM: f64 = 1.5;
-/// The flank is fitted up to this fraction of the bead height.
-const HINGE_FLANK_FRACTION: f64 = 0.7;
+/// The flank is fitted up to this fraction of the crest's height above the
+/// toe's own base.
+const HINGE_FLANK_FRACTION: f64 = 0.8;
 /// A stripe gap wider than this (mm) next to a toe leaves the toe unmeasured.
 const MAX_TOE_GAP_MM: f64 = 1.0;
 /// The toe's gap check reaches this far onto the base metal (mm)...
@@ -329,7 +330,7 @@ fn robust(
     // Locate the bead; a bump narrower than any bead (a spatter streak or a
     // glare edge the stripe followed) is dropped and the search repeated.
     let mut attempt = 0;
-    let (sl0, sr0, hmax) = loop {
+    let (imax, sl0, sr0, hmax) = loop {
         fill_section(&s.points, &mut s.sh);
         let pts = &s.sh;
         // The wall only locates the bead: a subsample is plenty.
@@ -363,26 +364,45 @@ fn robust(
         let (il, ir) = (walk(-1), walk(1));
         let (sl0, sr0) = (pts.get(il).map_or(0.0, |q| q[0]), pts.get(ir).map_or(0.0, |q| q[0]));
         if sr0 - sl0 >= MIN_BEAD_WIDTH_MM || attempt >= MAX_NARROW_REJECTS {
-            break (sl0, sr0, hmax);
+            break (imax, sl0, sr0, hmax);
         }
         let (lo, hi) = (
             il.saturating_sub(NARROW_MARGIN_POINTS),
             (ir + NARROW_MARGIN_POINTS).min(s.points.len().saturating_sub(1)),
         );
         if lo > hi {
-            break (sl0, sr0, hmax);
+            break (imax, sl0, sr0, hmax);
         }
         s.points.drain(lo..=hi);
         attempt += 1;
     };
     let pts = &s.sh;
-    let width0 = (sr0 - sl0).max(0.5);
+    let base_ranges = |sl: f64, sr: f64| {
+        let margin = 0.25 * (sr - sl).max(0.5);
+        [[sl - margin - p.base_span_mm, sl - margin], [sr + margin, sr + margin + p.base_span_mm]]
+    };
     // The base metal on both sides, away from the bead (see [`base_metal`]).
-    let margin = 0.25 * width0;
-    let ranges = [[sl0 - margin - p.base_span_mm, sl0 - margin], [sr0 + margin, sr0 + margin + p.base_span_mm]];
-    let (base_l, base_r, noise_l, noise_r) = base_metal(pts, ranges, &mut s.side, &mut s.weights)?;
-    let tl = hinge_toe(pts, &base_l, sl0, hmax, 1.0, &mut s.side)?;
-    let tr = hinge_toe(pts, &base_r, sr0, hmax, -1.0, &mut s.side)?;
+    let (mut base_l, mut base_r, mut noise_l, mut noise_r) =
+        base_metal(pts, base_ranges(sl0, sr0), &mut s.side, &mut s.weights)?;
+    // The first guesses stood on one wall for the whole section; a step
+    // between the plates lifts one side above it and sinks the other, which
+    // moves both guesses. Above each side's own base they are walked again,
+    // and the bases refitted where a guess moved.
+    let (mut sl0, mut sr0) = (sl0, sr0);
+    let mut peaks = [hmax, hmax];
+    if let Some(((sl1, pl), (sr1, pr))) =
+        walk_both(pts, imax, [&base_l, &base_r], [&mut s.above, &mut s.weights, &mut s.smooth])
+    {
+        peaks = [pl, pr];
+        if ((sl1 - sl0).abs() > TOE_GUESS_MOVE_MM || (sr1 - sr0).abs() > TOE_GUESS_MOVE_MM)
+            && sr1 - sl1 >= MIN_BEAD_WIDTH_MM
+        {
+            (sl0, sr0) = (sl1, sr1);
+            (base_l, base_r, noise_l, noise_r) = base_metal(pts, base_ranges(sl0, sr0), &mut s.side, &mut s.weights)?;
+        }
+    }
+    let tl = hinge_toe(pts, &base_l, sl0, peaks[0], 1.0, &mut s.side)?;
+    let tr = hinge_toe(pts, &base_r, sr0, peaks[1], -1.0, &mut s.side)?;
     let toe_l = [tl, base_l.at(tl)];
     let toe_r = [tr, base_r.at(tr)];
     let (height, crest) = crest_height(
@@ -459,6 +479,58 @@ fn smoothed_peak(pts: &[[f64; 2]], ys: &[f64], spacing: &mut Vec<f64>, smooth: &
     let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(pts, spacing)).round() as usize).clamp(2, 30);
     moving_average(ys, half, smooth);
     smooth.iter().copied().enumerate().max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// A toe guess that moves less than this on the second walk keeps its bases (mm).
+const TOE_GUESS_MOVE_MM: f64 = 0.1;
+
+/// Both toes' guesses and crest heights of [`walk_above`].
+fn walk_both(
+    pts: &[[f64; 2]],
+    imax: usize,
+    bases: [&Polynomial; 2],
+    bufs: [&mut Vec<f64>; 3],
+) -> Option<((f64, f64), (f64, f64))> {
+    let [a, b, c] = bufs;
+    let l = walk_above(pts, imax, bases[0], -1, a, b, c)?;
+    let r = walk_above(pts, imax, bases[1], 1, a, b, c)?;
+    Some((l, r))
+}
+
+/// One toe's guess, walked from the crest at `imax` (toward smaller `s` for
+/// `sign` −1, larger for +1) down to [`TOE_GUESS_FRACTION`] of the crest's
+/// smoothed height above this side's base, and that height.
+fn walk_above(
+    pts: &[[f64; 2]],
+    imax: usize,
+    base: &Polynomial,
+    sign: isize,
+    above: &mut Vec<f64>,
+    spacing: &mut Vec<f64>,
+    smooth: &mut Vec<f64>,
+) -> Option<(f64, f64)> {
+    above.clear();
+    above.extend(pts.iter().map(|q| q[1] - base.at(q[0])));
+    let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(pts, spacing)).round() as usize).clamp(2, 30);
+    moving_average(above, half, smooth);
+    let peak = *smooth.get(imax)?;
+    if !(peak > 0.0) {
+        return None;
+    }
+    let level = TOE_GUESS_FRACTION * peak;
+    // The last point above the level, as the first walk takes it.
+    let i = if sign < 0 {
+        smooth.get(..imax)?.iter().rposition(|&x| x <= level).map_or(0, |i| i + 1)
+    } else {
+        smooth
+            .get(imax..)?
+            .iter()
+            .position(|&x| x <= level)
+            .map_or(smooth.len(), |i| imax + i)
+            .saturating_sub(1)
+            .max(imax)
+    };
+    Some((pts.get(i)?[0], peak))
 }
 
 /// A downward quadratic through at least [`CREST_MIN_POINTS`] points, and its vertex.
@@ -850,6 +922,38 @@ mod tests {
         assert_eq!(nl, nr);
         assert_eq!(l.coeffs.len(), 3);
         Ok(())
+    }
+
+    #[test]
+    fn toe_guesses_stand_on_each_sides_base() {
+        // A 0.5 mm bead from 20 to 28 mm (a parabolic cap), the right plate
+        // 0.4 mm higher with the step ramped under the bead; crest at 24 mm.
+        let level = |x: f64| 0.4 * ((x - 20.0) / 8.0).clamp(0.0, 1.0);
+        let pts: Vec<[f64; 2]> = (0..480)
+            .map(|i| {
+                let x = i as f64 * 0.1;
+                let xi = (x - 24.0) / 4.0;
+                [x, level(x) + 0.5 * (1.0 - xi * xi).max(0.0)]
+            })
+            .collect();
+        let imax = 240;
+        let line = |c: f64| Polynomial { x0: 0.0, coeffs: vec![c, 0.0] };
+        let mut bufs = (Vec::new(), Vec::new(), Vec::new());
+        let mut walk =
+            |base: &Polynomial, sign: isize| walk_above(&pts, imax, base, sign, &mut bufs.0, &mut bufs.1, &mut bufs.2);
+        // Above each plate's own level both guesses fall just inside the
+        // bead, near its toes ...
+        let (l, pl) = walk(&line(0.0), -1).unwrap_or_default();
+        let (r, pr) = walk(&line(0.4), 1).unwrap_or_default();
+        assert!(l > 20.0 && l < 21.0, "left guess {l}");
+        assert!(r < 28.0 && r > 27.0, "right guess {r}");
+        assert!((pl - 0.7).abs() < 0.02 && (pr - 0.3).abs() < 0.02, "crest heights {pl} {pr}");
+        // ... while one wall through both plates (0.2 mm) sends the right
+        // walk onto the higher plate and the left one up the flank.
+        let (lw, _) = walk(&line(0.2), -1).unwrap_or_default();
+        let (rw, _) = walk(&line(0.2), 1).unwrap_or_default();
+        assert!(rw > 40.0, "right guess on one wall {rw}");
+        assert!(lw > l + 0.3, "left guess on one wall {lw}, on its base {l}");
     }
 
     #[test]
