@@ -89,6 +89,18 @@ const CREST_MIN_FRACTION: f64 = 0.18;
 const CREST_MAX_FRACTION: f64 = 0.3;
 /// Growth of the crest window with the noise-to-height ratio.
 const CREST_NOISE_GAIN: f64 = 2.0;
+/// Degrees of the cap's polynomial factor tried by [`cap_height`].
+const CAP_DEGREES: std::ops::RangeInclusive<usize> = 2..=4;
+/// Points nearer a toe than this chord factor (≈ 2 % of the width) are left
+/// out of [`cap_height`]'s fit: their transformed values divide by ~0.
+const CAP_MIN_FACTOR: f64 = 0.02;
+/// Stripe columns per independent sample in [`cap_height`]'s BIC: speckle
+/// moves the centre in runs of neighbouring columns.
+const CAP_COLUMNS_PER_SAMPLE: f64 = 2.0;
+/// Fewest points for [`cap_height`].
+const CAP_MIN_POINTS: usize = 12;
+/// Positions along the chord at which the cap's maximum is sought.
+const CAP_GRID: usize = 400;
 /// First toe guesses are where the bead falls below this fraction of its peak.
 const TOE_GUESS_FRACTION: f64 = 0.3;
 
@@ -749,11 +761,13 @@ fn hinge_sse(buf: &[[f64; 2]], t: f64) -> f64 {
     base + (ee - b1 * r1 - b2 * r2).max(0.0)
 }
 
-/// Height above the toe line and the crest point: a quadratic fitted over a
-/// window of the chord centred on the smoothed peak. The window is chosen by
-/// position, not by height, so noise cannot select itself into the fit; it
-/// widens with the noise-to-height ratio (more averaging), from
-/// [`CREST_MIN_FRACTION`] to [`CREST_MAX_FRACTION`] of the width.
+/// Height above the toe line and the crest point: the maximum of a cap
+/// through both toes fitted over the whole chord ([`cap_height`]), or where
+/// that fit fails, a quadratic fitted over a window of the chord centred on
+/// the smoothed peak. The window is chosen by position, not by height, so
+/// noise cannot select itself into the fit; it widens with the
+/// noise-to-height ratio (more averaging), from [`CREST_MIN_FRACTION`] to
+/// [`CREST_MAX_FRACTION`] of the width.
 fn crest_height(
     pts: &[[f64; 2]],
     tl: [f64; 2],
@@ -799,8 +813,53 @@ fn crest_height(
         let x = x.clamp(at_peak - window, at_peak + window);
         (f.at(x), x)
     });
+    let (height, along) = cap_height(buf, len, top, tmp).unwrap_or((height, along));
     let crest = [tl[0] + dx / len * along - dy / len * height, tl[1] + dy / len * along + dx / len * height];
     Ok((height, crest))
+}
+
+/// The cap through both toes: `dist = g·q(t)` over the whole chord, with
+/// `g = a(len − a)/len²` zero at the toes, `t = a/len − ½` and `q` a
+/// polynomial whose degree (of [`CAP_DEGREES`]) the Bayesian information
+/// criterion picks; its maximum (height) and where it is along the chord.
+/// It averages every column of the bead where the crest window averages a
+/// third to a half of them, and the criterion gives flat-topped, pointed or
+/// skewed caps the terms they need and no more. `points` are `[a, dist]`;
+/// `rows` and `w` are scratch. `None` when too few points or no fit.
+fn cap_height(points: &[[f64; 2]], len: f64, rows: &mut Vec<[f64; 2]>, w: &mut Vec<f64>) -> Option<(f64, f64)> {
+    let factor = |a: f64| a * (len - a) / (len * len);
+    // Least squares of dist − g·q is least squares of dist/g − q weighted by g².
+    rows.clear();
+    w.clear();
+    for q in points {
+        let g = factor(q[0]);
+        if g > CAP_MIN_FACTOR {
+            rows.push([q[0] / len - 0.5, q[1] / g]);
+            w.push(g * g);
+        }
+    }
+    if rows.len() < CAP_MIN_POINTS {
+        return None;
+    }
+    let n = rows.len() as f64;
+    let samples = n / CAP_COLUMNS_PER_SAMPLE;
+    let mut best: Option<(f64, Polynomial)> = None;
+    for degree in CAP_DEGREES {
+        let Some(f) = fit_polynomial(rows, Some(w), degree) else { continue };
+        let rss: f64 = rows.iter().zip(w.iter()).map(|(q, wi)| wi * (q[1] - f.at(q[0])).powi(2)).sum();
+        let bic = samples * (rss / n).max(1e-18).ln() + (degree + 1) as f64 * samples.ln();
+        if best.as_ref().is_none_or(|b| bic < b.0) {
+            best = Some((bic, f));
+        }
+    }
+    let (_, q) = best?;
+    let (height, along) = (1..CAP_GRID)
+        .map(|k| {
+            let a = len * k as f64 / CAP_GRID as f64;
+            (factor(a) * q.at(a / len - 0.5), a)
+        })
+        .max_by(|x, y| x.0.total_cmp(&y.0))?;
+    (height > 0.0 && height.is_finite()).then_some((height, along))
 }
 
 fn derivative(img: &GrayImage, geo: &StripeGeometry, p: &BeadParams, s: &mut BeadScratch) -> Result<BeadMeasurement> {
@@ -954,6 +1013,28 @@ mod tests {
         let (rw, _) = walk(&line(0.2), 1).unwrap_or_default();
         assert!(rw > 40.0, "right guess on one wall {rw}");
         assert!(lw > l + 0.3, "left guess on one wall {lw}, on its base {l}");
+    }
+
+    #[test]
+    fn cap_height_is_the_maximum_of_a_cap_through_the_toes() {
+        // A skewed cap over an 8 mm chord: g·(2.4 + 0.6·t − 0.9·t³), its
+        // maximum found by brute force on a 1 µm grid.
+        let len = 8.0;
+        let cap = |a: f64| {
+            let t = a / len - 0.5;
+            a * (len - a) / (len * len) * (2.4 + 0.6 * t - 0.9 * t * t * t)
+        };
+        let pts: Vec<[f64; 2]> = (1..80).map(|i| i as f64 * 0.1).map(|a| [a, cap(a)]).collect();
+        let (want, at) = (1..8000)
+            .map(|k| (cap(k as f64 * 1e-3), k as f64 * 1e-3))
+            .fold((0.0, 0.0), |b, x| if x.0 > b.0 { x } else { b });
+        let got = cap_height(&pts, len, &mut Vec::new(), &mut Vec::new());
+        assert!(
+            got.is_some_and(|(h, a)| (h - want).abs() < 1e-5 && (a - at).abs() < 0.03),
+            "{got:?} vs {want} at {at}"
+        );
+        // Too few points: no cap.
+        assert!(cap_height(&pts[30..40], len, &mut Vec::new(), &mut Vec::new()).is_none());
     }
 
     #[test]
