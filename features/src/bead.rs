@@ -97,6 +97,9 @@ const CAP_MIN_FACTOR: f64 = 0.02;
 /// Stripe columns per independent sample in [`cap_height`]'s BIC: speckle
 /// moves the centre in runs of neighbouring columns.
 const CAP_COLUMNS_PER_SAMPLE: f64 = 2.0;
+/// [`cap_height`] replaces the crest window where the base metal's noise is
+/// at least this fraction of the crest's height.
+const CAP_MIN_NOISE_RATIO: f64 = 0.03;
 /// Fewest points for [`cap_height`].
 const CAP_MIN_POINTS: usize = 12;
 /// Positions along the chord at which the cap's maximum is sought.
@@ -761,13 +764,14 @@ fn hinge_sse(buf: &[[f64; 2]], t: f64) -> f64 {
     base + (ee - b1 * r1 - b2 * r2).max(0.0)
 }
 
-/// Height above the toe line and the crest point: the maximum of a cap
-/// through both toes fitted over the whole chord ([`cap_height`]), or where
-/// that fit fails, a quadratic fitted over a window of the chord centred on
-/// the smoothed peak. The window is chosen by position, not by height, so
-/// noise cannot select itself into the fit; it widens with the
-/// noise-to-height ratio (more averaging), from [`CREST_MIN_FRACTION`] to
-/// [`CREST_MAX_FRACTION`] of the width.
+/// Height above the toe line and the crest point: a quadratic fitted over a
+/// window of the chord centred on the smoothed peak. The window is chosen by
+/// position, not by height, so noise cannot select itself into the fit; it
+/// widens with the noise-to-height ratio (more averaging), from
+/// [`CREST_MIN_FRACTION`] to [`CREST_MAX_FRACTION`] of the width. Where the
+/// noise is at least [`CAP_MIN_NOISE_RATIO`] of the height, the maximum of a
+/// cap through both toes fitted over the whole chord ([`cap_height`]) is
+/// taken instead, when that fit succeeds.
 fn crest_height(
     pts: &[[f64; 2]],
     tl: [f64; 2],
@@ -809,11 +813,18 @@ fn crest_height(
     let window = frac * len;
     top.clear();
     top.extend(buf.iter().copied().filter(|q| (q[0] - at_peak).abs() <= window));
-    let (height, along) = crest_fit(top).map_or((peak, at_peak), |(f, x)| {
+    let (mut height, mut along) = crest_fit(top).map_or((peak, at_peak), |(f, x)| {
         let x = x.clamp(at_peak - window, at_peak + window);
         (f.at(x), x)
     });
-    let (height, along) = cap_height(buf, len, top, tmp).unwrap_or((height, along));
+    // The cap averages the whole chord but, being one model for all of it,
+    // reads a little of the bead's shape into the height: it pays only where
+    // the noise is a sizeable part of the height.
+    if noise / peak.max(1e-6) >= CAP_MIN_NOISE_RATIO
+        && let Some(cap) = cap_height(buf, len, top, tmp)
+    {
+        (height, along) = cap;
+    }
     let crest = [tl[0] + dx / len * along - dy / len * height, tl[1] + dy / len * along + dx / len * height];
     Ok((height, crest))
 }
