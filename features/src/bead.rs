@@ -12,13 +12,17 @@
 //!   edges. The three feature points are triangulated.
 //! - [`BeadMethod::Robust`], weldsight's default: the sub-pixel ridge stripe
 //!   ([`crate::stripe::centre`]); a robust (Tukey) quadratic through the whole
-//!   section finds the bead as the region standing above the wall; each side's
-//!   base metal gets its own robust quadratic (a stepped or curved wall is
-//!   fine); each toe is a hinge fit — zero above the base before the toe, a
-//!   quadratic flank after it, the toe position scanned at 0.02 mm and refined
-//!   by a parabola through the residuals; the crest is the vertex of a
-//!   quadratic through the top of the bead, so one noisy point cannot set the
-//!   height.
+//!   section finds the bead as the region standing above the wall, and first
+//!   toe guesses where it falls to 30 % of its peak; the base metal is one
+//!   robust wall under the bead with a step between the plates (or a robust
+//!   polynomial per side where the plates meet at an angle); the guesses are
+//!   walked again above each side's own base, so a step does not move them;
+//!   each toe is a hinge fit — zero above the base before the toe, a
+//!   quadratic flank after it, the toe position scanned at 0.01 mm and
+//!   refined by a parabola through the residuals; the height is the vertex
+//!   of a quadratic through the top of the bead, or where the noise is a
+//!   sizeable part of the height, the maximum of a cap through both toes
+//!   fitted over the whole chord, so one noisy point cannot set it.
 //!
 //! Contract: millimetres; `toes_px` and `crest_px` are `[u, v]` image points;
 //! a section without a bead above the base metal is a `NotFound` error.
