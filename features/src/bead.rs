@@ -110,6 +110,8 @@ const CAP_MIN_POINTS: usize = 12;
 const CAP_GRID: usize = 400;
 /// First toe guesses are where the bead falls below this fraction of its peak.
 const TOE_GUESS_FRACTION: f64 = 0.3;
+/// A toe guess that moves less than this on the second walk keeps its bases (mm).
+const TOE_GUESS_MOVE_MM: f64 = 0.1;
 
 /// Which bead method runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -492,16 +494,17 @@ fn median_spacing(pts: &[[f64; 2]], d: &mut Vec<f64>) -> f64 {
     d.get(mid).copied().unwrap_or(0.1).max(1e-3)
 }
 
+/// Half-width, in points, of the moving average over [`BEAD_SMOOTHING_MM`].
+fn smoothing_half(pts: &[[f64; 2]], spacing: &mut Vec<f64>) -> usize {
+    ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(pts, spacing)).round() as usize).clamp(2, 30)
+}
+
 /// The maximum of `ys` smoothed over [`BEAD_SMOOTHING_MM`] along the points'
 /// first coordinate: its index and value; the smoothed values end in `smooth`.
 fn smoothed_peak(pts: &[[f64; 2]], ys: &[f64], spacing: &mut Vec<f64>, smooth: &mut Vec<f64>) -> Option<(usize, f64)> {
-    let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(pts, spacing)).round() as usize).clamp(2, 30);
-    moving_average(ys, half, smooth);
+    moving_average(ys, smoothing_half(pts, spacing), smooth);
     smooth.iter().copied().enumerate().max_by(|a, b| a.1.total_cmp(&b.1))
 }
-
-/// A toe guess that moves less than this on the second walk keeps its bases (mm).
-const TOE_GUESS_MOVE_MM: f64 = 0.1;
 
 /// Both toes' guesses and crest heights of [`walk_above`].
 fn walk_both(
@@ -510,34 +513,36 @@ fn walk_both(
     bases: [&Polynomial; 2],
     bufs: [&mut Vec<f64>; 3],
 ) -> Option<((f64, f64), (f64, f64))> {
-    let [a, b, c] = bufs;
-    let l = walk_above(pts, imax, bases[0], -1, a, b, c)?;
-    let r = walk_above(pts, imax, bases[1], 1, a, b, c)?;
+    let [above, spacing, smooth] = bufs;
+    let half = smoothing_half(pts, spacing);
+    let l = walk_above(pts, imax, bases[0], -1, half, above, smooth)?;
+    let r = walk_above(pts, imax, bases[1], 1, half, above, smooth)?;
     Some((l, r))
 }
 
 /// One toe's guess, walked from the crest at `imax` (toward smaller `s` for
 /// `sign` −1, larger for +1) down to [`TOE_GUESS_FRACTION`] of the crest's
-/// smoothed height above this side's base, and that height.
+/// height above this side's base, smoothed over `half` points each way, and
+/// that height.
 fn walk_above(
     pts: &[[f64; 2]],
     imax: usize,
     base: &Polynomial,
     sign: isize,
+    half: usize,
     above: &mut Vec<f64>,
-    spacing: &mut Vec<f64>,
     smooth: &mut Vec<f64>,
 ) -> Option<(f64, f64)> {
     above.clear();
     above.extend(pts.iter().map(|q| q[1] - base.at(q[0])));
-    let half = ((BEAD_SMOOTHING_MM / 2.0 / median_spacing(pts, spacing)).round() as usize).clamp(2, 30);
     moving_average(above, half, smooth);
     let peak = *smooth.get(imax)?;
     if !(peak > 0.0) {
         return None;
     }
     let level = TOE_GUESS_FRACTION * peak;
-    // The last point above the level, as the first walk takes it.
+    // The last point above the level (the first walk in `robust` stops one
+    // point further, on the first at or below it).
     let i = if sign < 0 {
         smooth.get(..imax)?.iter().rposition(|&x| x <= level).map_or(0, |i| i + 1)
     } else {
@@ -803,6 +808,17 @@ fn crest_height(
     dist.extend(buf.iter().map(|q| q[1]));
     let (ipk, peak) = smoothed_peak(buf, dist, tmp, smooth)
         .ok_or_else(|| FeatureError::not_found("weld bead", "no bead points between the toes"))?;
+    let crest_at = |height: f64, along: f64| {
+        [tl[0] + dx / len * along - dy / len * height, tl[1] + dy / len * along + dx / len * height]
+    };
+    // The cap averages the whole chord but, being one model for all of it,
+    // reads a little of the bead's shape into the height: it pays only where
+    // the noise is a sizeable part of the height.
+    if noise / peak.max(1e-6) >= CAP_MIN_NOISE_RATIO
+        && let Some((height, along)) = cap_height(buf, len, top, tmp)
+    {
+        return Ok((height, crest_at(height, along)));
+    }
     // Where the crest is: the vertex of a quadratic over the middle of the
     // chord, which noise moves far less than it moves the highest point.
     let smoothed_peak = buf.get(ipk).map_or(len / 2.0, |q| q[0]);
@@ -817,20 +833,11 @@ fn crest_height(
     let window = frac * len;
     top.clear();
     top.extend(buf.iter().copied().filter(|q| (q[0] - at_peak).abs() <= window));
-    let (mut height, mut along) = crest_fit(top).map_or((peak, at_peak), |(f, x)| {
+    let (height, along) = crest_fit(top).map_or((peak, at_peak), |(f, x)| {
         let x = x.clamp(at_peak - window, at_peak + window);
         (f.at(x), x)
     });
-    // The cap averages the whole chord but, being one model for all of it,
-    // reads a little of the bead's shape into the height: it pays only where
-    // the noise is a sizeable part of the height.
-    if noise / peak.max(1e-6) >= CAP_MIN_NOISE_RATIO
-        && let Some(cap) = cap_height(buf, len, top, tmp)
-    {
-        (height, along) = cap;
-    }
-    let crest = [tl[0] + dx / len * along - dy / len * height, tl[1] + dy / len * along + dx / len * height];
-    Ok((height, crest))
+    Ok((height, crest_at(height, along)))
 }
 
 /// The cap through both toes: `dist = g·q(t)` over the whole chord, with
@@ -1013,8 +1020,9 @@ mod tests {
         let imax = 240;
         let line = |c: f64| Polynomial { x0: 0.0, coeffs: vec![c, 0.0] };
         let mut bufs = (Vec::new(), Vec::new(), Vec::new());
+        let half = smoothing_half(&pts, &mut bufs.1);
         let mut walk =
-            |base: &Polynomial, sign: isize| walk_above(&pts, imax, base, sign, &mut bufs.0, &mut bufs.1, &mut bufs.2);
+            |base: &Polynomial, sign: isize| walk_above(&pts, imax, base, sign, half, &mut bufs.0, &mut bufs.2);
         // Above each plate's own level both guesses fall just inside the
         // bead, near its toes ...
         let (l, pl) = walk(&line(0.0), -1).unwrap_or_default();
