@@ -22,7 +22,8 @@
 //!   refined by a parabola through the residuals; the height is the vertex
 //!   of a quadratic through the top of the bead, or where the noise is a
 //!   sizeable part of the height, the maximum of a cap through both toes
-//!   fitted over the whole chord, so one noisy point cannot set it.
+//!   fitted over the whole chord (the maxima of degrees 2–4 averaged with
+//!   their BIC weights), so one noisy point cannot set it.
 //!
 //! Contract: millimetres; `toes_px` and `crest_px` are `[u, v]` image points;
 //! a section without a bead above the base metal is a `NotFound` error.
@@ -95,12 +96,15 @@ const CREST_MAX_FRACTION: f64 = 0.3;
 const CREST_NOISE_GAIN: f64 = 2.0;
 /// Degrees of the cap's polynomial factor tried by [`cap_height`].
 const CAP_DEGREES: std::ops::RangeInclusive<usize> = 2..=4;
+/// How many degrees [`CAP_DEGREES`] holds.
+const CAP_DEGREE_COUNT: usize = 3;
 /// Points nearer a toe than this chord factor (≈ 2 % of the width) are left
 /// out of [`cap_height`]'s fit: their transformed values divide by ~0.
 const CAP_MIN_FACTOR: f64 = 0.02;
 /// Stripe columns per independent sample in [`cap_height`]'s BIC: speckle
-/// moves the centre in runs of neighbouring columns.
-const CAP_COLUMNS_PER_SAMPLE: f64 = 2.0;
+/// moves the centre in runs of neighbouring columns, correlated over about
+/// four of them (README, what bounds the shift-1 height).
+const CAP_COLUMNS_PER_SAMPLE: f64 = 4.0;
 /// [`cap_height`] replaces the crest window where the base metal's noise is
 /// at least this fraction of the crest's height.
 const CAP_MIN_NOISE_RATIO: f64 = 0.03;
@@ -842,11 +846,14 @@ fn crest_height(
 
 /// The cap through both toes: `dist = g·q(t)` over the whole chord, with
 /// `g = a(len − a)/len²` zero at the toes, `t = a/len − ½` and `q` a
-/// polynomial whose degree (of [`CAP_DEGREES`]) the Bayesian information
-/// criterion picks; its maximum (height) and where it is along the chord.
-/// It averages every column of the bead where the crest window averages a
-/// third to a half of them, and the criterion gives flat-topped, pointed or
-/// skewed caps the terms they need and no more. `points` are `[a, dist]`;
+/// polynomial of each degree of [`CAP_DEGREES`]; the height and where it is
+/// along the chord are the fits' maxima averaged with the weights
+/// exp(−ΔBIC/2) of their Bayesian information criteria (Bayesian model
+/// averaging). It averages every column of the bead where the crest window
+/// averages a third to a half of them, and the criterion gives flat-topped,
+/// pointed or skewed caps the terms they need and no more; averaging rather
+/// than picking one degree keeps a near tie from flipping the height
+/// between two fits. `points` are `[a, dist]`;
 /// `rows` and `w` are scratch. `None` when too few points or no fit.
 fn cap_height(points: &[[f64; 2]], len: f64, rows: &mut Vec<[f64; 2]>, w: &mut Vec<f64>) -> Option<(f64, f64)> {
     let factor = |a: f64| a * (len - a) / (len * len);
@@ -865,22 +872,36 @@ fn cap_height(points: &[[f64; 2]], len: f64, rows: &mut Vec<[f64; 2]>, w: &mut V
     }
     let n = rows.len() as f64;
     let samples = n / CAP_COLUMNS_PER_SAMPLE;
-    let mut best: Option<(f64, Polynomial)> = None;
-    for degree in CAP_DEGREES {
+    // Per degree: BIC, the cap's maximum and where it is.
+    let mut fits = [(f64::INFINITY, 0.0, 0.0); CAP_DEGREE_COUNT];
+    for (slot, degree) in fits.iter_mut().zip(CAP_DEGREES) {
         let Some(f) = fit_polynomial(rows, Some(w), degree) else { continue };
         let rss: f64 = rows.iter().zip(w.iter()).map(|(q, wi)| wi * (q[1] - f.at(q[0])).powi(2)).sum();
         let bic = samples * (rss / n).max(1e-18).ln() + (degree + 1) as f64 * samples.ln();
-        if best.as_ref().is_none_or(|b| bic < b.0) {
-            best = Some((bic, f));
+        let top = (1..CAP_GRID)
+            .map(|k| {
+                let a = len * k as f64 / CAP_GRID as f64;
+                (factor(a) * f.at(a / len - 0.5), a)
+            })
+            .max_by(|x, y| x.0.total_cmp(&y.0));
+        if let Some((h, a)) = top.filter(|t| t.0.is_finite() && bic.is_finite()) {
+            *slot = (bic, h, a);
         }
     }
-    let (_, q) = best?;
-    let (height, along) = (1..CAP_GRID)
-        .map(|k| {
-            let a = len * k as f64 / CAP_GRID as f64;
-            (factor(a) * q.at(a / len - 0.5), a)
-        })
-        .max_by(|x, y| x.0.total_cmp(&y.0))?;
+    // The degrees' maxima averaged with weights exp(−ΔBIC/2): near a tie
+    // between two degrees the height does not jump from one to the other.
+    let best = fits.iter().map(|f| f.0).fold(f64::INFINITY, f64::min);
+    if !best.is_finite() {
+        return None;
+    }
+    let (mut sw, mut sh, mut sa) = (0.0, 0.0, 0.0);
+    for &(bic, h, a) in fits.iter().filter(|f| f.0.is_finite()) {
+        let weight = (-(bic - best) / 2.0).exp();
+        sw += weight;
+        sh += weight * h;
+        sa += weight * a;
+    }
+    let (height, along) = (sh / sw, sa / sw);
     (height > 0.0 && height.is_finite()).then_some((height, along))
 }
 
