@@ -633,8 +633,8 @@ fn shared_base(
         return None;
     }
     let (beta, scale) = fit_quadratic_step_robust(rows, split, SHARED_BASE_ITERATIONS, w)?;
-    let left = Polynomial { x0, coeffs: vec![beta[0], beta[1], beta[2]] };
-    let right = Polynomial { x0, coeffs: vec![beta[0] + beta[3], beta[1], beta[2]] };
+    let left = Polynomial::from_array(x0, [beta[0], beta[1], beta[2]]);
+    let right = Polynomial::from_array(x0, [beta[0] + beta[3], beta[1], beta[2]]);
     Some((left, right, scale))
 }
 
@@ -1022,7 +1022,7 @@ mod tests {
         // Without the angle the shared wall is kept.
         let (l, _, nl, nr) = base_metal(&stepped_wall(0.0), ranges, &mut Vec::new(), &mut Vec::new())?;
         assert_eq!(nl, nr);
-        assert_eq!(l.coeffs.len(), 3);
+        assert_eq!(l.coeffs().len(), 3);
         Ok(())
     }
 
@@ -1039,7 +1039,7 @@ mod tests {
             })
             .collect();
         let imax = 240;
-        let line = |c: f64| Polynomial { x0: 0.0, coeffs: vec![c, 0.0] };
+        let line = |c: f64| Polynomial::from_array(0.0, [c, 0.0]);
         let mut bufs = (Vec::new(), Vec::new(), Vec::new());
         let half = smoothing_half(&pts, &mut bufs.1);
         let mut walk =
@@ -1092,7 +1092,7 @@ mod tests {
                 [x, if d > 0.0 { 0.6 * d - 0.05 * d * d } else { 0.0 }]
             })
             .collect();
-        let base = Polynomial { x0: 0.0, coeffs: vec![0.0, 0.0] };
+        let base = Polynomial::from_array(0.0, [0.0, 0.0]);
         let t = hinge_toe(&pts, &base, 3.0, 2.0, 1.0, &mut Vec::new());
         assert!(matches!(&t, Err(FeatureError::NotFound { what: "weld toe", .. })), "{t:?}");
     }
@@ -1107,7 +1107,7 @@ mod tests {
                 [x, if d > 0.0 { 0.6 * d - 0.05 * d * d } else { 0.0 }]
             })
             .collect();
-        let base = Polynomial { x0: 0.0, coeffs: vec![0.0, 0.0] };
+        let base = Polynomial::from_array(0.0, [0.0, 0.0]);
         let t = hinge_toe(&pts, &base, 3.0, 2.0, 1.0, &mut Vec::new());
         assert!(t.is_ok_and(|t| (t - 3.37).abs() < 2e-3));
     }

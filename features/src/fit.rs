@@ -100,25 +100,47 @@ pub fn fit_line_total(points: &[[f64; 2]]) -> Option<NormalLine> {
 }
 
 /// A polynomial `y = Σ c_k (x - x0)^k`, centred at `x0` for conditioning.
-#[derive(Debug, Clone, PartialEq)]
+/// Its coefficients live inline (at most [`MAX_DEGREE`]` + 1`), so fitting
+/// one on a per-frame path allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Polynomial {
     /// Centre of the expansion.
     pub x0: f64,
-    /// Coefficients, constant term first.
-    pub coeffs: Vec<f64>,
+    /// Coefficients, constant term first; zero beyond `len`.
+    c: [f64; MAX_COEFFS],
+    /// Number of coefficients (degree + 1).
+    len: usize,
 }
 
 impl Polynomial {
+    /// The polynomial with coefficients `coeffs`, constant term first; at
+    /// most [`MAX_DEGREE`]` + 1` of them (checked when compiling).
+    pub const fn from_array<const N: usize>(x0: f64, coeffs: [f64; N]) -> Self {
+        const { assert!(N <= MAX_COEFFS, "a polynomial has at most MAX_DEGREE + 1 coefficients") };
+        let mut c = [0.0; MAX_COEFFS];
+        let mut k = 0;
+        while k < N {
+            c[k] = coeffs[k];
+            k += 1;
+        }
+        Self { x0, c, len: N }
+    }
+
+    /// Coefficients, constant term first.
+    pub fn coeffs(&self) -> &[f64] {
+        self.c.get(..self.len).unwrap_or(&self.c)
+    }
+
     /// Value at `x`.
     pub fn at(&self, x: f64) -> f64 {
         let t = x - self.x0;
-        self.coeffs.iter().rev().fold(0.0, |acc, &c| acc * t + c)
+        self.coeffs().iter().rev().fold(0.0, |acc, &c| acc * t + c)
     }
 
     /// The vertex `x` of a quadratic that opens downward (`None` for other
     /// degrees or an upward or flat parabola).
     pub fn concave_vertex(&self) -> Option<f64> {
-        match self.coeffs.as_slice() {
+        match self.coeffs() {
             [_, c1, c2] if *c2 < 0.0 => Some(self.x0 - c1 / (2.0 * c2)),
             _ => None,
         }
@@ -127,7 +149,7 @@ impl Polynomial {
     /// First derivative at `x`.
     pub fn slope(&self, x: f64) -> f64 {
         let t = x - self.x0;
-        self.coeffs.iter().enumerate().skip(1).rev().fold(0.0, |acc, (k, &c)| acc * t + k as f64 * c)
+        self.coeffs().iter().enumerate().skip(1).rev().fold(0.0, |acc, (k, &c)| acc * t + k as f64 * c)
     }
 }
 
@@ -208,8 +230,11 @@ pub fn fit_polynomial(points: &[[f64; 2]], weights: Option<&[f64]>, degree: usiz
         }
         c[a] = v / l[a][a];
     }
-    let coeffs: Vec<f64> = (0..m).map(|k| c[k] / scale.powi(k as i32)).collect();
-    coeffs.iter().all(|c| c.is_finite()).then_some(Polynomial { x0, coeffs })
+    let mut p = Polynomial { x0, c: [0.0; MAX_COEFFS], len: m };
+    for (k, (out, ck)) in p.c.iter_mut().zip(c).take(m).enumerate() {
+        *out = ck / scale.powi(k as i32);
+    }
+    p.coeffs().iter().all(|c| c.is_finite()).then_some(p)
 }
 
 /// Coefficients of the largest polynomial [`fit_polynomial`] takes.
@@ -439,10 +464,10 @@ mod tests {
 
     #[test]
     fn concave_vertex_of_a_downward_parabola() {
-        let p = Polynomial { x0: 1.0, coeffs: vec![2.0, 0.6, -0.3] };
+        let p = Polynomial::from_array(1.0, [2.0, 0.6, -0.3]);
         assert!(p.concave_vertex().is_some_and(|x| (x - 2.0).abs() < 1e-12));
-        assert!(Polynomial { x0: 0.0, coeffs: vec![0.0, 1.0, 0.2] }.concave_vertex().is_none());
-        assert!(Polynomial { x0: 0.0, coeffs: vec![0.0, 1.0] }.concave_vertex().is_none());
+        assert!(Polynomial::from_array(0.0, [0.0, 1.0, 0.2]).concave_vertex().is_none());
+        assert!(Polynomial::from_array(0.0, [0.0, 1.0]).concave_vertex().is_none());
     }
 
     #[test]
