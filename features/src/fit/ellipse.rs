@@ -141,8 +141,9 @@ pub fn conic_to_ellipse(k: &[f64; 6]) -> Option<Ellipse> {
     el.is_valid().then_some(el)
 }
 
-/// Real roots of `x³ + p x² + q x + r`.
-fn cubic_roots(p: f64, q: f64, r: f64) -> Vec<f64> {
+/// Real roots of `x³ + p x² + q x + r`: one or three, in a fixed array (no
+/// allocation on the per-frame path) with how many of it are roots.
+fn cubic_roots(p: f64, q: f64, r: f64) -> ([f64; 3], usize) {
     // Depressed cubic t³ + a t + b with x = t − p/3.
     let a = q - p * p / 3.0;
     let b = 2.0 * p * p * p / 27.0 - p * q / 3.0 + r;
@@ -150,12 +151,12 @@ fn cubic_roots(p: f64, q: f64, r: f64) -> Vec<f64> {
     let disc = b * b / 4.0 + a * a * a / 27.0;
     if disc > 0.0 {
         let s = disc.sqrt();
-        vec![(-b / 2.0 + s).cbrt() + (-b / 2.0 - s).cbrt() + shift]
+        ([(-b / 2.0 + s).cbrt() + (-b / 2.0 - s).cbrt() + shift, 0.0, 0.0], 1)
     } else {
         let m = 2.0 * (-a / 3.0).max(0.0).sqrt();
         let arg = if m.abs() < 1e-300 { 0.0 } else { (3.0 * b / (a * m)).clamp(-1.0, 1.0) };
         let theta = arg.acos() / 3.0;
-        (0..3).map(|k| m * (theta - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos() + shift).collect()
+        (std::array::from_fn(|k| m * (theta - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos() + shift), 3)
     }
 }
 
@@ -229,7 +230,8 @@ pub fn fit_ellipse(points: &[[f64; 2]]) -> Option<Ellipse> {
     let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
         + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
     let mut best: Option<([f64; 3], f64)> = None;
-    for lambda in cubic_roots(-tr, c2, -det) {
+    let (roots, count) = cubic_roots(-tr, c2, -det);
+    for &lambda in roots.iter().take(count) {
         let r = [
             [m[0][0] - lambda, m[0][1], m[0][2]],
             [m[1][0], m[1][1] - lambda, m[1][2]],
@@ -258,8 +260,7 @@ pub fn fit_ellipse(points: &[[f64; 2]]) -> Option<Ellipse> {
         }
     }
     let (a1, _) = best?;
-    let a2: Vec<f64> = (0..3).map(|i| (0..3).map(|k| t[i][k] * a1[k]).sum()).collect();
-    let (d, e, f) = (a2.first().copied()?, a2.get(1).copied()?, a2.get(2).copied()?);
+    let [d, e, f]: [f64; 3] = std::array::from_fn(|i| (0..3).map(|k| t[i][k] * a1[k]).sum());
     let (a, b, c) = (a1[0], a1[1], a1[2]);
     // Undo the normalisation x' = (x − mx)/s.
     let s2 = scale * scale;

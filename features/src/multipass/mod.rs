@@ -599,7 +599,7 @@ impl MultipassDetector {
         out.layer_hint.clear();
         out.pass_height_mm.clear();
         // Height toward the camera: minus the depth along the optical axis.
-        let mut means = Vec::with_capacity(out.u_px.len());
+        // Each pass's mean first, then, in place, its height above the lowest.
         for pair in out.u_px.windows(2) {
             let (a, b) = (pair[0].ceil() as usize, pair[1].floor() as usize);
             let (mut s, mut c) = (0.0, 0usize);
@@ -611,12 +611,12 @@ impl MultipassDetector {
                     c += 1;
                 }
             }
-            means.push(if c > 0 { s / c as f64 } else { f64::NAN });
+            out.pass_height_mm.push(if c > 0 { s / c as f64 } else { f64::NAN });
         }
-        let low = means.iter().copied().filter(|m| m.is_finite()).fold(f64::INFINITY, f64::min);
-        for m in means {
-            let d = if m.is_finite() && low.is_finite() { m - low } else { 0.0 };
-            out.pass_height_mm.push(d);
+        let low = out.pass_height_mm.iter().copied().filter(|m| m.is_finite()).fold(f64::INFINITY, f64::min);
+        for m in out.pass_height_mm.iter_mut() {
+            let d = if m.is_finite() && low.is_finite() { *m - low } else { 0.0 };
+            *m = d;
             out.layer_hint.push(u8::from(d > LAYER_STEP_MM));
         }
     }

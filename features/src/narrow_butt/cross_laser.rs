@@ -209,6 +209,8 @@ pub struct CrossLaserScratch {
     bits: Vec<u64>,
     col_buf: Vec<u16>,
     window: Vec<u16>,
+    /// Point buffers of the previous frame's lines, reused.
+    spare_points: Vec<Vec<[f64; 2]>>,
 }
 
 /// Buffers of the Hough transform.
@@ -368,7 +370,8 @@ pub fn measure_cross_laser(
     out: &mut CrossLaser,
 ) -> Result<()> {
     p.validate()?;
-    out.lines.clear();
+    // The lines' point buffers are kept for the next lines: no allocation per frame.
+    s.spare_points.extend(out.lines.drain(..).map(|l| l.points));
     out.points.clear();
     out.plane = None;
     if planes.len() < 2 {
@@ -390,7 +393,9 @@ pub fn measure_cross_laser(
     let lines = hough_two(&s.votes, w, h, p.min_votes, &mut s.hough);
     for &(theta, rho, votes) in lines.iter().flatten() {
         let (theta, rho) = refine_line(&s.votes, (theta, rho));
-        out.lines.push(StripeLine { theta, rho, votes, plane: 0, points: Vec::new() });
+        let mut points = s.spare_points.pop().unwrap_or_default();
+        points.clear();
+        out.lines.push(StripeLine { theta, rho, votes, plane: 0, points });
     }
     if out.lines.len() < 2 {
         return Err(FeatureError::not_found(

@@ -21,15 +21,20 @@ pub fn local_maxima(x: &[f64], out: &mut Vec<usize>) {
 /// any within `min_dist` of one already kept; `items` are `(position, score)`
 /// and come back kept only, sorted by position.
 pub fn non_maximum_suppression(items: &mut Vec<(f64, f64)>, min_dist: f64) {
-    items.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.total_cmp(&b.0)));
-    let mut kept: Vec<(f64, f64)> = Vec::with_capacity(items.len());
-    for &it in items.iter() {
-        if kept.iter().all(|k| (k.0 - it.0).abs() >= min_dist) {
-            kept.push(it);
+    // In place and with unstable sorts, whose total orders make them
+    // deterministic: no allocation on the per-frame path.
+    items.sort_unstable_by(|a, b| b.1.total_cmp(&a.1).then(a.0.total_cmp(&b.0)));
+    // The kept items are compacted into `items[..kept]`, strongest first.
+    let mut kept = 0;
+    for i in 0..items.len() {
+        let Some(&it) = items.get(i) else { break };
+        if items.get(..kept).unwrap_or(&[]).iter().all(|k| (k.0 - it.0).abs() >= min_dist) {
+            items.swap(kept, i);
+            kept += 1;
         }
     }
-    kept.sort_by(|a, b| a.0.total_cmp(&b.0));
-    *items = kept;
+    items.truncate(kept);
+    items.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(b.1.total_cmp(&a.1)));
 }
 
 /// The interval `[i − l, i + r]` around the peak `i` where `x` stays at or
