@@ -95,9 +95,7 @@ const CREST_MAX_FRACTION: f64 = 0.3;
 /// Growth of the crest window with the noise-to-height ratio.
 const CREST_NOISE_GAIN: f64 = 2.0;
 /// Degrees of the cap's polynomial factor tried by [`cap_height`].
-const CAP_DEGREES: std::ops::RangeInclusive<usize> = 2..=4;
-/// How many degrees [`CAP_DEGREES`] holds.
-const CAP_DEGREE_COUNT: usize = 3;
+const CAP_DEGREES: [usize; 3] = [2, 3, 4];
 /// Points nearer a toe than this chord factor (≈ 2 % of the width) are left
 /// out of [`cap_height`]'s fit: their transformed values divide by ~0.
 const CAP_MIN_FACTOR: f64 = 0.02;
@@ -873,7 +871,7 @@ fn cap_height(points: &[[f64; 2]], len: f64, rows: &mut Vec<[f64; 2]>, w: &mut V
     let n = rows.len() as f64;
     let samples = n / CAP_COLUMNS_PER_SAMPLE;
     // Per degree: BIC, the cap's maximum and where it is.
-    let mut fits = [(f64::INFINITY, 0.0, 0.0); CAP_DEGREE_COUNT];
+    let mut fits = [(f64::INFINITY, 0.0, 0.0); CAP_DEGREES.len()];
     for (slot, degree) in fits.iter_mut().zip(CAP_DEGREES) {
         let Some(f) = fit_polynomial(rows, Some(w), degree) else { continue };
         let rss: f64 = rows.iter().zip(w.iter()).map(|(q, wi)| wi * (q[1] - f.at(q[0])).powi(2)).sum();
