@@ -184,3 +184,59 @@ fn hand_eye_calibration_maps_the_crest_to_the_tool_frame() -> TestResult {
     }
     Ok(())
 }
+
+/// Copies the captures of `src` into `dst` with each image passed through
+/// `edit`, their sidecars beside them and `cal` as the calibration.
+fn rewrite_set(
+    src: &[PathBuf],
+    dst: &Path,
+    cal: &features::camera::Calibration,
+    edit: impl Fn(image::GrayImage) -> image::GrayImage,
+) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
+    std::fs::create_dir_all(dst)?;
+    data::calib::save_calibration(cal, &dst.join(data::sim::CALIBRATION_FILE))?;
+    let mut out = Vec::new();
+    for p in src {
+        let name = p.file_name().ok_or("capture without a file name")?;
+        let to = dst.join(name);
+        edit(image::open(p)?.to_luma8()).save(&to)?;
+        std::fs::copy(p.with_extension("json"), to.with_extension("json"))?;
+        out.push(to);
+    }
+    Ok(out)
+}
+
+#[test]
+fn robust_bead_method_holds_on_another_camera_and_exposure() -> TestResult {
+    // Captures the simulator did not make: the same scenes seen by a camera
+    // with twice the resolution (the images upsampled, the intrinsics
+    // scaled), and over-exposed three times so the stripe saturates.
+    let dir = TempDir::new("beadcamera");
+    let paths = sim(Scene::Bead, 40, 434_343, 0, &dir.0.join("sim"))?;
+    let cal = data::calib::load_calibration(&dir.0.join("sim").join(data::sim::CALIBRATION_FILE))?;
+    let mut big = cal.clone();
+    big.mm_per_px = cal.mm_per_px.map(|s| s / 2.0);
+    let c = &mut big.camera;
+    (c.width, c.height) = (2 * c.width, 2 * c.height);
+    (c.fx, c.fy) = (2.0 * c.fx, 2.0 * c.fy);
+    // Pixel centres at integer coordinates: u' = 2u + ½.
+    (c.cx, c.cy) = (2.0 * c.cx + 0.5, 2.0 * c.cy + 0.5);
+    let upsampled = rewrite_set(&paths, &dir.0.join("2x"), &big, |img| {
+        let (w, h) = (2 * img.width(), 2 * img.height());
+        image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle)
+    })?;
+    let saturated = rewrite_set(&paths, &dir.0.join("bright"), &cal, |mut img| {
+        img.pixels_mut().for_each(|p| p.0[0] = p.0[0].saturating_mul(3));
+        img
+    })?;
+    let (w0, h0, _) = bead_errors(&paths, BeadMethod::Robust)?;
+    for (name, set) in [("2x camera", &upsampled), ("saturated", &saturated)] {
+        let (w, h, failed) = bead_errors(set, BeadMethod::Robust)?;
+        assert_eq!(failed, 0, "{name}: every bead is measured");
+        // The shift-0 floors scaled for 40 captures, and no worse than a
+        // third above the simulator's own captures.
+        assert!(mean(&w) < 0.02 && mean(&w) < 1.34 * mean(&w0), "{name}: width {:.4} vs {:.4}", mean(&w), mean(&w0));
+        assert!(mean(&h) < 0.025 && mean(&h) < 1.34 * mean(&h0), "{name}: height {:.4} vs {:.4}", mean(&h), mean(&h0));
+    }
+    Ok(())
+}
