@@ -38,6 +38,31 @@ fn allocations<T>(f: impl FnOnce() -> T) -> (T, u64) {
     (out, dhat::HeapStats::get().total_blocks - before)
 }
 
+/// Runs `f` over `frames` `warm_passes` times to grow its buffers (at least
+/// `min_ok` successes in all), then once more counting allocations: each
+/// frame that succeeds again must give the last warm-up's result and make
+/// exactly `allowed(result)` allocations.
+fn assert_warm_frames_allocate<T: PartialEq + std::fmt::Debug, E>(
+    what: &str,
+    frames: &[&GrayImage],
+    (warm_passes, min_ok): (usize, usize),
+    mut f: impl FnMut(&GrayImage) -> Result<T, E>,
+    allowed: impl Fn(&T) -> u64,
+) {
+    let (mut last, mut ok) = (Vec::new(), 0);
+    for _ in 0..warm_passes {
+        last = frames.iter().map(|img| f(img)).collect();
+        ok += last.iter().filter(|r| r.is_ok()).count();
+    }
+    assert!(ok >= min_ok, "{what}: too few frames processed ({ok} of {})", warm_passes * frames.len());
+    for (img, want) in frames.iter().zip(&last) {
+        let (got, n) = allocations(|| f(img));
+        let (Ok(got), Ok(want)) = (&got, want) else { continue };
+        assert_eq!(got, want, "{what}: a second pass gave another result");
+        assert_eq!(n, allowed(got), "{what}: {n} allocations in one frame ({got:?})");
+    }
+}
+
 /// Simulated captures of `scene` and their calibration, if the scene has one.
 fn captures(scene: Scene, count: usize, name: &str) -> Result<(Vec<GrayImage>, Option<Calibration>), Box<dyn Error>> {
     let out: PathBuf = std::env::temp_dir().join(format!("weldsight-alloc-{name}-{}", std::process::id()));
@@ -69,73 +94,63 @@ fn per_frame_paths_do_not_allocate() -> TestResult {
     let (v, n) = allocations(|| vec![1u8; 4]);
     assert_eq!((v.len(), n), (4, 1), "the allocation counter does not count");
 
+    // A bead or joint result carries its stripe gaps: one vector where there are any.
+    let beads: Vec<_> = beads.iter().collect();
     for method in [BeadMethod::Robust, BeadMethod::Derivative] {
         let p = BeadParams { method, ..BeadParams::default() };
         let mut scratch = BeadScratch::new();
-        // Warm-up: the buffers grow to the largest frame's needs.
-        let first: Vec<_> = beads.iter().map(|img| measure_bead(img, &bead_geo, &p, &mut scratch)).collect();
-        assert!(first.iter().filter(|m| m.is_ok()).count() >= 5, "{method:?}: too few beads measured");
-        for (img, want) in beads.iter().zip(&first) {
-            let (got, n) = allocations(|| measure_bead(img, &bead_geo, &p, &mut scratch));
-            let (Ok(got), Ok(want)) = (&got, want) else { continue };
-            assert_eq!(got, want, "{method:?}: a second pass measured differently");
-            // A measurement carries its stripe gaps: one vector where there are any.
-            let gaps = u64::from(!got.gaps.is_empty());
-            assert_eq!(n, gaps, "bead {method:?}: {n} allocations in one frame ({got:?})");
-        }
+        assert_warm_frames_allocate(
+            &format!("bead {method:?}"),
+            &beads,
+            (1, 5),
+            |img| measure_bead(img, &bead_geo, &p, &mut scratch),
+            |m| u64::from(!m.gaps.is_empty()),
+        );
     }
-
     let p = JointParams::default();
     let mut scratch = JointScratch::new();
-    let first: Vec<_> = joints.iter().map(|img| measure_joint(img, &joint_geo, &p, &mut scratch)).collect();
-    assert!(first.iter().filter(|m| m.is_ok()).count() >= 5, "too few joints measured");
-    for (img, want) in joints.iter().zip(&first) {
-        let (got, n) = allocations(|| measure_joint(img, &joint_geo, &p, &mut scratch));
-        let (Ok(got), Ok(want)) = (&got, want) else { continue };
-        assert_eq!(got, want, "joint: a second pass measured differently");
-        let gaps = u64::from(!got.gaps.is_empty());
-        assert_eq!(n, gaps, "joint: {n} allocations in one frame ({got:?})");
-    }
+    assert_warm_frames_allocate(
+        "joint",
+        &joints.iter().collect::<Vec<_>>(),
+        (1, 5),
+        |img| measure_joint(img, &joint_geo, &p, &mut scratch),
+        |m| u64::from(!m.gaps.is_empty()),
+    );
 
-    // The narrow-butt stream alternates USLS and cross-laser frames.
+    // The narrow-butt stream alternates USLS and cross-laser frames; the
+    // groove tracker warms up over two passes (full frame, then its ROI).
     let usls: Vec<_> = narrow.iter().step_by(2).collect();
     let laser: Vec<_> = narrow.iter().skip(1).step_by(2).collect();
     for method in [GrooveMethod::Robust, GrooveMethod::Paper] {
         let mut tracker = GrooveTracker::new(GrooveParams { method, ..GrooveParams::default() })?;
         let mut groove = Groove::default();
-        let warm = (0..2).flat_map(|_| &usls).filter(|img| tracker.detect(img, &mut groove).is_ok()).count();
-        assert!(warm >= 5, "groove {method:?}: too few grooves found ({warm} of {})", 2 * usls.len());
-        for img in &usls {
-            let (r, n) = allocations(|| tracker.detect(img, &mut groove));
-            if r.is_ok() {
-                assert_eq!(n, 0, "groove {method:?}: {n} allocations in one frame");
-            }
-        }
+        assert_warm_frames_allocate(
+            &format!("groove {method:?}"),
+            &usls,
+            (2, 5),
+            |img| tracker.detect(img, &mut groove),
+            |_| 0,
+        );
     }
     let rays = RayTable::new(&narrow_cal.camera)?;
     let (lp, mut ls, mut lo) = (CrossLaserParams::default(), CrossLaserScratch::new(), CrossLaser::default());
-    let plane = |img: &GrayImage, ls: &mut CrossLaserScratch, lo: &mut CrossLaser| {
-        measure_cross_laser(img, &narrow_cal.laser_planes, &rays, &lp, None, ls, lo)
-    };
-    let warm = laser.iter().filter(|img| plane(img, &mut ls, &mut lo).is_ok()).count();
-    assert!(warm >= 2, "cross laser: too few planes found ({warm} of {})", laser.len());
-    for img in &laser {
-        let (r, n) = allocations(|| plane(img, &mut ls, &mut lo));
-        if r.is_ok() {
-            assert_eq!(n, 0, "cross laser: {n} allocations in one frame");
-        }
-    }
+    assert_warm_frames_allocate(
+        "cross laser",
+        &laser,
+        (1, 2),
+        |img| measure_cross_laser(img, &narrow_cal.laser_planes, &rays, &lp, None, &mut ls, &mut lo),
+        |_| 0,
+    );
 
     let np = NuggetParams::default();
     let mut ns = NuggetScratch::new();
-    let warm = spots.iter().filter(|img| measure_nugget(img, &np, &mut ns).is_ok()).count();
-    assert!(warm >= 5, "nugget: too few nuggets measured ({warm} of {})", spots.len());
-    for img in &spots {
-        let (r, n) = allocations(|| measure_nugget(img, &np, &mut ns));
-        if r.is_ok() {
-            assert_eq!(n, 0, "nugget: {n} allocations in one frame");
-        }
-    }
+    assert_warm_frames_allocate(
+        "nugget",
+        &spots.iter().collect::<Vec<_>>(),
+        (1, 5),
+        |img| measure_nugget(img, &np, &mut ns),
+        |_| 0,
+    );
 
     let bytes: Vec<Vec<u8>> = passes.iter().map(|g| g.to_u8()).collect();
     let (w, h) = passes.first().map(|g| (g.width(), g.height())).ok_or("no multi-pass frames")?;
