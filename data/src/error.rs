@@ -100,12 +100,10 @@ impl DataError {
     }
 }
 
-/// Writes `bytes` to `path`, creating missing parent directories first.
+/// Writes `bytes` to `path` atomically ([`crate::write_atomic`]), creating
+/// missing parent directories first.
 pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> crate::Result<()> {
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| DataError::io(parent, e))?;
-    }
-    std::fs::write(path, bytes).map_err(|e| DataError::io(path, e))
+    crate::write_atomic(path, bytes)
 }
 
 #[cfg(test)]

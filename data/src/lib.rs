@@ -2,6 +2,7 @@
 //! datasets, laser-profile CSVs, and the capture simulator (FORMATS.md).
 
 pub mod align;
+mod atomic;
 pub mod calib;
 pub mod capture;
 pub mod dataset;
@@ -9,6 +10,7 @@ mod error;
 pub mod profile_csv;
 pub mod sim;
 
+pub use atomic::{write_atomic, write_atomic_with};
 pub use error::DataError;
 
 /// Result type of this crate.

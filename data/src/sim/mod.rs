@@ -223,7 +223,7 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
         captures.push(path);
     }
     let mpath = req.out.join("manifest.csv");
-    std::fs::write(&mpath, manifest).map_err(|source| DataError::Io { path: mpath, source })?;
+    crate::write_atomic(&mpath, manifest.as_bytes())?;
     Ok(SimSummary { captures })
 }
 

@@ -705,7 +705,7 @@ pub fn simulate_stream(req: &super::SimRequest) -> crate::Result<super::SimSumma
         captures.push(path);
     }
     let mpath = req.out.join("manifest.csv");
-    std::fs::write(&mpath, manifest).map_err(|source| crate::DataError::Io { path: mpath, source })?;
+    crate::write_atomic(&mpath, manifest.as_bytes())?;
     Ok(super::SimSummary { captures })
 }
 

@@ -591,7 +591,7 @@ pub fn simulate_stream(req: &SimRequest) -> Result<SimSummary> {
     }
     for (name, text) in [("manifest.csv", manifest), (STAGE_FILE, stage)] {
         let p = req.out.join(name);
-        std::fs::write(&p, text).map_err(|source| DataError::Io { path: p, source })?;
+        crate::write_atomic(&p, text.as_bytes())?;
     }
     Ok(SimSummary { captures })
 }
