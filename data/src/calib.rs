@@ -244,6 +244,11 @@ translation_mm = [0.0, 0.0, 0.0]
         let e = err_of(r#"{"mm_per_px": 0.1}"#, true);
         assert!(e.contains("missing field `camera`"), "{e}");
 
+        for (from, to) in [("width = 640", "width = 4000000000"), ("height = 480", "height = 100000")] {
+            let e = err_of(&VALID_TOML.replace(from, to), false);
+            assert!(e.starts_with("calibration cal.toml") && e.contains("MAX_IMAGE_SIDE_PX"), "{e}");
+        }
+
         let e = err_of(&VALID_TOML.replace("fy = 900.0", "fy = \"wide\""), false);
         assert!(e.contains("line 9") && e.contains("camera.fy"), "{e}");
     }

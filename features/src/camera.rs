@@ -25,6 +25,14 @@ const UNDISTORT_TOL: f64 = 1e-12;
 const ROTATION_TOL: f64 = 1e-6;
 /// A plane closer than this to the camera centre (mm) cannot triangulate.
 const MIN_PLANE_DISTANCE_MM: f64 = 1e-3;
+/// Largest image side a calibration may give, in pixels: beyond any camera a
+/// weld sensor uses, and small enough that a typo (`width = 4000000000`) is
+/// refused by name before anything is allocated.
+pub const MAX_IMAGE_SIDE_PX: u32 = 16_384;
+/// Largest pixel count (`width × height`) a calibration may give: 2²⁶ ≈ 67 M
+/// px (8192²). The per-calibration [`RayTable`] holds 16 bytes a pixel, so
+/// this bounds it at 1 GiB; image decoding uses the same budget.
+pub const MAX_IMAGE_PIXELS: u64 = 1 << 26;
 
 /// Pinhole intrinsics plus Brown–Conrady distortion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -108,6 +116,24 @@ impl Camera {
         }
         if self.height == 0 {
             return Err(FeatureError::calib("camera.height", "expected a positive pixel count, got 0"));
+        }
+        for (name, side) in [("camera.width", self.width), ("camera.height", self.height)] {
+            if side > MAX_IMAGE_SIDE_PX {
+                return Err(FeatureError::calib(
+                    name,
+                    format!("expected at most {MAX_IMAGE_SIDE_PX} px (MAX_IMAGE_SIDE_PX), got {side}"),
+                ));
+            }
+        }
+        let pixels = u64::from(self.width) * u64::from(self.height);
+        if pixels > MAX_IMAGE_PIXELS {
+            return Err(FeatureError::calib(
+                "camera.width",
+                format!(
+                    "{}x{} is {pixels} px; expected at most {MAX_IMAGE_PIXELS} px in all (MAX_IMAGE_PIXELS)",
+                    self.width, self.height
+                ),
+            ));
         }
         for (name, value) in [("camera.fx", self.fx), ("camera.fy", self.fy)] {
             if !(finite(name, value)? > 0.0) {
@@ -322,7 +348,14 @@ impl RayTable {
     pub fn new(camera: &Camera) -> Result<Self> {
         camera.validate()?;
         let (width, height) = (camera.width as usize, camera.height as usize);
-        let mut xy = Vec::with_capacity(width * height);
+        let too_large = || {
+            FeatureError::calib(
+                "camera.width",
+                format!("a ray table for {width}x{height} px cannot be allocated on this machine"),
+            )
+        };
+        let mut xy = Vec::new();
+        xy.try_reserve_exact(width.checked_mul(height).ok_or_else(too_large)?).map_err(|_| too_large())?;
         for v in 0..height {
             for u in 0..width {
                 let p = camera.normalized(u as f64, v as f64).ok_or_else(|| {
@@ -437,6 +470,26 @@ mod tests {
         }
         assert!(table.ray(640.5, 10.0).is_none());
         Ok(())
+    }
+
+    #[test]
+    fn oversized_images_are_refused_before_allocating() {
+        // Before the limits, 4e9 × 480 asked for a 30 TB table and 100000²
+        // for 160 GB (each an abort); with a larger height `width * height`
+        // overflowed (a capacity-overflow panic).
+        for (width, height, field) in
+            [(4_000_000_000, 480, "camera.width"), (100_000, 100_000, "camera.width"), (640, 16_385, "camera.height")]
+        {
+            let cam = Camera { width, height, ..camera([0.0; 5]) };
+            let e = RayTable::new(&cam).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains(field) && e.contains("MAX_IMAGE_SIDE_PX") && e.contains("16384"), "{e}");
+        }
+        // Each side allowed, the whole too many pixels.
+        let cam = Camera { width: 16_384, height: 8_192, ..camera([0.0; 5]) };
+        let e = cam.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("MAX_IMAGE_PIXELS") && e.contains("134217728 px"), "{e}");
+        let cam = Camera { width: 8_192, height: 8_192, ..camera([0.0; 5]) };
+        assert!(cam.validate().is_ok());
     }
 
     #[test]
