@@ -11,8 +11,9 @@
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
+use features::camera::{MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE_PX};
 use features::image::GrayImage;
-use image::{DynamicImage, ImageFormat, ImageReader};
+use image::{DynamicImage, ImageDecoder, ImageFormat, ImageReader};
 use serde::{Deserialize, Serialize};
 
 use crate::error::write_file;
@@ -29,6 +30,35 @@ const G2Y: u32 = 9617;
 const B2Y: u32 = 1868;
 /// Fixed-point shift of the grey weights.
 const YUV_SHIFT: u32 = 14;
+
+/// Most bytes the decoder may allocate for one image's pixels: the pixel
+/// budget ([`MAX_IMAGE_PIXELS`]) at 8 bytes a pixel (16-bit RGBA), 512 MiB.
+pub const MAX_DECODE_BYTES: u64 = MAX_IMAGE_PIXELS * 8;
+
+/// The decoder's limits: checked against the header, before any pixel
+/// buffer is allocated.
+fn decode_limits() -> image::Limits {
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE_PX);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE_PX);
+    limits.max_alloc = Some(MAX_DECODE_BYTES);
+    limits
+}
+
+/// The sentence of a refused oversized image.
+fn over_limit(what: &str) -> String {
+    format!(
+        "{what}; weldsight decodes at most {MAX_IMAGE_SIDE_PX} px a side (MAX_IMAGE_SIDE_PX), \
+         {MAX_IMAGE_PIXELS} px in all (MAX_IMAGE_PIXELS) and {MAX_DECODE_BYTES} bytes of pixels (MAX_DECODE_BYTES)"
+    )
+}
+
+fn decode_error(e: image::ImageError, origin: &Path) -> DataError {
+    match e {
+        image::ImageError::Limits(l) => DataError::decode(origin, over_limit(&l.to_string())),
+        other => DataError::decode(origin, other.to_string()),
+    }
+}
 
 /// What a capture shows, which decides the inspection method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -221,18 +251,31 @@ pub fn decode_image(path: &Path) -> Result<GrayImage> {
 }
 
 /// Decodes an encoded image (format guessed from its content) to grey;
-/// `origin` names the file in errors.
+/// `origin` names the file in errors. The size in the header is checked
+/// against [`MAX_IMAGE_SIDE_PX`], [`MAX_IMAGE_PIXELS`] and
+/// [`MAX_DECODE_BYTES`] before any pixel buffer is allocated.
 pub fn decode_image_bytes(bytes: &[u8], origin: &Path) -> Result<GrayImage> {
     if bytes.is_empty() {
         return Err(DataError::decode(origin, "the file is empty"));
     }
-    let reader = ImageReader::new(Cursor::new(bytes))
+    let mut reader = ImageReader::new(Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| DataError::decode(origin, e.to_string()))?;
     if reader.format().is_none() {
         return Err(DataError::decode(origin, "unknown image format; expected PNG, TIFF, BMP or JPEG"));
     }
-    let img = reader.decode().map_err(|e| DataError::decode(origin, e.to_string()))?;
+    reader.limits(decode_limits());
+    let decoder = reader.into_decoder().map_err(|e| decode_error(e, origin))?;
+    let (w, h) = decoder.dimensions();
+    let pixels = u64::from(w) * u64::from(h);
+    if w > MAX_IMAGE_SIDE_PX || h > MAX_IMAGE_SIDE_PX || pixels > MAX_IMAGE_PIXELS {
+        return Err(DataError::decode(origin, over_limit(&format!("the image is {w}x{h} px"))));
+    }
+    if decoder.total_bytes() > MAX_DECODE_BYTES {
+        let what = format!("the image is {w}x{h} px of {} bytes", decoder.total_bytes());
+        return Err(DataError::decode(origin, over_limit(&what)));
+    }
+    let img = DynamicImage::from_decoder(decoder).map_err(|e| decode_error(e, origin))?;
     to_gray(img, origin)
 }
 
@@ -509,6 +552,49 @@ mod tests {
         let e = to_gray(DynamicImage::new_luma8(0, 0), Path::new("zero.png")).err().map(|e| e.to_string());
         assert_eq!(e.as_deref(), Some("cannot decode image zero.png: image has no pixels"));
         std::fs::remove_dir_all(&dir).ok();
+        Ok(())
+    }
+
+    /// A PNG of `w`x`h` 8-bit grey pixels: a real one's bytes with the size
+    /// in its IHDR replaced (and the chunk's CRC recomputed), so the header is
+    /// valid and the pixel data far too short.
+    pub(crate) fn png_claiming(w: u32, h: u32) -> image::ImageResult<Vec<u8>> {
+        let mut png = bytes_of(DynamicImage::ImageLuma8(gradient8(4, 4)), ImageFormat::Png)?;
+        // Signature (8), IHDR length (4) and type (4), then width and height.
+        png.splice(16..24, w.to_be_bytes().into_iter().chain(h.to_be_bytes()));
+        let crc = crc32(png.get(12..29).unwrap_or_default());
+        png.splice(29..33, crc.to_be_bytes());
+        Ok(png)
+    }
+
+    /// CRC-32 (ISO 3309, as in PNG), bit by bit.
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = u32::MAX;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 == 1 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+
+    #[test]
+    fn capture_png_crc_matches_the_published_check_value() {
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+    }
+
+    #[test]
+    fn capture_oversized_headers_are_refused_naming_the_limit() -> TestResult {
+        for (w, h) in [(20_000, 20_000), (16_385, 1), (16_384, 8_192)] {
+            let e = decode_image_bytes(&png_claiming(w, h)?, Path::new("big.png")).err().map(|e| e.to_string());
+            let e = e.unwrap_or_default();
+            assert!(e.starts_with("cannot decode image big.png: "), "{e}");
+            assert!(e.contains("MAX_IMAGE_SIDE_PX") && e.contains("16384"), "{w}x{h}: {e}");
+        }
+        // Within the limits, the short pixel data is the error.
+        let e = decode_image_bytes(&png_claiming(64, 64)?, Path::new("short.png")).err().map(|e| e.to_string());
+        assert!(e.as_deref().is_some_and(|e| e.contains("short.png") && !e.contains("MAX_IMAGE")), "{e:?}");
         Ok(())
     }
 
