@@ -132,25 +132,9 @@ pub struct Sidecar {
     pub truth: Option<serde_json::Value>,
 }
 
-/// Ground truth of a `bead` capture; extra keys are ignored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BeadTruth {
-    /// Distance between the toes in the weld's cross-section (mm).
-    pub width_mm: f64,
-    /// Largest height of the bead above the line joining the toes (mm).
-    pub height_mm: f64,
-}
-
-/// Ground truth of a `butt-joint` capture; extra keys are ignored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct JointTruth {
-    /// Signed step between the plates, positive when the right plate is higher (mm).
-    pub misalignment_mm: f64,
-    /// Root opening between the plate faces (mm).
-    pub gap_mm: f64,
-    /// `aligned` or `misaligned`.
-    pub label: String,
-}
+pub use crate::truth::{
+    BeadTruth, EllipseTruth, JointTruth, MultipassTruth, NarrowButtTruth, NuggetTruth, Truth, TruthObject,
+};
 
 impl Sidecar {
     /// A sidecar with only the kind set.
@@ -158,14 +142,43 @@ impl Sidecar {
         Self { kind, calibration: None, light: None, sequence: None, timestamp_us: None, truth: None }
     }
 
-    /// The bead ground truth; `None` if absent or malformed.
+    /// The bead ground truth; `None` if absent or malformed. Prefer
+    /// [`Sidecar::truth_as`], which tells the two apart.
     pub fn bead_truth(&self) -> Option<BeadTruth> {
-        self.truth.as_ref().and_then(|t| BeadTruth::deserialize(t).ok())
+        self.truth.as_ref().and_then(|t| BeadTruth::from_value(t).ok())
     }
 
-    /// The butt-joint ground truth; `None` if absent or malformed.
+    /// The butt-joint ground truth; `None` if absent or malformed. Prefer
+    /// [`Sidecar::truth_as`], which tells the two apart.
     pub fn joint_truth(&self) -> Option<JointTruth> {
-        self.truth.as_ref().and_then(|t| JointTruth::deserialize(t).ok())
+        self.truth.as_ref().and_then(|t| JointTruth::from_value(t).ok())
+    }
+
+    /// The typed ground truth: `Ok(None)` when the sidecar has none, an error
+    /// naming `origin` (the sidecar) and the key when it is malformed, or when
+    /// the sidecar's kind is not the truth's (a `bead` truth asked of a
+    /// `butt-joint` capture).
+    pub fn truth_as<T: Truth>(&self, origin: &Path) -> Result<Option<T>> {
+        let Some(t) = self.truth.as_ref().filter(|t| !t.is_null()) else {
+            return Ok(None);
+        };
+        if self.kind != T::KIND {
+            return Err(DataError::sidecar(
+                origin,
+                format!("the capture is a `{}`; expected a `{}` capture with its truth", self.kind, T::KIND),
+            ));
+        }
+        T::from_value(t).map(Some).map_err(|e| DataError::sidecar(origin, e))
+    }
+}
+
+/// The typed ground truth of an image's capture: `Ok(None)` when it has no
+/// sidecar or its sidecar no truth; an error naming the sidecar and the key
+/// when the truth is malformed or of another kind ([`Sidecar::truth_as`]).
+pub fn load_truth<T: Truth>(image: &Path) -> Result<Option<T>> {
+    match load_sidecar(image)? {
+        Some(s) => s.truth_as(&sidecar_path(image)),
+        None => Ok(None),
     }
 }
 
@@ -176,7 +189,8 @@ pub fn sidecar_path(image: &Path) -> PathBuf {
 
 /// Parses sidecar JSON; `origin` names the sidecar in errors. The kind is
 /// checked first so that an unknown kind is reported by name; a value of the
-/// wrong type is reported with its key.
+/// wrong type is reported with its key, and so is a `truth` that does not
+/// follow its kind's schema ([`crate::truth`]).
 pub fn parse_sidecar(text: &str, origin: &Path) -> Result<Sidecar> {
     let value: serde_json::Value = serde_json::from_str(text).map_err(|e| DataError::parse(origin, e.to_string()))?;
     let serde_json::Value::Object(map) = value else {
@@ -204,13 +218,17 @@ pub fn parse_sidecar(text: &str, origin: &Path) -> Result<Sidecar> {
             Some(v) => T::deserialize(v).map(Some).map_err(|e| DataError::sidecar(origin, format!("key `{key}`: {e}"))),
         }
     }
+    let truth = map.get("truth").filter(|v| !v.is_null()).cloned();
+    if let Some(t) = &truth {
+        crate::truth::check(kind, t).map_err(|e| DataError::sidecar(origin, e))?;
+    }
     Ok(Sidecar {
         kind,
         calibration: field(&map, "calibration", origin)?,
         light: field(&map, "light", origin)?,
         sequence: field(&map, "sequence", origin)?,
         timestamp_us: field(&map, "timestamp_us", origin)?,
-        truth: map.get("truth").filter(|v| !v.is_null()).cloned(),
+        truth,
     })
 }
 
@@ -654,6 +672,56 @@ mod tests {
         assert_eq!(calibration_path(image, &s), Some(PathBuf::from("dir/calib.toml")));
         assert_eq!(calibration_path(Path::new("c.png"), &s), Some(PathBuf::from("calib.toml")));
         assert_eq!(calibration_path(image, &Sidecar::new(Kind::Bead)), None);
+        Ok(())
+    }
+
+    #[test]
+    fn capture_sidecar_truth_of_the_wrong_type_is_an_error_naming_file_and_key() -> TestResult {
+        let origin = Path::new("dir/c.json");
+        for (text, key) in [
+            (r#"{"kind": "bead", "truth": [1, 2]}"#, "`truth` must be a JSON object"),
+            (r#"{"kind": "bead", "truth": {"width_mm": [1, 2], "height_mm": 1}}"#, "`truth.width_mm`"),
+            (r#"{"kind": "bead", "truth": {"width_mm": 8.0}}"#, "`truth.height_mm` is missing"),
+            (
+                r#"{"kind": "butt-joint", "truth": {"misalignment_mm": "1", "gap_mm": 0, "label": "aligned"}}"#,
+                "`truth.misalignment_mm`",
+            ),
+            (r#"{"kind": "nugget", "truth": {"failure_mode": 3}}"#, "`truth.failure_mode`"),
+            (
+                r#"{"kind": "narrow-butt", "truth": {"surface_normal": "up", "surface_d_mm": 1}}"#,
+                "`truth.surface_normal`",
+            ),
+            (r#"{"kind": "multipass", "truth": {"borders_u_px": {}, "borders_mm": []}}"#, "`truth.borders_u_px`"),
+        ] {
+            let e = parse_sidecar(text, origin).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.starts_with("sidecar dir/c.json: ") && e.contains(key), "{text}: {e}");
+        }
+        // Absent, null and unknown keys are fine.
+        assert_eq!(parse_sidecar(r#"{"kind": "bead", "truth": null}"#, origin)?.truth_as::<BeadTruth>(origin)?, None);
+        let s = parse_sidecar(r#"{"kind": "nugget", "truth": {"failure_mode": "crack", "new": [1]}}"#, origin)?;
+        let t = s.truth_as::<NuggetTruth>(origin)?.ok_or("no nugget truth")?;
+        assert_eq!((t.failure_mode.as_str(), t.outer), ("crack", None));
+        // A truth set in code is checked when read; a kind mismatch is named.
+        let forged = Sidecar { truth: Some(serde_json::json!({"width_mm": "8"})), ..Sidecar::new(Kind::Bead) };
+        let e = forged.truth_as::<BeadTruth>(origin).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("dir/c.json") && e.contains("`truth.width_mm`"), "{e}");
+        let e = s.truth_as::<BeadTruth>(origin).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("the capture is a `nugget`; expected a `bead`"), "{e}");
+        Ok(())
+    }
+
+    #[test]
+    fn capture_load_truth_tells_absent_from_malformed() -> TestResult {
+        let dir = temp_dir("truth")?;
+        let image = dir.join("a.png");
+        save_png8(&GrayImage::zeros(2, 2)?, &image)?;
+        assert_eq!(load_truth::<BeadTruth>(&image)?, None);
+        std::fs::write(sidecar_path(&image), r#"{"kind": "bead", "truth": {"width_mm": 8.5, "height_mm": 1}}"#)?;
+        assert_eq!(load_truth::<BeadTruth>(&image)?, Some(BeadTruth { width_mm: 8.5, height_mm: 1.0 }));
+        std::fs::write(sidecar_path(&image), r#"{"kind": "bead", "truth": [1, 2]}"#)?;
+        let e = load_truth::<BeadTruth>(&image).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains(&sidecar_path(&image).display().to_string()) && e.contains("`truth`"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
         Ok(())
     }
 
