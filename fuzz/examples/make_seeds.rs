@@ -13,7 +13,7 @@ use data::capture::{load_capture, save_jpeg, save_png8, save_png16};
 use data::sim::nugget::NuggetCamera;
 use data::sim::{CALIBRATION_FILE, Scene, SimRequest, simulate};
 use features::image::GrayImage;
-use weldsight_fuzz::{encode_image, encode_profile, reduce, scaled};
+use weldsight_fuzz::{encode_image, encode_profile, reduce, reduce_by, scaled};
 
 type Res<T> = Result<T, Box<dyn Error>>;
 
@@ -85,10 +85,12 @@ fn main() -> Res<()> {
     seed.extend(toml::to_string(&scaled(&stripe, 128, 96))?.into_bytes());
     write("calibration", "small-toml", &seed)?;
 
-    // Stripe images reduced by 5 (128x96); the second bead seed uses the derivative method.
+    // Beads reduced by 4 (160x120: at 128x96 the robust method finds too few
+    // points near the toes); the first seed uses the derivative method.
     for (i, p) in beads.iter().enumerate() {
-        write("bead", &i.to_string(), &encode_image(&reduce(&load_capture(p)?.image, 5), (i as u8) * 2, &[]))?;
+        write("bead", &i.to_string(), &encode_image(&reduce(&load_capture(p)?.image, 4), 2 - (i as u8) * 2, &[]))?;
     }
+    // Joints reduced by 5 (128x96).
     for (i, p) in joints.iter().enumerate() {
         write("joint", &i.to_string(), &encode_image(&reduce(&load_capture(p)?.image, 5), 0, &[]))?;
     }
@@ -101,11 +103,13 @@ fn main() -> Res<()> {
     for (i, p) in spots.iter().enumerate() {
         write("nugget", &i.to_string(), &encode_image(&reduce(&load_capture(p)?.image, 4), (i as u8) * 2, &[]))?;
     }
-    // Narrow-butt frames reduced by 10 (160x120).
+    // Narrow-butt frames reduced by 10 (160x120), the laser frames by their
+    // blocks' brightest pixels (a mean fades the thin lines below the threshold).
     let (mut usls, mut laser) = (0, 0);
     for p in &narrow {
-        let img = reduce(&load_capture(p)?.image, 10);
-        if light(p)? == "laser" {
+        let is_laser = light(p)? == "laser";
+        let img = reduce_by(&load_capture(p)?.image, 10, is_laser);
+        if is_laser {
             write("cross_laser", &laser.to_string(), &encode_image(&img, (laser as u8) * 2, &[128, 16]))?;
             laser += 1;
         } else {

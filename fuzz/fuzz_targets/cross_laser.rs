@@ -2,7 +2,8 @@
 //! on a small image made from the fuzz bytes, with the simulator's two-plane
 //! calibration scaled to the image's size; flag bit 1 passes a groove band
 //! (its column and half width from the two extra bytes), bit 2 the paper's
-//! single fit. A second pass on the warm scratch must give the first's
+//! single fit, bit 3 the default scan instead of one scaled to these small
+//! images. A second pass on the warm scratch must give the first's
 //! result; a plane that is returned is finite with a unit normal.
 #![no_main]
 
@@ -12,6 +13,13 @@ use features::camera::{Calibration, RayTable};
 use features::narrow_butt::{CrossLaser, CrossLaserParams, CrossLaserScratch, GrooveBand, measure_cross_laser};
 use libfuzzer_sys::fuzz_target;
 use weldsight_fuzz::{CROSS_CALIBRATION, SizeCache, image_input, reference, scaled};
+
+/// The scan of the defaults (made for 1600×1200 frames) scaled to these
+/// small images, as the seeds are reduced by 10: 16 scan lines would not
+/// give a line its 12 votes.
+fn small_params(robust: bool) -> CrossLaserParams {
+    CrossLaserParams { scan_step: 2, point_step: 1, max_run_px: 6, window_px: 2, robust, ..CrossLaserParams::default() }
+}
 
 type Geometry = Result<(Calibration, RayTable), String>;
 static GEOMETRY: Mutex<SizeCache<(usize, usize), Geometry>> = Mutex::new(SizeCache::new(64));
@@ -27,7 +35,12 @@ fuzz_target!(|bytes: &[u8]| {
         Ok((cal, rays))
     });
     let Ok((cal, rays)) = geo else { return };
-    let params = CrossLaserParams { robust: input.flags & 4 == 0, ..CrossLaserParams::default() };
+    let robust = input.flags & 4 == 0;
+    let params = if input.flags & 8 != 0 {
+        CrossLaserParams { robust, ..CrossLaserParams::default() }
+    } else {
+        small_params(robust)
+    };
     let centre = f64::from(input.extra[0]) / 255.0 * w as f64;
     let centres: Vec<Option<f64>> = (0..h).map(|v| (v % 7 != 3).then_some(centre + v as f64 * 0.1)).collect();
     let band = || {

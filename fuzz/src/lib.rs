@@ -122,17 +122,25 @@ pub fn encode_image(img: &GrayImage, flags: u8, extra: &[u8]) -> Vec<u8> {
 
 /// A grey image reduced by an integer factor (mean of each block), for seeds.
 pub fn reduce(img: &GrayImage, k: usize) -> GrayImage {
+    reduce_by(img, k, false)
+}
+
+/// A grey image reduced by an integer factor, each block's mean or (`max`)
+/// its brightest pixel: thin laser lines stay bright where a mean would fade them.
+pub fn reduce_by(img: &GrayImage, k: usize, max: bool) -> GrayImage {
     let (w, h) = (img.width() / k, img.height() / k);
     let mut px = Vec::with_capacity(w * h);
     for v in 0..h {
         for u in 0..w {
-            let mut s = 0u64;
+            let (mut s, mut m) = (0u64, 0u16);
             for dv in 0..k {
                 for du in 0..k {
-                    s += u64::from(img.get(u * k + du, v * k + dv).unwrap_or(0));
+                    let p = img.get(u * k + du, v * k + dv).unwrap_or(0);
+                    s += u64::from(p);
+                    m = m.max(p);
                 }
             }
-            px.push((s / (k * k) as u64) as u16);
+            px.push(if max { m } else { (s / (k * k) as u64) as u16 });
         }
     }
     match GrayImage::new(w, h, px) {
