@@ -37,6 +37,14 @@ pub enum FeatureError {
         /// Why the search failed.
         why: String,
     },
+    /// The data do not determine what is asked (e.g. calibration boards all parallel).
+    #[error("{what} cannot be determined: {why}")]
+    Degenerate {
+        /// What cannot be determined, e.g. `focal length`.
+        what: &'static str,
+        /// Why, and what would fix it.
+        why: String,
+    },
 }
 
 impl FeatureError {
@@ -46,6 +54,10 @@ impl FeatureError {
 
     pub(crate) fn not_found(what: &'static str, why: impl Into<String>) -> Self {
         Self::NotFound { what, why: why.into() }
+    }
+
+    pub(crate) fn degenerate(what: &'static str, why: impl Into<String>) -> Self {
+        Self::Degenerate { what, why: why.into() }
     }
 
     pub(crate) fn calib(field: impl Into<String>, problem: impl Into<String>) -> Self {

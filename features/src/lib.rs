@@ -11,6 +11,7 @@
 pub mod align_input;
 pub mod bead;
 pub mod butt_joint;
+pub mod calib;
 pub mod camera;
 mod error;
 pub mod fit;
