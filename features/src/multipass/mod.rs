@@ -79,6 +79,13 @@ pub const FINE_WINDOW: usize = 31;
 /// A pass whose mean height is this much above the lowest pass is an upper-layer pass (mm).
 pub const LAYER_STEP_MM: f64 = 0.6;
 
+/// Rows above and below the principal point where the laser plane is
+/// triangulated to tell which way the stripe moves with depth.
+const SIGN_PROBE_ROWS: usize = 20;
+/// Fewest rows a calibration may give: both sign probes inside the image
+/// (fewer once underflowed `height - 21` or made `clamp` panic).
+pub const MIN_HEIGHT: usize = 2 * SIGN_PROBE_ROWS + 1;
+
 /// Blocks of rows of the directional pass that the two cores share out (`detect8`).
 const DLS_BLOCKS: usize = 24;
 /// Blocks of rows of the structured (ridge) pass that the two cores share out.
@@ -329,19 +336,29 @@ impl MultipassDetector {
                 problem: format!("taller than the {} rows the ridge pass holds", fused::MAX_HEIGHT),
             });
         }
-        if width < params.savgol_window.max(params.fir_taps) || height < 3 {
+        if width < params.savgol_window.max(params.fir_taps) {
             return Err(FeatureError::Image {
                 width,
                 height,
                 problem: format!("too small for {}-point filters", params.savgol_window.max(params.fir_taps)),
             });
         }
+        if height < MIN_HEIGHT {
+            return Err(FeatureError::Image {
+                width,
+                height,
+                problem: format!("fewer than {MIN_HEIGHT} rows, which the stripe's direction of motion is read over"),
+            });
+        }
         // Sign: a border is a valley of the surface, i.e. a local maximum of
         // depth; the stripe's row moves with depth by dv/dz.
-        let (cu, cv) =
-            (calib.camera.cx.clamp(0.0, (width - 1) as f64), calib.camera.cy.clamp(20.0, (height - 21) as f64));
-        let za = rays.triangulate(&plane, cu.round(), cv - 20.0).map(|p| p.z);
-        let zb = rays.triangulate(&plane, cu.round(), cv + 20.0).map(|p| p.z);
+        let probe = SIGN_PROBE_ROWS as f64;
+        let (cu, cv) = (
+            calib.camera.cx.clamp(0.0, (width - 1) as f64),
+            calib.camera.cy.clamp(probe, (height - 1 - SIGN_PROBE_ROWS) as f64),
+        );
+        let za = rays.triangulate(&plane, cu.round(), cv - probe).map(|p| p.z);
+        let zb = rays.triangulate(&plane, cu.round(), cv + probe).map(|p| p.z);
         let (Some(za), Some(zb)) = (za, zb) else {
             return Err(FeatureError::calib("laser_planes[0]", "the laser plane does not cross the image centre"));
         };
@@ -619,5 +636,41 @@ impl MultipassDetector {
             *m = d;
             out.layer_hint.push(u8::from(d > LAYER_STEP_MM));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Camera;
+
+    /// A pinhole camera of `width × height` over a plane 100 mm away, tilted 30°.
+    fn calibration(width: u32, height: u32) -> Calibration {
+        let n = [0.0, -(30f64.to_radians().cos()), 30f64.to_radians().sin()];
+        Calibration {
+            mm_per_px: None,
+            camera: Camera {
+                width,
+                height,
+                fx: 300.0,
+                fy: 300.0,
+                cx: (f64::from(width) - 1.0) / 2.0,
+                cy: (f64::from(height) - 1.0) / 2.0,
+                distortion: Vec::new(),
+            },
+            laser_planes: vec![LaserPlane { name: "main".into(), normal: n, d_mm: n[2] * 100.0 }],
+            tool_from_camera: None,
+        }
+    }
+
+    #[test]
+    fn too_few_rows_are_refused_by_name() {
+        // 3..=20 rows underflowed `height - 21`; 21..=40 made `clamp` panic (min > max).
+        for height in [3, 10, 20, 21, 30, 40] {
+            let r = MultipassDetector::new(&calibration(200, height), MultipassParams::default());
+            let e = r.err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains("fewer than 41 rows"), "{height} rows: {e:?}");
+        }
+        assert!(MultipassDetector::new(&calibration(200, 41), MultipassParams::default()).is_ok());
     }
 }
