@@ -75,6 +75,9 @@ pub struct Sample {
     pub split: Split,
     /// Extra manifest columns by header name; empty for ImageFolder datasets.
     pub extra: BTreeMap<String, String>,
+    /// The manifest line (1-based) the sample was read from; `None` for
+    /// ImageFolder datasets.
+    pub line: Option<usize>,
 }
 
 impl Sample {
@@ -169,6 +172,30 @@ impl Dataset {
         set.into_iter().map(str::to_string).collect()
     }
 
+    /// Checks that every sample's label is one of `allowed` (a model's
+    /// classes); the error names the manifest and its line, or the label's
+    /// directory, the label found and the labels expected.
+    pub fn check_labels(&self, allowed: &[&str]) -> Result<()> {
+        let Some(bad) = self.samples.iter().find(|s| !allowed.contains(&s.label.as_str())) else {
+            return Ok(());
+        };
+        let expected = format!("expected one of {}", allowed.join(", "));
+        Err(match bad.line {
+            Some(line) => DataError::dataset(
+                &self.root.join(MANIFEST),
+                format!("line {line}: label `{}` is not a class; {expected}", bad.label),
+            ),
+            None => DataError::dataset(
+                &self.root,
+                format!(
+                    "label `{}` (directory of {}) is not a class; {expected}",
+                    bad.label,
+                    bad.path.strip_prefix(&self.root).unwrap_or(&bad.path).display()
+                ),
+            ),
+        })
+    }
+
     /// The samples of one split, in dataset order.
     pub fn split(&self, s: Split) -> impl Iterator<Item = &Sample> {
         self.samples.iter().filter(move |x| x.split == s)
@@ -205,7 +232,7 @@ fn subdirs(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
 fn label_dirs(dir: &Path, split: Split, out: &mut Vec<Sample>) -> Result<()> {
     for (label, path) in subdirs(dir)? {
         for image in images_in_dir(&path)? {
-            out.push(Sample { path: image, label: label.clone(), split, extra: BTreeMap::new() });
+            out.push(Sample { path: image, label: label.clone(), split, extra: BTreeMap::new(), line: None });
         }
     }
     Ok(())
@@ -286,7 +313,7 @@ fn read_manifest(dir: &Path, manifest: &Path) -> Result<Vec<Sample>> {
             .filter(|(i, _)| *i != ipath && *i != ilabel && Some(*i) != isplit)
             .map(|(_, (k, v))| (k.clone(), v.clone()))
             .collect();
-        samples.push(Sample { path, label: label.to_string(), split, extra });
+        samples.push(Sample { path, label: label.to_string(), split, extra, line: Some(line) });
     }
     Ok(samples)
 }
@@ -482,6 +509,46 @@ mod tests {
             }
         }
         std::fs::remove_dir_all(&dir).ok();
+        Ok(())
+    }
+
+    #[test]
+    fn dataset_labels_outside_the_classes_are_named_with_file_and_line() -> TestResult {
+        let dir = temp_dir("classes")?;
+        for name in ["a.png", "b.png"] {
+            touch(&dir.join(name))?;
+        }
+        std::fs::write(
+            dir.join(MANIFEST),
+            "path,label,split
+a.png,crack,train
+
+b.png,bogus,train
+",
+        )?;
+        let ds = Dataset::open(&dir, &SplitParams::default())?;
+        assert_eq!(ds.samples.iter().map(|s| s.line).collect::<Vec<_>>(), vec![Some(2), Some(4)]);
+        let modes = crate::sim::nugget::MODES;
+        let e = ds.check_labels(&modes).err().map(|e| e.to_string()).unwrap_or_default();
+        let want = format!("dataset {}: line 4: label `bogus` is not a class", dir.join(MANIFEST).display());
+        assert!(e.starts_with(&want) && e.contains("normal, expulsion, blowhole"), "{e}");
+        std::fs::write(
+            dir.join(MANIFEST),
+            "path,label,split
+a.png,crack,train
+b.png,normal,train
+",
+        )?;
+        Dataset::open(&dir, &SplitParams::default())?.check_labels(&modes)?;
+
+        let folders = temp_dir("classes-folders")?;
+        touch(&folders.join("train/crack/0.png"))?;
+        touch(&folders.join("train/weird/0.png"))?;
+        let ds = Dataset::open(&folders, &SplitParams { val_fraction: 0.0, ..SplitParams::default() })?;
+        let e = ds.check_labels(&modes).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("label `weird`") && e.contains("train/weird/0.png"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+        std::fs::remove_dir_all(&folders).ok();
         Ok(())
     }
 

@@ -1,8 +1,10 @@
 //! Training and evaluation of the spot-weld failure-mode ensemble
 //! ([`models::fsvm::ensemble`]) on a directory of nugget captures: features
 //! by [`features::nugget`], the label from the sidecar's
-//! `truth.failure_mode` (else the dataset's label). Captures whose features
-//! cannot be extracted are reported and left out, never guessed.
+//! `truth.failure_mode` (else the dataset's label). A dataset label that is
+//! not one of the seven modes is an error naming the manifest line; captures
+//! whose features cannot be extracted are reported and left out, never
+//! guessed.
 //!
 //! The evaluation measures the paper's robustness claim: accuracy of the FSVM
 //! and of the plain SVM (every membership 1) against injected label noise
@@ -14,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use data::capture::load_capture;
+use data::capture::{NuggetTruth, load_capture, sidecar_path};
 use data::dataset::{Dataset, SplitParams};
 use features::image::{FULL_SCALE, GrayImage};
 use features::nugget::{FEATURE_NAMES, N_FEATURES, NuggetParams, NuggetScratch, measure_nugget};
@@ -74,6 +76,7 @@ pub fn salt_and_pepper(img: &mut GrayImage, density: f64, rng: &mut ChaCha8Rng) 
 /// `noise`: salt-and-pepper density and seed applied to each image first.
 pub fn extract_dir(dir: &Path, params: &NuggetParams, noise: Option<(f64, u64)>) -> Result<Vec<SpotSample>> {
     let ds = Dataset::open(dir, &SplitParams::default())?;
+    ds.check_labels(&data::sim::nugget::MODES)?;
     let jobs: Vec<(PathBuf, String)> = ds.samples.iter().map(|s| (s.path.clone(), s.label.clone())).collect();
     let next = AtomicUsize::new(0);
     let out: Mutex<Vec<(usize, SpotSample)>> = Mutex::new(Vec::with_capacity(jobs.len()));
@@ -87,14 +90,11 @@ pub fn extract_dir(dir: &Path, params: &NuggetParams, noise: Option<(f64, u64)>)
                     let Some((path, label)) = jobs.get(i) else { break };
                     let mut label = label.clone();
                     let features = load_capture(path).map_err(|e| e.to_string()).and_then(|mut c| {
-                        if let Some(m) = c
-                            .sidecar
-                            .as_ref()
-                            .and_then(|s| s.truth.as_ref())
-                            .and_then(|t| t.get("failure_mode"))
-                            .and_then(|m| m.as_str())
+                        if let Some(s) = &c.sidecar
+                            && let Some(t) =
+                                s.truth_as::<NuggetTruth>(&sidecar_path(path)).map_err(|e| e.to_string())?
                         {
-                            label = m.to_string();
+                            label = t.failure_mode;
                         }
                         if let Some((density, seed)) = noise {
                             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -283,6 +283,22 @@ mod tests {
             y.push(modes[k].clone());
         }
         (x, y)
+    }
+
+    #[test]
+    fn a_manifest_label_outside_the_modes_is_an_error_naming_file_line_and_label()
+    -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        let dir = std::env::temp_dir().join(format!("weldsight-spot-labels-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        for name in ["a.png", "b.png"] {
+            std::fs::write(dir.join(name), b"x")?;
+        }
+        std::fs::write(dir.join("manifest.csv"), "path,label,split\na.png,crack,train\nb.png,craked,test\n")?;
+        let e = extract_dir(&dir, &NuggetParams::default(), None).err().map(|e| e.to_string()).unwrap_or_default();
+        std::fs::remove_dir_all(&dir).ok();
+        assert!(e.contains("manifest.csv") && e.contains("line 3") && e.contains("`craked`"), "{e}");
+        Ok(())
     }
 
     #[test]
