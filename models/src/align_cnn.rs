@@ -24,7 +24,11 @@
 //! mode first). `metadata_props` are appended by [`crate::onnx_props`].
 //!
 //! Files of a model directory: `config.json` (this config), `model.bpk`
-//! (Burn's burnpack weights) and `meta.json` ([`AlignMeta`]).
+//! (Burn's burnpack weights) and `meta.json` ([`AlignMeta`]), each written
+//! atomically (a temporary file renamed over the old one; burnpack's writer
+//! does the same). Weights that are not finite are refused on load and on
+//! export, and the exported file carries a checksum
+//! ([`crate::onnx_props::CHECKSUM_KEY`]).
 
 use std::path::{Path, PathBuf};
 
@@ -37,7 +41,7 @@ use burn_onnx::export::{AxisSpec, InputSpec, OnnxExporter};
 
 use crate::ModelError;
 use crate::align_meta::AlignMeta;
-use crate::onnx_props::append_metadata_props;
+use crate::onnx_props::{append_checksum, append_metadata_props, check_finite_weights};
 
 /// File of the config in a model directory.
 pub const CONFIG_FILE: &str = "config.json";
@@ -137,16 +141,59 @@ impl AlignCnn {
     }
 }
 
+/// Checks that every weight of `model` is finite; `origin` names the file
+/// in errors.
+pub fn check_finite(model: &AlignCnn, origin: &Path) -> crate::Result<()> {
+    struct Finite {
+        path: Vec<String>,
+        bad: Option<String>,
+    }
+    impl burn::module::ModuleVisitor for Finite {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            self.path.push(name.to_string());
+        }
+        fn exit_module(&mut self, _name: &str, _container_type: &str) {
+            self.path.pop();
+        }
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            if self.bad.is_some() {
+                return;
+            }
+            let name = self.path.iter().filter(|p| !p.is_empty()).cloned().collect::<Vec<_>>().join(".");
+            match param.val().into_data().try_to_vec::<f32>() {
+                Ok(v) => {
+                    if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                        self.bad = Some(format!("weight `{name}` holds {x} at index {i}; expected finite weights"));
+                    }
+                }
+                Err(e) => self.bad = Some(format!("weight `{name}` cannot be read as f32: {e:?}")),
+            }
+        }
+    }
+    let mut v = Finite { path: Vec::new(), bad: None };
+    model.visit(&mut v);
+    match v.bad {
+        Some(problem) => Err(ModelError::Format { path: origin.to_path_buf(), problem }),
+        None => Ok(()),
+    }
+}
+
 /// A model directory's files.
 pub fn bundle_paths(dir: &Path) -> [PathBuf; 3] {
     [dir.join(CONFIG_FILE), dir.join(WEIGHTS_FILE), dir.join(META_FILE)]
 }
 
-/// Saves config, weights and metadata into `dir` (created).
+/// Saves config, weights and metadata into `dir` (created), each file
+/// atomically; refuses weights that are not finite and metadata that does
+/// not validate, before anything is written.
 pub fn save_bundle(dir: &Path, config: &AlignCnnConfig, model: &AlignCnn, meta: &AlignMeta) -> crate::Result<()> {
-    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.into(), source })?;
     let [c, w, m] = bundle_paths(dir);
-    config.save(&c).map_err(|source| ModelError::Io { path: c.clone(), source })?;
+    check_finite(model, &w)?;
+    meta.validate().map_err(|e| ModelError::Format { path: m.clone(), problem: e.to_string() })?;
+    std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.into(), source })?;
+    let text = serde_json::to_string_pretty(config)
+        .map_err(|e| ModelError::Format { path: c.clone(), problem: e.to_string() })?;
+    crate::atomic::write_atomic(&c, text.as_bytes())?;
     model
         .clone()
         .save_file(&w)
@@ -172,13 +219,19 @@ pub fn load_bundle(dir: &Path, device: &Device) -> crate::Result<(AlignCnnConfig
         .init(device)
         .try_load_file(&w)
         .map_err(|e| ModelError::Format { path: w.clone(), problem: format!("weights do not load: {e:?}") })?;
+    check_finite(&model, &w)?;
     let meta = AlignMeta::load(&m)?;
     Ok((config, model, meta))
 }
 
 /// Exports `model` to ONNX bytes: opset 18, a dynamic batch axis named
-/// `batch`, softmax probabilities out, `meta` in `metadata_props`.
+/// `batch`, softmax probabilities out, `meta` in `metadata_props`, then the
+/// file's checksum ([`crate::onnx_props::CHECKSUM_KEY`]). Refuses metadata
+/// that does not validate and weights that are not finite.
 pub fn export_onnx(config: &AlignCnnConfig, model: &AlignCnn, meta: &AlignMeta) -> crate::Result<Vec<u8>> {
+    meta.validate()?;
+    let origin = Path::new("the exported model");
+    check_finite(model, origin)?;
     let device = Device::flex();
     let model = model.valid();
     let sample = Tensor::<4>::zeros([1, 1, config.rows, config.cols], &device);
@@ -188,7 +241,9 @@ pub fn export_onnx(config: &AlignCnnConfig, model: &AlignCnn, meta: &AlignMeta) 
         .export_dynamic(&model, sample, validation, &specs, |m: &AlignCnn, x: Tensor<4>| m.probabilities(x))
         .map_err(|e| ModelError::Backend { what: "ONNX export", problem: format!("{e:?}") })?;
     let mut bytes = onnx.into_bytes();
+    check_finite_weights(&bytes, origin)?;
     append_metadata_props(&mut bytes, &meta.to_props());
+    append_checksum(&mut bytes);
     Ok(bytes)
 }
 
@@ -201,6 +256,81 @@ mod tests {
         let c = AlignCnnConfig::new();
         assert_eq!(c.flatten_len(), 64 * 16 * 8);
         assert!(c.parameters() * 4 <= 5_000_000, "{} parameters", c.parameters());
+    }
+
+    fn meta(c: &AlignCnnConfig) -> AlignMeta {
+        AlignMeta {
+            rows: c.rows,
+            cols: c.cols,
+            row_pitch_mm: 0.125,
+            col_pitch_mm: 1.5,
+            line_sigma_rows: 1.0,
+            stripe_source: "robust".into(),
+            input_mean: 0.05,
+            input_std: 0.2,
+            classes: crate::align_meta::CLASS_NAMES.iter().map(|s| s.to_string()).collect(),
+            threshold_mm: 1.0,
+            weldsight_version: "0.1.0".into(),
+            data_hash: "0123456789abcdef".into(),
+        }
+    }
+
+    /// The model with every weight of `fc2` set to `value`.
+    fn with_fc2(c: &AlignCnnConfig, device: &Device, value: f32) -> AlignCnn {
+        let mut m = c.init(device);
+        let w = m.fc2.weight.val();
+        m.fc2.weight = burn::module::Param::from_tensor(w.ones_like() * value);
+        m
+    }
+
+    #[test]
+    fn exported_models_carry_a_checksum_and_finite_weights() -> crate::Result<()> {
+        let device = Device::flex();
+        device.seed(11);
+        let c = AlignCnnConfig::new().with_rows(8).with_cols(8).with_filters(2).with_hidden(4);
+        let meta = meta(&c);
+        let bytes = export_onnx(&c, &c.init(&device), &meta)?;
+        let p = Path::new("m.onnx");
+        assert_eq!(AlignMeta::from_onnx(&bytes, p)?, meta);
+        // A byte of the graph changed after export: refused by the checksum.
+        let mut forged = bytes.clone();
+        if let Some(b) = forged.get_mut(bytes.len() / 3) {
+            *b ^= 0x01;
+        }
+        let e = AlignMeta::from_onnx(&forged, p).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("m.onnx") && (e.contains("checksum mismatch") || e.contains("not an ONNX")), "{e}");
+        // NaN weights are neither exported nor saved.
+        let nan = with_fc2(&c, &device, f32::NAN);
+        let e = export_onnx(&c, &nan, &meta).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("fc2") && e.contains("NaN"), "{e}");
+        // A zero spread of the inputs is refused at export too.
+        let zero = AlignMeta { input_std: 0.0, ..meta.clone() };
+        let e = export_onnx(&c, &c.init(&device), &zero).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("weldsight.input_std"), "{e}");
+        Ok(())
+    }
+
+    #[test]
+    fn a_bundle_with_nan_weights_is_refused_on_load_and_not_written() -> crate::Result<()> {
+        let device = Device::flex();
+        device.seed(12);
+        let c = AlignCnnConfig::new().with_rows(8).with_cols(8).with_filters(2).with_hidden(4);
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        let dir = std::env::temp_dir().join(format!("weldsight-bundle-{}-{nanos}", std::process::id()));
+        let good = c.init(&device);
+        save_bundle(&dir, &c, &good, &meta(&c))?;
+        let (c2, _, m2) = load_bundle(&dir, &device)?;
+        assert_eq!((c2, m2), (c.clone(), meta(&c)));
+        let nan = with_fc2(&c, &device, f32::NAN);
+        assert!(save_bundle(&dir, &c, &nan, &meta(&c)).is_err(), "NaN weights are not saved");
+        load_bundle(&dir, &device)?;
+        // Written behind save_bundle's back: refused on load, naming the file.
+        nan.save_file(dir.join(WEIGHTS_FILE))
+            .map_err(|e| ModelError::Format { path: dir.clone(), problem: format!("{e:?}") })?;
+        let e = load_bundle(&dir, &device).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("model.bpk") && e.contains("fc2") && e.contains("NaN"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+        Ok(())
     }
 
     #[test]

@@ -14,6 +14,9 @@ use crate::{ModelError, Result};
 pub const CLASS_NAMES: [&str; 2] = ["aligned", "misaligned"];
 /// Prefix of the model's keys in `metadata_props`.
 pub const KEY_PREFIX: &str = "weldsight.";
+/// Most input values (`rows × cols`) a model may ask for: far above the
+/// 32×16 of the default model, far below what would exhaust memory.
+pub const MAX_INPUT_VALUES: usize = 1 << 20;
 
 /// Preprocessing and provenance of a trained alignment model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +48,54 @@ pub struct AlignMeta {
 }
 
 impl AlignMeta {
+    /// Checks every value a model's input and output depend on: sizes,
+    /// pitches and the line width positive, the normalisation finite with
+    /// `input_std > 0` (a zero spread turns every input into NaN or ±inf and
+    /// every output into a made-up class), the known stripe extractor and
+    /// the two classes in order. Errors name the `weldsight.*` key.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |k: &str, problem: String| ModelError::Metadata { key: format!("{KEY_PREFIX}{k}"), problem };
+        let values = self.rows.checked_mul(self.cols).filter(|&n| n <= MAX_INPUT_VALUES);
+        if self.rows == 0 || self.cols == 0 || values.is_none() {
+            return Err(bad(
+                "input_shape",
+                format!(
+                    "`1,{},{}`: expected positive sides with at most {MAX_INPUT_VALUES} values (MAX_INPUT_VALUES)",
+                    self.rows, self.cols
+                ),
+            ));
+        }
+        let positive = [
+            ("row_pitch_mm", self.row_pitch_mm),
+            ("col_pitch_mm", self.col_pitch_mm),
+            ("line_sigma_rows", self.line_sigma_rows),
+            ("threshold_mm", self.threshold_mm),
+            ("input_std", f64::from(self.input_std)),
+        ];
+        for (k, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(k, format!("`{v}`: expected a finite number > 0")));
+            }
+        }
+        if !self.input_mean.is_finite() {
+            return Err(bad("input_mean", format!("`{}`: expected a finite number", self.input_mean)));
+        }
+        if features::align_input::StripeSource::parse(&self.stripe_source).is_none() {
+            return Err(bad("stripe_source", format!("`{}`: expected `robust` or `paper`", self.stripe_source)));
+        }
+        if self.classes != CLASS_NAMES {
+            return Err(bad("classes", format!("`{}`: expected `{}`", self.classes.join(","), CLASS_NAMES.join(","))));
+        }
+        Ok(())
+    }
+
+    /// The metadata of an exported ONNX model: reads `metadata_props`
+    /// (verifying the file's checksum and that its weights are finite,
+    /// [`crate::onnx_props::read_metadata_props`]), then [`Self::from_props`].
+    pub fn from_onnx(bytes: &[u8], origin: &std::path::Path) -> Result<Self> {
+        Self::from_props(&crate::onnx_props::read_metadata_props(bytes, origin)?)
+    }
+
     /// The `metadata_props` entries.
     pub fn to_props(&self) -> Vec<(String, String)> {
         let p = |k: &str, v: String| (format!("{KEY_PREFIX}{k}"), v);
@@ -63,7 +114,11 @@ impl AlignMeta {
         ]
     }
 
-    /// Reads the entries written by [`Self::to_props`]; other keys are ignored.
+    /// Reads the entries written by [`Self::to_props`] and validates them
+    /// ([`Self::validate`]); other keys are ignored. The file's checksum,
+    /// [`crate::onnx_props::CHECKSUM_KEY`], must be among them (it is
+    /// verified against the file's bytes by
+    /// [`crate::onnx_props::read_metadata_props`]).
     pub fn from_props(props: &[(String, String)]) -> Result<Self> {
         let map: BTreeMap<&str, &str> =
             props.iter().filter_map(|(k, v)| Some((k.strip_prefix(KEY_PREFIX)?, v.as_str()))).collect();
@@ -87,7 +142,7 @@ impl AlignMeta {
                 problem: format!("`{shape}`: expected `1,ROWS,COLS`"),
             });
         };
-        Ok(Self {
+        let meta = Self {
             rows,
             cols,
             row_pitch_mm: num("row_pitch_mm", get("row_pitch_mm")?)?,
@@ -100,20 +155,28 @@ impl AlignMeta {
             threshold_mm: num("threshold_mm", get("threshold_mm")?)?,
             weldsight_version: get("version")?.to_string(),
             data_hash: get("data_hash")?.to_string(),
-        })
+        };
+        get("checksum")?;
+        meta.validate()?;
+        Ok(meta)
     }
 
-    /// Loads `meta.json`.
+    /// Loads and validates `meta.json`.
     pub fn load(path: &std::path::Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
-        serde_json::from_str(&text).map_err(|e| ModelError::Format { path: path.into(), problem: e.to_string() })
+        let meta: Self = serde_json::from_str(&text)
+            .map_err(|e| ModelError::Format { path: path.into(), problem: e.to_string() })?;
+        meta.validate().map_err(|e| ModelError::Format { path: path.into(), problem: e.to_string() })?;
+        Ok(meta)
     }
 
-    /// Writes `meta.json`.
+    /// Validates ([`Self::validate`]) and writes `meta.json` atomically (a
+    /// temporary file renamed over it).
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
+        self.validate().map_err(|e| ModelError::Format { path: path.into(), problem: e.to_string() })?;
         let text = serde_json::to_string_pretty(self)
             .map_err(|e| ModelError::Format { path: path.into(), problem: e.to_string() })?;
-        std::fs::write(path, text).map_err(|source| ModelError::Io { path: path.into(), source })
+        crate::atomic::write_atomic(path, text.as_bytes())
     }
 }
 
@@ -163,10 +226,67 @@ mod tests {
         }
     }
 
+    /// The entries of an exported file: the metadata and a checksum.
+    fn props(m: &AlignMeta) -> Vec<(String, String)> {
+        let mut p = m.to_props();
+        p.push((crate::onnx_props::CHECKSUM_KEY.into(), "0123456789abcdef".into()));
+        p
+    }
+
     #[test]
     fn props_round_trip() -> Result<()> {
         let m = meta();
-        assert_eq!(AlignMeta::from_props(&m.to_props())?, m);
+        assert_eq!(AlignMeta::from_props(&props(&m))?, m);
+        Ok(())
+    }
+
+    #[test]
+    fn a_zero_or_non_finite_normalisation_is_refused_by_key() {
+        let cases: [(&str, &str, &str); 7] = [
+            ("weldsight.input_std", "0", "expected a finite number > 0"),
+            ("weldsight.input_std", "NaN", "expected a finite number > 0"),
+            ("weldsight.input_std", "-0.2", "expected a finite number > 0"),
+            ("weldsight.input_mean", "inf", "expected a finite number"),
+            ("weldsight.row_pitch_mm", "NaN", "> 0"),
+            ("weldsight.input_shape", "1,0,16", "positive sides"),
+            ("weldsight.classes", "misaligned,aligned", "expected `aligned,misaligned`"),
+        ];
+        for (key, value, want) in cases {
+            let mut p = props(&meta());
+            for (k, v) in &mut p {
+                if k == key {
+                    *v = value.to_string();
+                }
+            }
+            let e = AlignMeta::from_props(&p).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.contains(key) && e.contains(want), "{key} = {value}: {e}");
+        }
+        let mut p = props(&meta());
+        p.retain(|(k, _)| k != crate::onnx_props::CHECKSUM_KEY);
+        let e = AlignMeta::from_props(&p).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("weldsight.checksum") && e.contains("missing"), "{e}");
+    }
+
+    #[test]
+    fn meta_json_is_validated_on_load_and_saved_atomically() -> Result<()> {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+        let dir = std::env::temp_dir().join(format!("weldsight-meta-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&dir).map_err(|source| ModelError::Io { path: dir.clone(), source })?;
+        let path = dir.join("meta.json");
+        meta().save(&path)?;
+        assert_eq!(AlignMeta::load(&path)?, meta());
+        // A model that cannot work is not written, and the old file stays.
+        assert!(AlignMeta { input_std: 0.0, ..meta() }.save(&path).is_err());
+        assert_eq!(AlignMeta::load(&path)?, meta());
+        let n = std::fs::read_dir(&dir).map(|d| d.count()).unwrap_or(0);
+        assert_eq!(n, 1, "no temporary file left beside meta.json");
+        let text = std::fs::read_to_string(&path).map_err(|source| ModelError::Io { path: path.clone(), source })?;
+        let zero = text.replace("\"input_std\": 0.2", "\"input_std\": 0.0");
+        assert_ne!(zero, text);
+        std::fs::write(&path, zero).map_err(|source| ModelError::Io { path: path.clone(), source })?;
+        let e = AlignMeta::load(&path).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("meta.json") && e.contains("weldsight.input_std"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
         Ok(())
     }
 

@@ -7,6 +7,7 @@
 #[cfg(feature = "burn")]
 pub mod align_cnn;
 pub mod align_meta;
+mod atomic;
 mod error;
 pub mod fsvm;
 pub mod onnx_props;

@@ -9,8 +9,34 @@
 //! exactly as a protobuf library would. The reader walks the top-level fields
 //! of the wire format (varint, 64-bit, length-delimited, 32-bit) and fails on
 //! anything else, which is also how a file that is not ONNX is recognised.
+//!
+//! Integrity: `weldsight export align` appends a last entry
+//! [`CHECKSUM_KEY`], the FNV-1a 64 of every other byte of the file, and
+//! refuses to export non-finite weights; [`read_metadata_props`] verifies the
+//! checksum when the file has one and refuses a model whose float
+//! initializers (its weights) hold a NaN or an infinity, so that a damaged or
+//! edited model is an error, never a verdict.
 
+use std::ops::Range;
+
+use crate::align_meta::Fnv1a;
 use crate::{ModelError, Result};
+
+/// Key of the model file's checksum in `metadata_props`: FNV-1a 64 (hex) of
+/// the file's bytes without this entry.
+pub const CHECKSUM_KEY: &str = "weldsight.checksum";
+/// Field number of `GraphProto.initializer`.
+const INITIALIZER_FIELD: u64 = 5;
+/// Field numbers of `TensorProto`: `data_type`, `float_data`, `name`,
+/// `raw_data`, `double_data`.
+const TENSOR_DATA_TYPE: u64 = 2;
+const TENSOR_FLOAT_DATA: u64 = 4;
+const TENSOR_NAME: u64 = 8;
+const TENSOR_RAW_DATA: u64 = 9;
+const TENSOR_DOUBLE_DATA: u64 = 10;
+/// `TensorProto.DataType` values of 32- and 64-bit floats.
+const ONNX_FLOAT: u64 = 1;
+const ONNX_DOUBLE: u64 = 11;
 
 /// Field number of `ModelProto.metadata_props`.
 const METADATA_PROPS_FIELD: u64 = 14;
@@ -56,71 +82,162 @@ fn get_varint(bytes: &[u8], at: &mut usize) -> Option<u64> {
     None
 }
 
-/// A field: its number and, for length-delimited fields, the payload.
-type Field<'a> = (u64, Option<&'a [u8]>);
+/// One field of a message: its number, its value (varint or fixed-width
+/// number, or the payload of a length-delimited field) and its byte span.
+struct Field<'a> {
+    number: u64,
+    value: Option<u64>,
+    payload: Option<&'a [u8]>,
+    span: Range<usize>,
+}
+
+fn fixed(bytes: &[u8], at: usize, n: usize) -> Option<u64> {
+    let b = bytes.get(at..at.checked_add(n)?)?;
+    Some(b.iter().rev().fold(0u64, |v, &x| (v << 8) | u64::from(x)))
+}
 
 /// The fields of one message, in order.
 fn fields(bytes: &[u8]) -> Option<Vec<Field<'_>>> {
     let mut at = 0;
     let mut out = Vec::new();
     while at < bytes.len() {
+        let start = at;
         let key = get_varint(bytes, &mut at)?;
-        let (field, wire) = (key >> 3, key & 7);
-        if field == 0 {
+        let (number, wire) = (key >> 3, key & 7);
+        if number == 0 {
             return None;
         }
-        match wire {
-            0 => {
-                get_varint(bytes, &mut at)?;
-                out.push((field, None));
-            }
-            1 => {
-                at = at.checked_add(8).filter(|&e| e <= bytes.len())?;
-                out.push((field, None));
+        let (value, payload) = match wire {
+            0 => (Some(get_varint(bytes, &mut at)?), None),
+            1 | 5 => {
+                let n = if wire == 1 { 8 } else { 4 };
+                let v = fixed(bytes, at, n)?;
+                at += n;
+                (Some(v), None)
             }
             2 => {
                 let len = usize::try_from(get_varint(bytes, &mut at)?).ok()?;
                 let end = at.checked_add(len).filter(|&e| e <= bytes.len())?;
-                out.push((field, bytes.get(at..end)));
+                let payload = bytes.get(at..end);
                 at = end;
-            }
-            5 => {
-                at = at.checked_add(4).filter(|&e| e <= bytes.len())?;
-                out.push((field, None));
+                (None, payload)
             }
             _ => return None,
-        }
+        };
+        out.push(Field { number, value, payload, span: start..at });
     }
     Some(out)
 }
 
+/// FNV-1a 64 (hex) of `bytes` without the byte range `skip`.
+fn checksum_without(bytes: &[u8], skip: Range<usize>) -> String {
+    let mut h = Fnv1a::default();
+    h.update(bytes.get(..skip.start).unwrap_or_default());
+    h.update(bytes.get(skip.end..).unwrap_or_default());
+    h.hex()
+}
+
+/// Appends the [`CHECKSUM_KEY`] entry: the FNV-1a 64 of the bytes so far.
+pub fn append_checksum(model: &mut Vec<u8>) {
+    let len = model.len();
+    let sum = checksum_without(model, len..len);
+    append_metadata_props(model, &[(CHECKSUM_KEY.to_string(), sum)]);
+}
+
+/// Checks that every float initializer of the graph (the weights) is finite;
+/// `origin` names the file in errors.
+pub fn check_finite_weights(bytes: &[u8], origin: &std::path::Path) -> Result<()> {
+    let bad = |problem: String| ModelError::Format { path: origin.to_path_buf(), problem };
+    let not_onnx = || bad("not an ONNX model (the graph is not a protobuf message)".into());
+    let top = fields(bytes).ok_or_else(not_onnx)?;
+    for graph in top.iter().filter(|f| f.number == GRAPH_FIELD).filter_map(|f| f.payload) {
+        for (i, init) in fields(graph).ok_or_else(not_onnx)?.iter().enumerate() {
+            let (INITIALIZER_FIELD, Some(tensor)) = (init.number, init.payload) else { continue };
+            let tf = fields(tensor).ok_or_else(not_onnx)?;
+            let name = tf
+                .iter()
+                .find(|f| f.number == TENSOR_NAME)
+                .and_then(|f| f.payload)
+                .map_or_else(|| format!("#{i}"), |b| String::from_utf8_lossy(b).into_owned());
+            let dtype = tf.iter().find(|f| f.number == TENSOR_DATA_TYPE).and_then(|f| f.value);
+            let mut values: Vec<f64> = Vec::new();
+            for f in &tf {
+                match (f.number, dtype, f.payload, f.value) {
+                    (TENSOR_RAW_DATA, Some(ONNX_FLOAT), Some(b), _) | (TENSOR_FLOAT_DATA, _, Some(b), _) => values
+                        .extend(b.chunks_exact(4).map(|c| f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])))),
+                    (TENSOR_RAW_DATA, Some(ONNX_DOUBLE), Some(b), _) | (TENSOR_DOUBLE_DATA, _, Some(b), _) => values
+                        .extend(
+                            b.chunks_exact(8)
+                                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])),
+                        ),
+                    (TENSOR_FLOAT_DATA, _, None, Some(v)) => values.push(f64::from(f32::from_bits(v as u32))),
+                    (TENSOR_DOUBLE_DATA, _, None, Some(v)) => values.push(f64::from_bits(v)),
+                    _ => {}
+                }
+                if let Some((k, x)) = values.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+                    return Err(bad(format!(
+                        "initializer `{name}` holds {x} at index {k}; expected finite weights (the model is damaged, \
+                         or its training diverged)"
+                    )));
+                }
+                values.clear();
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Reads `metadata_props` of a serialized ONNX model, in file order.
 /// `origin` names the file in errors. A byte string that is not a protobuf
-/// `ModelProto` with an `ir_version` and a graph is refused as "not ONNX".
+/// `ModelProto` with an `ir_version` and a graph is refused as "not ONNX";
+/// a file whose [`CHECKSUM_KEY`] does not match its bytes, or whose weights
+/// are not finite ([`check_finite_weights`]), is refused too.
 pub fn read_metadata_props(bytes: &[u8], origin: &std::path::Path) -> Result<Vec<(String, String)>> {
     let not_onnx = |why: &str| ModelError::Format {
         path: origin.to_path_buf(),
         problem: format!("not an ONNX model ({why}); expected a ModelProto as written by `weldsight export align`"),
     };
     let top = fields(bytes).ok_or_else(|| not_onnx("the bytes are not a protobuf message"))?;
-    if !top.iter().any(|(f, _)| *f == IR_VERSION_FIELD) || !top.iter().any(|(f, p)| *f == GRAPH_FIELD && p.is_some()) {
+    if !top.iter().any(|f| f.number == IR_VERSION_FIELD)
+        || !top.iter().any(|f| f.number == GRAPH_FIELD && f.payload.is_some())
+    {
         return Err(not_onnx("no ir_version or no graph"));
     }
     let mut props = Vec::new();
-    for (f, payload) in top {
-        let (METADATA_PROPS_FIELD, Some(entry)) = (f, payload) else { continue };
+    let mut checksum: Option<(String, Range<usize>)> = None;
+    for f in &top {
+        let (METADATA_PROPS_FIELD, Some(entry)) = (f.number, f.payload) else { continue };
         let inner = fields(entry).ok_or_else(|| not_onnx("a metadata entry is not a protobuf message"))?;
         let (mut key, mut value) = (String::new(), String::new());
-        for (g, p) in inner {
-            let text = p.map(|b| String::from_utf8_lossy(b).into_owned()).unwrap_or_default();
-            match g {
+        for g in inner {
+            let text = g.payload.map(|b| String::from_utf8_lossy(b).into_owned()).unwrap_or_default();
+            match g.number {
                 1 => key = text,
                 2 => value = text,
                 _ => {}
             }
         }
+        if key == CHECKSUM_KEY {
+            if checksum.is_some() {
+                return Err(ModelError::Metadata { key, problem: "appears twice; expected one checksum".into() });
+            }
+            checksum = Some((value.clone(), f.span.clone()));
+        }
         props.push((key, value));
     }
+    if let Some((found, span)) = checksum {
+        let expected = checksum_without(bytes, span);
+        if found != expected {
+            return Err(ModelError::Format {
+                path: origin.to_path_buf(),
+                problem: format!(
+                    "checksum mismatch: `{CHECKSUM_KEY}` says {found}, the file's bytes hash to {expected}; \
+                     the model was damaged or changed after `weldsight export align`"
+                ),
+            });
+        }
+    }
+    check_finite_weights(bytes, origin)?;
     Ok(props)
 }
 
@@ -152,6 +269,59 @@ mod tests {
         append_metadata_props(&mut m, &[("k".into(), "v".into())]);
         // Field 14, wire type 2 → 0x72; entry of 6 bytes: 0x0a 1 'k' 0x12 1 'v'.
         assert_eq!(m, vec![0x72, 6, 0x0a, 1, b'k', 0x12, 1, b'v']);
+    }
+
+    /// A ModelProto whose graph has one float initializer `w` with `values`
+    /// in `raw_data`.
+    fn model_with_weights(values: &[f32]) -> Vec<u8> {
+        let mut tensor = Vec::new();
+        put_varint(&mut tensor, TENSOR_DATA_TYPE << 3);
+        put_varint(&mut tensor, ONNX_FLOAT);
+        put_bytes(&mut tensor, TENSOR_NAME, b"w");
+        let raw: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        put_bytes(&mut tensor, TENSOR_RAW_DATA, &raw);
+        let mut graph = Vec::new();
+        put_bytes(&mut graph, INITIALIZER_FIELD, &tensor);
+        let mut m = Vec::new();
+        put_varint(&mut m, IR_VERSION_FIELD << 3);
+        put_varint(&mut m, 8);
+        put_bytes(&mut m, GRAPH_FIELD, &graph);
+        m
+    }
+
+    #[test]
+    fn checksum_is_verified_and_names_the_file() -> Result<()> {
+        let p = std::path::Path::new("m.onnx");
+        let mut m = model_with_weights(&[0.5, -1.25, 3.0]);
+        append_metadata_props(&mut m, &[("weldsight.input_std".into(), "0.2".into())]);
+        append_checksum(&mut m);
+        let props = read_metadata_props(&m, p)?;
+        assert_eq!(props.last().map(|(k, _)| k.as_str()), Some(CHECKSUM_KEY));
+        // Entries appended after the checksum are covered by it too.
+        let mut later = m.clone();
+        append_metadata_props(&mut later, &[("x".into(), "y".into())]);
+        assert!(read_metadata_props(&later, p).is_err());
+        // One weight changed (0.5 → 0.75): same length, another hash.
+        let at = m
+            .windows(4)
+            .position(|w| w == 0.5f32.to_le_bytes())
+            .ok_or(ModelError::Backend { what: "test", problem: "weight not found".into() })?;
+        m.splice(at..at + 4, 0.75f32.to_le_bytes());
+        let e = read_metadata_props(&m, p).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.starts_with("m.onnx: checksum mismatch") && e.contains(CHECKSUM_KEY), "{e}");
+        Ok(())
+    }
+
+    #[test]
+    fn non_finite_weights_are_refused_with_checksum_or_without() {
+        let p = std::path::Path::new("nan.onnx");
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut m = model_with_weights(&[1.0, bad]);
+            append_checksum(&mut m);
+            let e = read_metadata_props(&m, p).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(e.starts_with("nan.onnx: initializer `w`") && e.contains("index 1"), "{e}");
+        }
+        assert!(read_metadata_props(&model_with_weights(&[1.0, 2.0]), p).is_ok());
     }
 
     #[test]

@@ -541,7 +541,7 @@ fn write_metrics(out: &Path, m: &MetricsFile) -> Result<()> {
     let path = out.join(METRICS_FILE);
     let text = serde_json::to_string_pretty(m)
         .map_err(|e| TrainError::Io { path: path.clone(), source: std::io::Error::other(e) })?;
-    std::fs::write(&path, text).map_err(|source| TrainError::Io { path, source })
+    Ok(data::write_atomic(&path, text.as_bytes())?)
 }
 
 /// Reads `metrics.json` of a model directory.
