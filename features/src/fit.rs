@@ -288,7 +288,7 @@ fn tukey_reweight(resid: &[f64], weights: &mut [f64], min_scale: f64) -> f64 {
     }
     let mid = weights.len() / 2;
     weights.select_nth_unstable_by(mid, f64::total_cmp);
-    let scale = (1.4826 * weights.get(mid).copied().unwrap_or(0.0)).max(min_scale);
+    let scale = (crate::stats::MAD_TO_SIGMA * weights.get(mid).copied().unwrap_or(0.0)).max(min_scale);
     for (w, e) in weights.iter_mut().zip(resid) {
         let t = e / (TUKEY_C * scale);
         *w = if t.abs() < 1.0 { (1.0 - t * t).powi(2) } else { 0.0 };

@@ -22,6 +22,7 @@ pub mod nugget;
 pub mod profile;
 pub mod section;
 pub mod signal;
+pub mod stats;
 pub mod stripe;
 pub mod texture;
 

@@ -492,16 +492,6 @@ fn trim_weights(res: &[f64], thr: f64, w: &mut [f64]) -> bool {
     changed
 }
 
-fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    let (m, odd) = (v.len() / 2, v.len() % 2 == 1);
-    let (low, mid, _) = v.select_nth_unstable_by(m, f64::total_cmp);
-    let mid = *mid;
-    if odd { Some(mid) } else { Some((low.iter().copied().fold(f64::NEG_INFINITY, f64::max) + mid) / 2.0) }
-}
-
 /// The robust seed: of the windows of [`ROBUST_SEED_MM`] (and at least
 /// `seed_points` points) starting every [`SEED_STEP_MM`] within
 /// [`SEED_SEARCH_MM`] of `start`, the one whose points lie closest (rms) to
@@ -554,7 +544,7 @@ fn lmeds(pts: &[[f64; 2]]) -> Option<(f64, Line)> {
             let line = Line::straight(slope, a[1] - slope * a[0]);
             res.clear();
             res.extend(pts.iter().step_by(eval_step).map(|q| (q[1] - line.at(q[0])).powi(2)));
-            if let Some(m) = median(&mut res)
+            if let Some(m) = crate::stats::median(&mut res)
                 && best.is_none_or(|b| m < b.0)
             {
                 best = Some((m, line));
@@ -562,7 +552,7 @@ fn lmeds(pts: &[[f64; 2]]) -> Option<(f64, Line)> {
         }
     }
     let (med, line) = best?;
-    let thr = LMEDS_INLIER_K * 1.482_6 * med.sqrt();
+    let thr = LMEDS_INLIER_K * crate::stats::MAD_TO_SIGMA * med.sqrt();
     let mut run = Running::new(*pts.first()?, false);
     for q in pts {
         if (q[1] - line.at(q[0])).abs() <= thr {
@@ -589,7 +579,7 @@ fn noise_sigma(pts: &[[f64; 2]]) -> f64 {
             Some(res.abs() / (1.0 + wa * wa + wc * wc).sqrt())
         })
         .collect();
-    median(&mut r).map_or(0.0, |m| 1.482_6 * m)
+    crate::stats::median(&mut r).map_or(0.0, |m| crate::stats::MAD_TO_SIGMA * m)
 }
 
 /// Running median of z over `2 · MEDIAN_HALF + 1` samples.
@@ -601,7 +591,7 @@ fn median_smooth(v: &[f64]) -> Vec<f64> {
             let hi = (i + MEDIAN_HALF + 1).min(v.len());
             buf.clear();
             buf.extend_from_slice(v.get(lo..hi).unwrap_or(&[]));
-            median(&mut buf).unwrap_or(0.0)
+            crate::stats::median(&mut buf).unwrap_or(0.0)
         })
         .collect()
 }
@@ -1355,7 +1345,8 @@ fn crest_fit(pts: &[[f64; 2]], p1: [f64; 2], p2: [f64; 2]) -> Option<(f64, [f64;
         for _ in 0..2 {
             let res: Vec<f64> = local.iter().map(|q| q[1] - poly.at(q[0])).collect();
             let mut abs: Vec<f64> = res.iter().map(|r| r.abs()).collect();
-            let thr = (TRIM_K * 1.482_6 * median(&mut abs).unwrap_or(0.0)).max(TRIM_FLOOR_MM);
+            let thr = (TRIM_K * crate::stats::MAD_TO_SIGMA * crate::stats::median(&mut abs).unwrap_or(0.0))
+                .max(TRIM_FLOOR_MM);
             if !trim_weights(&res, thr, &mut w) {
                 break;
             }

@@ -143,7 +143,7 @@ pub fn despike(points: &mut Vec<SectionPoint>, scratch: &mut Vec<f64>) {
     }
     let mid = n / 2;
     abs.select_nth_unstable_by(mid, f64::total_cmp);
-    let limit = DESPIKE_MIN_MM.max(DESPIKE_SIGMAS * 1.4826 * abs.get(mid).copied().unwrap_or(0.0));
+    let limit = DESPIKE_MIN_MM.max(DESPIKE_SIGMAS * crate::stats::MAD_TO_SIGMA * abs.get(mid).copied().unwrap_or(0.0));
     let mut i = 0;
     points.retain(|_| {
         let keep = dev.get(i).is_none_or(|d| d.abs() <= limit);

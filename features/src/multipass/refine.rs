@@ -43,7 +43,7 @@ pub fn robust_sigma(x: &[f64], scratch: &mut Vec<f64>) -> f64 {
     let med = scratch[mid];
     scratch.iter_mut().for_each(|v| *v = (*v - med).abs());
     scratch.select_nth_unstable_by(mid, f64::total_cmp);
-    1.4826 * scratch[mid]
+    crate::stats::MAD_TO_SIGMA * scratch[mid]
 }
 
 /// The peak of the short derivative `d2` within `search_px` of `u0`, by a

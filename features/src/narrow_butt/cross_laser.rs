@@ -293,18 +293,14 @@ fn trim_to_line(pts: &mut Vec<Vec3>, resid: &mut Vec<f64>, sorted: &mut Vec<f64>
     sorted.clear();
     sorted.extend_from_slice(resid);
     let mad = median_of(sorted);
-    let limit = (OUTLIER_SIGMAS * 1.4826 * mad).max(LINE_FLOOR_MM);
+    let limit = (OUTLIER_SIGMAS * crate::stats::MAD_TO_SIGMA * mad).max(LINE_FLOOR_MM);
     let mut keep = resid.iter().map(|&r| r <= limit);
     pts.retain(|_| keep.next().unwrap_or(false));
 }
 
 /// The upper median of `v` (reordered), 0 when empty; O(n).
 fn median_of(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let k = v.len() / 2;
-    *v.select_nth_unstable_by(k, f64::total_cmp).1
+    crate::stats::upper_median(v).unwrap_or(0.0)
 }
 
 /// Robust line trim: never drop points closer than this to the stripe's line (mm).
@@ -495,7 +491,7 @@ pub fn measure_cross_laser(
         s.sorted.clear();
         s.sorted.extend_from_slice(&s.resid);
         let mad = median_of(&mut s.sorted);
-        let limit = (OUTLIER_SIGMAS * 1.4826 * mad).max(OUTLIER_FLOOR_MM);
+        let limit = (OUTLIER_SIGMAS * crate::stats::MAD_TO_SIGMA * mad).max(OUTLIER_FLOOR_MM);
         s.keep.clear();
         s.keep.extend(out.points.iter().zip(&s.resid).filter(|(_, r)| **r <= limit).map(|(x, _)| *x));
         if s.keep.len() < out.points.len()
