@@ -155,8 +155,9 @@ impl AcceptanceLimits {
     }
 }
 
-/// Outcome of the acceptance rules.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Outcome of the acceptance rules (serialised `accept` / `warn` / `reject`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Verdict {
     /// Within limits.
     Accept,

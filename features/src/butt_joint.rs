@@ -52,8 +52,9 @@ const GLARE_LEVEL: f64 = 0.97;
 /// not measured: glare hides its edges.
 const MAX_WASHED_OUT_FRACTION: f64 = 0.5;
 
-/// The paper's two classes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// The paper's two classes (serialised `aligned` / `misaligned`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum JointLabel {
     /// |misalignment| below the threshold.
     Aligned,
