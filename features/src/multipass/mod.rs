@@ -86,6 +86,9 @@ const SIGN_PROBE_ROWS: usize = 20;
 /// (fewer once underflowed `height - 21` or made `clamp` panic).
 pub const MIN_HEIGHT: usize = 2 * SIGN_PROBE_ROWS + 1;
 
+/// Borders nearer than this (px) after the robust refinement are one border.
+const MIN_BORDER_GAP_PX: f64 = 1.0;
+
 /// Blocks of rows of the directional pass that the two cores share out (`detect8`).
 const DLS_BLOCKS: usize = 24;
 /// Blocks of rows of the structured (ridge) pass that the two cores share out.
@@ -501,6 +504,12 @@ impl MultipassDetector {
             } else {
                 u
             };
+            // Candidates nearer than twice the refinement's reach (nms_px
+            // under 2 SEARCH_PX) can refine onto one peak: it is one border,
+            // kept once, and the borders stay left to right.
+            if out.u_px.last().is_some_and(|&prev| u < prev + MIN_BORDER_GAP_PX) {
+                continue;
+            }
             let Some(v) = self.sls.st.row_at(u) else {
                 continue;
             };
@@ -672,5 +681,32 @@ mod tests {
             assert!(e.contains("fewer than 41 rows"), "{height} rows: {e:?}");
         }
         assert!(MultipassDetector::new(&calibration(200, 41), MultipassParams::default()).is_ok());
+    }
+
+    #[test]
+    fn candidates_refined_onto_one_peak_give_one_border() -> Result<()> {
+        // With NMS at 5 px two fused candidates 15 px apart both refine onto
+        // the stripe's kink at column 103: it once came out as two borders
+        // 1e-14 px apart, the second left of the first.
+        let params = MultipassParams { nms_px: 5.0, ..MultipassParams::default() };
+        let mut det = MultipassDetector::new(&calibration(200, 60), params)?;
+        det.sign = 1.0;
+        det.sls.st.rows = (0..200)
+            .map(|u| {
+                let t = u as f64 - 103.0;
+                if t < 0.0 { 30.0 - 0.30 * t - 0.004 * t * t } else { 30.0 + 0.05 * t - 0.004 * t * t }
+            })
+            .collect();
+        det.dls.peaks = vec![
+            DirectionalPeak { u: 95, value: 1.0, lo: 90, hi: 100 },
+            DirectionalPeak { u: 110, value: 1.0, lo: 105, hi: 115 },
+        ];
+        det.sls.cands = vec![Candidate { u: 95.0, d2: 1.0 }, Candidate { u: 110.0, d2: 1.0 }];
+        let mut out = Borders::default();
+        det.step_fusion(&mut out)?;
+        assert_eq!(out.u_px.len(), 1, "{:?}", out.u_px);
+        assert!((out.u_px[0] - 103.0).abs() < 1.0, "{:?}", out.u_px);
+        assert_eq!((out.v_px.len(), out.mm.len(), out.layer_hint.len()), (1, 1, 0));
+        Ok(())
     }
 }
