@@ -276,12 +276,23 @@ pub fn decode_image_bytes(bytes: &[u8], origin: &Path) -> Result<GrayImage> {
     if bytes.is_empty() {
         return Err(DataError::decode(origin, "the file is empty"));
     }
-    let mut reader = ImageReader::new(Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| DataError::decode(origin, e.to_string()))?;
-    if reader.format().is_none() {
+    let reader = || {
+        ImageReader::new(Cursor::new(bytes)).with_guessed_format().map_err(|e| DataError::decode(origin, e.to_string()))
+    };
+    let mut probe = reader()?;
+    if probe.format().is_none() {
         return Err(DataError::decode(origin, "unknown image format; expected PNG, TIFF, BMP or JPEG"));
     }
+    // The size from the header alone, so that the error can state it; the
+    // decoder's own limits below refuse it again.
+    let mut header_only = image::Limits::default();
+    header_only.max_alloc = Some(MAX_DECODE_BYTES);
+    probe.limits(header_only);
+    let (w, h) = probe.into_dimensions().map_err(|e| decode_error(e, origin))?;
+    if w > MAX_IMAGE_SIDE_PX || h > MAX_IMAGE_SIDE_PX || u64::from(w) * u64::from(h) > MAX_IMAGE_PIXELS {
+        return Err(DataError::decode(origin, over_limit(&format!("the image is {w}x{h} px"))));
+    }
+    let mut reader = reader()?;
     reader.limits(decode_limits());
     let decoder = reader.into_decoder().map_err(|e| decode_error(e, origin))?;
     let (w, h) = decoder.dimensions();
@@ -609,6 +620,7 @@ mod tests {
             let e = e.unwrap_or_default();
             assert!(e.starts_with("cannot decode image big.png: "), "{e}");
             assert!(e.contains("MAX_IMAGE_SIDE_PX") && e.contains("16384"), "{w}x{h}: {e}");
+            assert!(e.contains(&format!("the image is {w}x{h} px")), "{e}");
         }
         // Within the limits, the short pixel data is the error.
         let e = decode_image_bytes(&png_claiming(64, 64)?, Path::new("short.png")).err().map(|e| e.to_string());
