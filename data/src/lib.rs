@@ -9,6 +9,7 @@ pub mod dataset;
 mod error;
 pub mod profile_csv;
 pub mod sim;
+pub mod target;
 pub mod truth;
 
 pub use atomic::{write_atomic, write_atomic_with};
