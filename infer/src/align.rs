@@ -19,11 +19,12 @@ use std::time::Instant;
 
 use data::align::AlignPreprocessor;
 use features::align_input::{AlignInputParams, StripeSource};
+use features::butt_joint::JointLabel;
 use models::align_meta::AlignMeta;
 use models::onnx_props::read_metadata_props;
 use ort::session::Session;
 use ort::value::TensorRef;
-use serde_json::{Map, Value, json};
+use serde::Serialize;
 
 use crate::record::Record;
 use crate::{InferError, Result};
@@ -236,17 +237,32 @@ impl AlignSession {
     }
 }
 
+/// The CNN's decision on one joint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AlignResult {
+    /// `aligned` or `misaligned` (at p = 0.5).
+    pub class: JointLabel,
+    /// The model's probability of `misaligned`.
+    pub p_misaligned: f64,
+    /// Time of preprocessing and the model (µs; decoding excluded).
+    pub elapsed_us: u64,
+}
+
+/// Probability at or above which a joint is `misaligned`.
+pub const MISALIGNED_AT: f64 = 0.5;
+
 /// Classifies captures in batches: preprocesses each (failures become error
-/// records), runs the model on the good ones `batch` at a time.
+/// records), runs the model on the good ones `batch` at a time. A
+/// probability that is not a finite number in [0, 1] is an error record,
+/// never a class.
 pub fn classify(
     session: &mut AlignSession,
     paths: &[PathBuf],
     calib: Option<&Path>,
     batch: usize,
-) -> Result<Vec<Record>> {
+) -> Result<Vec<Record<AlignResult>>> {
     let mut pre = AlignPreprocessor::new(session.input_params()?, calib)?;
     let n = session.input_len();
-    let threshold = 0.5f32;
     let mut records = Vec::with_capacity(paths.len());
     let mut x = Vec::with_capacity(batch.max(1) * n);
     let mut pending: Vec<(usize, u64)> = Vec::new();
@@ -255,7 +271,7 @@ pub fn classify(
     let flush = |session: &mut AlignSession,
                  x: &mut Vec<f32>,
                  pending: &mut Vec<(usize, u64)>,
-                 records: &mut Vec<Record>,
+                 records: &mut Vec<Record<AlignResult>>,
                  probs: &mut Vec<f32>|
      -> Result<()> {
         if pending.is_empty() {
@@ -265,14 +281,18 @@ pub fn classify(
         session.run(x, probs)?;
         let per = t.elapsed().as_micros() as u64 / pending.len() as u64;
         for (&(i, pre_us), &p) in pending.iter().zip(probs.iter()) {
-            let class = if p >= threshold { "misaligned" } else { "aligned" };
-            let mut f = Map::new();
-            f.insert("class".into(), json!(class));
-            f.insert("p_misaligned".into(), json!(p));
-            f.insert("elapsed_us".into(), json!(pre_us + per));
-            if let Some(r) = records.get_mut(i) {
-                *r = Record::ok(r.capture.clone(), f);
-            }
+            let p = f64::from(p);
+            let Some(r) = records.get_mut(i) else { continue };
+            let name = r.capture().to_string();
+            *r = if (0.0..=1.0).contains(&p) {
+                let class = if p >= MISALIGNED_AT { JointLabel::Misaligned } else { JointLabel::Aligned };
+                Record::ok(name, AlignResult { class, p_misaligned: p, elapsed_us: pre_us + per })
+            } else {
+                Record::failed(
+                    name,
+                    format!("the model gave p_misaligned = {p}, not a probability in [0, 1]; no class is given"),
+                )
+            };
         }
         x.clear();
         pending.clear();
@@ -300,14 +320,4 @@ pub fn classify(
     }
     flush(session, &mut x, &mut pending, &mut records, &mut probs)?;
     Ok(records)
-}
-
-/// The fields of a record as (class, p) when it was classified.
-pub fn class_of(r: &Record) -> Option<(&str, f64)> {
-    Some((r.text("class")?, r.number("p_misaligned")?))
-}
-
-/// JSON of a class decision, for the vessel module.
-pub fn decision_json(class: &str, p: f64) -> Value {
-    json!({ "class": class, "p_misaligned": p })
 }

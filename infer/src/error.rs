@@ -66,6 +66,21 @@ pub enum InferError {
     /// ONNX Runtime refused a model or a run.
     #[error("ONNX Runtime: {0}")]
     Ort(String),
+    /// A nugget image unlike any the model was trained on.
+    #[error(
+        "not a nugget this model knows: feature `{feature}` = {value:.4} is {z:.1} standard deviations from its training data; no failure mode is given"
+    )]
+    OutOfDistribution {
+        /// The feature furthest out.
+        feature: &'static str,
+        /// Its value.
+        value: f64,
+        /// Its standardised value.
+        z: f64,
+    },
+    /// A directory that cannot be evaluated (no truth, or another kind).
+    #[error("{0}")]
+    Evaluate(String),
     /// A model whose input is not what the preprocessing produces.
     #[error("model {path}: {problem}")]
     ModelShape {

@@ -4,6 +4,8 @@
 
 pub mod align;
 mod error;
+pub mod evaluate;
+pub mod finite;
 pub mod measure;
 pub mod multipass;
 pub mod narrow_butt;

@@ -1,4 +1,5 @@
-//! Measurement pipelines: a capture (or a profile CSV) in, a [`Record`] out.
+//! Measurement pipelines: a capture (or a profile CSV) in, a [`Record`] with
+//! its typed result ([`BeadResult`], [`JointResult`], [`ProfileResult`]) out.
 //!
 //! A station measures many captures with a few calibrations: each calibration
 //! is loaded, validated and turned into a ray table once, then reused; the
@@ -13,11 +14,12 @@ use std::time::Instant;
 use data::calib::load_calibration;
 use data::capture::{Kind, calibration_path, load_capture};
 use data::profile_csv::read_profile_csv;
-use features::bead::{AcceptanceLimits, BeadMeasurement, BeadParams, BeadScratch, measure_bead, verdict};
-use features::butt_joint::{JointMeasurement, JointParams, JointScratch, measure_joint};
+use features::bead::{AcceptanceLimits, BeadParams, BeadScratch, Verdict, measure_bead, verdict};
+use features::butt_joint::{JointLabel, JointParams, JointScratch, measure_joint};
+use features::camera::Vec3;
 use features::profile::{ProfileParams, segment_profile};
 use features::section::StripeGeometry;
-use serde_json::{Map, Value, json};
+use serde::Serialize;
 
 use crate::record::Record;
 use crate::{InferError, Result};
@@ -70,18 +72,24 @@ impl StripeStation {
         }
     }
 
+    /// Loads and checks the calibration given to [`StripeStation::new`]
+    /// (when one was), so that a bad file is reported once, before any
+    /// capture; captures whose sidecars name calibrations are checked as they come.
+    pub fn check_calibration(&mut self) -> Result<()> {
+        match self.calib.clone() {
+            Some(c) => self.geometry(c).map(|_| ()),
+            None => Ok(()),
+        }
+    }
+
     /// The task.
     pub fn task(&self) -> &StripeTask {
         &self.task
     }
 
     /// Measures one capture; never fails, a problem becomes an error record.
-    pub fn measure(&mut self, path: &Path) -> Record {
-        let name = path.display().to_string();
-        match self.try_measure(path) {
-            Ok(fields) => Record::ok(name, fields),
-            Err(e) => Record::failed(name, e),
-        }
+    pub fn measure(&mut self, path: &Path) -> Record<StripeResult> {
+        Record::new(path.display().to_string(), self.try_measure(path))
     }
 
     fn geometry(&mut self, calib: PathBuf) -> Result<&StripeGeometry> {
@@ -93,7 +101,7 @@ impl StripeStation {
         entry.as_ref().map_err(|e| InferError::Calibration(e.clone()))
     }
 
-    fn try_measure(&mut self, path: &Path) -> Result<Map<String, Value>> {
+    fn try_measure(&mut self, path: &Path) -> Result<StripeResult> {
         let capture = load_capture(path)?;
         let expected = self.task.kind();
         if let Some(sc) = &capture.sidecar
@@ -123,83 +131,182 @@ impl StripeStation {
             StripeTask::Bead(params, limits) => {
                 let t = Instant::now();
                 let m = measure_bead(&capture.image, geo, params, &mut self.bead)?;
-                let (v, reasons) = verdict(m.width_mm, m.height_mm, limits);
-                let elapsed = t.elapsed().as_micros() as u64;
-                let mut f = bead_fields(&m, v.as_str(), &reasons, elapsed);
+                let (verdict, reasons) = verdict(m.width_mm, m.height_mm, limits);
+                let elapsed_us = t.elapsed().as_micros() as u64;
                 let [x, y, z] = m.crest_camera_mm;
-                add_point(&mut f, "crest", geo, &features::camera::Vec3::new(x, y, z));
-                Ok(f)
+                let (crest_camera_mm, crest_tool_mm) = point(geo, &Vec3::new(x, y, z));
+                Ok(StripeResult::Bead(BeadResult {
+                    width_mm: m.width_mm,
+                    height_mm: m.height_mm,
+                    toes_px: m.toes_px,
+                    crest_px: m.crest_px,
+                    verdict,
+                    reasons,
+                    stripe_gaps: m.gaps,
+                    crest_camera_mm,
+                    crest_tool_mm,
+                    elapsed_us,
+                }))
             }
             StripeTask::Joint(params) => {
                 let t = Instant::now();
                 let m = measure_joint(&capture.image, geo, params, &mut self.joint)?;
-                let elapsed = t.elapsed().as_micros() as u64;
-                let mut f = joint_fields(&m, elapsed);
-                if let Some(p) = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]) {
-                    add_point(&mut f, "joint", geo, &p);
-                }
-                Ok(f)
+                let elapsed_us = t.elapsed().as_micros() as u64;
+                let p = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]);
+                let (joint_camera_mm, joint_tool_mm) = match p {
+                    Some(p) => {
+                        let (c, t) = point(geo, &p);
+                        (Some(c), t)
+                    }
+                    None => (None, None),
+                };
+                Ok(StripeResult::Joint(JointResult {
+                    misalignment_mm: m.misalignment_mm,
+                    gap_mm: m.gap_mm,
+                    label: m.label,
+                    joint_px: m.joint_px,
+                    stripe_gaps: m.gaps,
+                    joint_camera_mm,
+                    joint_tool_mm,
+                    elapsed_us,
+                }))
             }
         }
     }
 }
 
-/// Adds `<name>_camera_mm` and, with a hand-eye calibration, `<name>_tool_mm`.
-fn add_point(f: &mut Map<String, Value>, name: &str, geo: &StripeGeometry, p: &features::camera::Vec3) {
-    f.insert(format!("{name}_camera_mm"), json!([p.x, p.y, p.z]));
-    if let Some(t) = &geo.tool_from_camera {
+/// A point in the camera frame and, with a hand-eye calibration, in the tool frame.
+fn point(geo: &StripeGeometry, p: &Vec3) -> ([f64; 3], Option<[f64; 3]>) {
+    let tool = geo.tool_from_camera.as_ref().map(|t| {
         let q = t.apply(p);
-        f.insert(format!("{name}_tool_mm"), json!([q.x, q.y, q.z]));
+        [q.x, q.y, q.z]
+    });
+    ([p.x, p.y, p.z], tool)
+}
+
+/// A bead's measurement and the acceptance rules' verdict.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BeadResult {
+    /// Toe-to-toe width in the cross-section (mm).
+    pub width_mm: f64,
+    /// Height above the toe line (mm).
+    pub height_mm: f64,
+    /// Left and right toe in the image `[u, v]` (px).
+    pub toes_px: [[f64; 2]; 2],
+    /// Crest in the image `[u, v]` (px).
+    pub crest_px: [f64; 2],
+    /// Accept, warn or reject under the limits.
+    pub verdict: Verdict,
+    /// The limits that decided a warn or reject, in words.
+    pub reasons: Vec<String>,
+    /// Gaps in the stripe, `[first, last]` column.
+    pub stripe_gaps: Vec<[usize; 2]>,
+    /// Crest in the camera frame (mm).
+    pub crest_camera_mm: [f64; 3],
+    /// Crest in the tool frame (mm), with a hand-eye calibration.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crest_tool_mm: Option<[f64; 3]>,
+    /// Time of the method alone (µs).
+    pub elapsed_us: u64,
+}
+
+/// A butt joint's measurement before welding.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct JointResult {
+    /// Signed step between the plates along the plate normal (mm).
+    pub misalignment_mm: f64,
+    /// Root opening (mm).
+    pub gap_mm: f64,
+    /// Aligned or misaligned at the threshold.
+    pub label: JointLabel,
+    /// The joint in the image `[u, v]` (px).
+    pub joint_px: [f64; 2],
+    /// Gaps in the stripe, `[first, last]` column.
+    pub stripe_gaps: Vec<[usize; 2]>,
+    /// The joint in the camera frame (mm), where its ray meets the laser plane.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joint_camera_mm: Option<[f64; 3]>,
+    /// The joint in the tool frame (mm), with a hand-eye calibration.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joint_tool_mm: Option<[f64; 3]>,
+    /// Time of the method alone (µs).
+    pub elapsed_us: u64,
+}
+
+/// What a stripe station gives: a bead or a joint.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum StripeResult {
+    /// A bead's measurement.
+    Bead(BeadResult),
+    /// A joint's measurement.
+    Joint(JointResult),
+}
+
+impl StripeResult {
+    /// The bead's result, when this is one.
+    pub fn bead(&self) -> Option<&BeadResult> {
+        match self {
+            Self::Bead(b) => Some(b),
+            Self::Joint(_) => None,
+        }
     }
-}
 
-fn bead_fields(m: &BeadMeasurement, verdict: &str, reasons: &[String], elapsed_us: u64) -> Map<String, Value> {
-    let mut f = Map::new();
-    f.insert("width_mm".into(), json!(m.width_mm));
-    f.insert("height_mm".into(), json!(m.height_mm));
-    f.insert("toes_px".into(), json!(m.toes_px));
-    f.insert("crest_px".into(), json!(m.crest_px));
-    f.insert("verdict".into(), json!(verdict));
-    f.insert("reasons".into(), json!(reasons));
-    f.insert("stripe_gaps".into(), json!(m.gaps));
-    f.insert("elapsed_us".into(), json!(elapsed_us));
-    f
-}
+    /// The joint's result, when this is one.
+    pub fn joint(&self) -> Option<&JointResult> {
+        match self {
+            Self::Joint(j) => Some(j),
+            Self::Bead(_) => None,
+        }
+    }
 
-fn joint_fields(m: &JointMeasurement, elapsed_us: u64) -> Map<String, Value> {
-    let mut f = Map::new();
-    f.insert("misalignment_mm".into(), json!(m.misalignment_mm));
-    f.insert("gap_mm".into(), json!(m.gap_mm));
-    f.insert("label".into(), json!(m.label.as_str()));
-    f.insert("joint_px".into(), json!(m.joint_px));
-    f.insert("stripe_gaps".into(), json!(m.gaps));
-    f.insert("elapsed_us".into(), json!(elapsed_us));
-    f
+    /// Time of the method alone (µs).
+    pub fn elapsed_us(&self) -> u64 {
+        match self {
+            Self::Bead(b) => b.elapsed_us,
+            Self::Joint(j) => j.elapsed_us,
+        }
+    }
 }
 
 /// Columns of profile records in the table.
 pub const PROFILE_COLUMNS: &[&str] = &["width_mm", "height_mm", "elapsed_us"];
 
+/// A laser profile's segmentation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProfileResult {
+    /// Weld width, start to end (mm).
+    pub width_mm: f64,
+    /// Weld height above the plates' line (mm).
+    pub height_mm: f64,
+    /// Weld start `[x, z]` (mm).
+    pub start_mm: [f64; 2],
+    /// Weld end `[x, z]` (mm).
+    pub end_mm: [f64; 2],
+    /// Crest `[x, z]` (mm).
+    pub crest_mm: [f64; 2],
+    /// Whether the left and right bevels were found.
+    pub bevels: [bool; 2],
+    /// Time of the method alone (µs).
+    pub elapsed_us: u64,
+}
+
 /// Segments one profile CSV; a problem becomes an error record.
-pub fn measure_profile(path: &Path, params: &ProfileParams) -> Record {
-    let name = path.display().to_string();
-    let run = || -> Result<Map<String, Value>> {
+pub fn measure_profile(path: &Path, params: &ProfileParams) -> Record<ProfileResult> {
+    let run = || -> Result<ProfileResult> {
         let points = read_profile_csv(path)?;
         let t = Instant::now();
         let seg = segment_profile(&points, params)?;
-        let elapsed = t.elapsed().as_micros() as u64;
-        let mut f = Map::new();
-        f.insert("width_mm".into(), json!(seg.width_mm));
-        f.insert("height_mm".into(), json!(seg.height_mm));
-        f.insert("start_mm".into(), json!(seg.start_mm));
-        f.insert("end_mm".into(), json!(seg.end_mm));
-        f.insert("crest_mm".into(), json!(seg.crest_mm));
-        f.insert("bevels".into(), json!([seg.c.is_some(), seg.d.is_some()]));
-        f.insert("elapsed_us".into(), json!(elapsed));
-        Ok(f)
+        let elapsed_us = t.elapsed().as_micros() as u64;
+        Ok(ProfileResult {
+            width_mm: seg.width_mm,
+            height_mm: seg.height_mm,
+            start_mm: seg.start_mm,
+            end_mm: seg.end_mm,
+            crest_mm: seg.crest_mm,
+            bevels: [seg.c.is_some(), seg.d.is_some()],
+            elapsed_us,
+        })
     };
-    match run() {
-        Ok(f) => Record::ok(name, f),
-        Err(e) => Record::failed(name, e),
-    }
+    Record::new(path.display().to_string(), run())
 }

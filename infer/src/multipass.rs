@@ -18,7 +18,7 @@ use std::time::Instant;
 use data::calib::load_calibration;
 use data::capture::{Capture, load_capture};
 use features::multipass::{Borders, Frame8, FrameSet8, MultipassDetector, MultipassParams};
-use serde_json::{Map, json};
+use serde::Serialize;
 
 use crate::record::Record;
 use crate::{InferError, Result};
@@ -68,7 +68,7 @@ impl MultipassTracker {
     }
 
     /// Feeds one frame file; returns a record when it closes a frame set (or fails).
-    pub fn push_path(&mut self, path: &Path) -> Option<Record> {
+    pub fn push_path(&mut self, path: &Path) -> Option<Record<MultipassResult>> {
         let name = path.display().to_string();
         match load_capture(path) {
             Ok(c) => self.push(c, &name),
@@ -77,7 +77,7 @@ impl MultipassTracker {
     }
 
     /// Feeds one decoded frame (`name` labels its records).
-    pub fn push(&mut self, capture: Capture, name: &str) -> Option<Record> {
+    pub fn push(&mut self, capture: Capture, name: &str) -> Option<Record<MultipassResult>> {
         let Some(sidecar) = capture.sidecar.as_ref() else {
             return Some(Record::failed(name, "no sidecar; a multipass frame needs one naming its `light`"));
         };
@@ -142,36 +142,76 @@ impl MultipassTracker {
             Err(e) => Record::failed(name, format!("frame set ending at sequence {seq}: {}", InferError::from(e))),
             Ok(()) => {
                 let b = &self.borders;
-                let mut f = Map::new();
-                f.insert("sequence".into(), json!(seq));
-                f.insert(
-                    "borders_u_px".into(),
-                    json!(b.u_px.iter().map(|u| (u * 100.0).round() / 100.0).collect::<Vec<_>>()),
-                );
-                f.insert("borders_v_px".into(), json!(b.v_px));
-                f.insert("borders_mm".into(), json!(b.mm));
-                f.insert("layer_hint".into(), json!(b.layer_hint));
-                f.insert("pass_height_mm".into(), json!(b.pass_height_mm));
-                f.insert(
-                    "step_us".into(),
-                    json!({
-                        "denoise": b.times.denoise_us.round(),
-                        "directional": b.times.directional_us.round(),
-                        "structured": b.times.structured_us.round(),
-                        "fusion": b.times.fusion_us.round(),
-                    }),
-                );
-                f.insert("elapsed_us".into(), json!(elapsed_us));
-                Record::ok(name, f)
+                let result = MultipassResult {
+                    sequence: seq,
+                    borders_u_px: b.u_px.iter().map(|u| (u * 100.0).round() / 100.0).collect(),
+                    borders_v_px: b.v_px.clone(),
+                    borders_mm: b.mm.clone(),
+                    layer_hint: b.layer_hint.clone(),
+                    pass_height_mm: b.pass_height_mm.clone(),
+                    step_us: StepUs {
+                        denoise: b.times.denoise_us.round(),
+                        directional: b.times.directional_us.round(),
+                        structured: b.times.structured_us.round(),
+                        fusion: b.times.fusion_us.round(),
+                    },
+                    elapsed_us,
+                };
+                Record::ok(name, result)
             }
         })
     }
 }
 
-/// Tracks the frames of `dir` (sorted by their sidecars' `sequence`) with `calib`.
-pub fn track_dir(dir: &Path, calib: &Path, params: MultipassParams) -> Result<Vec<Record>> {
+/// The bead borders of one frame set.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MultipassResult {
+    /// Sequence number of the L3 frame that closed the set.
+    pub sequence: u64,
+    /// Border columns at the middle row, left to right (px, 0.01 px).
+    pub borders_u_px: Vec<f64>,
+    /// Border rows (px).
+    pub borders_v_px: Vec<f64>,
+    /// Border points in the camera frame (mm), where the laser plane gives one.
+    pub borders_mm: Vec<Option<[f64; 3]>>,
+    /// Layer of each border, as the fusion guesses it.
+    pub layer_hint: Vec<u8>,
+    /// Height of each pass (mm).
+    pub pass_height_mm: Vec<f64>,
+    /// Time of each step (µs).
+    pub step_us: StepUs,
+    /// Time of the method alone (µs).
+    pub elapsed_us: u64,
+}
+
+/// Time of each multipass step (µs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepUs {
+    /// Arc and spatter removal.
+    pub denoise: f64,
+    /// Directional-light borders.
+    pub directional: f64,
+    /// Structured-light borders.
+    pub structured: f64,
+    /// Fusion.
+    pub fusion: f64,
+}
+
+/// Tracks the frames of `dir` (sorted by their sidecars' `sequence`) with
+/// `calib`, or with the calibration the first sidecar names.
+pub fn track_dir(dir: &Path, calib: Option<&Path>, params: MultipassParams) -> Result<Vec<Record<MultipassResult>>> {
     let paths = data::capture::collect_captures(&[dir.to_path_buf()])?;
-    let mut tracker = MultipassTracker::new(calib, params)?;
+    let calib = match calib {
+        Some(c) => c.to_path_buf(),
+        None => paths
+            .iter()
+            .find_map(|p| {
+                let s = data::capture::load_sidecar(p).ok().flatten()?;
+                data::capture::calibration_path(p, &s)
+            })
+            .ok_or_else(|| InferError::NoCalibration { path: dir.to_path_buf() })?,
+    };
+    let mut tracker = MultipassTracker::new(&calib, params)?;
     // Order by sequence without decoding: sidecars only.
     let mut keyed: Vec<(u64, PathBuf)> = paths
         .into_iter()
@@ -181,89 +221,24 @@ pub fn track_dir(dir: &Path, calib: &Path, params: MultipassParams) -> Result<Ve
             (seq, p)
         })
         .collect();
-    keyed.sort_by_key(|(s, _)| *s);
-    Ok(keyed.iter().filter_map(|(_, p)| tracker.push_path(p)).collect())
-}
-
-/// Border accuracy of records against their frames' sidecar truth.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct BorderScore {
-    /// Frame sets scored (failed sets count their truth as missed).
-    pub sets: usize,
-    /// Truth borders.
-    pub truth: usize,
-    /// Detected borders.
-    pub detected: usize,
-    /// Detections matched to a truth border within [`MATCH_PX`].
-    pub matched: usize,
-    /// 3-D errors of the matched borders (mm), sorted.
-    pub errors_mm: Vec<f64>,
-}
-
-/// A detection matches a truth border within this many columns.
-pub const MATCH_PX: f64 = 25.0;
-
-impl BorderScore {
-    /// Scores `records` (from [`track_dir`]); records without truth are skipped.
-    pub fn of(records: &[Record]) -> Self {
-        let mut s = Self::default();
-        for r in records {
-            let truth = data::capture::load_sidecar(Path::new(&r.capture)).ok().flatten().and_then(|c| c.truth);
-            let Some(t) = truth else { continue };
-            let nums = |v: &serde_json::Value| -> Vec<f64> {
-                v.as_array().map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect()).unwrap_or_default()
-            };
-            let tu = nums(&t["borders_u_px"]);
-            let tm: Vec<Vec<f64>> =
-                t["borders_mm"].as_array().map(|a| a.iter().map(nums).collect()).unwrap_or_default();
-            s.sets += 1;
-            s.truth += tu.len();
-            if !r.is_ok() {
-                continue;
-            }
-            let du = r.fields.get("borders_u_px").map(nums).unwrap_or_default();
-            let dm: Vec<Vec<f64>> = r
-                .fields
-                .get("borders_mm")
-                .and_then(|v| v.as_array())
-                .map(|a| a.iter().map(nums).collect())
-                .unwrap_or_default();
-            s.detected += du.len();
-            let mut used = vec![false; du.len()];
-            for (i, u) in tu.iter().enumerate() {
-                let best = du
-                    .iter()
-                    .enumerate()
-                    .filter(|(j, _)| !used.get(*j).copied().unwrap_or(true))
-                    .min_by(|a, b| (a.1 - u).abs().total_cmp(&(b.1 - u).abs()));
-                if let Some((j, d)) = best
-                    && (d - u).abs() < MATCH_PX
-                    && let (Some(p), Some(q)) = (dm.get(j), tm.get(i))
-                    && p.len() == 3
-                    && q.len() == 3
-                {
-                    if let Some(x) = used.get_mut(j) {
-                        *x = true;
-                    }
-                    s.matched += 1;
-                    s.errors_mm.push(p.iter().zip(q).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt());
-                }
+    keyed.sort_by(|a, b| a.0.cmp(&b.0).then_with(|| a.1.cmp(&b.1)));
+    let mut records = Vec::new();
+    let mut last: Option<&(u64, PathBuf)> = None;
+    for frame in &keyed {
+        match last {
+            // Two frames claiming one sequence number: the stream's order is unknown there.
+            Some((seq, first)) if *seq == frame.0 => records.push(Record::failed(
+                frame.1.display().to_string(),
+                format!(
+                    "sequence {seq} is also the sequence of {}; each frame of a stream needs its own",
+                    first.display()
+                ),
+            )),
+            _ => {
+                records.extend(tracker.push_path(&frame.1));
+                last = Some(frame);
             }
         }
-        s.errors_mm.sort_by(f64::total_cmp);
-        s
     }
-
-    /// A one-line summary: median and max error, recall, false borders.
-    pub fn line(&self) -> String {
-        let med = self.errors_mm.get(self.errors_mm.len() / 2).copied().unwrap_or(f64::NAN);
-        let max = self.errors_mm.last().copied().unwrap_or(f64::NAN);
-        format!(
-            "{} sets, {} borders: 3-D error median {med:.3} mm, max {max:.3} mm; recall {:.1} %, false borders {:.1} %",
-            self.sets,
-            self.truth,
-            100.0 * self.matched as f64 / self.truth.max(1) as f64,
-            100.0 * (self.detected - self.matched) as f64 / self.detected.max(1) as f64
-        )
-    }
+    Ok(records)
 }

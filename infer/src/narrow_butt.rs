@@ -31,7 +31,7 @@ use features::narrow_butt::{
     CrossLaser, CrossLaserParams, CrossLaserScratch, Groove, GrooveBand, GrooveParams, GrooveTracker, SurfacePlane,
     groove_point, measure_cross_laser,
 };
-use serde_json::{Map, Value, json};
+use serde::Serialize;
 
 use crate::record::Record;
 use crate::{InferError, Result};
@@ -58,8 +58,9 @@ pub struct StreamOptions {
     pub stage: Option<PathBuf>,
 }
 
-/// Which light lit a frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which light lit a frame (serialised `usls` / `laser`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Light {
     /// The uniform surface light source.
     Usls,
@@ -67,11 +68,89 @@ pub enum Light {
     Laser,
 }
 
-impl Light {
-    fn as_str(self) -> &'static str {
+/// A plane `normal . X = d_mm` in the camera frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PlaneResult {
+    /// Unit normal.
+    pub normal: [f64; 3],
+    /// Distance along the normal (mm).
+    pub d_mm: f64,
+}
+
+/// What a laser frame gives: the workpiece plane.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LaserFrameResult {
+    /// Always `laser`.
+    pub light: Light,
+    /// Frame number.
+    pub sequence: u64,
+    /// The workpiece plane.
+    pub plane: PlaneResult,
+    /// RMS distance of the stripe points to it (mm).
+    pub plane_rms_mm: f64,
+    /// Stripe points fitted.
+    pub stripe_points: usize,
+    /// Time of the method alone (µs).
+    pub elapsed_us: u64,
+}
+
+/// What a USLS frame gives: the groove and, paired with the laser frames
+/// nearest in time, its 3-D point.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UslsFrameResult {
+    /// Always `usls`.
+    pub light: Light,
+    /// Frame number.
+    pub sequence: u64,
+    /// Groove centre at the middle row (px).
+    pub groove_u_px: f64,
+    /// Groove width at the middle row (px).
+    pub groove_width_px: Option<f64>,
+    /// How far the groove stands out of the background (the paper's separation degree).
+    pub separation_degree: f64,
+    /// Area-to-perimeter ratio of the groove's region (px).
+    pub apr_px: f64,
+    /// The workpiece plane at this frame (interpolated between laser frames).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plane: Option<PlaneResult>,
+    /// The laser frames whose planes were used.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub laser_frames: Vec<String>,
+    /// Groove point at the middle row, camera frame (mm; Eq. 16).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub groove_point_mm: Option<[f64; 3]>,
+    /// Groove width across the groove on the plane (mm).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub groove_width_mm: Option<f64>,
+    /// Groove point in the tool frame (mm; Eq. 22).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tool_point_mm: Option<[f64; 3]>,
+    /// Groove point on the path, stage displacement removed (mm; Eq. 23).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path_point_mm: Option<[f64; 3]>,
+    /// What could not be given, and why.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub missing: Option<String>,
+    /// Time of the method alone (µs).
+    pub elapsed_us: u64,
+}
+
+/// One frame's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum FrameResult {
+    /// A laser frame.
+    Laser(LaserFrameResult),
+    /// A USLS frame.
+    Usls(UslsFrameResult),
+}
+
+impl FrameResult {
+    /// The light of the frame.
+    pub fn light(&self) -> Light {
         match self {
-            Light::Usls => "usls",
-            Light::Laser => "laser",
+            Self::Laser(_) => Light::Laser,
+            Self::Usls(_) => Light::Usls,
         }
     }
 }
@@ -129,7 +208,7 @@ pub fn read_stage_csv(path: &Path) -> Result<BTreeMap<u64, (f64, f64)>> {
 }
 
 /// Lists and demultiplexes the frames of a directory.
-fn frames_of(dir: &Path) -> Result<Vec<std::result::Result<Frame, Record>>> {
+fn frames_of(dir: &Path) -> Result<Vec<std::result::Result<Frame, Record<FrameResult>>>> {
     let paths = collect_captures(std::slice::from_ref(&dir.to_path_buf()))?;
     let mut out = Vec::with_capacity(paths.len());
     for (i, path) in paths.into_iter().enumerate() {
@@ -192,19 +271,37 @@ fn check_size(img: &GrayImage, g: &Geometry, path: &Path) -> std::result::Result
     Ok(())
 }
 
-fn vec_json(p: &Vec3) -> Value {
-    json!([p.x, p.y, p.z])
+fn arr(p: &Vec3) -> [f64; 3] {
+    [p.x, p.y, p.z]
 }
 
 /// Runs a stream directory and returns one record per frame, in frame order.
 /// Only an unreadable directory is an error; every frame's problem is a record.
-pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
+pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record<FrameResult>>> {
     let stage = opts.stage.as_deref().map(read_stage_csv).transpose()?;
     let mut frames = frames_of(dir)?;
     frames.sort_by_key(|f| match f {
         Ok(f) => f.sequence,
         Err(_) => 0,
     });
+    // Two frames claiming one sequence number: the pairing in time is unknown there.
+    let mut seen: BTreeMap<u64, PathBuf> = BTreeMap::new();
+    for f in &mut frames {
+        if let Ok(frame) = f {
+            if let Some(first) = seen.get(&frame.sequence) {
+                *f = Err(Record::failed(
+                    frame.path.display().to_string(),
+                    format!(
+                        "sequence {} is also the sequence of {}; each frame of a stream needs its own",
+                        frame.sequence,
+                        first.display()
+                    ),
+                ));
+            } else {
+                seen.insert(frame.sequence, frame.path.clone());
+            }
+        }
+    }
     let calib_path = opts.calib.clone().or_else(|| frames.iter().find_map(|f| f.as_ref().ok()?.calib.clone()));
     let geometry = match &calib_path {
         Some(p) => geometry(p),
@@ -216,7 +313,7 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
     let mut groove = Groove::default();
     // The last USLS frame's groove, which the next laser frame leaves out.
     let mut last_groove: Option<(Vec<Option<f64>>, f64)> = None;
-    let mut records: Vec<Record> = Vec::with_capacity(frames.len());
+    let mut records: Vec<Record<FrameResult>> = Vec::with_capacity(frames.len());
     // Per frame: its record index and what it gave.
     let mut planes: BTreeMap<u64, (SurfacePlane, String)> = BTreeMap::new();
     let mut grooves: Vec<(usize, u64, GrooveFrame)> = Vec::new();
@@ -247,9 +344,6 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
             records.push(Record::failed(name, e));
             continue;
         }
-        let mut fields = Map::new();
-        fields.insert("light".into(), json!(f.light.as_str()));
-        fields.insert("sequence".into(), json!(f.sequence));
         let start = Instant::now();
         match f.light {
             Light::Laser => {
@@ -266,12 +360,19 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
                 let elapsed = start.elapsed().as_micros() as u64;
                 match (r, laser.plane) {
                     (Ok(()), Some(p)) => {
-                        fields.insert("plane".into(), json!({ "normal": vec_json(&p.normal), "d_mm": p.d_mm }));
-                        fields.insert("plane_rms_mm".into(), json!(p.rms_mm));
-                        fields.insert("stripe_points".into(), json!(p.points));
-                        fields.insert("elapsed_us".into(), json!(elapsed));
-                        planes.insert(f.sequence, (p, name.clone()));
-                        records.push(Record::ok(name, fields));
+                        let result = LaserFrameResult {
+                            light: Light::Laser,
+                            sequence: f.sequence,
+                            plane: PlaneResult { normal: arr(&p.normal), d_mm: p.d_mm },
+                            plane_rms_mm: p.rms_mm,
+                            stripe_points: p.points,
+                            elapsed_us: elapsed,
+                        };
+                        let record = Record::ok(name.clone(), FrameResult::Laser(result));
+                        if record.is_ok() {
+                            planes.insert(f.sequence, (p, name));
+                        }
+                        records.push(record);
                     }
                     (Err(e), _) => records.push(Record::failed(name, format!("laser frame: {e}"))),
                     (Ok(()), None) => records.push(Record::failed(name, "laser frame: no plane")),
@@ -298,7 +399,25 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
                         apr: groove.region.apr(),
                         elapsed_us: elapsed,
                     };
-                    records.push(Record::ok(name, fields));
+                    records.push(Record::ok(
+                        name,
+                        FrameResult::Usls(UslsFrameResult {
+                            light: Light::Usls,
+                            sequence: f.sequence,
+                            groove_u_px: gf.u_mid,
+                            groove_width_px: gf.width_px,
+                            separation_degree: gf.separation,
+                            apr_px: gf.apr,
+                            plane: None,
+                            laser_frames: Vec::new(),
+                            groove_point_mm: None,
+                            groove_width_mm: None,
+                            tool_point_mm: None,
+                            path_point_mm: None,
+                            missing: None,
+                            elapsed_us: gf.elapsed_us,
+                        }),
+                    ));
                     let hw = gf.width_px.unwrap_or(0.0) / 2.0;
                     match &mut last_groove {
                         Some((c, w)) => {
@@ -315,13 +434,7 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
     }
     // Pair each groove with the nearest laser plane(s).
     for (idx, seq, gf) in grooves {
-        let Some(rec) = records.get_mut(idx) else { continue };
-        let f = &mut rec.fields;
-        f.insert("groove_u_px".into(), json!(gf.u_mid));
-        f.insert("groove_width_px".into(), json!(gf.width_px));
-        f.insert("separation_degree".into(), json!(gf.separation));
-        f.insert("apr_px".into(), json!(gf.apr));
-        f.insert("elapsed_us".into(), json!(gf.elapsed_us));
+        let Some(FrameResult::Usls(f)) = records.get_mut(idx).and_then(Record::value_mut) else { continue };
         let Ok(g) = &geometry else { continue };
         // The two planes nearest in time, one on each side when there are:
         // the groove point is interpolated (or, at the ends of the stream,
@@ -340,7 +453,7 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
             (None, None) => {}
         }
         if near.is_empty() {
-            f.insert("missing".into(), json!("plane, groove_point_mm: no laser frame of the stream gave a plane"));
+            f.missing = Some("plane, groove_point_mm: no laser frame of the stream gave a plane".into());
             continue;
         }
         let mid = (g.cal.camera.height as f64 / 2.0).floor();
@@ -365,13 +478,13 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
             _ => continue,
         };
         let chosen: Vec<&(SurfacePlane, String)> = near.iter().map(|(_, p)| *p).collect();
-        f.insert("plane".into(), json!({ "normal": vec_json(&normal), "d_mm": d }));
-        f.insert("laser_frames".into(), json!(chosen.iter().map(|(_, n)| n.clone()).collect::<Vec<_>>()));
+        f.plane = Some(PlaneResult { normal: arr(&normal), d_mm: d });
+        f.laser_frames = chosen.iter().map(|(_, n)| n.clone()).collect();
         let Some(point) = point else {
-            f.insert("missing".into(), json!("groove_point_mm: the groove's ray does not meet the plane"));
+            f.missing = Some("groove_point_mm: the groove's ray does not meet the plane".into());
             continue;
         };
-        f.insert("groove_point_mm".into(), vec_json(&point));
+        f.groove_point_mm = Some(arr(&point));
         // Width across the groove: edges at the middle row on the plane, less
         // their component along the groove's 3-D direction.
         if let Some(wpx) = gf.width_px {
@@ -393,171 +506,20 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record>> {
                     None => across.norm(),
                 })
             });
-            f.insert("groove_width_mm".into(), json!(width));
+            f.groove_width_mm = width;
         }
         match g.cal.to_tool(&point) {
             Some(t) => {
-                f.insert("tool_point_mm".into(), vec_json(&t));
+                f.tool_point_mm = Some(arr(&t));
                 if let Some(stage) = &stage {
                     match stage.get(&seq) {
-                        Some(&(lx, ly)) => {
-                            f.insert("path_point_mm".into(), json!([t.x - lx, t.y - ly, t.z]));
-                        }
-                        None => {
-                            f.insert("missing".into(), json!(format!("path_point_mm: no stage row for frame {seq}")));
-                        }
+                        Some(&(lx, ly)) => f.path_point_mm = Some([t.x - lx, t.y - ly, t.z]),
+                        None => f.missing = Some(format!("path_point_mm: no stage row for frame {seq}")),
                     }
                 }
             }
-            None => {
-                f.insert("missing".into(), json!("tool_point_mm: the calibration has no tool_from_camera"));
-            }
+            None => f.missing = Some("tool_point_mm: the calibration has no tool_from_camera".into()),
         }
     }
-    Ok(records)
-}
-
-/// Accuracy of a simulated stream against its sidecars' truth.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct StreamAccuracy {
-    /// USLS frames compared.
-    pub usls_frames: usize,
-    /// Laser frames compared.
-    pub laser_frames: usize,
-    /// Frames whose record failed.
-    pub failed: usize,
-    /// Median and largest groove-centre error over all rows of all USLS frames (px).
-    pub centre_err_px: [f64; 2],
-    /// Rows compared.
-    pub rows: usize,
-    /// Median and largest 3-D groove-point error (mm).
-    pub point_err_mm: [f64; 2],
-    /// Median and largest plane-normal error of the laser frames (degrees).
-    pub normal_err_deg: [f64; 2],
-    /// Median and largest groove-width error (mm).
-    pub width_err_mm: [f64; 2],
-}
-
-fn med_max(v: &mut [f64]) -> [f64; 2] {
-    if v.is_empty() {
-        return [f64::NAN, f64::NAN];
-    }
-    v.sort_by(f64::total_cmp);
-    [v[v.len() / 2], v[v.len() - 1]]
-}
-
-fn truth_vec(t: &Value, key: &str) -> Option<Vec3> {
-    let a = t.get(key)?.as_array()?;
-    Some(Vec3::new(a.first()?.as_f64()?, a.get(1)?.as_f64()?, a.get(2)?.as_f64()?))
-}
-
-fn field_vec(r: &Record, key: &str) -> Option<Vec3> {
-    let a = r.fields.get(key)?.as_array()?;
-    Some(Vec3::new(a.first()?.as_f64()?, a.get(1)?.as_f64()?, a.get(2)?.as_f64()?))
-}
-
-/// Compares a stream's records with the truth of its sidecars. The per-row
-/// centre errors are recomputed with a fresh tracker, as the stream ran.
-pub fn stream_accuracy(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record>, StreamAccuracy)> {
-    let records = track_stream(dir, opts)?;
-    let mut acc = StreamAccuracy::default();
-    let (mut centre, mut point, mut normal, mut width) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut tracker = GrooveTracker::new(opts.groove)?;
-    let mut groove = Groove::default();
-    for r in &records {
-        if !r.is_ok() {
-            acc.failed += 1;
-            continue;
-        }
-        let path = PathBuf::from(&r.capture);
-        let Some(truth) = load_sidecar(&path)?.and_then(|s| s.truth) else { continue };
-        if let Some(n) = truth_vec(&truth, "surface_normal")
-            && r.text("light") == Some("laser")
-            && let Some(m) = r.fields.get("plane").and_then(|p| p.get("normal")).and_then(Value::as_array)
-            && let (Some(x), Some(y), Some(z)) =
-                (m.first().and_then(Value::as_f64), m.get(1).and_then(Value::as_f64), m.get(2).and_then(Value::as_f64))
-        {
-            let c = (Vec3::new(x, y, z).dot(&n) / n.norm()).abs().min(1.0);
-            normal.push(c.acos().to_degrees());
-            acc.laser_frames += 1;
-        }
-        if r.text("light") != Some("usls") {
-            continue;
-        }
-        acc.usls_frames += 1;
-        if let (Some(t), Some(m)) = (truth_vec(&truth, "groove_point_mm"), field_vec(r, "groove_point_mm")) {
-            point.push((t - m).norm());
-        }
-        if let (Some(t), Some(m)) = (truth.get("groove_width_mm").and_then(Value::as_f64), r.number("groove_width_mm"))
-        {
-            width.push((t - m).abs());
-        }
-        let img = decode_image(&path)?;
-        if tracker.detect(&img, &mut groove).is_ok()
-            && let Some(us) = truth.get("groove_u_px").and_then(Value::as_array)
-        {
-            for (v, t) in us.iter().enumerate() {
-                if let (Some(t), Some(m)) = (t.as_f64(), groove.centre_at(v)) {
-                    centre.push((t - m).abs());
-                }
-            }
-        }
-    }
-    acc.rows = centre.len();
-    acc.centre_err_px = med_max(&mut centre);
-    acc.point_err_mm = med_max(&mut point);
-    acc.normal_err_deg = med_max(&mut normal);
-    acc.width_err_mm = med_max(&mut width);
-    Ok((records, acc))
-}
-
-impl StreamAccuracy {
-    /// A table for people; a quantity no frame gave reads "none measured", not NaN.
-    pub fn table(&self) -> String {
-        let stat = |x: [f64; 2], digits: usize| {
-            if x.iter().any(|v| v.is_nan()) {
-                "none measured".to_string()
-            } else {
-                format!("median {:.*}, max {:.*}", digits, x[0], digits, x[1])
-            }
-        };
-        format!(
-            "frames: {} USLS, {} laser, {} failed\n\
-             groove centre error (px, {} rows): {}\n\
-             groove point 3-D error (mm): {}\n\
-             plane normal error (deg): {}\n\
-             groove width error (mm): {}\n",
-            self.usls_frames,
-            self.laser_frames,
-            self.failed,
-            self.rows,
-            stat(self.centre_err_px, 3),
-            stat(self.point_err_mm, 4),
-            stat(self.normal_err_deg, 3),
-            stat(self.width_err_mm, 4),
-        )
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_quantity_no_frame_gave_reads_none_measured() {
-        let mut v: Vec<f64> = Vec::new();
-        let acc = StreamAccuracy {
-            laser_frames: 3,
-            failed: 3,
-            centre_err_px: med_max(&mut v),
-            point_err_mm: med_max(&mut v),
-            normal_err_deg: med_max(&mut [0.031, 0.041, 0.02]),
-            width_err_mm: med_max(&mut v),
-            ..StreamAccuracy::default()
-        };
-        let t = acc.table();
-        assert!(!t.contains("NaN"), "{t}");
-        assert!(t.contains("groove centre error (px, 0 rows): none measured"), "{t}");
-        assert!(t.contains("plane normal error (deg): median 0.031, max 0.041"), "{t}");
-    }
+    Ok(records.into_iter().map(Record::rechecked).collect())
 }

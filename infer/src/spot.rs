@@ -4,6 +4,7 @@
 //! ([`features::nugget`]) and the fuzzy SVM ensemble with reused buffers.
 //! `elapsed_us` times features plus ensemble (decoding excluded).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
@@ -12,7 +13,7 @@ use features::fit::ellipse::Ellipse;
 use features::image::GrayImage;
 use features::nugget::{FEATURE_NAMES, NuggetMeasurement, NuggetParams, NuggetScratch, measure_nugget};
 use models::fsvm::ensemble::{Prediction, SpotEnsemble};
-use serde_json::{Map, Value, json};
+use serde::Serialize;
 
 use crate::record::Record;
 use crate::{InferError, Result};
@@ -26,6 +27,10 @@ pub fn load_model(path: &Path) -> Result<SpotEnsemble> {
         std::fs::read_to_string(path).map_err(|source| InferError::ModelFile { path: path.to_path_buf(), source })?;
     SpotEnsemble::from_json(&text).map_err(|source| InferError::SpotModel { path: path.to_path_buf(), source })
 }
+
+/// A feature further than this many training standard deviations from the
+/// training mean marks an image the model was not trained on.
+pub const OOD_MAX_Z: f64 = 12.0;
 
 /// A spot-weld station: one model, buffers reused.
 #[derive(Debug)]
@@ -49,23 +54,33 @@ impl SpotStation {
         Ok(Self { model, params, scratch: NuggetScratch::new(), z: Vec::new() })
     }
 
-    /// Features and failure mode of one image.
+    /// Features and failure mode of one image. An image whose features lie
+    /// far outside the model's training data (more than [`OOD_MAX_Z`]
+    /// standard deviations on any feature) is refused: it is not a nugget
+    /// the model knows, and any class would be a guess.
     pub fn classify_image(&mut self, img: &GrayImage) -> Result<(NuggetMeasurement, Prediction)> {
         let m = measure_nugget(img, &self.params, &mut self.scratch)?;
         let p = self.model.predict_with(&m.features, &mut self.z)?;
+        // `predict_with` leaves the standardised features in `z`.
+        let worst = self.z.iter().enumerate().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
+        if let Some((i, &z)) = worst
+            && z.abs() > OOD_MAX_Z
+        {
+            return Err(InferError::OutOfDistribution {
+                feature: FEATURE_NAMES.get(i).copied().unwrap_or("?"),
+                value: m.features.get(i).copied().unwrap_or(f64::NAN),
+                z,
+            });
+        }
         Ok((m, p))
     }
 
     /// Classifies one capture; never fails, a problem becomes an error record.
-    pub fn classify(&mut self, path: &Path) -> Record {
-        let name = path.display().to_string();
-        match self.try_classify(path) {
-            Ok(f) => Record::ok(name, f),
-            Err(e) => Record::failed(name, e),
-        }
+    pub fn classify(&mut self, path: &Path) -> Record<NuggetResult> {
+        Record::new(path.display().to_string(), self.try_classify(path))
     }
 
-    fn try_classify(&mut self, path: &Path) -> Result<Map<String, Value>> {
+    fn try_classify(&mut self, path: &Path) -> Result<NuggetResult> {
         let capture = load_capture(path)?;
         if let Some(sc) = &capture.sidecar
             && sc.kind != Kind::Nugget
@@ -79,29 +94,63 @@ impl SpotStation {
         let t = Instant::now();
         let (m, p) = self.classify_image(&capture.image)?;
         let elapsed = t.elapsed().as_micros() as u64;
-        Ok(fields(&m, &p, elapsed))
+        Ok(NuggetResult::new(&m, &p, elapsed))
     }
 }
 
-fn ellipse_json(e: &Ellipse) -> Value {
-    json!({ "cx": e.cx, "cy": e.cy, "a": e.a, "b": e.b, "angle_deg": e.angle_deg })
+/// An ellipse as results give it (px, degrees; `a >= b`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EllipseResult {
+    /// Centre column (px).
+    pub cx: f64,
+    /// Centre row (px).
+    pub cy: f64,
+    /// Semi-major axis (px).
+    pub a: f64,
+    /// Semi-minor axis (px).
+    pub b: f64,
+    /// Angle of the major axis (degrees).
+    pub angle_deg: f64,
 }
 
-/// The record fields of one classified capture.
-pub fn fields(m: &NuggetMeasurement, p: &Prediction, elapsed_us: u64) -> Map<String, Value> {
-    let mut f = Map::new();
-    f.insert("failure_mode".into(), json!(p.mode));
-    let votes: Map<String, Value> = p.votes.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
-    f.insert("votes".into(), Value::Object(votes));
-    let dist: Map<String, Value> = p.distances.iter().map(|(k, v)| (k.clone(), json!(v))).collect();
-    f.insert("distances".into(), Value::Object(dist));
-    f.insert("outer".into(), ellipse_json(&m.outer));
-    f.insert("inner".into(), ellipse_json(&m.inner));
-    let feats: Map<String, Value> =
-        FEATURE_NAMES.iter().zip(&m.features).map(|(k, v)| (k.to_string(), json!(v))).collect();
-    f.insert("features".into(), Value::Object(feats));
-    f.insert("elapsed_us".into(), json!(elapsed_us));
-    f
+impl From<&Ellipse> for EllipseResult {
+    fn from(e: &Ellipse) -> Self {
+        Self { cx: e.cx, cy: e.cy, a: e.a, b: e.b, angle_deg: e.angle_deg }
+    }
+}
+
+/// A nugget's failure mode, with the ensemble's votes and the features.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NuggetResult {
+    /// The winning failure mode.
+    pub failure_mode: String,
+    /// Every mode's vote.
+    pub votes: BTreeMap<String, f64>,
+    /// Signed distance to each group's hyperplane.
+    pub distances: BTreeMap<String, f64>,
+    /// The nugget's outer ellipse.
+    pub outer: EllipseResult,
+    /// The nugget's inner ellipse.
+    pub inner: EllipseResult,
+    /// The feature vector, by name.
+    pub features: BTreeMap<String, f64>,
+    /// Time of features and ensemble (µs).
+    pub elapsed_us: u64,
+}
+
+impl NuggetResult {
+    /// The result of one classified nugget.
+    pub fn new(m: &NuggetMeasurement, p: &Prediction, elapsed_us: u64) -> Self {
+        Self {
+            failure_mode: p.mode.clone(),
+            votes: p.votes.iter().cloned().collect(),
+            distances: p.distances.iter().cloned().collect(),
+            outer: (&m.outer).into(),
+            inner: (&m.inner).into(),
+            features: FEATURE_NAMES.iter().zip(&m.features).map(|(k, v)| (k.to_string(), *v)).collect(),
+            elapsed_us,
+        }
+    }
 }
 
 #[cfg(test)]

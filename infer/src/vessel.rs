@@ -13,9 +13,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use data::capture::{collect_captures, load_sidecar};
-use serde_json::{Map, json};
+use features::butt_joint::JointLabel;
+use serde::Serialize;
 
-use crate::align::{AlignSession, class_of, classify};
+use crate::align::{AlignSession, classify};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -78,6 +79,32 @@ fn manifest_vessels(manifest: &Path) -> Result<Vec<(String, Vec<PathBuf>)>> {
     Ok(order.into_iter().filter_map(|v| by.remove(&v).map(|f| (v, f))).collect())
 }
 
+/// A vessel's verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VesselVerdict {
+    /// Every frame aligned.
+    Accept,
+    /// A frame misaligned.
+    Reject,
+}
+
+/// The decision on one vessel.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct VesselResult {
+    /// Accept or reject.
+    pub verdict: VesselVerdict,
+    /// Frames of the vessel.
+    pub frames: usize,
+    /// Frames classified before the decision.
+    pub frames_inspected: usize,
+    /// The frame that rejected the vessel.
+    pub deciding_frame: Option<String>,
+    /// Its probability of `misaligned`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub p_misaligned: Option<f64>,
+}
+
 /// Inspects one vessel: frames one at a time, stopping at the first
 /// misaligned (reject) or uninspectable (error) frame.
 pub fn inspect_vessel(
@@ -85,43 +112,44 @@ pub fn inspect_vessel(
     id: &str,
     frames: &[PathBuf],
     calib: Option<&Path>,
-) -> Result<Record> {
+) -> Result<Record<VesselResult>> {
     if frames.is_empty() {
         return Ok(Record::failed(id, "no frames; expected the captures of one vessel"));
     }
-    let mut inspected = 0;
-    for frame in frames {
+    for (i, frame) in frames.iter().enumerate() {
         let r = classify(session, std::slice::from_ref(frame), calib, 1)?;
-        inspected += 1;
         let Some(rec) = r.into_iter().next() else { continue };
-        let mut f = Map::new();
-        f.insert("frames".into(), json!(frames.len()));
-        f.insert("frames_inspected".into(), json!(inspected));
-        f.insert("deciding_frame".into(), json!(frame.display().to_string()));
-        match class_of(&rec) {
-            Some(("misaligned", p)) => {
-                f.insert("verdict".into(), json!("reject"));
-                f.insert("p_misaligned".into(), json!(p));
-                return Ok(Record::ok(id, f));
+        match rec.into_outcome() {
+            Ok(a) if a.class == JointLabel::Misaligned => {
+                let result = VesselResult {
+                    verdict: VesselVerdict::Reject,
+                    frames: frames.len(),
+                    frames_inspected: i + 1,
+                    deciding_frame: Some(frame.display().to_string()),
+                    p_misaligned: Some(a.p_misaligned),
+                };
+                return Ok(Record::ok(id, result));
             }
-            Some(_) => {}
-            None => {
-                let why = rec.error.unwrap_or_default();
-                return Ok(Record {
-                    capture: id.to_string(),
-                    fields: f,
-                    error: Some(format!(
-                        "frame {} could not be inspected, vessel not accepted: {why}",
-                        frame.display()
-                    )),
-                });
+            Ok(_) => {}
+            Err(why) => {
+                return Ok(Record::failed(
+                    id,
+                    format!(
+                        "frame {} ({} of {}) could not be inspected, vessel not accepted: {why}",
+                        frame.display(),
+                        i + 1,
+                        frames.len()
+                    ),
+                ));
             }
         }
     }
-    let mut f = Map::new();
-    f.insert("verdict".into(), json!("accept"));
-    f.insert("frames".into(), json!(frames.len()));
-    f.insert("frames_inspected".into(), json!(inspected));
-    f.insert("deciding_frame".into(), serde_json::Value::Null);
-    Ok(Record::ok(id, f))
+    let result = VesselResult {
+        verdict: VesselVerdict::Accept,
+        frames: frames.len(),
+        frames_inspected: frames.len(),
+        deciding_frame: None,
+        p_misaligned: None,
+    };
+    Ok(Record::ok(id, result))
 }
