@@ -6,7 +6,6 @@
 
 pub mod align;
 mod error;
-pub mod metrics;
 pub mod report;
 pub mod spot;
 pub mod spot_report;

@@ -28,12 +28,7 @@ pub struct ErrorStats {
 }
 
 fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v.get(n / 2).copied().unwrap_or(f64::NAN),
-        n => 0.5 * (v.get(n / 2 - 1).copied().unwrap_or(f64::NAN) + v.get(n / 2).copied().unwrap_or(f64::NAN)),
-    }
+    features::stats::median(v).unwrap_or(f64::NAN)
 }
 
 impl ErrorStats {
