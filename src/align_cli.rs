@@ -14,7 +14,7 @@ use features::align_input::StripeSource;
 use features::butt_joint::JointParams;
 use infer::align::{ALIGN_COLUMNS, AlignSession, ORT_LIB_FILE, ORT_VERSION, find_ort_library, ort_cache_dir};
 use infer::measure::{StripeStation, StripeTask};
-use infer::record::{Format, Record, write_records};
+use infer::record::Record;
 use infer::vessel::{VESSEL_COLUMNS, inspect_vessel, vessel_frames};
 use train::align::{AlignTrainParams, class_index, read_metrics, train_align};
 use train::report::{EvalItem, base64, render_report};
@@ -133,7 +133,6 @@ pub struct EvaluateAlignArgs {
     #[command(flatten)]
     pub ort: OrtArgs,
     /// Directory of labelled captures (a dataset, or captures with sidecar truth).
-    #[arg(long)]
     pub data: PathBuf,
     /// The HTML report to write.
     #[arg(long)]
@@ -141,6 +140,9 @@ pub struct EvaluateAlignArgs {
     /// The training's metrics.json (default: beside the model, or in its model directory).
     #[arg(long)]
     pub metrics: Option<PathBuf>,
+    /// Output format of the summary.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: OutputFormat,
 }
 
 /// Runs `train align`.
@@ -204,28 +206,13 @@ fn export(model_dir: &Path, out: &Path) -> Result<()> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    std::fs::write(out, bytes).with_context(|| format!("writing {}", out.display()))?;
+    data::write_atomic(out, &bytes)?;
     Ok(())
 }
 
 fn open_session(a: &OrtArgs) -> Result<AlignSession> {
     let lib = find_ort_library(a.ort_lib.as_deref())?;
     Ok(AlignSession::open(&a.model, &lib, 1)?)
-}
-
-fn expand(inputs: &[PathBuf]) -> Vec<std::result::Result<PathBuf, Record>> {
-    let mut items = Vec::new();
-    for input in inputs {
-        if input.is_dir() {
-            match collect_captures(std::slice::from_ref(input)) {
-                Ok(paths) => items.extend(paths.into_iter().map(Ok)),
-                Err(e) => items.push(Err(Record::failed(input.display().to_string(), e))),
-            }
-        } else {
-            items.push(Ok(input.clone()));
-        }
-    }
-    items
 }
 
 /// Runs `infer align` / `infer vessel`.
@@ -238,14 +225,14 @@ pub fn infer_cmd(cmd: &InferCommand) -> Result<ExitCode> {
             let mut session = open_session(ort)?;
             let mut records = Vec::new();
             let mut paths = Vec::new();
-            for item in expand(inputs) {
+            for item in crate::cli::expand_inputs(inputs) {
                 match item {
                     Ok(p) => paths.push(p),
                     Err(r) => records.push(r),
                 }
             }
             records.extend(infer::align::classify(&mut session, &paths, ort.calib.as_deref(), *batch)?);
-            print(&records, (*format).into(), ALIGN_COLUMNS)
+            crate::cli::print_records(&records, (*format).into(), ALIGN_COLUMNS)
         }
         InferCommand::Vessel { ort, format, inputs } => {
             let mut session = open_session(ort)?;
@@ -260,15 +247,9 @@ pub fn infer_cmd(cmd: &InferCommand) -> Result<ExitCode> {
                     Err(e) => records.push(Record::failed(input.display().to_string(), e)),
                 }
             }
-            print(&records, (*format).into(), VESSEL_COLUMNS)
+            crate::cli::print_records(&records, (*format).into(), VESSEL_COLUMNS)
         }
     }
-}
-
-fn print(records: &[Record], format: Format, columns: &[&str]) -> Result<ExitCode> {
-    let mut out = std::io::stdout().lock();
-    write_records(&mut out, records, format, columns)?;
-    Ok(if records.iter().all(Record::is_ok) { ExitCode::SUCCESS } else { ExitCode::from(EXIT_FAILED) })
 }
 
 /// The labelled captures of a directory: a dataset's samples (every split),
@@ -297,16 +278,17 @@ pub fn evaluate_align(a: &EvaluateAlignArgs) -> Result<Vec<EvalItem>> {
     let mut out = Vec::with_capacity(items.len());
     for ((path, truth), rec) in items.iter().zip(&records) {
         let geo = station.measure(path);
+        let geo = geo.value().and_then(|g| g.joint());
         let truth_mm = load_sidecar(path).ok().flatten().and_then(|s| s.joint_truth()).map(|t| t.misalignment_mm);
-        let p = rec.number("p_misaligned");
+        let p = rec.value().map(|r| r.p_misaligned);
         let mut it = EvalItem {
             capture: path.display().to_string(),
             truth: *truth,
             misalignment_mm: truth_mm,
             p_misaligned: p,
-            error: rec.error.clone(),
-            geometric: geo.text("label").and_then(class_index),
-            geometric_mm: geo.number("misalignment_mm"),
+            error: rec.error().map(str::to_string),
+            geometric: geo.and_then(|g| class_index(g.label.as_str())),
+            geometric_mm: geo.map(|g| g.misalignment_mm),
             image_uri: None,
         };
         let wrong = match (it.truth, p) {
@@ -342,38 +324,75 @@ pub fn evaluate_align(a: &EvaluateAlignArgs) -> Result<Vec<EvalItem>> {
         "Positive class: misaligned (|misalignment| ≥ 1.0 mm). The geometric column is `measure butt-joint` on the same captures.".into(),
     ];
     let html = render_report("weldsight: alignment CNN evaluation", &out, metrics.as_ref(), &notes);
-    std::fs::write(&a.report, html).with_context(|| format!("writing {}", a.report.display()))?;
+    data::write_atomic(&a.report, html.as_bytes())?;
     Ok(out)
 }
 
 /// Runs `evaluate align` and prints the summary.
 pub fn evaluate_cmd(a: &EvaluateAlignArgs) -> Result<ExitCode> {
     let items = evaluate_align(a)?;
-    print_summary(&items, &a.report)?;
+    match a.format {
+        OutputFormat::Table => print_summary(&items, &a.report)?,
+        OutputFormat::Json => {
+            let s = summary(&items);
+            writeln!(std::io::stdout().lock(), "{}", serde_json::to_string(&s)?)?;
+        }
+    }
     Ok(if items.iter().all(|i| i.p_misaligned.is_some()) { ExitCode::SUCCESS } else { ExitCode::from(EXIT_FAILED) })
 }
 
-fn print_summary(items: &[EvalItem], report: &Path) -> Result<()> {
+/// The figures of an alignment evaluation (`--format json`).
+#[derive(Debug, serde::Serialize)]
+struct AlignSummary {
+    captures: usize,
+    cnn_failed: usize,
+    cnn_accuracy: f64,
+    cnn_precision: f64,
+    cnn_recall: f64,
+    band_mm: [f64; 2],
+    band_captures: usize,
+    cnn_band_accuracy: f64,
+    geometric_accuracy: f64,
+    geometric_band_accuracy: f64,
+}
+
+fn summary(items: &[EvalItem]) -> AlignSummary {
     use train::report::{BAND_MM, Confusion, band_accuracy, cnn_class};
     let cnn = Confusion::from_pairs(items.iter().filter_map(|it| Some((it.truth?, cnn_class(it.p_misaligned?)))));
     let geo = Confusion::from_pairs(items.iter().filter_map(|it| Some((it.truth?, it.geometric?))));
     let (bc, bg) = band_accuracy(items, BAND_MM);
-    let failed = items.iter().filter(|i| i.p_misaligned.is_none()).count();
+    AlignSummary {
+        captures: items.len(),
+        cnn_failed: items.iter().filter(|i| i.p_misaligned.is_none()).count(),
+        cnn_accuracy: cnn.accuracy(),
+        cnn_precision: cnn.precision(),
+        cnn_recall: cnn.recall(),
+        band_mm: BAND_MM,
+        band_captures: bc.total(),
+        cnn_band_accuracy: bc.accuracy(),
+        geometric_accuracy: geo.accuracy(),
+        geometric_band_accuracy: bg.accuracy(),
+    }
+}
+
+fn print_summary(items: &[EvalItem], report: &Path) -> Result<()> {
+    let s = summary(items);
     let mut o = std::io::stdout().lock();
     writeln!(
         o,
-        "captures {} (CNN failed {failed}): CNN accuracy {:.2} % (precision {:.2} %, recall {:.2} %), \
+        "captures {} (CNN failed {}): CNN accuracy {:.2} % (precision {:.2} %, recall {:.2} %), \
          in {}–{} mm {:.2} % of {}; geometric accuracy {:.2} %, in band {:.2} %",
-        items.len(),
-        100.0 * cnn.accuracy(),
-        100.0 * cnn.precision(),
-        100.0 * cnn.recall(),
-        BAND_MM[0],
-        BAND_MM[1],
-        100.0 * bc.accuracy(),
-        bc.total(),
-        100.0 * geo.accuracy(),
-        100.0 * bg.accuracy()
+        s.captures,
+        s.cnn_failed,
+        100.0 * s.cnn_accuracy,
+        100.0 * s.cnn_precision,
+        100.0 * s.cnn_recall,
+        s.band_mm[0],
+        s.band_mm[1],
+        100.0 * s.cnn_band_accuracy,
+        s.band_captures,
+        100.0 * s.geometric_accuracy,
+        100.0 * s.geometric_band_accuracy
     )?;
     writeln!(o, "report written to {}", report.display())?;
     Ok(())
@@ -448,7 +467,7 @@ pub fn demo_align(out_dir: &Path, count: usize, seed: u64, joint_sets: &[PathBuf
             manifest.push_str(&format!("{part}/{name},{label},train\n"));
         }
     }
-    std::fs::write(train_dir.join("manifest.csv"), manifest)?;
+    data::write_atomic(&train_dir.join("manifest.csv"), manifest.as_bytes())?;
     writeln!(
         o,
         "simulated {n_train} training captures (shift 0, {DEMO_SENSORS} sensors, seeds {}..{}) in {}",
@@ -479,6 +498,7 @@ pub fn demo_align(out_dir: &Path, count: usize, seed: u64, joint_sets: &[PathBuf
             data: set.clone(),
             report: report.clone(),
             metrics: Some(model_dir.join("metrics.json")),
+            format: OutputFormat::Table,
         };
         println!("-- {name}");
         let items = evaluate_align(&a)?;

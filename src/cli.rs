@@ -11,10 +11,10 @@ use data::sim::{Scene, SimRequest, simulate};
 use features::bead::{AcceptanceLimits, BeadMethod, BeadParams};
 use features::butt_joint::JointParams;
 use features::profile::{ProfileMethod, ProfileParams};
+use infer::evaluate::measure::{EvalMethod, evaluate_dir};
 use infer::measure::{PROFILE_COLUMNS, StripeStation, StripeTask, measure_profile};
-use infer::record::{Format, Record, write_records};
-
-use crate::evaluate::{EvalMethod, evaluate_dir};
+use infer::record::{Format, Record, write_json_line, write_records};
+use serde::Serialize;
 
 /// Exit status when some capture failed.
 pub const EXIT_FAILED: u8 = 1;
@@ -49,6 +49,9 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Simulate labelled captures with ground truth.
+    #[command(
+        after_help = "Examples:\n  weldsight simulate bead --count 20 --seed 1 --out beads\n  weldsight simulate butt-joint --count 20 --seed 1 --shift 1 --out joints\n  weldsight simulate nugget --count 350 --seed 1 --camera vga --out nuggets"
+    )]
     Simulate(SimulateArgs),
     /// Measure captures or profiles.
     #[command(subcommand)]
@@ -69,6 +72,7 @@ enum Command {
     #[command(subcommand)]
     Infer(InferCommand),
     /// Simulate, measure and evaluate end to end.
+    #[command(after_help = "Examples:\n  weldsight demo\n  weldsight demo --count 3 --out /tmp/demo")]
     Demo(DemoArgs),
 }
 
@@ -86,19 +90,37 @@ enum TrackCommand {
     /// Narrow-butt groove, workpiece plane and 3-D groove point from a strobed USLS / cross-laser stream.
     NarrowButt(crate::narrow_butt::NarrowButtArgs),
     /// Multi-pass bead borders from strobed L1 / L2 / L3 frames (one record per frame set).
-    Multipass {
-        /// Calibration file (TOML or JSON) with the laser plane.
-        #[arg(long)]
-        calib: PathBuf,
-        /// Output format.
-        #[arg(long, value_enum, default_value_t)]
-        format: OutputFormat,
-        /// Method.
-        #[arg(long, value_enum, default_value_t)]
-        method: MultipassMethodArg,
-        /// Directory of frames with sidecars (`light`, `sequence`).
-        frames_dir: PathBuf,
-    },
+    #[command(
+        after_help = "Example:\n  weldsight simulate multipass --frames 30 --seed 1 --out mp\n  weldsight track multipass mp --format json"
+    )]
+    Multipass(MultipassArgs),
+}
+
+/// A multi-pass stream and how to run it (`track` and `evaluate`).
+#[derive(Debug, Args)]
+struct MultipassArgs {
+    /// Calibration file (TOML or JSON) with the laser plane; optional when the frames' sidecars name one.
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t)]
+    format: OutputFormat,
+    /// Method.
+    #[arg(long, value_enum, default_value_t)]
+    method: MultipassMethodArg,
+    /// Directory of frames with sidecars (`light`, `sequence`; `truth` to evaluate).
+    frames_dir: PathBuf,
+}
+
+impl MultipassArgs {
+    fn track(&self) -> Result<Vec<Record<infer::multipass::MultipassResult>>> {
+        let method = match self.method {
+            MultipassMethodArg::Robust => features::multipass::MultipassMethod::Robust,
+            MultipassMethodArg::Paper => features::multipass::MultipassMethod::Paper,
+        };
+        let params = features::multipass::MultipassParams { method, ..Default::default() };
+        Ok(infer::multipass::track_dir(&self.frames_dir, self.calib.as_deref(), params)?)
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -106,6 +128,7 @@ enum TrainCommand {
     #[command(flatten)]
     Align(crate::align_cli::TrainCommand),
     /// The spot-weld failure-mode ensemble (fuzzy SVMs) on nugget captures.
+    #[command(after_help = "Example:\n  weldsight train spot --data nuggets --out spot.json")]
     Spot {
         /// Dataset directory (captures with sidecars, or ImageFolder / manifest).
         #[arg(long)]
@@ -121,6 +144,7 @@ enum InferCommand {
     #[command(flatten)]
     Onnx(crate::align_cli::InferCommand),
     /// Failure mode of nugget captures.
+    #[command(after_help = "Example:\n  weldsight infer spot --model spot.json nuggets/nugget_00003.png --format json")]
     Spot {
         /// Model file (from `train spot`).
         #[arg(long)]
@@ -267,6 +291,9 @@ impl LimitArgs {
 #[derive(Debug, Subcommand)]
 enum MeasureCommand {
     /// Bead width and height, with the accept / warn / reject rules.
+    #[command(
+        after_help = "Examples:\n  weldsight measure bead beads\n  weldsight measure bead beads --format json --method derivative --min-width 6.5"
+    )]
     Bead {
         #[command(flatten)]
         stripe: StripeArgs,
@@ -277,6 +304,7 @@ enum MeasureCommand {
         limits: LimitArgs,
     },
     /// Butt-joint misalignment, gap and alignment label.
+    #[command(after_help = "Example:\n  weldsight measure butt-joint joints --calib joints/calib.toml --threshold 1.0")]
     ButtJoint {
         #[command(flatten)]
         stripe: StripeArgs,
@@ -285,6 +313,7 @@ enum MeasureCommand {
         threshold: f64,
     },
     /// Weld start, end, width and height of laser-profile CSVs (x_mm,z_mm).
+    #[command(after_help = "Example:\n  weldsight measure profile profiles/profile_*.csv --method paper --ds 0.15")]
     Profile {
         /// Output format.
         #[arg(long, value_enum, default_value_t)]
@@ -304,6 +333,9 @@ enum MeasureCommand {
 #[derive(Debug, Subcommand)]
 enum EvaluateCommand {
     /// Measure a simulated or labelled directory and compare with its truth.
+    #[command(
+        after_help = "Examples:\n  weldsight evaluate measure beads\n  weldsight evaluate measure profiles --method derivative --format json"
+    )]
     Measure {
         /// The directory (captures with sidecars, profile CSVs with sidecars).
         dir: PathBuf,
@@ -316,13 +348,20 @@ enum EvaluateCommand {
     },
     /// Track a simulated narrow-butt stream and compare with its truth.
     NarrowButt(crate::narrow_butt::NarrowButtArgs),
+    /// Track a simulated multi-pass stream and compare its borders with the truth.
+    #[command(
+        after_help = "Example:\n  weldsight simulate multipass --frames 30 --seed 1 --out mp\n  weldsight evaluate multipass mp"
+    )]
+    Multipass(MultipassArgs),
     /// Classify a labelled directory of nuggets with a spot-weld model.
+    #[command(
+        after_help = "Example:\n  weldsight evaluate spot nuggets-test --model spot.json --train nuggets --report report.html"
+    )]
     Spot {
         /// Model file (from `train spot`).
         #[arg(long)]
         model: PathBuf,
         /// The labelled directory.
-        #[arg(long)]
         data: PathBuf,
         /// Training directory: adds the plain SVM and the noise curves.
         #[arg(long)]
@@ -374,6 +413,18 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 None if scene == Scene::Multipass => 30,
                 None => a.count,
             };
+            if count == 0 {
+                return Err(usage("--count (or --frames) must be at least 1"));
+            }
+            // Old captures beside new ones would not be in the new manifest.
+            if let Ok(mut entries) = std::fs::read_dir(&a.out)
+                && entries.next().is_some()
+            {
+                return Err(usage(format!(
+                    "{} is not empty; simulate into a new or empty directory, so that its manifest lists every capture in it",
+                    a.out.display()
+                )));
+            }
             let req = SimRequest { scene, count, seed: a.seed, shift: a.shift, out: a.out.clone(), without: a.without };
             let summary = simulate(&req)?;
             println!("wrote {} captures to {}", summary.captures.len(), a.out.display());
@@ -391,7 +442,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Measure(MeasureCommand::Profile { format, method, ds, files }) => {
             let params = ProfileParams { method: profile_method(method), ds_mm: ds, ..ProfileParams::default() };
             params.validate().map_err(usage)?;
-            let records: Vec<Record> = files.iter().map(|f| measure_profile(f, &params)).collect();
+            let records: Vec<Record<_>> = files.iter().map(|f| measure_profile(f, &params)).collect();
             print_records(&records, format.into(), PROFILE_COLUMNS)
         }
         Command::Evaluate(EvaluateCommand::Measure { dir, method, format }) => {
@@ -409,14 +460,17 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Evaluate(EvaluateCommand::NarrowButt(a)) => crate::narrow_butt::evaluate(&a),
         Command::Track(TrackCommand::NarrowButt(a)) => crate::narrow_butt::track(&a),
-        Command::Track(TrackCommand::Multipass { calib, format, method, frames_dir }) => {
-            let method = match method {
-                MultipassMethodArg::Robust => features::multipass::MultipassMethod::Robust,
-                MultipassMethodArg::Paper => features::multipass::MultipassMethod::Paper,
-            };
-            let params = features::multipass::MultipassParams { method, ..Default::default() };
-            let records = infer::multipass::track_dir(&frames_dir, &calib, params)?;
-            print_records(&records, format.into(), infer::multipass::COLUMNS)
+        Command::Track(TrackCommand::Multipass(a)) => {
+            print_records(&a.track()?, a.format.into(), infer::multipass::COLUMNS)
+        }
+        Command::Evaluate(EvaluateCommand::Multipass(a)) => {
+            let score = infer::evaluate::multipass::BorderScore::of(&a.track()?)?;
+            let mut out = std::io::stdout().lock();
+            match a.format {
+                OutputFormat::Json => writeln!(out, "{}", serde_json::to_string(&score)?)?,
+                OutputFormat::Table => writeln!(out, "multipass in {}: {}", a.frames_dir.display(), score.line())?,
+            }
+            Ok(if score.failed > 0 { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
         }
         Command::Evaluate(EvaluateCommand::Spot { model, data, train, report, seed, format }) => {
             let r = crate::spot::evaluate_spot(&model, &data, train.as_deref(), report.as_deref(), seed)?;
@@ -456,14 +510,17 @@ fn profile_method(m: SegmentMethod) -> ProfileMethod {
 fn measure_stripes(task: StripeTask, a: &StripeArgs) -> Result<ExitCode> {
     let columns = task.columns();
     let mut station = StripeStation::new(task, a.calib.as_deref());
-    let mut failed = false;
-    let mut out = std::io::stdout().lock();
-    let format: Format = a.format.into();
-    let mut table = Vec::new();
-    // A directory expands to its images; a path that cannot be read becomes
-    // an error line like any bad capture, and the batch goes on.
-    let mut items: Vec<std::result::Result<PathBuf, Record>> = Vec::new();
-    for input in &a.inputs {
+    // A bad --calib is one error, not one per capture.
+    station.check_calibration()?;
+    let items = expand_inputs(&a.inputs);
+    emit(items, a.format.into(), columns, |p| station.measure(p))
+}
+
+/// Files and directories to captures: a directory expands to its images; a
+/// path that cannot be read becomes an error line like any bad capture.
+pub(crate) fn expand_inputs<T>(inputs: &[PathBuf]) -> Vec<std::result::Result<PathBuf, Record<T>>> {
+    let mut items = Vec::new();
+    for input in inputs {
         if input.is_dir() {
             match collect_captures(std::slice::from_ref(input)) {
                 Ok(paths) => items.extend(paths.into_iter().map(Ok)),
@@ -473,28 +530,42 @@ fn measure_stripes(task: StripeTask, a: &StripeArgs) -> Result<ExitCode> {
             items.push(Ok(input.clone()));
         }
     }
+    items
+}
+
+/// Runs `one` on each capture and prints the records: JSON Lines as they
+/// come (a station reads them live), a table at the end; errors of the
+/// table go to standard error. Exit 1 when any capture failed.
+pub(crate) fn emit<T: Serialize>(
+    items: Vec<std::result::Result<PathBuf, Record<T>>>,
+    format: Format,
+    columns: &[&str],
+    mut one: impl FnMut(&Path) -> Record<T>,
+) -> Result<ExitCode> {
+    let mut out = std::io::stdout().lock();
+    let mut failed = false;
+    let mut table = Vec::new();
     for item in items {
         let r = match item {
-            Ok(p) => station.measure(&p),
+            Ok(p) => one(&p),
             Err(r) => r,
         };
         failed |= !r.is_ok();
         if format == Format::Json {
-            // Stream JSON Lines as they come: a station reads them live.
-            write_records(&mut out, std::slice::from_ref(&r), format, columns)?;
+            write_json_line(&mut out, &r)?;
         } else {
             table.push(r);
         }
     }
     if format == Format::Table {
-        write_records(&mut out, &table, format, columns)?;
+        write_records(&mut out, &mut std::io::stderr().lock(), &table, format, columns)?;
     }
     Ok(if failed { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
 }
 
-fn print_records(records: &[Record], format: Format, columns: &[&str]) -> Result<ExitCode> {
+pub(crate) fn print_records<T: Serialize>(records: &[Record<T>], format: Format, columns: &[&str]) -> Result<ExitCode> {
     let mut out = std::io::stdout().lock();
-    write_records(&mut out, records, format, columns)?;
+    write_records(&mut out, &mut std::io::stderr().lock(), records, format, columns)?;
     Ok(if records.iter().all(Record::is_ok) { ExitCode::SUCCESS } else { ExitCode::from(EXIT_FAILED) })
 }
 
@@ -550,8 +621,8 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
         ("paper", features::multipass::MultipassMethod::Paper),
     ] {
         let params = features::multipass::MultipassParams { method, ..Default::default() };
-        let records = infer::multipass::track_dir(&dir, &dir.join(data::sim::CALIBRATION_FILE), params)?;
-        writeln!(out, "multipass {name}: {}", infer::multipass::BorderScore::of(&records).line())?;
+        let records = infer::multipass::track_dir(&dir, None, params)?;
+        writeln!(out, "multipass {name}: {}", infer::evaluate::multipass::BorderScore::of(&records)?.line())?;
     }
     writeln!(out)?;
     crate::spot::demo_spot(&a.out, a.count, a.seed, &mut out)?;

@@ -2,7 +2,6 @@
 
 mod align_cli;
 mod cli;
-mod evaluate;
 mod narrow_butt;
 mod spot;
 

@@ -9,8 +9,9 @@ use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use data::sim::{Scene, SimRequest, simulate};
 use features::narrow_butt::{CrossLaserParams, GrooveMethod, GrooveParams};
-use infer::narrow_butt::{COLUMNS, StreamOptions, stream_accuracy, track_stream};
-use infer::record::{Format, write_records};
+use infer::evaluate::narrow_butt::stream_accuracy;
+use infer::narrow_butt::{COLUMNS, StreamOptions, track_stream};
+use infer::record::Format;
 
 use crate::cli::EXIT_FAILED;
 
@@ -64,9 +65,7 @@ impl NarrowButtArgs {
 /// Runs `track narrow-butt`: one record per frame; exit 1 when a frame failed.
 pub fn track(a: &NarrowButtArgs) -> Result<ExitCode> {
     let records = track_stream(&a.frames_dir, &a.options())?;
-    let mut out = std::io::stdout().lock();
-    write_records(&mut out, &records, a.format(), COLUMNS)?;
-    Ok(if records.iter().all(|r| r.is_ok()) { ExitCode::SUCCESS } else { ExitCode::from(EXIT_FAILED) })
+    crate::cli::print_records(&records, a.format(), COLUMNS)
 }
 
 /// Runs `evaluate narrow-butt`: accuracy against the sidecars' truth.

@@ -8,16 +8,13 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use data::capture::collect_captures;
 use data::sim::nugget::NuggetCamera;
 use data::sim::{Scene, SimRequest, simulate};
 use features::nugget::NuggetParams;
-use infer::record::{Format, Record, write_records};
+use infer::record::Format;
 use infer::spot::{SPOT_COLUMNS, SpotStation, load_model};
 use train::spot::{Confusion, default_params, extract_dir, label_noise_curve, salt_pepper_curve, train_rows, usable};
 use train::spot_report::SpotReport;
-
-use crate::cli::EXIT_FAILED;
 
 /// Label-noise levels of the evaluation.
 pub const LABEL_NOISE: [f64; 4] = [0.0, 0.05, 0.1, 0.2];
@@ -38,7 +35,7 @@ pub fn train_spot(data: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
     let model = train_rows(&x, &y, &default_params())?;
     let train_s = t_train.elapsed().as_secs_f64();
     let text = model.to_json()?;
-    std::fs::write(out, text).with_context(|| format!("cannot write the model {}", out.display()))?;
+    data::write_atomic(out, text.as_bytes()).with_context(|| format!("cannot write the model {}", out.display()))?;
     let mut o = std::io::stdout().lock();
     for (p, e) in &failed {
         writeln!(o, "skipped {}: {e}", p.display())?;
@@ -62,36 +59,7 @@ pub fn train_spot(data: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
 pub fn infer_spot(model: &Path, inputs: &[PathBuf], format: Format) -> Result<ExitCode> {
     let m = load_model(model)?;
     let mut station = SpotStation::new(m, NuggetParams::default())?;
-    let mut items: Vec<std::result::Result<PathBuf, Record>> = Vec::new();
-    for input in inputs {
-        if input.is_dir() {
-            match collect_captures(std::slice::from_ref(input)) {
-                Ok(paths) => items.extend(paths.into_iter().map(Ok)),
-                Err(e) => items.push(Err(Record::failed(input.display().to_string(), e))),
-            }
-        } else {
-            items.push(Ok(input.clone()));
-        }
-    }
-    let mut out = std::io::stdout().lock();
-    let mut failed = false;
-    let mut table = Vec::new();
-    for item in items {
-        let r = match item {
-            Ok(p) => station.classify(&p),
-            Err(r) => r,
-        };
-        failed |= !r.is_ok();
-        if format == Format::Json {
-            write_records(&mut out, std::slice::from_ref(&r), format, SPOT_COLUMNS)?;
-        } else {
-            table.push(r);
-        }
-    }
-    if format == Format::Table {
-        write_records(&mut out, &table, format, SPOT_COLUMNS)?;
-    }
-    Ok(if failed { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS })
+    crate::cli::emit(crate::cli::expand_inputs(inputs), format, SPOT_COLUMNS, |p| station.classify(p))
 }
 
 /// Evaluates a model on a directory; with a training directory, also the
@@ -127,7 +95,7 @@ pub fn evaluate_spot(
         r.salt_pepper = salt_pepper_curve(td, data, &SALT_PEPPER, &nugget, &params, seed)?;
     }
     if let Some(p) = report {
-        std::fs::write(p, r.html()).with_context(|| format!("cannot write the report {}", p.display()))?;
+        data::write_atomic(p, r.html().as_bytes()).with_context(|| format!("cannot write the report {}", p.display()))?;
     }
     Ok(r)
 }

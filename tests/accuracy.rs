@@ -56,8 +56,8 @@ fn bead_errors(paths: &[PathBuf], method: BeadMethod) -> Result<BeadErrors, Box<
     for p in paths {
         let r = station.measure(p);
         let truth = load_sidecar(p)?.and_then(|s| s.bead_truth()).ok_or("simulated capture without truth")?;
-        match (r.number("width_mm"), r.number("height_mm")) {
-            (Some(mw), Some(mh)) => {
+        match r.value().and_then(|v| v.bead()).map(|b| (b.width_mm, b.height_mm)) {
+            Some((mw, mh)) => {
                 w.push(((mw - truth.width_mm) / truth.width_mm).abs());
                 h.push(((mh - truth.height_mm) / truth.height_mm).abs());
             }
@@ -102,9 +102,9 @@ fn joint_misalignment_and_labels_match_truth_at_shift_0() -> TestResult {
     for p in &paths {
         let r = station.measure(p);
         let truth = load_sidecar(p)?.and_then(|s| s.joint_truth()).ok_or("simulated capture without truth")?;
-        let m = r.number("misalignment_mm").ok_or("joint not measured")?;
-        errors.push((m - truth.misalignment_mm).abs());
-        correct += usize::from(r.text("label") == Some(truth.label.as_str()));
+        let j = r.value().and_then(|v| v.joint()).ok_or("joint not measured")?;
+        errors.push((j.misalignment_mm - truth.misalignment_mm).abs());
+        correct += usize::from(j.label.as_str() == truth.label.as_str());
     }
     assert!(mean(&errors) < 0.05, "misalignment MAE {:.4} mm", mean(&errors));
     assert!(correct >= 58, "{correct} of 60 labels right");
@@ -144,7 +144,7 @@ fn glare_over_the_joint_fails_the_capture_and_glare_on_a_plate_does_not() -> Tes
     let [u, v] = joint_px(over)?;
     paint_glare(over, (u - 60.0) as u32, (u - 1.0) as u32, v)?;
     let r = station.measure(over);
-    let error = r.error.clone().unwrap_or_default();
+    let error = r.error().unwrap_or_default().to_string();
     assert!(!r.is_ok() && error.contains("glare hides the joint"), "{:?}", r.to_json());
     // The same glare 100 columns away from the joint leaves a plate gap the
     // fits bridge: the joint is measured as before.
@@ -152,8 +152,8 @@ fn glare_over_the_joint_fails_the_capture_and_glare_on_a_plate_does_not() -> Tes
     let [u, v] = joint_px(beside)?;
     paint_glare(beside, (u - 160.0) as u32, (u - 100.0) as u32, v)?;
     let r = station.measure(beside);
-    let m = r.number("misalignment_mm").ok_or_else(|| format!("not measured: {:?}", r.error))?;
-    let g = r.number("gap_mm").ok_or("no gap")?;
+    let j = r.value().and_then(|v| v.joint()).ok_or_else(|| format!("not measured: {:?}", r.error()))?;
+    let (m, g) = (j.misalignment_mm, j.gap_mm);
     assert!((m - truth.misalignment_mm).abs() < 0.05, "misalignment {m:.3} mm, truth {:.3}", truth.misalignment_mm);
     assert!((g - truth.gap_mm).abs() < 0.5, "gap {g:.3} mm, truth {:.3}", truth.gap_mm);
     Ok(())
@@ -176,8 +176,9 @@ fn hand_eye_calibration_maps_the_crest_to_the_tool_frame() -> TestResult {
     let mut station = StripeStation::new(StripeTask::Bead(params, AcceptanceLimits::default()), Some(&tool_calib));
     let path = paths.first().ok_or("no capture")?;
     let r = station.measure(path);
-    let cam: Vec<f64> = serde_json::from_value(r.fields.get("crest_camera_mm").cloned().ok_or("no camera point")?)?;
-    let tool: Vec<f64> = serde_json::from_value(r.fields.get("crest_tool_mm").cloned().ok_or("no tool point")?)?;
+    let bead = r.value().and_then(|v| v.bead()).ok_or("bead not measured")?;
+    let cam = bead.crest_camera_mm;
+    let tool = bead.crest_tool_mm.ok_or("no tool point")?;
     let expect = [-cam[1] + 10.0, cam[0] - 5.0, cam[2] + 120.0];
     for (t, e) in tool.iter().zip(expect) {
         assert!((t - e).abs() < 1e-9, "{tool:?} vs {expect:?}");

@@ -335,7 +335,6 @@ fn report_renders_in_headless_chromium() -> TestResult {
         "align",
         "--model",
         &s(&f.onnx),
-        "--data",
         &s(&f.test_dir),
         "--report",
         &s(&report),

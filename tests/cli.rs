@@ -466,14 +466,18 @@ fn zero_focal_length_is_rejected_naming_camera_fx() -> TestResult {
     write_sidecar(&good, &bad, "calibration", "fx0.toml")?;
     let calib_name = calib.display().to_string();
     check_bad_then_good(&[], &bad, &good, &["camera.fx", &calib_name])?;
-    // Passed with --calib, it fails every capture.
-    let o = weldsight().args(["measure", "bead", "--format", "json", "--calib"]).arg(&calib).arg(&good).output()?;
+    // Passed with --calib, it is one error before any capture, not one per capture.
+    let o = weldsight()
+        .args(["measure", "bead", "--format", "json", "--calib"])
+        .arg(&calib)
+        .arg(&good)
+        .arg(&good)
+        .output()?;
     assert!(o.status.code() == Some(1), "{}", describe(&o));
-    let records = json_lines(&o)?;
-    assert!(records.len() == 1, "{}", describe(&o));
-    for r in &records {
-        assert!(r.get("ok") == Some(&Value::Bool(false)) && text(r, "error")?.contains("camera.fx"), "{r}");
-    }
+    assert!(json_lines(&o)?.is_empty(), "{}", describe(&o));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(stderr.matches("camera.fx").count(), 1, "{}", describe(&o));
+    assert!(stderr.contains(&calib_name), "{}", describe(&o));
     Ok(())
 }
 
@@ -600,6 +604,87 @@ fn evaluate_measure_prints_a_table_and_json() -> TestResult {
             let stats = q.get(1).ok_or("no stats")?;
             assert!(num(stats, "max_rel")? < REL_TOL, "{q}");
         }
+    }
+    Ok(())
+}
+
+#[test]
+fn table_mode_keeps_errors_off_standard_output() -> TestResult {
+    let (_dir, good) = one_bead("tablerr")?;
+    let bad = good.with_file_name("alone.png");
+    std::fs::copy(&good, &bad)?;
+    let o = weldsight().args(["measure", "bead"]).arg(&bad).arg(&good).output()?;
+    assert!(o.status.code() == Some(1), "{}", describe(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    // The table has a header and one row per capture, the failed one marked NO.
+    assert_eq!(stdout.lines().count(), 3, "{}", describe(&o));
+    assert!(stdout.lines().any(|l| l.contains("alone.png") && l.contains("NO")), "{}", describe(&o));
+    assert!(!stdout.contains("no calibration"), "{}", describe(&o));
+    assert!(stderr.contains("alone.png") && stderr.contains("no calibration"), "{}", describe(&o));
+    Ok(())
+}
+
+#[test]
+fn simulate_refuses_a_zero_count_and_a_directory_that_is_not_empty() -> TestResult {
+    let dir = TempDir::new("simguard")?;
+    let d = dir.join("D");
+    let o = weldsight().args(["simulate", "bead", "--count", "0", "--out"]).arg(&d).output()?;
+    assert!(o.status.code() == Some(2), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--count"), "{}", describe(&o));
+    assert!(!d.exists(), "a refused simulate wrote {}", d.display());
+    simulate("bead", 3, 5, &d)?;
+    let before = std::fs::read_dir(&d)?.count();
+    let o = weldsight().args(["simulate", "bead", "--count", "1", "--seed", "9", "--out"]).arg(&d).output()?;
+    assert!(o.status.code() == Some(2), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not empty"), "{}", describe(&o));
+    assert_eq!(std::fs::read_dir(&d)?.count(), before, "a refused simulate changed {}", d.display());
+    Ok(())
+}
+
+#[test]
+fn multipass_streams_track_and_evaluate_with_the_sidecars_calibration() -> TestResult {
+    let dir = TempDir::new("mpcli")?;
+    let d = dir.join("mp");
+    let o = weldsight().args(["simulate", "multipass", "--frames", "12", "--seed", "4", "--out"]).arg(&d).output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    // No --calib: the sidecars name the calibration, as for every other command.
+    let o = weldsight().args(["track", "multipass", "--format", "json"]).arg(&d).output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    let records = json_lines(&o)?;
+    assert!(!records.is_empty(), "{}", describe(&o));
+    for r in &records {
+        assert!(r.get("ok") == Some(&Value::Bool(true)), "{r}");
+        let u = r.get("borders_u_px").and_then(Value::as_array).ok_or("no borders")?;
+        let t = truth_of(r)?;
+        let tu = t.get("borders_u_px").and_then(Value::as_array).ok_or("no truth borders")?;
+        assert_eq!(u.len(), tu.len(), "{r}");
+    }
+    let o = weldsight().args(["evaluate", "multipass", "--format", "json"]).arg(&d).output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    let [score] =
+        json_lines(&o)?.try_into().map_err(|v: Vec<Value>| format!("one object expected, got {}", v.len()))?;
+    let (truth, matched) = (num(&score, "truth")?, num(&score, "matched")?);
+    assert!(truth > 0.0 && matched / truth >= 0.95, "{score}");
+    let o = weldsight().args(["evaluate", "multipass"]).arg(&d).output()?;
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("recall"), "{}", describe(&o));
+    Ok(())
+}
+
+#[test]
+fn help_shows_examples() -> TestResult {
+    for cmd in [
+        &["simulate", "--help"][..],
+        &["measure", "bead", "--help"],
+        &["evaluate", "measure", "--help"],
+        &["track", "multipass", "--help"],
+        &["train", "spot", "--help"],
+        &["infer", "spot", "--help"],
+    ] {
+        let o = weldsight().args(cmd).output()?;
+        assert!(o.status.success(), "{cmd:?}: {}", describe(&o));
+        let help = String::from_utf8_lossy(&o.stdout);
+        assert!(help.contains("Example") && help.contains("weldsight "), "{cmd:?}: {help}");
     }
     Ok(())
 }

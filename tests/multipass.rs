@@ -10,13 +10,11 @@ use std::process::Command;
 
 use data::sim::{Scene, SimRequest, simulate};
 use features::multipass::{MultipassMethod, MultipassParams};
+use infer::evaluate::multipass::{BorderScore, MATCH_PX};
 use infer::multipass::track_dir;
 use serde_json::Value;
 
 type R = std::result::Result<(), Box<dyn Error>>;
-
-/// A detection matches a truth border within this many pixels.
-const MATCH_PX: f64 = 25.0;
 
 fn scratch(tag: &str) -> PathBuf {
     std::env::temp_dir().join(format!("weldsight-mp-{tag}-{}", std::process::id()))
@@ -55,40 +53,15 @@ fn score_lenient(dir: &Path, method: MultipassMethod, s: &mut Score) -> R {
 
 fn score_sets(dir: &Path, method: MultipassMethod, s: &mut Score, strict: bool) -> R {
     let params = MultipassParams { method, ..Default::default() };
-    for r in track_dir(dir, &dir.join("calib.toml"), params)? {
-        assert!(!strict || r.is_ok(), "{}: {:?}", r.capture, r.error);
-        let side: Value =
-            serde_json::from_str(&std::fs::read_to_string(Path::new(&r.capture).with_extension("json"))?)?;
-        let t = &side["truth"];
-        let tu: Vec<f64> = t["borders_u_px"].as_array().ok_or("truth u")?.iter().filter_map(Value::as_f64).collect();
-        let tm = t["borders_mm"].as_array().ok_or("truth mm")?;
-        if !r.is_ok() {
-            s.truth += tu.len();
-            continue;
-        }
-        let du: Vec<f64> = r.fields["borders_u_px"].as_array().ok_or("u")?.iter().filter_map(Value::as_f64).collect();
-        let dm = r.fields["borders_mm"].as_array().ok_or("mm")?;
-        s.truth += tu.len();
-        s.detected += du.len();
-        let mut used = vec![false; du.len()];
-        for (i, u) in tu.iter().enumerate() {
-            let best = du
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| !used[*j])
-                .min_by(|a, b| (a.1 - u).abs().total_cmp(&(b.1 - u).abs()));
-            if let Some((j, d)) = best
-                && (d - u).abs() < MATCH_PX
-            {
-                used[j] = true;
-                s.matched += 1;
-                let p: Vec<f64> = dm[j].as_array().ok_or("point")?.iter().filter_map(Value::as_f64).collect();
-                let q: Vec<f64> = tm[i].as_array().ok_or("truth point")?.iter().filter_map(Value::as_f64).collect();
-                assert_eq!((p.len(), q.len()), (3, 3));
-                s.errors.push(p.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt());
-            }
-        }
+    let records = track_dir(dir, None, params)?;
+    for r in &records {
+        assert!(!strict || r.is_ok(), "{}: {:?}", r.capture(), r.error());
     }
+    let b = BorderScore::of(&records)?;
+    s.truth += b.truth;
+    s.detected += b.detected;
+    s.matched += b.matched;
+    s.errors.extend(b.errors_mm);
     Ok(())
 }
 
@@ -167,9 +140,9 @@ fn an_arc_saturating_half_the_image_is_refused() -> R {
         }
         img.save(&p)?;
     }
-    let records = track_dir(&dir, &dir.join("calib.toml"), MultipassParams::default())?;
+    let records = track_dir(&dir, Some(&dir.join("calib.toml")), MultipassParams::default())?;
     assert_eq!(records.len(), 1);
-    let e = records[0].error.as_deref().ok_or("expected an error")?;
+    let e = records[0].error().ok_or("expected an error")?;
     assert!(e.contains("saturated"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())

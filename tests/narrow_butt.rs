@@ -13,7 +13,8 @@ use data::calib::{load_calibration, save_calibration};
 use data::capture::{Kind, Sidecar, save_png8, save_sidecar};
 use data::sim::{Scene, SimRequest, simulate};
 use features::image::GrayImage;
-use infer::narrow_butt::{StreamOptions, stream_accuracy};
+use infer::evaluate::narrow_butt::stream_accuracy;
+use infer::narrow_butt::{Light, StreamOptions};
 use serde_json::Value;
 
 type TestResult = Result<(), Box<dyn Error>>;
@@ -83,14 +84,18 @@ fn shift0_stream_meets_the_accuracy_floors() -> TestResult {
         let d = dir.join(format!("s{k}"));
         sim(&d, 8, seed, 0)?;
         let (records, acc) = stream_accuracy(&d, &StreamOptions::default())?;
-        let usls_ok = records.iter().filter(|r| r.text("light") == Some("usls") && r.is_ok()).count();
+        let usls_ok = records.iter().filter(|r| r.value().is_some_and(|v| v.light() == Light::Usls)).count();
         assert_eq!(usls_ok, 4, "seed {seed}: every USLS frame is measured: {acc:?}");
         assert!(acc.laser_frames >= 3, "seed {seed}: {acc:?}");
         assert!(acc.rows > 1500, "seed {seed}: {acc:?}");
-        assert!(acc.centre_err_px[0] <= 0.5 && acc.centre_err_px[1] <= 2.0, "seed {seed}: {acc:?}");
-        assert!(acc.point_err_mm[1] <= 0.05, "seed {seed}: {acc:?}");
-        assert!(acc.normal_err_deg[1] <= 0.2, "seed {seed}: {acc:?}");
-        assert!(acc.width_err_mm[1] <= 0.02, "seed {seed}: {acc:?}");
+        assert!(
+            acc.centre_err_px.map_or(f64::INFINITY, |x| x[0]) <= 0.5
+                && acc.centre_err_px.map_or(f64::INFINITY, |x| x[1]) <= 2.0,
+            "seed {seed}: {acc:?}"
+        );
+        assert!(acc.point_err_mm.map_or(f64::INFINITY, |x| x[1]) <= 0.05, "seed {seed}: {acc:?}");
+        assert!(acc.normal_err_deg.map_or(f64::INFINITY, |x| x[1]) <= 0.2, "seed {seed}: {acc:?}");
+        assert!(acc.width_err_mm.map_or(f64::INFINITY, |x| x[1]) <= 0.02, "seed {seed}: {acc:?}");
     }
     Ok(())
 }

@@ -138,6 +138,21 @@ fn train_infer_evaluate_and_bad_input() -> TestResult {
     }
     let dc = ok["outer"]["cx"].as_f64().unwrap_or(f64::NAN) - truth["truth"]["outer"]["cx"].as_f64().unwrap_or(0.0);
     assert!(dc.abs() < 1.0, "outer centre off by {dc}");
+    // Images of other kinds (a laser stripe over a bead, over a butt joint),
+    // without a sidecar to say so, are not nuggets: refused, never given a
+    // failure mode.
+    for (kind, name) in [("bead", "bead_00000.png"), ("butt-joint", "joint_00000.png")] {
+        let dir = tmp.0.join(kind);
+        let o = weldsight().args(["simulate", kind, "--count", "1", "--seed", "5", "--out"]).arg(&dir).output()?;
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let alone = tmp.0.join(format!("unrelated-{kind}.png"));
+        std::fs::copy(dir.join(name), &alone)?;
+        let o = weldsight().args(["infer", "spot", "--format", "json", "--model"]).arg(&model).arg(&alone).output()?;
+        assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+        let line: Value = serde_json::from_str(String::from_utf8(o.stdout)?.trim())?;
+        assert_eq!(line["ok"], Value::Bool(false), "{kind}: {line}");
+        assert!(line.get("failure_mode").is_none(), "{kind}: {line}");
+    }
     // A model from another version, and one whose data hash was changed.
     let text = std::fs::read_to_string(&model)?;
     let other = tmp.0.join("v9.json");
@@ -156,7 +171,6 @@ fn train_infer_evaluate_and_bad_input() -> TestResult {
     let o = weldsight()
         .args(["evaluate", "spot", "--model"])
         .arg(&model)
-        .arg("--data")
         .arg(&test_dir)
         .arg("--report")
         .arg(&report)
