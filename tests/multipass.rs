@@ -239,3 +239,25 @@ fn texture_comparison() -> R {
     );
     Ok(())
 }
+
+/// Sets `sequence` of one frame's sidecar to `seq`.
+fn set_sequence(sidecar: &Path, seq: u64) -> R {
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(sidecar)?)?;
+    v["sequence"] = Value::from(seq);
+    std::fs::write(sidecar, serde_json::to_string_pretty(&v)?)?;
+    Ok(())
+}
+
+#[test]
+fn two_frames_with_one_sequence_number_are_an_error_not_a_silent_order() -> R {
+    let dir = stream("dupseq", 9, 0, 12)?;
+    // Frame 4 claims frame 3's number.
+    set_sequence(&dir.join("mp_00004.json"), 3)?;
+    let records = track_dir(&dir, None, MultipassParams::default())?;
+    let dup: Vec<_> = records.iter().filter(|r| r.error().is_some_and(|e| e.contains("sequence 3 is also"))).collect();
+    assert_eq!(dup.len(), 1, "{:?}", records.iter().map(|r| (r.capture(), r.error())).collect::<Vec<_>>());
+    let e = dup[0].error().unwrap_or_default();
+    assert!(dup[0].capture().ends_with("mp_00004.png") && e.contains("mp_00003.png"), "{}: {e}", dup[0].capture());
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}

@@ -212,3 +212,23 @@ fn stage_csv_gives_the_groove_path() -> TestResult {
     assert_eq!(n, 3);
     Ok(())
 }
+
+#[test]
+fn two_frames_with_one_sequence_number_are_an_error_not_a_silent_order() -> TestResult {
+    let dir = TempDir::new("dupseq")?;
+    let d = dir.join("s");
+    sim(&d, 4, 77, 0)?;
+    // Frame 2 claims frame 1's number.
+    let sidecar = d.join("nb_00002.json");
+    let mut v: Value = serde_json::from_str(&std::fs::read_to_string(&sidecar)?)?;
+    v["sequence"] = Value::from(1u64);
+    std::fs::write(&sidecar, serde_json::to_string_pretty(&v)?)?;
+    let o = weldsight().args(["track", "narrow-butt", "--format", "json"]).arg(&d).output()?;
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    let lines = json_lines(&o)?;
+    let dup: Vec<&Value> =
+        lines.iter().filter(|r| r["error"].as_str().is_some_and(|e| e.contains("sequence 1 is also"))).collect();
+    assert_eq!(dup.len(), 1, "{}", describe(&o));
+    assert_eq!(lines.len(), 4, "every frame has its line: {}", describe(&o));
+    Ok(())
+}
