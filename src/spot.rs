@@ -95,7 +95,8 @@ pub fn evaluate_spot(
         r.salt_pepper = salt_pepper_curve(td, data, &SALT_PEPPER, &nugget, &params, seed)?;
     }
     if let Some(p) = report {
-        data::write_atomic(p, r.html().as_bytes()).with_context(|| format!("cannot write the report {}", p.display()))?;
+        data::write_atomic(p, r.html().as_bytes())
+            .with_context(|| format!("cannot write the report {}", p.display()))?;
     }
     Ok(r)
 }
