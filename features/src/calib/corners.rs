@@ -446,8 +446,48 @@ fn extent(grid: &Grid) -> (i32, i32, usize, usize) {
     (i0, j0, (i1 - i0 + 1) as usize, (j1 - j0 + 1) as usize)
 }
 
+/// The one fully filled `nx × ny` (or `ny × nx`) window of a grid that a few
+/// stray points beyond the board have made larger; `None` if there is no
+/// such window or more than one.
+fn board_window(grid: &Grid, nx: usize, ny: usize) -> Option<Grid> {
+    let (i0, j0, gw, gh) = extent(grid);
+    let mut found: Option<Grid> = None;
+    for (w, h) in [(nx, ny), (ny, nx)] {
+        if w > gw || h > gh || (w == ny && h == nx && nx == ny) {
+            continue;
+        }
+        for oj in 0..=(gh - h) {
+            for oi in 0..=(gw - w) {
+                let mut sub = Grid::new();
+                for j in 0..h {
+                    for i in 0..w {
+                        let c = (i0 + (oi + i) as i32, j0 + (oj + j) as i32);
+                        if let Some(&k) = grid.get(&c) {
+                            sub.insert(c, k);
+                        }
+                    }
+                }
+                if sub.len() == w * h {
+                    if found.is_some() {
+                        return None;
+                    }
+                    found = Some(sub);
+                }
+            }
+        }
+    }
+    found
+}
+
 /// The grid's points in target order, or `None` if the grid is not the board.
 fn order(grid: &Grid, cands: &[Candidate], b: &Plane, nx: usize, ny: usize) -> Option<Vec<[f64; 2]>> {
+    let window;
+    let grid = if grid.len() == nx * ny {
+        grid
+    } else {
+        window = board_window(grid, nx, ny)?;
+        &window
+    };
     let (i0, j0, gw, gh) = extent(grid);
     if grid.len() != nx * ny || gw * gh != nx * ny {
         return None;
@@ -575,7 +615,7 @@ pub fn detect_board_with(
     let mut best_size = (0, 0);
     let mut found = None;
     for &seed in order_seeds.iter().take(params.max_seeds) {
-        let Some(grid) = grow(&cands, &plane, seed, nx.max(ny), params.grid_tolerance) else { continue };
+        let Some(grid) = grow(&cands, &plane, seed, nx.max(ny) + 1, params.grid_tolerance) else { continue };
         let (_, _, gw, gh) = extent(&grid);
         if grid.len() > best_size.0 * best_size.1 {
             best_size = (gw, gh);
