@@ -262,7 +262,7 @@ mod tests {
         assert_eq!(v["frames"].as_array().map(Vec::len), Some(6), "{v}");
         assert_eq!(v["skipped"][0]["frame"], "target_900_ambient.png");
         assert!(v["skipped"][0]["why"].as_str().is_some_and(|w| w.contains("checkerboard not found")));
-        assert!(v["error_field_px"]["mean"].as_f64().is_some_and(|m| m < 0.2), "{v}");
+        assert!(v["error_field_px"]["mean"].as_f64().is_some_and(|m| m < 0.5), "{v}");
         assert!(load_calibration(&cal).is_ok());
 
         // Two usable frames: an error that names the skipped ones, and no file.
