@@ -71,6 +71,9 @@ enum Command {
     /// Run a learned model on captures.
     #[command(subcommand)]
     Infer(InferCommand),
+    /// Calibrate from checkerboard captures (FORMATS.md §5).
+    #[command(subcommand)]
+    Calibrate(crate::calibrate::CalibrateCommand),
     /// Simulate, measure and evaluate end to end.
     #[command(after_help = "Examples:\n  weldsight demo\n  weldsight demo --count 3 --out /tmp/demo")]
     Demo(DemoArgs),
@@ -181,6 +184,8 @@ enum SimKind {
     Multipass,
     /// Resistance spot-weld nuggets in seven failure modes.
     Nugget,
+    /// Checkerboard calibration-target captures with truth (truth-calib.toml).
+    Target,
 }
 
 #[derive(Debug, Args)]
@@ -210,6 +215,12 @@ struct SimulateArgs {
     /// capture is the same as with every nuisance, so the two sets compare.
     #[arg(long, value_parser = data::sim::Nuisances::parse, default_value = "")]
     without: data::sim::Nuisances,
+    /// Target sets: a laser frame per pose (the room dimmed, the stripe on the board).
+    #[arg(long)]
+    laser: bool,
+    /// Target sets: the robot's pose (`robot_pose`) in each sidecar, for hand-eye calibration.
+    #[arg(long)]
+    hand_eye: bool,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default)]
@@ -403,6 +414,10 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 SimKind::Profile => Scene::Profile,
                 SimKind::NarrowButt => Scene::NarrowButt,
                 SimKind::Multipass => Scene::Multipass,
+                SimKind::Target if a.count == 0 => return Err(usage("--count must be at least 1")),
+                SimKind::Target => {
+                    return crate::calibrate::simulate_target(a.count, a.seed, a.shift, a.laser, a.hand_eye, &a.out);
+                }
                 SimKind::Nugget => Scene::Nugget(match a.camera {
                     NuggetCameraArg::Paper => data::sim::nugget::NuggetCamera::Paper,
                     NuggetCameraArg::Vga => data::sim::nugget::NuggetCamera::Vga,
@@ -489,6 +504,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Infer(InferCommand::Spot { model, format, inputs }) => {
             crate::spot::infer_spot(&model, &inputs, format.into())
         }
+        Command::Calibrate(c) => crate::calibrate::run(&c),
         Command::Demo(a) => demo(&a),
     }
 }

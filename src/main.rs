@@ -1,6 +1,7 @@
 //! The `weldsight` command line: parses arguments and calls into the crates.
 
 mod align_cli;
+mod calibrate;
 mod cli;
 mod narrow_butt;
 mod spot;
