@@ -9,7 +9,8 @@
 #   fuzz/run.sh -max_total_time=60 bead joint
 #
 # WELDSIGHT_FUZZ_CORPUS=DIR keeps the grown corpora in DIR/<target> instead
-# of a temporary directory. cargo-fuzz passes nightly flags (-Z, sanitizer);
+# of a temporary directory. WELDSIGHT_FUZZ_SEED=N fixes libFuzzer's random
+# seed (CI sets it, so that a run can be repeated); unset, each run differs. cargo-fuzz passes nightly flags (-Z, sanitizer);
 # RUSTC_BOOTSTRAP=1 lets the stable toolchain take them.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -27,6 +28,10 @@ fi
 scratch="$(mktemp -d)"
 trap 'rm -rf "$scratch"' EXIT
 grown_root="${WELDSIGHT_FUZZ_CORPUS:-$scratch}"
+seed_flag=()
+if [ -n "${WELDSIGHT_FUZZ_SEED:-}" ]; then
+    seed_flag=("-seed=$WELDSIGHT_FUZZ_SEED")
+fi
 
 printf '+ cargo fuzz build\n'
 cargo fuzz build
@@ -36,5 +41,5 @@ for t in "${targets[@]}"; do
     # -malloc_limit_mb: no single allocation over 512 MiB (the targets'
     # images are at most 192x144; a bigger one is a size not checked first).
     cargo fuzz run "$t" "$grown_root/$t" "fuzz/corpus/$t" -- \
-        "$limit" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=512 -print_final_stats=1
+        "$limit" "${seed_flag[@]}" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=512 -print_final_stats=1
 done

@@ -68,9 +68,13 @@ pub enum InferError {
     Ort(String),
     /// A nugget image unlike any the model was trained on.
     #[error(
-        "not a nugget this model knows: feature `{feature}` = {value:.4} is {z:.1} standard deviations from its training data; no failure mode is given"
+        "not a nugget this model knows: {far} features lie more than {limit} standard deviations from its training data (`{feature}` = {value:.4} is {z:.1} out); no failure mode is given"
     )]
     OutOfDistribution {
+        /// Features far out.
+        far: usize,
+        /// The limit (standard deviations).
+        limit: f64,
         /// The feature furthest out.
         feature: &'static str,
         /// Its value.

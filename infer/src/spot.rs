@@ -29,8 +29,19 @@ pub fn load_model(path: &Path) -> Result<SpotEnsemble> {
 }
 
 /// A feature further than this many training standard deviations from the
-/// training mean marks an image the model was not trained on.
-pub const OOD_MAX_Z: f64 = 12.0;
+/// training mean is far out (simulated nuggets, shift 0 and 1, against a
+/// shift-0 model: the second-furthest feature at most 3.2).
+pub const OOD_MAX_Z: f64 = 8.0;
+/// This many far-out features mark an image the model was not trained on.
+pub const OOD_MIN_FEATURES: usize = 2;
+
+/// When at least [`OOD_MIN_FEATURES`] standardised features are beyond
+/// [`OOD_MAX_Z`]: how many, and the index and value of the furthest.
+pub fn out_of_distribution(z: &[f64]) -> Option<(usize, usize, f64)> {
+    let far = z.iter().filter(|z| !(z.abs() <= OOD_MAX_Z)).count();
+    let (i, &worst) = z.iter().enumerate().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))?;
+    (far >= OOD_MIN_FEATURES).then_some((far, i, worst))
+}
 
 /// A spot-weld station: one model, buffers reused.
 #[derive(Debug)]
@@ -54,19 +65,19 @@ impl SpotStation {
         Ok(Self { model, params, scratch: NuggetScratch::new(), z: Vec::new() })
     }
 
-    /// Features and failure mode of one image. An image whose features lie
-    /// far outside the model's training data (more than [`OOD_MAX_Z`]
-    /// standard deviations on any feature) is refused: it is not a nugget
-    /// the model knows, and any class would be a guess.
+    /// Features and failure mode of one image. An image with at least
+    /// [`OOD_MIN_FEATURES`] features further than [`OOD_MAX_Z`] training
+    /// standard deviations out is refused: it is not a nugget the model
+    /// knows, and any class would be a guess. (One feature alone may be far
+    /// out on a real nugget where the training data hardly varied it.)
     pub fn classify_image(&mut self, img: &GrayImage) -> Result<(NuggetMeasurement, Prediction)> {
         let m = measure_nugget(img, &self.params, &mut self.scratch)?;
         let p = self.model.predict_with(&m.features, &mut self.z)?;
         // `predict_with` leaves the standardised features in `z`.
-        let worst = self.z.iter().enumerate().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()));
-        if let Some((i, &z)) = worst
-            && z.abs() > OOD_MAX_Z
-        {
+        if let Some((far, i, z)) = out_of_distribution(&self.z) {
             return Err(InferError::OutOfDistribution {
+                far,
+                limit: OOD_MAX_Z,
                 feature: FEATURE_NAMES.get(i).copied().unwrap_or("?"),
                 value: m.features.get(i).copied().unwrap_or(f64::NAN),
                 z,
@@ -159,6 +170,17 @@ mod tests {
     use models::fsvm::ensemble::DEFAULT_GROUPS;
 
     use super::*;
+
+    /// Hand-computed: one feature far out is a real nugget the training
+    /// hardly varied; two are an image the model does not know.
+    #[test]
+    fn two_far_features_mark_an_image_the_model_does_not_know() {
+        assert_eq!(out_of_distribution(&[0.5, -3.2, 37.6, 1.0]), None);
+        assert_eq!(out_of_distribution(&[0.5, -9.0, 37.6, 1.0]), Some((2, 2, 37.6)));
+        assert_eq!(out_of_distribution(&[-40.0, 8.5, 0.0]), Some((2, 0, -40.0)));
+        assert_eq!(out_of_distribution(&[8.0, -8.0]), None, "the limit itself is inside");
+        assert_eq!(out_of_distribution(&[]), None);
+    }
 
     /// A model trained on another feature set (here two made-up features) is
     /// refused with an error naming both feature lists, not a calibration error.
