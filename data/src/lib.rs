@@ -7,6 +7,7 @@ pub mod calib;
 pub mod capture;
 pub mod dataset;
 mod error;
+mod pool;
 pub mod profile_csv;
 pub mod sim;
 pub mod target;

@@ -239,33 +239,17 @@ pub struct DetectedViews {
 /// differs from the first frame's is skipped with its reason.
 pub fn detect_views(frames: &[TargetFrame], board: &Checkerboard, params: &CornerParams) -> DetectedViews {
     let ambient: Vec<&TargetFrame> = frames.iter().filter(|f| f.is_ambient()).collect();
-    type Found = std::result::Result<(Vec<[f64; 2]>, (u32, u32)), String>;
-    let results: Vec<std::sync::Mutex<Option<Found>>> = ambient.iter().map(|_| std::sync::Mutex::new(None)).collect();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(ambient.len()).max(1);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                let mut scratch = CornerScratch::new();
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let (Some(frame), Some(slot)) = (ambient.get(i), results.get(i)) else { break };
-                    let found = decode_image(&frame.image).map_err(|e| e.to_string()).and_then(|img| {
-                        let size = (img.width() as u32, img.height() as u32);
-                        detect_board_with(&img, board, params, &mut scratch)
-                            .map(|c| (c.points, size))
-                            .map_err(|e| e.to_string())
-                    });
-                    if let Ok(mut s) = slot.lock() {
-                        *s = Some(found);
-                    }
-                }
-            });
-        }
-    });
+    let detect = |scratch: &mut CornerScratch, i: usize| {
+        let frame = ambient.get(i).ok_or_else(|| "no such frame".to_string())?;
+        decode_image(&frame.image).map_err(|e| e.to_string()).and_then(|img| {
+            let size = (img.width() as u32, img.height() as u32);
+            detect_board_with(&img, board, params, scratch).map(|c| (c.points, size)).map_err(|e| e.to_string())
+        })
+    };
+    let results = crate::pool::map_indexed(ambient.len(), CornerScratch::new, detect)
+        .unwrap_or_else(|| ambient.iter().map(|_| Err("detection did not run".to_string())).collect());
     let mut out = DetectedViews { views: Vec::new(), frames: Vec::new(), skipped: Vec::new(), size: (0, 0) };
-    for (frame, slot) in ambient.iter().zip(results) {
-        let found = slot.into_inner().ok().flatten().unwrap_or_else(|| Err("detection did not run".into()));
+    for (frame, found) in ambient.iter().zip(results) {
         match found {
             Ok((points, size)) => {
                 if out.views.is_empty() {

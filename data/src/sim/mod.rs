@@ -15,8 +15,6 @@ pub mod profile;
 pub mod target;
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use features::bead::{AcceptanceLimits, verdict};
 use rand::SeedableRng;
@@ -159,9 +157,6 @@ pub(crate) fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
     rng
 }
 
-/// One capture written by a worker: its index, and its path and label.
-type Written = (usize, Result<(PathBuf, String)>);
-
 /// Runs a simulation, writing captures, sidecars, `calib.toml` and `manifest.csv`.
 pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
     if req.count == 0 {
@@ -192,32 +187,11 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
     } else if req.scene != Scene::Profile {
         save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
     }
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Written>> = Mutex::new(Vec::with_capacity(req.count));
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(req.count);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= req.count {
-                        break;
-                    }
-                    let r = write_one(req, &sensor, i);
-                    if let Ok(mut all) = results.lock() {
-                        all.push((i, r));
-                    }
-                }
-            });
-        }
-    });
-    let mut all = results
-        .into_inner()
-        .map_err(|_| DataError::Dataset { path: req.out.clone(), problem: "a simulation thread failed".into() })?;
-    all.sort_by_key(|(i, _)| *i);
+    let all = crate::pool::map_indexed(req.count, || (), |_, i| write_one(req, &sensor, i))
+        .ok_or_else(|| DataError::Dataset { path: req.out.clone(), problem: "a simulation thread failed".into() })?;
     let mut captures = Vec::with_capacity(all.len());
     let mut manifest = String::from("path,label,split\n");
-    for (_, r) in all {
+    for r in all {
         let (path, label) = r?;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         manifest.push_str(&format!("{name},{label},train\n"));

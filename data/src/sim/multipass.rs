@@ -650,55 +650,34 @@ impl Stream {
 /// calibration and a manifest whose label is the frame's light.
 pub fn simulate_stream(req: &super::SimRequest) -> crate::Result<super::SimSummary> {
     use crate::capture::{Kind, Sidecar, save_png8, save_sidecar};
-    use std::sync::Mutex;
-    use std::sync::atomic::{AtomicUsize, Ordering};
     let sensor = draw_sensor(&mut super::rng_for(req.seed, 0), req.shift);
     crate::calib::save_calibration(&sensor.calibration(), &req.out.join(super::CALIBRATION_FILE))?;
     let stream = Stream::new(sensor, &mut super::rng_for(req.seed, 1), req.shift, req.count)?;
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(usize, crate::Result<std::path::PathBuf>)>> = Mutex::new(Vec::with_capacity(req.count));
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(req.count).max(1);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                loop {
-                    let j = next.fetch_add(1, Ordering::Relaxed);
-                    if j >= req.count {
-                        break;
-                    }
-                    let r = (|| {
-                        let mut rng = super::rng_for(req.seed, j as u64 + 2);
-                        let dn = stream.render(&mut rng, j);
-                        let path = req.out.join(format!("mp_{j:05}.png"));
-                        let gray = features::image::GrayImage::from_u8(WIDTH, HEIGHT, &dn)
-                            .map_err(|e| crate::DataError::Encode { path: path.clone(), problem: e.to_string() })?;
-                        save_png8(&gray, &path)?;
-                        let sidecar = Sidecar {
-                            kind: Kind::Multipass,
-                            calibration: Some(super::CALIBRATION_FILE.into()),
-                            light: LIGHTS.get(j % 3).map(|l| l.to_string()),
-                            sequence: Some(j as u64),
-                            timestamp_us: Some(j as u64 * FRAME_US),
-                            truth: Some(stream.truth(j)),
-                        };
-                        save_sidecar(&path, &sidecar)?;
-                        Ok(path)
-                    })();
-                    if let Ok(mut all) = results.lock() {
-                        all.push((j, r));
-                    }
-                }
-            });
-        }
-    });
-    let mut all = results.into_inner().map_err(|_| crate::DataError::Dataset {
+    let write = |_: &mut (), j: usize| -> crate::Result<std::path::PathBuf> {
+        let mut rng = super::rng_for(req.seed, j as u64 + 2);
+        let dn = stream.render(&mut rng, j);
+        let path = req.out.join(format!("mp_{j:05}.png"));
+        let gray = features::image::GrayImage::from_u8(WIDTH, HEIGHT, &dn)
+            .map_err(|e| crate::DataError::Encode { path: path.clone(), problem: e.to_string() })?;
+        save_png8(&gray, &path)?;
+        let sidecar = Sidecar {
+            kind: Kind::Multipass,
+            calibration: Some(super::CALIBRATION_FILE.into()),
+            light: LIGHTS.get(j % 3).map(|l| l.to_string()),
+            sequence: Some(j as u64),
+            timestamp_us: Some(j as u64 * FRAME_US),
+            truth: Some(stream.truth(j)),
+        };
+        save_sidecar(&path, &sidecar)?;
+        Ok(path)
+    };
+    let all = crate::pool::map_indexed(req.count, || (), write).ok_or_else(|| crate::DataError::Dataset {
         path: req.out.clone(),
         problem: "a simulation thread failed".into(),
     })?;
-    all.sort_by_key(|(j, _)| *j);
     let mut captures = Vec::with_capacity(all.len());
     let mut manifest = String::from("path,label,split\n");
-    for (j, r) in all {
+    for (j, r) in all.into_iter().enumerate() {
         let path = r?;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         manifest.push_str(&format!("{name},{},train\n", LIGHTS.get(j % 3).copied().unwrap_or("sls")));

@@ -26,8 +26,6 @@
 //! each row is the root of `t − c(s)` along the row's exact rays (bisection).
 
 use std::path::PathBuf;
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use features::camera::{Calibration, Camera, LaserPlane, RayTable, RigidTransform, Vec3};
 use features::image::GrayImage;
@@ -555,33 +553,12 @@ pub fn simulate_stream(req: &SimRequest) -> Result<SimSummary> {
     save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
     let rays = RayTable::new(&sensor.camera)
         .map_err(|source| DataError::Calibration { path: req.out.join(CALIBRATION_FILE), source })?;
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<(usize, Result<PathBuf>)>> = Mutex::new(Vec::with_capacity(req.count));
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(req.count);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= req.count {
-                        break;
-                    }
-                    let r = write_frame(req, &sensor, &rays, &wp, i);
-                    if let Ok(mut all) = results.lock() {
-                        all.push((i, r));
-                    }
-                }
-            });
-        }
-    });
-    let mut all = results
-        .into_inner()
-        .map_err(|_| DataError::Dataset { path: req.out.clone(), problem: "a simulation thread failed".into() })?;
-    all.sort_by_key(|(i, _)| *i);
+    let all = crate::pool::map_indexed(req.count, || (), |_, i| write_frame(req, &sensor, &rays, &wp, i))
+        .ok_or_else(|| DataError::Dataset { path: req.out.clone(), problem: "a simulation thread failed".into() })?;
     let mut captures = Vec::with_capacity(all.len());
     let mut manifest = String::from("path,label,split\n");
     let mut stage = String::from("sequence,lx_mm,ly_mm\n");
-    for (i, r) in all {
+    for (i, r) in all.into_iter().enumerate() {
         let path = r?;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         manifest.push_str(&format!("{name},{},train\n", light_of(i)));

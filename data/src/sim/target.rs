@@ -20,8 +20,6 @@
 //! more JPEG. Poses are tilted up to 50° and spun freely.
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use features::calib::Pose;
 use features::camera::{Calibration, Camera, LaserPlane, Vec3};
@@ -459,9 +457,6 @@ fn save_frame(out: &Path, stem: &str, dn: &[u8], cam: &Camera, jpeg: Option<u8>)
     }
 }
 
-/// One placement written: its ambient and (optional) laser frame.
-type Placement = (usize, Result<(PathBuf, Option<PathBuf>)>);
-
 fn write_pose(req: &TargetRequest, rig: &Rig, i: usize) -> Result<(PathBuf, Option<PathBuf>)> {
     let mut rng = rng_for(req.seed, i as u64 + 1);
     let pose = draw_pose(&mut rng, rig, req.laser).ok_or_else(|| {
@@ -517,29 +512,10 @@ pub fn simulate_targets(req: &TargetRequest) -> Result<TargetSummary> {
         tool_from_camera: req.hand_eye.then(|| rig.tool_from_camera.to_rigid()),
     };
     save_calibration(&truth, &req.out.join(TRUTH_FILE))?;
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Placement>> = Mutex::new(Vec::with_capacity(req.count));
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(req.count);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= req.count {
-                        break;
-                    }
-                    let r = write_pose(req, &rig, i);
-                    if let Ok(mut all) = results.lock() {
-                        all.push((i, r));
-                    }
-                }
-            });
-        }
-    });
-    let mut all = results.into_inner().map_err(|_| DataError::dataset(&req.out, "a simulation thread failed"))?;
-    all.sort_by_key(|(i, _)| *i);
+    let all = crate::pool::map_indexed(req.count, || (), |_, i| write_pose(req, &rig, i))
+        .ok_or_else(|| DataError::dataset(&req.out, "a simulation thread failed"))?;
     let (mut ambient, mut laser) = (Vec::with_capacity(all.len()), Vec::new());
-    for (_, r) in all {
+    for r in all {
         let (a, l) = r?;
         ambient.push(a);
         laser.extend(l);
