@@ -1,4 +1,5 @@
-//! Error statistics of measured quantities against truth, and label accuracy.
+//! Error statistics of measured quantities against truth, label accuracy,
+//! and the confusion matrix of classifiers.
 //!
 //! Contract: absolute errors in the quantity's unit; relative errors as
 //! fractions of |truth| (pairs with |truth| < 1e-9 are left out of the
@@ -79,6 +80,115 @@ impl Agreement {
     }
 }
 
+/// A confusion matrix over named classes: `counts[truth][predicted]`.
+///
+/// The one confusion type of the project: the alignment CNN's binary one
+/// ([`Confusion::from_pairs`]: class 0 negative, class 1 positive, i.e.
+/// `misaligned`) and the spot-weld modes' 7×7 one ([`Confusion::new`] and
+/// [`Confusion::add`]). Ratios are NaN when their denominator is zero.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+pub struct Confusion {
+    /// Class names, row and column order.
+    pub classes: Vec<String>,
+    /// `counts[truth][predicted]`.
+    pub counts: Vec<Vec<usize>>,
+}
+
+/// Class names of a binary [`Confusion`] (index 0 negative, 1 positive).
+pub const BINARY_CLASSES: [&str; 2] = ["negative", "positive"];
+
+fn ratio(num: usize, den: usize) -> f64 {
+    if den == 0 { f64::NAN } else { num as f64 / den as f64 }
+}
+
+impl Confusion {
+    /// An empty matrix over `classes`.
+    pub fn new(classes: Vec<String>) -> Self {
+        let n = classes.len();
+        Self { classes, counts: vec![vec![0; n]; n] }
+    }
+
+    /// Binary counts of `(truth, predicted)` pairs: 1 is positive, anything
+    /// else negative.
+    pub fn from_pairs(pairs: impl IntoIterator<Item = (usize, usize)>) -> Self {
+        let mut c = Self::new(BINARY_CLASSES.iter().map(|s| s.to_string()).collect());
+        for (t, p) in pairs {
+            c.add(usize::from(t == 1), usize::from(p == 1));
+        }
+        c
+    }
+
+    /// Counts one `(truth, predicted)` pair; false (and nothing counted) when
+    /// either index is not a class.
+    pub fn add(&mut self, truth: usize, predicted: usize) -> bool {
+        match self.counts.get_mut(truth).and_then(|r| r.get_mut(predicted)) {
+            Some(c) => {
+                *c += 1;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The count of `(truth, predicted)` (0 outside the matrix).
+    pub fn count(&self, truth: usize, predicted: usize) -> usize {
+        self.counts.get(truth).and_then(|r| r.get(predicted)).copied().unwrap_or(0)
+    }
+
+    /// Pairs counted.
+    pub fn total(&self) -> usize {
+        self.counts.iter().flatten().sum()
+    }
+
+    /// Fraction on the diagonal (NaN when empty).
+    pub fn accuracy(&self) -> f64 {
+        ratio((0..self.counts.len()).map(|i| self.count(i, i)).sum(), self.total())
+    }
+
+    /// Precision of class `k`: right among those predicted `k`.
+    pub fn precision_of(&self, k: usize) -> f64 {
+        ratio(self.count(k, k), self.counts.iter().map(|r| r.get(k).copied().unwrap_or(0)).sum())
+    }
+
+    /// Recall of class `k`: right among those truly `k`.
+    pub fn recall_of(&self, k: usize) -> f64 {
+        ratio(self.count(k, k), self.counts.get(k).map_or(0, |r| r.iter().sum()))
+    }
+
+    /// Precision of the positive class 1 (binary matrices).
+    pub fn precision(&self) -> f64 {
+        self.precision_of(1)
+    }
+
+    /// Recall of the positive class 1 (binary matrices).
+    pub fn recall(&self) -> f64 {
+        self.recall_of(1)
+    }
+
+    /// Precision and recall of each class, in class order.
+    pub fn precision_recall(&self) -> Vec<(String, f64, f64)> {
+        self.classes
+            .iter()
+            .enumerate()
+            .map(|(k, name)| (name.clone(), self.precision_of(k), self.recall_of(k)))
+            .collect()
+    }
+
+    /// Adds another matrix's counts over the same classes; false (and
+    /// nothing added) when the classes differ.
+    pub fn merge(&mut self, other: &Self) -> bool {
+        if self.classes != other.classes {
+            return false;
+        }
+        for (r, o) in self.counts.iter_mut().zip(&other.counts) {
+            for (c, v) in r.iter_mut().zip(o) {
+                *c += v;
+            }
+        }
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,5 +208,31 @@ mod tests {
         assert!(ErrorStats::from_pairs(&[]).is_none());
         let a = Agreement::from_pairs(&[("a", "a"), ("b", "a")]);
         assert!((a.fraction() - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn confusion_of_a_hand_counted_case() {
+        let c = Confusion::from_pairs([(1, 1), (1, 0), (0, 0), (0, 0), (0, 1)]);
+        assert_eq!(c.counts, vec![vec![2, 1], vec![1, 1]]);
+        assert_eq!(c.total(), 5);
+        assert!((c.accuracy() - 0.6).abs() < 1e-12);
+        assert!((c.precision() - 0.5).abs() < 1e-12);
+        assert!((c.recall() - 0.5).abs() < 1e-12);
+        assert!(Confusion::from_pairs([]).accuracy().is_nan());
+        // Three classes: a hand-counted 3×3.
+        let mut m = Confusion::new(vec!["a".into(), "b".into(), "c".into()]);
+        for (t, p) in [(0, 0), (0, 0), (0, 1), (1, 1), (2, 1), (2, 2)] {
+            assert!(m.add(t, p));
+        }
+        assert!(!m.add(3, 0));
+        assert_eq!(m.total(), 6);
+        assert!((m.accuracy() - 4.0 / 6.0).abs() < 1e-12);
+        let pr = m.precision_recall();
+        assert_eq!(pr[1].0, "b");
+        assert!((pr[1].1 - 1.0 / 3.0).abs() < 1e-12 && (pr[1].2 - 1.0).abs() < 1e-12);
+        assert!((pr[0].1 - 1.0).abs() < 1e-12 && (pr[0].2 - 2.0 / 3.0).abs() < 1e-12);
+        let mut b = Confusion::from_pairs([(1, 1)]);
+        assert!(b.merge(&c) && b.count(1, 1) == 2);
+        assert!(!b.merge(&m));
     }
 }
