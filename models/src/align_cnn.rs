@@ -41,7 +41,7 @@ use burn_onnx::export::{AxisSpec, InputSpec, OnnxExporter};
 
 use crate::ModelError;
 use crate::align_meta::AlignMeta;
-use crate::onnx_props::{append_checksum, append_metadata_props, check_finite_weights};
+use crate::onnx_props::{append_checksum, append_metadata_props, check_finite_weights, rename_graph_io};
 
 /// File of the config in a model directory.
 pub const CONFIG_FILE: &str = "config.json";
@@ -224,8 +224,16 @@ pub fn load_bundle(dir: &Path, device: &Device) -> crate::Result<(AlignCnnConfig
     Ok((config, model, meta))
 }
 
+/// Name of the exported model's input: the `[batch, 1, rows, cols]` stripe
+/// image of `features::align_input`.
+pub const ONNX_INPUT_NAME: &str = "stripe_image";
+/// Name of the exported model's output: `[batch, 2]` class probabilities,
+/// `aligned` then `misaligned`.
+pub const ONNX_OUTPUT_NAME: &str = "class_probabilities";
+
 /// Exports `model` to ONNX bytes: opset 18, a dynamic batch axis named
-/// `batch`, softmax probabilities out, `meta` in `metadata_props`, then the
+/// `batch`, input [`ONNX_INPUT_NAME`], softmax probabilities out as
+/// [`ONNX_OUTPUT_NAME`], `meta` in `metadata_props`, then the
 /// file's checksum ([`crate::onnx_props::CHECKSUM_KEY`]). Refuses metadata
 /// that does not validate and weights that are not finite.
 pub fn export_onnx(config: &AlignCnnConfig, model: &AlignCnn, meta: &AlignMeta) -> crate::Result<Vec<u8>> {
@@ -240,7 +248,7 @@ pub fn export_onnx(config: &AlignCnnConfig, model: &AlignCnn, meta: &AlignMeta) 
     let onnx = OnnxExporter::new()
         .export_dynamic(&model, sample, validation, &specs, |m: &AlignCnn, x: Tensor<4>| m.probabilities(x))
         .map_err(|e| ModelError::Backend { what: "ONNX export", problem: format!("{e:?}") })?;
-    let mut bytes = onnx.into_bytes();
+    let mut bytes = rename_graph_io(&onnx.into_bytes(), ONNX_INPUT_NAME, ONNX_OUTPUT_NAME, origin)?;
     check_finite_weights(&bytes, origin)?;
     append_metadata_props(&mut bytes, &meta.to_props());
     append_checksum(&mut bytes);
@@ -292,6 +300,8 @@ mod tests {
         let bytes = export_onnx(&c, &c.init(&device), &meta)?;
         let p = Path::new("m.onnx");
         assert_eq!(AlignMeta::from_onnx(&bytes, p)?, meta);
+        let names = crate::onnx_props::graph_io_names(&bytes);
+        assert_eq!(names, Some((vec![ONNX_INPUT_NAME.to_string()], vec![ONNX_OUTPUT_NAME.to_string()])));
         // A byte of the graph changed after export: refused by the checksum.
         let mut forged = bytes.clone();
         if let Some(b) = forged.get_mut(bytes.len() / 3) {

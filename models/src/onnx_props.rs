@@ -241,6 +241,140 @@ pub fn read_metadata_props(bytes: &[u8], origin: &std::path::Path) -> Result<Vec
     Ok(props)
 }
 
+/// Field numbers of `GraphProto`: `node`, `input`, `output`, `value_info`.
+const GRAPH_NODE: u64 = 1;
+const GRAPH_INPUT: u64 = 11;
+const GRAPH_OUTPUT: u64 = 12;
+const GRAPH_VALUE_INFO: u64 = 13;
+/// Field numbers of `NodeProto`: `input`, `output` (repeated strings).
+const NODE_INPUT: u64 = 1;
+const NODE_OUTPUT: u64 = 2;
+/// Field number of `ValueInfoProto.name`.
+const VALUE_INFO_NAME: u64 = 1;
+
+/// The names of the graph's inputs and outputs (`GraphProto.input` and
+/// `.output`), in file order; inputs that are initializers (weights listed
+/// as inputs by older exporters) are left out. `None` when `model` is not a
+/// `ModelProto` with a graph.
+pub fn graph_io_names(model: &[u8]) -> Option<(Vec<String>, Vec<String>)> {
+    let graph = fields(model)?.into_iter().find(|f| f.number == GRAPH_FIELD)?.payload?;
+    let graph_fields = fields(graph)?;
+    let mut initializers = Vec::new();
+    for f in graph_fields.iter().filter(|f| f.number == INITIALIZER_FIELD) {
+        let name = fields(f.payload?)?.into_iter().find(|g| g.number == TENSOR_NAME).and_then(|g| g.payload);
+        initializers.extend(name.map(|b| String::from_utf8_lossy(b).into_owned()));
+    }
+    let (mut inputs, mut outputs) = (Vec::new(), Vec::new());
+    for f in &graph_fields {
+        if f.number != GRAPH_INPUT && f.number != GRAPH_OUTPUT {
+            continue;
+        }
+        let name = fields(f.payload?)?.into_iter().find(|g| g.number == VALUE_INFO_NAME).and_then(|g| g.payload)?;
+        let name = String::from_utf8_lossy(name).into_owned();
+        match f.number {
+            GRAPH_INPUT if !initializers.contains(&name) => inputs.push(name),
+            GRAPH_OUTPUT => outputs.push(name),
+            _ => {}
+        }
+    }
+    Some((inputs, outputs))
+}
+
+/// Every value name of the graph: node inputs and outputs, initializers.
+fn graph_value_names(model: &[u8]) -> Option<Vec<String>> {
+    let graph = fields(model)?.into_iter().find(|f| f.number == GRAPH_FIELD)?.payload?;
+    let mut names = Vec::new();
+    for f in fields(graph)? {
+        let wanted: &[u64] = match f.number {
+            GRAPH_NODE => &[NODE_INPUT, NODE_OUTPUT],
+            INITIALIZER_FIELD => &[TENSOR_NAME],
+            _ => continue,
+        };
+        for g in fields(f.payload?)?.into_iter().filter(|g| wanted.contains(&g.number)) {
+            names.extend(g.payload.map(|b| String::from_utf8_lossy(b).into_owned()));
+        }
+    }
+    Some(names)
+}
+
+/// Re-encodes the length-delimited fields of `message` whose number is in
+/// `strings` through `rename`, and every other field as it was.
+fn rewrite_strings(message: &[u8], strings: &[u64], rename: &dyn Fn(&[u8]) -> Option<Vec<u8>>) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(message.len() + 16);
+    for f in fields(message)? {
+        match f.payload.filter(|_| strings.contains(&f.number)).and_then(rename) {
+            Some(new) => put_bytes(&mut out, f.number, &new),
+            None => out.extend_from_slice(message.get(f.span)?),
+        }
+    }
+    Some(out)
+}
+
+/// Renames the graph's single input and single output of the serialized
+/// `ModelProto` in `model` to `input` and `output`: the `GraphProto.input` /
+/// `.output` / `.value_info` entries and every node input and output that
+/// names them. burn-onnx names them after its trace (`tensor_6`,
+/// `tensor_23`); a user's tools show these names. Call before appending the
+/// checksum. `origin` names the model in errors; a graph with another number
+/// of inputs or outputs, or a new name already used in the graph, is refused.
+pub fn rename_graph_io(model: &[u8], input: &str, output: &str, origin: &std::path::Path) -> Result<Vec<u8>> {
+    let bad = |problem: String| ModelError::Format { path: origin.to_path_buf(), problem };
+    let (inputs, outputs) =
+        graph_io_names(model).ok_or_else(|| bad("not an ONNX model (no readable graph to rename)".into()))?;
+    let ([old_in], [old_out]) = (inputs.as_slice(), outputs.as_slice()) else {
+        return Err(bad(format!(
+            "the graph has {} inputs and {} outputs; expected 1 and 1 to name `{input}` and `{output}`",
+            inputs.len(),
+            outputs.len()
+        )));
+    };
+    if (old_in.as_str(), old_out.as_str()) == (input, output) {
+        return Ok(model.to_vec());
+    }
+    let map = [
+        (old_in.as_bytes().to_vec(), input.as_bytes().to_vec()),
+        (old_out.as_bytes().to_vec(), output.as_bytes().to_vec()),
+    ];
+    let used = graph_value_names(model).ok_or_else(|| bad("not an ONNX model (no readable graph)".into()))?;
+    let taken = |n: &str| n != old_in && n != old_out && used.iter().any(|u| u == n);
+    if taken(input) || taken(output) || input == output {
+        return Err(bad(format!(
+            "the graph already uses the name `{input}` or `{output}`; cannot rename to it (or the two new names are the same)"
+        )));
+    }
+    let rename = |b: &[u8]| map.iter().find(|(old, _)| old.as_slice() == b).map(|(_, new)| new.clone());
+    let value_info = |b: &[u8]| rewrite_strings(b, &[VALUE_INFO_NAME], &rename);
+    let node = |b: &[u8]| rewrite_strings(b, &[NODE_INPUT, NODE_OUTPUT], &rename);
+    let graph_part = |b: &[u8], number: u64| -> Option<Vec<u8>> {
+        match number {
+            GRAPH_NODE => node(b),
+            GRAPH_INPUT | GRAPH_OUTPUT | GRAPH_VALUE_INFO => value_info(b),
+            _ => None,
+        }
+    };
+    let rewrite_graph = |g: &[u8]| -> Option<Vec<u8>> {
+        let mut out = Vec::with_capacity(g.len() + 32);
+        for f in fields(g)? {
+            match f.payload.and_then(|p| graph_part(p, f.number)) {
+                Some(new) => put_bytes(&mut out, f.number, &new),
+                None => out.extend_from_slice(g.get(f.span)?),
+            }
+        }
+        Some(out)
+    };
+    let mut out = Vec::with_capacity(model.len() + 32);
+    for f in fields(model).ok_or_else(|| bad("not an ONNX model".into()))? {
+        match (f.number, f.payload) {
+            (GRAPH_FIELD, Some(g)) => {
+                let g = rewrite_graph(g).ok_or_else(|| bad("the graph is not a protobuf message".into()))?;
+                put_bytes(&mut out, GRAPH_FIELD, &g);
+            }
+            _ => out.extend_from_slice(model.get(f.span).ok_or_else(|| bad("truncated".into()))?),
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -333,5 +467,66 @@ mod tests {
         append_metadata_props(&mut m, &[("key".into(), "value".into())]);
         m.truncate(m.len() - 2);
         assert!(read_metadata_props(&m, p).is_err());
+    }
+
+    /// A graph `x → Relu → y` with a weight `w` listed as an input too (as
+    /// older exporters do), hand-encoded.
+    fn relu_model() -> Vec<u8> {
+        let value_info = |name: &[u8]| {
+            let mut v = Vec::new();
+            put_bytes(&mut v, VALUE_INFO_NAME, name);
+            v
+        };
+        let mut node = Vec::new();
+        put_bytes(&mut node, NODE_INPUT, b"tensor_6");
+        put_bytes(&mut node, NODE_OUTPUT, b"tensor_23");
+        put_bytes(&mut node, 4, b"Relu");
+        let mut w = Vec::new();
+        put_bytes(&mut w, TENSOR_NAME, b"w");
+        let mut graph = Vec::new();
+        put_bytes(&mut graph, GRAPH_NODE, &node);
+        put_bytes(&mut graph, INITIALIZER_FIELD, &w);
+        put_bytes(&mut graph, GRAPH_INPUT, &value_info(b"tensor_6"));
+        put_bytes(&mut graph, GRAPH_INPUT, &value_info(b"w"));
+        put_bytes(&mut graph, GRAPH_OUTPUT, &value_info(b"tensor_23"));
+        let mut m = Vec::new();
+        put_varint(&mut m, IR_VERSION_FIELD << 3);
+        put_varint(&mut m, 8);
+        put_bytes(&mut m, GRAPH_FIELD, &graph);
+        m
+    }
+
+    #[test]
+    fn graph_input_and_output_are_renamed_everywhere_they_are_used() -> Result<()> {
+        let p = std::path::Path::new("m.onnx");
+        let m = relu_model();
+        assert_eq!(graph_io_names(&m), Some((vec!["tensor_6".into()], vec!["tensor_23".into()])));
+        let renamed = rename_graph_io(&m, "stripe_image", "class_probabilities", p)?;
+        assert_eq!(graph_io_names(&renamed), Some((vec!["stripe_image".into()], vec!["class_probabilities".into()])));
+        // The node reads and writes the new names; nothing of the old ones is left.
+        let text = String::from_utf8_lossy(&renamed);
+        assert!(!text.contains("tensor_6") && !text.contains("tensor_23"), "{text}");
+        assert_eq!(text.matches("stripe_image").count(), 2);
+        assert_eq!(text.matches("class_probabilities").count(), 2);
+        // The initializer, the op type and the ir_version are untouched.
+        assert!(text.contains("Relu") && text.contains('w'));
+        assert_eq!(renamed.get(..2), m.get(..2));
+        // Renaming again to the same names is a no-op; the metadata still reads.
+        assert_eq!(rename_graph_io(&renamed, "stripe_image", "class_probabilities", p)?, renamed);
+        let mut with_props = renamed;
+        append_checksum(&mut with_props);
+        assert!(read_metadata_props(&with_props, p).is_ok());
+        Ok(())
+    }
+
+    #[test]
+    fn renaming_refuses_a_graph_it_cannot_name() {
+        let p = std::path::Path::new("m.onnx");
+        let e = rename_graph_io(&tiny_model(), "a", "b", p).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("0 inputs and 0 outputs") && e.contains("m.onnx"), "{e}");
+        assert!(rename_graph_io(b"not a model", "a", "b", p).is_err());
+        // A new name that the graph already uses (the weight `w`) is refused.
+        let e = rename_graph_io(&relu_model(), "w", "out", p).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("already uses the name"), "{e}");
     }
 }

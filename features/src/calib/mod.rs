@@ -13,6 +13,7 @@
 pub mod corners;
 pub mod error_field;
 pub mod homography;
+pub mod laser;
 pub mod refine;
 pub mod zhang;
 
