@@ -3,9 +3,19 @@
 //! bead and joint measurement.
 //!
 //! Contract: inputs in any consistent unit; a fit that is under-determined or
-//! numerically singular returns `None`. Ellipses: [`ellipse`].
+//! numerically singular returns `None`. Ellipses: [`ellipse`]; the LMedS line:
+//! [`lmeds`]; small dense solves: [`gauss`]; 1-D minimisation: [`minimize`];
+//! 3-D planes: [`plane`].
 
 pub mod ellipse;
+pub mod gauss;
+pub mod lmeds;
+pub mod minimize;
+pub mod plane;
+
+pub use gauss::solve_leading;
+pub use lmeds::{LmedsLine, fit_line_lmeds};
+pub use minimize::minimize_scan_golden;
 
 /// A line `y = slope · x + intercept` from ordinary least squares.
 #[derive(Debug, Clone, Copy, PartialEq)]

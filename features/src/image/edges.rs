@@ -12,6 +12,11 @@
 //! (DEPENDENCIES.md): this one keeps the blur in f32 without intermediate
 //! 8-bit rounding and fuses the passes; a property test holds it to
 //! imageproc's output.
+//!
+//! The integer Sobel kernels of the multi-pass method's directional branch
+//! (Zeng et al. §5) are here too: [`sobel_row`], [`sobel_rows`] and the
+//! vectorised 8-bit [`sobel_rows_u8`], `|Gx| + |Gy|` of the 3×3 kernels with
+//! the first and last columns 0, each equal to [`sobel_reference`] (proptests).
 
 use super::{BinaryImage, GrayImage};
 use crate::{FeatureError, Result};
@@ -210,12 +215,146 @@ pub fn canny(img: &GrayImage, p: &CannyParams, s: &mut CannyScratch, out: &mut B
     Ok(())
 }
 
+/// Sobel `|Gx| + |Gy|` of row `r` (1 ≤ r < h − 1) of a `w`-wide image into `out` (`w` values, ends 0).
+pub fn sobel_row(img: &[u16], w: usize, r: usize, out: &mut [u32]) {
+    out.iter_mut().for_each(|o| *o = 0);
+    let (Some(up), Some(mid), Some(dn)) = (
+        r.checked_sub(1).and_then(|p| img.get(p * w..(p + 1) * w)),
+        img.get(r * w..(r + 1) * w),
+        img.get((r + 1) * w..(r + 2) * w),
+    ) else {
+        return;
+    };
+    sobel_rows(up, mid, dn, out);
+}
+
+/// Sobel `|Gx| + |Gy|` of the middle of three rows into `out` (ends 0).
+pub fn sobel_rows(up: &[u16], mid: &[u16], dn: &[u16], out: &mut [u32]) {
+    let Some(w) = zero_ends(up, mid, dn, out) else {
+        return;
+    };
+    sobel_centres(up, mid, dn, &mut out[1..w - 1], |g| g);
+}
+
+/// Checks that three rows and `out` fit (`w ≥ 3` each, `out` at least `w`)
+/// and zeroes `out`'s two ends; the row width, `None` when they do not fit.
+fn zero_ends<T, O: Default>(up: &[T], mid: &[T], dn: &[T], out: &mut [O]) -> Option<usize> {
+    let w = up.len();
+    if w < 3 || mid.len() != w || dn.len() != w || out.len() < w {
+        return None;
+    }
+    out[0] = O::default();
+    out[w - 1] = O::default();
+    Some(w)
+}
+
+/// `|Gx| + |Gy|` of the centres of three rows, plain: `o[i]` is the centre
+/// `i + 1` (the rows hold at least `o.len() + 2` values; fewer: nothing is
+/// written), stored through `put`.
+#[inline]
+fn sobel_centres<T: Copy + Into<i32>, O>(up: &[T], mid: &[T], dn: &[T], o: &mut [O], put: impl Fn(u32) -> O) {
+    let n = o.len();
+    let (Some(ul), Some(uc), Some(ur)) = (up.get(..n), up.get(1..n + 1), up.get(2..n + 2)) else {
+        return;
+    };
+    let (Some(ml), Some(mr)) = (mid.get(..n), mid.get(2..n + 2)) else {
+        return;
+    };
+    let (Some(dl), Some(dc), Some(dr)) = (dn.get(..n), dn.get(1..n + 1), dn.get(2..n + 2)) else {
+        return;
+    };
+    let v = |s: &[T], i: usize| -> i32 { s[i].into() };
+    for i in 0..n {
+        let gx = (v(ur, i) + 2 * v(mr, i) + v(dr, i)) - (v(ul, i) + 2 * v(ml, i) + v(dl, i));
+        let gy = (v(dl, i) + 2 * v(dc, i) + v(dr, i)) - (v(ul, i) + 2 * v(uc, i) + v(ur, i));
+        o[i] = put(gx.unsigned_abs() + gy.unsigned_abs());
+    }
+}
+
+/// [`sobel_rows`] of 8-bit rows in 16-bit arithmetic (`|Gx| + |Gy|` ≤ 2040),
+/// separably over blocks of 32 centres: the vertical sums `up + 2 mid + dn`
+/// and differences `dn − up` of 34 columns, then `Gx = V[i+1] − V[i−1]` and
+/// `Gy = D[i−1] + 2 D[i] + D[i+1]` (fixed-size arrays: vectorised); the tail
+/// columns plainly.
+#[multiversion::multiversion(targets("x86_64+avx2"))]
+pub fn sobel_rows_u8(up: &[u8], mid: &[u8], dn: &[u8], out: &mut [u16]) {
+    const B: usize = 32;
+    let Some(w) = zero_ends(up, mid, dn, out) else {
+        return;
+    };
+    let n = w - 2;
+    let whole = n - n % B;
+    for (k, o) in out[1..1 + whole].chunks_exact_mut(B).enumerate() {
+        let i = k * B;
+        let arr = |s: &[u8]| -> Option<[u8; B + 2]> { s.get(i..i + B + 2).and_then(|x| x.try_into().ok()) };
+        let (Some(u), Some(m), Some(d)) = (arr(up), arr(mid), arr(dn)) else {
+            continue;
+        };
+        let Ok(o) = <&mut [u16; B]>::try_from(o) else {
+            continue;
+        };
+        let (mut v, mut dv) = ([0i16; B + 2], [0i16; B + 2]);
+        for j in 0..B + 2 {
+            v[j] = i16::from(u[j]) + 2 * i16::from(m[j]) + i16::from(d[j]);
+            dv[j] = i16::from(d[j]) - i16::from(u[j]);
+        }
+        for j in 0..B {
+            let gx = v[j + 2] - v[j];
+            let gy = dv[j] + 2 * dv[j + 1] + dv[j + 2];
+            o[j] = gx.unsigned_abs() + gy.unsigned_abs();
+        }
+    }
+    // The tail: at most 2040, so the u16 conversion never saturates.
+    let tail = &mut out[1 + whole..w - 1];
+    sobel_centres(&up[whole..], &mid[whole..], &dn[whole..], tail, |g| u16::try_from(g).unwrap_or(u16::MAX));
+}
+
+/// The plain reference Sobel at one pixel (0 on the image border).
+pub fn sobel_reference(img: &[u16], w: usize, h: usize, u: usize, v: usize) -> u32 {
+    if u == 0 || v == 0 || u + 1 >= w || v + 1 >= h {
+        return 0;
+    }
+    let p = |du: isize, dv: isize| {
+        i32::from(img.get((v as isize + dv) as usize * w + (u as isize + du) as usize).copied().unwrap_or(0))
+    };
+    let gx = p(1, -1) + 2 * p(1, 0) + p(1, 1) - p(-1, -1) - 2 * p(-1, 0) - p(-1, 1);
+    let gy = p(-1, 1) + 2 * p(0, 1) + p(1, 1) - p(-1, -1) - 2 * p(0, -1) - p(1, -1);
+    gx.unsigned_abs() + gy.unsigned_abs()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
 
     proptest! {
+        #[test]
+        fn sobel_rows_u8_equals_the_reference(
+            w in 3usize..140, seed in any::<u64>()
+        ) {
+            let img: Vec<u8> = (0..w * 3).map(|i| (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407) >> 56) as u8).collect();
+            let wide: Vec<u16> = img.iter().map(|&p| u16::from(p)).collect();
+            let mut row = vec![0u16; w];
+            sobel_rows_u8(&img[..w], &img[w..2 * w], &img[2 * w..], &mut row);
+            for u in 0..w {
+                prop_assert_eq!(u32::from(row[u]), sobel_reference(&wide, w, 3, u, 1));
+            }
+        }
+
+        #[test]
+        fn sobel_row_equals_the_reference(
+            w in 3usize..40, h in 3usize..12, seed in any::<u64>()
+        ) {
+            let img: Vec<u16> = (0..w * h).map(|i| (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407) >> 48) as u16).collect();
+            let mut row = vec![0u32; w];
+            for v in 1..h - 1 {
+                sobel_row(&img, w, v, &mut row);
+                for u in 0..w {
+                    prop_assert_eq!(row[u], sobel_reference(&img, w, h, u, v));
+                }
+            }
+        }
+
         // Blocky random scenes: imageproc's canny as the reference, with
         // low = high so that imageproc's hysteresis, which follows only 6 of
         // the 8 neighbours, does not enter. What remains is its 8-bit

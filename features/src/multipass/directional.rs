@@ -8,8 +8,10 @@
 //! Contract: the gradient magnitude is `|Gx| + |Gy|` of the 3×3 Sobel
 //! kernels (the L1 norm: integer, and it ranks points like the L2 norm to
 //! within a factor √2); the first and last rows and columns have no gradient.
-//! [`sobel_row`] is checked against [`sobel_reference`] in a proptest.
+//! The Sobel kernels are `image::edges`' ([`sobel_row`], checked against
+//! [`sobel_reference`] in a proptest there).
 
+pub use crate::image::edges::{sobel_reference, sobel_row, sobel_rows, sobel_rows_u8};
 use crate::signal::fft::FftConvolver;
 use crate::signal::peaks::{interval_above, local_maxima, non_maximum_suppression};
 use crate::signal::rank::TopN;
@@ -32,103 +34,6 @@ pub fn abs_difference(a: &[u16], b: &[u16], out: &mut [u16]) {
     for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
         *o = x.abs_diff(y);
     }
-}
-
-/// Sobel `|Gx| + |Gy|` of row `r` (1 ≤ r < h − 1) of a `w`-wide image into `out` (`w` values, ends 0).
-pub fn sobel_row(img: &[u16], w: usize, r: usize, out: &mut [u32]) {
-    out.iter_mut().for_each(|o| *o = 0);
-    let (Some(up), Some(mid), Some(dn)) = (
-        r.checked_sub(1).and_then(|p| img.get(p * w..(p + 1) * w)),
-        img.get(r * w..(r + 1) * w),
-        img.get((r + 1) * w..(r + 2) * w),
-    ) else {
-        return;
-    };
-    sobel_rows(up, mid, dn, out);
-}
-
-/// Sobel `|Gx| + |Gy|` of the middle of three rows into `out` (ends 0).
-pub fn sobel_rows(up: &[u16], mid: &[u16], dn: &[u16], out: &mut [u32]) {
-    let w = up.len();
-    if w < 3 || mid.len() != w || dn.len() != w || out.len() < w {
-        return;
-    }
-    out[0] = 0;
-    out[w - 1] = 0;
-    let n = w - 2;
-    let o = &mut out[1..w - 1];
-    let (ul, uc, ur) = (&up[..n], &up[1..n + 1], &up[2..]);
-    let (ml, mr) = (&mid[..n], &mid[2..]);
-    let (dl, dc, dr) = (&dn[..n], &dn[1..n + 1], &dn[2..]);
-    for i in 0..n {
-        let gx = (i32::from(ur[i]) + 2 * i32::from(mr[i]) + i32::from(dr[i]))
-            - (i32::from(ul[i]) + 2 * i32::from(ml[i]) + i32::from(dl[i]));
-        let gy = (i32::from(dl[i]) + 2 * i32::from(dc[i]) + i32::from(dr[i]))
-            - (i32::from(ul[i]) + 2 * i32::from(uc[i]) + i32::from(ur[i]));
-        o[i] = gx.unsigned_abs() + gy.unsigned_abs();
-    }
-}
-
-/// [`sobel_rows`] of 8-bit rows in 16-bit arithmetic (`|Gx| + |Gy|` ≤ 2040),
-/// separably over blocks of 32 centres: the vertical sums `up + 2 mid + dn`
-/// and differences `dn − up` of 34 columns, then `Gx = V[i+1] − V[i−1]` and
-/// `Gy = D[i−1] + 2 D[i] + D[i+1]` (fixed-size arrays: vectorised); the tail
-/// column by column.
-#[multiversion::multiversion(targets("x86_64+avx2"))]
-pub fn sobel_rows_u8(up: &[u8], mid: &[u8], dn: &[u8], out: &mut [u16]) {
-    const B: usize = 32;
-    let w = up.len();
-    if w < 3 || mid.len() != w || dn.len() != w || out.len() < w {
-        return;
-    }
-    out[0] = 0;
-    out[w - 1] = 0;
-    let n = w - 2;
-    let whole = n - n % B;
-    for (k, o) in out[1..1 + whole].chunks_exact_mut(B).enumerate() {
-        let i = k * B;
-        let arr = |s: &[u8]| -> Option<[u8; B + 2]> { s.get(i..i + B + 2).and_then(|x| x.try_into().ok()) };
-        let (Some(u), Some(m), Some(d)) = (arr(up), arr(mid), arr(dn)) else {
-            continue;
-        };
-        let Ok(o) = <&mut [u16; B]>::try_from(o) else {
-            continue;
-        };
-        let (mut v, mut dv) = ([0i16; B + 2], [0i16; B + 2]);
-        for j in 0..B + 2 {
-            v[j] = i16::from(u[j]) + 2 * i16::from(m[j]) + i16::from(d[j]);
-            dv[j] = i16::from(d[j]) - i16::from(u[j]);
-        }
-        for j in 0..B {
-            let gx = v[j + 2] - v[j];
-            let gy = dv[j] + 2 * dv[j + 1] + dv[j + 2];
-            o[j] = gx.unsigned_abs() + gy.unsigned_abs();
-        }
-    }
-    let o = &mut out[1 + whole..w - 1];
-    let (ul, uc, ur) = (&up[whole..n], &up[whole + 1..n + 1], &up[whole + 2..]);
-    let (ml, mr) = (&mid[whole..n], &mid[whole + 2..]);
-    let (dl, dc, dr) = (&dn[whole..n], &dn[whole + 1..n + 1], &dn[whole + 2..]);
-    for i in 0..n - whole {
-        let gx = (i16::from(ur[i]) + 2 * i16::from(mr[i]) + i16::from(dr[i]))
-            - (i16::from(ul[i]) + 2 * i16::from(ml[i]) + i16::from(dl[i]));
-        let gy = (i16::from(dl[i]) + 2 * i16::from(dc[i]) + i16::from(dr[i]))
-            - (i16::from(ul[i]) + 2 * i16::from(uc[i]) + i16::from(ur[i]));
-        o[i] = gx.unsigned_abs() + gy.unsigned_abs();
-    }
-}
-
-/// The plain reference Sobel at one pixel (0 on the image border).
-pub fn sobel_reference(img: &[u16], w: usize, h: usize, u: usize, v: usize) -> u32 {
-    if u == 0 || v == 0 || u + 1 >= w || v + 1 >= h {
-        return 0;
-    }
-    let p = |du: isize, dv: isize| {
-        i32::from(img.get((v as isize + dv) as usize * w + (u as isize + du) as usize).copied().unwrap_or(0))
-    };
-    let gx = p(1, -1) + 2 * p(1, 0) + p(1, 1) - p(-1, -1) - 2 * p(-1, 0) - p(-1, 1);
-    let gy = p(-1, 1) + 2 * p(0, 1) + p(1, 1) - p(-1, -1) - 2 * p(0, -1) - p(1, -1);
-    gx.unsigned_abs() + gy.unsigned_abs()
 }
 
 /// Scratch and plans of the directional branch for one frame width.
@@ -266,33 +171,6 @@ mod tests {
             let stored = d.counts.clone();
             d.count_columns_of_difference(&a, &b, w, h, n);
             prop_assert_eq!(stored, d.counts.clone());
-        }
-
-        #[test]
-        fn sobel_rows_u8_equals_the_reference(
-            w in 3usize..140, seed in any::<u64>()
-        ) {
-            let img: Vec<u8> = (0..w * 3).map(|i| (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407) >> 56) as u8).collect();
-            let wide: Vec<u16> = img.iter().map(|&p| u16::from(p)).collect();
-            let mut row = vec![0u16; w];
-            sobel_rows_u8(&img[..w], &img[w..2 * w], &img[2 * w..], &mut row);
-            for u in 0..w {
-                prop_assert_eq!(u32::from(row[u]), sobel_reference(&wide, w, 3, u, 1));
-            }
-        }
-
-        #[test]
-        fn sobel_row_equals_the_reference(
-            w in 3usize..40, h in 3usize..12, seed in any::<u64>()
-        ) {
-            let img: Vec<u16> = (0..w * h).map(|i| (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407) >> 48) as u16).collect();
-            let mut row = vec![0u32; w];
-            for v in 1..h - 1 {
-                sobel_row(&img, w, v, &mut row);
-                for u in 0..w {
-                    prop_assert_eq!(row[u], sobel_reference(&img, w, h, u, v));
-                }
-            }
         }
     }
 }

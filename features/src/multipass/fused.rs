@@ -124,6 +124,24 @@ pub struct DlsBand {
     pub saturated: [usize; 2],
 }
 
+/// The frame pair [`DlsBand`] reads: the three 8-bit planes of L1 and of L2,
+/// the frame size, N of the ranking and the saturation level.
+#[derive(Debug, Clone, Copy)]
+pub struct DlsFrame<'a> {
+    /// L1's planes (`w × h` each).
+    pub l1: [&'a [u8]; 3],
+    /// L2's planes (`w × h` each).
+    pub l2: [&'a [u8]; 3],
+    /// Frame width, pixels.
+    pub w: usize,
+    /// Frame height, pixels.
+    pub h: usize,
+    /// Sobel points ranked per row (N).
+    pub top_n: usize,
+    /// Saturation level of Eq2.
+    pub level: u8,
+}
+
 impl DlsBand {
     /// Scratch for frames `width` wide.
     pub fn new(width: usize) -> Self {
@@ -140,19 +158,9 @@ impl DlsBand {
     /// centre lies in `own` (rows 1 ≤ r < h − 1) and the saturation of
     /// Eq2(L1), Eq2(L2) in the rows of `own`. Frames shorter than `w × h`
     /// give no counts.
-    #[allow(clippy::too_many_arguments)]
-    pub fn run(
-        &mut self,
-        l1: [&[u8]; 3],
-        l2: [&[u8]; 3],
-        w: usize,
-        h: usize,
-        own: Range<usize>,
-        top_n: usize,
-        level: u8,
-    ) {
-        self.reset(w);
-        self.add_rows(l1, l2, w, h, own, top_n, level);
+    pub fn run(&mut self, f: &DlsFrame<'_>, own: Range<usize>) {
+        self.reset(f.w);
+        self.add_rows(f, own);
     }
 
     /// Clears the counts and the saturation (before the first [`Self::add_rows`]).
@@ -165,17 +173,8 @@ impl DlsBand {
 
     /// [`Self::run`] without clearing: adds the rows of `own` to the counts
     /// and saturation of the rows added before (a core's blocks of rows).
-    #[allow(clippy::too_many_arguments)]
-    pub fn add_rows(
-        &mut self,
-        l1: [&[u8]; 3],
-        l2: [&[u8]; 3],
-        w: usize,
-        h: usize,
-        own: Range<usize>,
-        top_n: usize,
-        level: u8,
-    ) {
+    pub fn add_rows(&mut self, f: &DlsFrame<'_>, own: Range<usize>) {
+        let DlsFrame { l1, l2, w, h, top_n, level } = *f;
         let (c0, c1) = (own.start.max(1), own.end.min(h.saturating_sub(1)));
         let n = w * h;
         if w < 3 || self.counts.len() != w || l1.iter().chain(&l2).any(|f| f.len() < n) {
@@ -423,8 +422,9 @@ mod tests {
             let (mut a, mut b) = (DlsBand::new(w), DlsBand::new(w));
             let l1 = [&f[0][..], &f[1][..], &f[2][..]];
             let l2 = [&f[3][..], &f[4][..], &f[5][..]];
-            a.run(l1, l2, w, h, 0..mid, n, SATURATED_U8);
-            b.run(l1, l2, w, h, mid..h, n, SATURATED_U8);
+            let fr = DlsFrame { l1, l2, w, h, top_n: n, level: SATURATED_U8 };
+            a.run(&fr, 0..mid);
+            b.run(&fr, mid..h);
             let fast: Vec<u32> = a.counts.iter().zip(&b.counts).map(|(x, y)| x + y).collect();
             prop_assert_eq!(fast, slow);
             prop_assert_eq!(a.saturated[0] + b.saturated[0], d1.iter().filter(|&&v| v >= SATURATED).count());
@@ -443,7 +443,8 @@ mod tests {
             let l3 = [&f[6][..], &f[7][..], &f[8][..]];
             let d = super::super::structured::RIDGE_OFFSET;
             let (mut one, mut r1) = (DlsBand::new(w), RidgeBand::new(w));
-            one.run(l1, l2, w, h, 0..h, 7, SATURATED_U8);
+            let fr = DlsFrame { l1, l2, w, h, top_n: 7, level: SATURATED_U8 };
+            one.run(&fr, 0..h);
             r1.run(l3, w, h, 0..h, d, SATURATED_U8);
             let mut bands = [DlsBand::new(w), DlsBand::new(w)];
             let mut ridges = [RidgeBand::new(w), RidgeBand::new(w)];
@@ -454,7 +455,7 @@ mod tests {
             for k in 0..blocks {
                 let i = usize::from(who >> (k % 16) & 1);
                 let rows = k * h / blocks..(k + 1) * h / blocks;
-                bands[i].add_rows(l1, l2, w, h, rows.clone(), 7, SATURATED_U8);
+                bands[i].add_rows(&fr, rows.clone());
                 ridges[i].add_rows(l3, w, h, rows, d, SATURATED_U8);
             }
             let [a, b] = &bands;

@@ -40,7 +40,7 @@ use crate::signal::fir::lowpass_hamming;
 use crate::signal::savgol::savgol_coefficients;
 use crate::{FeatureError, Result};
 use directional::{Directional, DirectionalPeak};
-use fused::{DlsBand, RidgeBand};
+use fused::{DlsBand, DlsFrame, RidgeBand};
 pub use fused::{Frame8, FrameSet8};
 use structured::{Candidate, RIDGE_OFFSET, Structured};
 
@@ -461,8 +461,9 @@ impl MultipassDetector {
         self.check_sizes8(set)?;
         let (w, h) = (self.width, self.height);
         let [a, b] = &mut self.dls.bands;
-        a.run(data3(set.l1), data3(set.l2), w, h, 0..h, self.params.top_n, SATURATED_U8);
-        b.run(data3(set.l1), data3(set.l2), w, h, 0..0, self.params.top_n, SATURATED_U8);
+        let fr = DlsFrame { l1: data3(set.l1), l2: data3(set.l2), w, h, top_n: self.params.top_n, level: SATURATED_U8 };
+        a.run(&fr, 0..h);
+        b.run(&fr, 0..0);
         self.dls.finish(&self.params, w, h)
     }
 
@@ -559,7 +560,8 @@ impl MultipassDetector {
         self.check_sizes8(set)?;
         let (w, h, sign) = (self.width, self.height, self.sign);
         let (l1, l2, l3) = (data3(set.l1), data3(set.l2), data3(set.l3));
-        let (top_n, robust) = (self.params.top_n, self.params.method == MultipassMethod::Robust);
+        let robust = self.params.method == MultipassMethod::Robust;
+        let frame = DlsFrame { l1, l2, w, h, top_n: self.params.top_n, level: SATURATED_U8 };
         // Blocks of rows taken in turn by both cores from one counter: a
         // core that starts late (a thread is scheduled after the others
         // runnable on its core) takes fewer, so the set never waits for a
@@ -585,7 +587,7 @@ impl MultipassDetector {
                     t_ridge += micros(t0);
                 } else if k < ridge_blocks + DLS_BLOCKS {
                     let k = k - ridge_blocks;
-                    dls.add_rows(l1, l2, w, h, k * h / DLS_BLOCKS..(k + 1) * h / DLS_BLOCKS, top_n, SATURATED_U8);
+                    dls.add_rows(&frame, k * h / DLS_BLOCKS..(k + 1) * h / DLS_BLOCKS);
                     t_dls += micros(t0);
                 } else {
                     return (t_dls, t_ridge);

@@ -148,6 +148,15 @@ impl Structured {
                 }
             }
         }
+        self.ridge_centroids(w, h, fraction, |r, u| f64::from(img.get(r * w + u).copied().unwrap_or(0)));
+    }
+
+    /// The rows of the ridges in `best_len` / `best_start`: NaN for a column
+    /// whose ridge is below `fraction` of the strongest, else the centroid of
+    /// `at(row, column)` above the local background (the mean at ±D) within
+    /// ±[`RIDGE_HALF`] rows.
+    fn ridge_centroids(&mut self, w: usize, h: usize, fraction: f64, at: impl Fn(usize, usize) -> f64) {
+        let d = RIDGE_OFFSET;
         let top = self.best_len.iter().copied().max().unwrap_or(0);
         let min_ridge = (fraction * f64::from(top)).max(1.0);
         for u in 0..w.min(self.rows.len()) {
@@ -156,11 +165,10 @@ impl Structured {
                 self.rows[u] = f64::NAN;
                 continue;
             }
-            let at = |r: usize| f64::from(img.get(r * w + u).copied().unwrap_or(0));
-            let bg = 0.5 * (at(r0.saturating_sub(d)) + at(r0 + d));
+            let bg = 0.5 * (at(r0.saturating_sub(d), u) + at(r0 + d, u));
             let (mut s, mut sw) = (0.0, 0.0);
             for r in r0.saturating_sub(RIDGE_HALF)..=(r0 + RIDGE_HALF).min(h.saturating_sub(1)) {
-                let wgt = (at(r) - bg).max(0.0);
+                let wgt = (at(r, u) - bg).max(0.0);
                 s += wgt * r as f64;
                 sw += wgt;
             }
@@ -180,7 +188,6 @@ impl Structured {
         h: usize,
         fraction: f64,
     ) {
-        let d = RIDGE_OFFSET;
         for u in 0..w.min(self.rows.len()) {
             let (mut ridge, mut row) = (0i16, 0u16);
             for b in bands {
@@ -193,31 +200,14 @@ impl Structured {
             self.best_len[u] = ridge.max(0) as u32;
             self.best_start[u] = u32::from(row);
         }
-        let top = self.best_len.iter().copied().max().unwrap_or(0);
-        let min_ridge = (fraction * f64::from(top)).max(1.0);
         let [a, b, c] = l3;
-        for u in 0..w.min(self.rows.len()) {
-            let (ridge, r0) = (self.best_len[u], self.best_start[u] as usize);
-            if f64::from(ridge) < min_ridge {
-                self.rows[u] = f64::NAN;
-                continue;
+        self.ridge_centroids(w, h, fraction, |r, u| {
+            let i = r * w + u;
+            match (a.get(i), b.get(i), c.get(i)) {
+                (Some(&x), Some(&y), Some(&z)) => f64::from(x.min(y).min(z)),
+                _ => 0.0,
             }
-            let at = |r: usize| {
-                let i = r * w + u;
-                match (a.get(i), b.get(i), c.get(i)) {
-                    (Some(&x), Some(&y), Some(&z)) => f64::from(x.min(y).min(z)),
-                    _ => 0.0,
-                }
-            };
-            let bg = 0.5 * (at(r0.saturating_sub(d)) + at(r0 + d));
-            let (mut s, mut sw) = (0.0, 0.0);
-            for r in r0.saturating_sub(RIDGE_HALF)..=(r0 + RIDGE_HALF).min(h.saturating_sub(1)) {
-                let wgt = (at(r) - bg).max(0.0);
-                s += wgt * r as f64;
-                sw += wgt;
-            }
-            self.rows[u] = if sw > 0.0 { s / sw } else { r0 as f64 };
-        }
+        });
     }
 
     /// The second derivative (times `sign`) and the candidates above its mean.

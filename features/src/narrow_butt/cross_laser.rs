@@ -36,10 +36,13 @@
 //! Fewer than two lines, or a calibration without two planes, is an error
 //! that says which is missing. Buffers are reused across frames.
 
-use nalgebra::{Matrix3, SymmetricEigen};
+use nalgebra::SymmetricEigen;
 
 use crate::camera::{LaserPlane, RayTable, Vec3};
+use crate::fit::plane::centroid_scatter;
+pub use crate::fit::plane::{SurfacePlane, fit_plane};
 use crate::image::GrayImage;
+use crate::signal::hough::{HoughScratch, angle_diff, hough_two_lines, refine_line};
 use crate::{FeatureError, Result};
 
 /// A stripe is brighter than its scan line's median by this fraction of full scale.
@@ -56,8 +59,6 @@ const GATHER_ROWS: usize = 16;
 /// The column scan copies every this-many rows (1, 2 or 4: the median
 /// takes every 4th pixel of a column).
 const COL_ROW_STEP: usize = 4;
-/// Votes within this distance (px) of a Hough line refine it.
-const REFINE_PX: f64 = 3.0;
 /// Runs longer than this (px) lie along a stripe, not across it.
 pub const MAX_RUN_PX: usize = 60;
 /// A voting run must be below the threshold this far (px, or its own length) on both sides.
@@ -73,10 +74,6 @@ pub const MIN_VOTES: u32 = 12;
 pub const OUTLIER_SIGMAS: f64 = 4.0;
 /// Robust refit: never drop points closer than this to the plane (mm).
 const OUTLIER_FLOOR_MM: f64 = 0.01;
-/// Hough angle bins (1°).
-const THETA_BINS: usize = 180;
-/// Hough distance bin (px).
-const RHO_STEP: f64 = 2.0;
 /// Points nearer the other line than this (px, beyond the window) are the crossing.
 const CROSSING_MARGIN_PX: f64 = 6.0;
 /// Robust: a stripe cross-section narrower than this fraction of the line's
@@ -160,30 +157,6 @@ pub struct StripeLine {
     pub points: Vec<[f64; 2]>,
 }
 
-/// The workpiece plane `normal · X = d_mm`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SurfacePlane {
-    /// Unit normal, camera frame, pointing away from the camera.
-    pub normal: Vec3,
-    /// Distance from the camera centre (mm, > 0).
-    pub d_mm: f64,
-    /// RMS distance of the points used (mm).
-    pub rms_mm: f64,
-    /// Points used.
-    pub points: usize,
-    /// Spread of the points across their main direction (mm, √ of the
-    /// middle eigenvalue): small when they nearly lie on one line.
-    pub spread_mm: f64,
-}
-
-impl SurfacePlane {
-    /// Angle between two planes' normals (degrees, sign-insensitive).
-    pub fn angle_deg(&self, other: &Vec3) -> f64 {
-        let c = (self.normal.dot(other) / other.norm().max(1e-300)).abs().min(1.0);
-        c.acos().to_degrees()
-    }
-}
-
 /// The result of one laser frame.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct CrossLaser {
@@ -213,60 +186,11 @@ pub struct CrossLaserScratch {
     spare_points: Vec<Vec<[f64; 2]>>,
 }
 
-/// Buffers of the Hough transform.
-#[derive(Debug, Clone, Default)]
-struct HoughScratch {
-    /// Counts per ρ cell of one angle, all zero between angles.
-    acc: Vec<u16>,
-    /// cos θ, sin θ per angle bin.
-    trig: Vec<[f32; 2]>,
-    /// Per angle: the highest count and its lowest ρ bin.
-    best_of: Vec<(u16, usize)>,
-    /// The votes' coordinates.
-    us: Vec<f32>,
-    vs: Vec<f32>,
-    /// The votes' ρ bins at one angle.
-    bins: Vec<i32>,
-}
-
 impl CrossLaserScratch {
     /// Empty scratch.
     pub fn new() -> Self {
         Self::default()
     }
-}
-
-/// Least-squares plane of `points` (Eq. 10–15): the normal is the
-/// eigenvector of the covariance with the smallest eigenvalue, `d = n·Ḡ`,
-/// oriented so that `d > 0`. `None` for fewer than 3 points or collinear ones.
-pub fn fit_plane(points: &[Vec3]) -> Option<SurfacePlane> {
-    if points.len() < 3 {
-        return None;
-    }
-    let n = points.len() as f64;
-    let mean = points.iter().fold(Vec3::zeros(), |a, p| a + p) / n;
-    let mut cov = Matrix3::zeros();
-    for p in points {
-        let d = p - mean;
-        cov += d * d.transpose();
-    }
-    cov /= n;
-    let eig = SymmetricEigen::new(cov);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let (lo, mid) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
-    // Collinear points: two vanishing eigenvalues.
-    if !(mid > 1e-12) {
-        return None;
-    }
-    let mut normal: Vec3 = eig.eigenvectors.column(order[0]).into_owned();
-    normal /= normal.norm();
-    let mut d = normal.dot(&mean);
-    if d < 0.0 {
-        normal = -normal;
-        d = -d;
-    }
-    Some(SurfacePlane { normal, d_mm: d, rms_mm: lo.max(0.0).sqrt(), points: points.len(), spread_mm: mid.sqrt() })
 }
 
 /// Drops the points of one stripe farther from their 3-D line (the light
@@ -275,14 +199,8 @@ fn trim_to_line(pts: &mut Vec<Vec3>, resid: &mut Vec<f64>, sorted: &mut Vec<f64>
     if pts.len() < 3 {
         return;
     }
-    let n = pts.len() as f64;
-    let mean = pts.iter().fold(Vec3::zeros(), |a, p| a + p) / n;
-    let mut cov = Matrix3::zeros();
-    for p in pts.iter() {
-        let d = p - mean;
-        cov += d * d.transpose();
-    }
-    let eig = SymmetricEigen::new(cov);
+    let (mean, scatter) = centroid_scatter(pts);
+    let eig = SymmetricEigen::new(scatter);
     let k = eig.eigenvalues.imax();
     let dir: Vec3 = eig.eigenvectors.column(k).into_owned();
     resid.clear();
@@ -321,11 +239,6 @@ pub fn groove_point(plane: &SurfacePlane, rays: &RayTable, u: f64, v: f64) -> Op
 fn stripe_direction(p: &LaserPlane) -> f64 {
     let n = p.normal();
     n.x.atan2(-n.y).rem_euclid(std::f64::consts::PI)
-}
-
-fn angle_diff(a: f64, b: f64) -> f64 {
-    let d = (a - b).rem_euclid(std::f64::consts::PI);
-    d.min(std::f64::consts::PI - d)
 }
 
 /// The groove of the neighbouring USLS frame, whose edges cut the stripes:
@@ -386,7 +299,7 @@ pub fn measure_cross_laser(
     }
     let thr = (p.threshold * 65535.0) as u16;
     collect_votes(img, p, s);
-    let lines = hough_two(&s.votes, w, h, p.min_votes, &mut s.hough);
+    let lines = hough_two_lines(&s.votes, w, h, p.min_votes, MIN_CROSS_ANGLE_DEG, &mut s.hough);
     for &(theta, rho, votes) in lines.iter().flatten() {
         let (theta, rho) = refine_line(&s.votes, (theta, rho));
         let mut points = s.spare_points.pop().unwrap_or_default();
@@ -696,160 +609,6 @@ fn s_cols(img: &GrayImage, p: &CrossLaserParams, contrast: u32, s: &mut CrossLas
     }
 }
 
-/// The two strongest Hough lines at least [`MIN_CROSS_ANGLE_DEG`] apart.
-/// The accumulator is filled one angle at a time: all votes' ρ bins for
-/// that angle (a pass that vectorises), their increments into that angle's
-/// row alone (a few KB that stay in L1, where voting every angle per point
-/// scatters over the whole (θ, ρ) array), that angle's best cell (the
-/// highest count, the lowest ρ bin among equals, as a scan of the finished
-/// accumulator finds), and the row zeroed again by un-voting its cells.
-fn hough_two(
-    pts: &[[f32; 2]],
-    w: usize,
-    h: usize,
-    min_votes: u32,
-    hs: &mut HoughScratch,
-) -> [Option<(f64, f64, u32)>; 2] {
-    let HoughScratch { acc, trig, best_of, us, vs, bins } = hs;
-    let diag = ((w * w + h * h) as f64).sqrt();
-    let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
-    // The same bound as the per-point reference, whose cell indices of the
-    // whole (θ, ρ) array are u32 (any image that fits in memory passes).
-    if u32::try_from(THETA_BINS * nrho).is_err() {
-        return [None, None];
-    }
-    if acc.len() != nrho {
-        acc.clear();
-        acc.resize(nrho, 0);
-    }
-    angle_table(trig);
-    best_of.clear();
-    us.clear();
-    us.extend(pts.iter().map(|p| p[0]));
-    vs.clear();
-    vs.extend(pts.iter().map(|p| p[1]));
-    bins.clear();
-    bins.resize(pts.len(), 0);
-    // Bins are reckoned in f32 (twice as many SIMD lanes as f64): its error
-    // is below 1e-3 px for images up to 4096 px a side, against 2 px bins.
-    let off = diag as f32;
-    for &c_s in trig.iter() {
-        best_of.push(vote_angle(us, vs, c_s, off, bins, acc));
-    }
-    two_lines(best_of, min_votes, diag)
-}
-
-/// One angle `[cos θ, sin θ]` of [`hough_two`]: every vote's ρ bin (`bins`,
-/// a pass that vectorises), the increments into that angle's ρ row `acc`,
-/// its best cell `(count, ρ bin)`, and `acc` zeroed again by un-voting.
-/// Also built for AVX2 (picked at run time), where the bin pass is twice as
-/// wide; both builds give the same bins.
-#[multiversion::multiversion(targets("x86_64+avx2"))]
-fn vote_angle(us: &[f32], vs: &[f32], [c, s]: [f32; 2], off: f32, bins: &mut [i32], acc: &mut [u16]) -> (u16, usize) {
-    // `+ 0.5` and truncation: the argument is positive, and `round` is a
-    // library call on baseline x86-64. The ρ bin as i32 (a saturating
-    // f32 → i32 conversion vectorises).
-    for ((r, &u), &v) in bins.iter_mut().zip(us).zip(vs) {
-        *r = ((u * c + v * s + off) * (1.0 / RHO_STEP as f32) + 0.5) as i32;
-    }
-    // The highest count while voting (a branch-free max), its lowest ρ bin
-    // while un-voting: the cell first read back at that count.
-    let mut top = 0u16;
-    for &r in bins.iter() {
-        if let Some(a) = acc.get_mut(r.max(0) as usize) {
-            *a = a.saturating_add(1);
-            top = top.max(*a);
-        }
-    }
-    let mut best = usize::MAX;
-    for &r in bins.iter() {
-        let r = r.max(0) as usize;
-        if let Some(a) = acc.get_mut(r) {
-            if *a == top {
-                best = best.min(r);
-            }
-            *a = 0;
-        }
-    }
-    (top, if top == 0 { 0 } else { best })
-}
-
-/// `(cos θ, sin θ)` of the Hough angle bins, made once.
-fn angle_table(trig: &mut Vec<[f32; 2]>) {
-    if trig.len() != THETA_BINS {
-        trig.clear();
-        trig.extend((0..THETA_BINS).map(|t| {
-            let th = t as f64 * std::f64::consts::PI / THETA_BINS as f64;
-            [th.cos() as f32, th.sin() as f32]
-        }));
-    }
-}
-
-/// The two lines of a Hough transform from each angle's best cell
-/// `(votes, ρ bin)`: the angle with the most votes, then the best angle at
-/// least [`MIN_CROSS_ANGLE_DEG`] from it; each needs `min_votes`. Lines as
-/// `(θ, ρ, votes)`, ρ in pixels from the image origin (`diag` is the ρ offset).
-fn two_lines(best_of: &[(u16, usize)], min_votes: u32, diag: f64) -> [Option<(f64, f64, u32)>; 2] {
-    let best = |skip: Option<usize>| {
-        let mut b: Option<(usize, usize, u32)> = None;
-        for (t, &(top, r)) in best_of.iter().enumerate() {
-            if let Some(t0) = skip {
-                let d = t.abs_diff(t0).min(THETA_BINS - t.abs_diff(t0));
-                if (d as f64) < MIN_CROSS_ANGLE_DEG * THETA_BINS as f64 / 180.0 {
-                    continue;
-                }
-            }
-            let top = u32::from(top);
-            if b.is_none_or(|(_, _, bv)| top > bv) {
-                b = Some((t, r, top));
-            }
-        }
-        b.filter(|&(_, _, a)| a >= min_votes)
-    };
-    let to_line = |(t, r, a): (usize, usize, u32)| {
-        (t as f64 * std::f64::consts::PI / THETA_BINS as f64, r as f64 * RHO_STEP - diag, a)
-    };
-    let first = best(None);
-    let second = first.and_then(|f| best(Some(f.0)));
-    [first.map(to_line), second.map(to_line)]
-}
-
-/// The total-least-squares line `(θ, ρ)` through the votes within
-/// [`REFINE_PX`] of the Hough line `(θ, ρ)`; the Hough line itself with
-/// fewer than 3 such votes or when the fit turns more than a bin. The
-/// sparse scan leaves each stripe a few dozen votes, too few for the Hough
-/// bins (1°, 2 px) alone to place the line to a pixel at the image's ends.
-fn refine_line(pts: &[[f32; 2]], (theta, rho): (f64, f64)) -> (f64, f64) {
-    let (c, s) = (theta.cos(), theta.sin());
-    let near = |&&[u, v]: &&[f32; 2]| (f64::from(u) * c + f64::from(v) * s - rho).abs() <= REFINE_PX;
-    let (mut n, mut su, mut sv) = (0.0, 0.0, 0.0);
-    for &[u, v] in pts.iter().filter(near) {
-        n += 1.0;
-        su += f64::from(u);
-        sv += f64::from(v);
-    }
-    if n < 3.0 {
-        return (theta, rho);
-    }
-    let (mu, mv) = (su / n, sv / n);
-    let (mut suu, mut svv, mut suv) = (0.0, 0.0, 0.0);
-    for &[u, v] in pts.iter().filter(near) {
-        let (du, dv) = (f64::from(u) - mu, f64::from(v) - mv);
-        suu += du * du;
-        svv += dv * dv;
-        suv += du * dv;
-    }
-    // The normal is the direction of least spread: the angle of the
-    // covariance's major axis plus 90°.
-    let major = 0.5 * (2.0 * suv).atan2(suu - svv);
-    let t = (major + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
-    // θ in [0, π): near 0 the refined line may have ρ of the other sign.
-    if angle_diff(t, theta) > std::f64::consts::PI / THETA_BINS as f64 {
-        return (theta, rho);
-    }
-    (t, mu * t.cos() + mv * t.sin())
-}
-
 /// Sub-pixel points along one line, every `step`-th column (or row) along
 /// it: centroids across it, skipping the crossing. `win_buf` is scratch.
 #[allow(clippy::too_many_arguments)]
@@ -1036,93 +795,6 @@ mod tests {
         }
     }
 
-    /// The one-point-at-a-time Hough [`hough_two`] replaces: the two strongest Hough lines at least [`MIN_CROSS_ANGLE_DEG`] apart.
-    /// `acc` is all zero on entry and on return: each angle's best cell is kept
-    /// while voting (the highest count, the lowest ρ bin among equals, as a scan
-    /// of the finished accumulator finds), and the cells voted (`touched`) are
-    /// zeroed again afterwards, which touches far fewer cells than clearing and
-    /// scanning the whole accumulator.
-    fn hough_two_reference(pts: &[[f32; 2]], w: usize, h: usize, min_votes: u32) -> [Option<(f64, f64, u32)>; 2] {
-        let (mut acc, mut trig, mut best_of, mut touched) =
-            (Vec::<u16>::new(), Vec::<[f32; 2]>::new(), Vec::<(u16, usize)>::new(), Vec::<u32>::new());
-        let (acc, trig, best_of, touched) = (&mut acc, &mut trig, &mut best_of, &mut touched);
-        let diag = ((w * w + h * h) as f64).sqrt();
-        let nrho = (2.0 * diag / RHO_STEP).ceil() as usize + 1;
-        // Cell indices are kept as u32 (any image that fits in memory).
-        if u32::try_from(THETA_BINS * nrho).is_err() {
-            return [None, None];
-        }
-        if acc.len() != THETA_BINS * nrho {
-            acc.clear();
-            acc.resize(THETA_BINS * nrho, 0);
-        }
-        angle_table(trig);
-        best_of.clear();
-        best_of.resize(THETA_BINS, (0, 0));
-        // Each vote's cell index per angle, in a pass that vectorises, then the
-        // scattered increments. `+ 0.5` and truncation: the argument is
-        // positive, and `round` is a library call on baseline x86-64.
-        // The ρ bin as i32, from f32 as in [`vote_angle`].
-        let mut bins = [0i32; THETA_BINS];
-        touched.clear();
-        let off = diag as f32;
-        for &[u, v] in pts {
-            for (r, &[c, s]) in bins.iter_mut().zip(trig.iter()) {
-                *r = ((u * c + v * s + off) * (1.0 / RHO_STEP as f32) + 0.5) as i32;
-            }
-            for (t, (&r, b)) in bins.iter().zip(best_of.iter_mut()).enumerate() {
-                let r = r.max(0) as usize;
-                let i = t * nrho + r;
-                if r < nrho
-                    && let Some(a) = acc.get_mut(i)
-                {
-                    *a = a.saturating_add(1);
-                    touched.push(u32::try_from(i).unwrap_or(u32::MAX));
-                    if *a > b.0 || (*a == b.0 && r < b.1) {
-                        *b = (*a, r);
-                    }
-                }
-            }
-        }
-        for &i in touched.iter() {
-            if let Some(a) = acc.get_mut(i as usize) {
-                *a = 0;
-            }
-        }
-        two_lines(best_of, min_votes, diag)
-    }
-
-    proptest::proptest! {
-        #[test]
-        fn hough_matches_reference(
-            w in 1usize..400, h in 1usize..400, seed in 0u64..10_000, n in 0usize..300, min_votes in 0u32..20,
-        ) {
-            // Points on two random lines plus scattered ones.
-            let mut r = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let mut next = move || {
-                r = r.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                ((r >> 33) as f64) / f64::from(1u32 << 31)
-            };
-            let (a0, a1, b0, b1) = (next(), next(), next(), next());
-            let pts: Vec<[f32; 2]> = (0..n)
-                .map(|i| {
-                    let t = next();
-                    let (u, v) = match i % 3 {
-                        0 => (t * w as f64, (a0 + (a1 - 0.5) * t) * h as f64),
-                        1 => ((b0 + (b1 - 0.5) * t) * w as f64, t * h as f64),
-                        _ => (next() * w as f64, t * h as f64),
-                    };
-                    [(u.round() / 2.0) as f32 * 2.0, (v * 2.0).round() as f32 / 2.0]
-                })
-                .collect();
-            let mut hs = HoughScratch::default();
-            let got = hough_two(&pts, w, h, min_votes, &mut hs);
-            proptest::prop_assert_eq!(got, hough_two_reference(&pts, w, h, min_votes));
-            // Reused scratch gives the same again.
-            proptest::prop_assert_eq!(hough_two(&pts, w, h, min_votes, &mut hs), got);
-        }
-    }
-
     proptest::proptest! {
         #[test]
         fn column_votes_match_reference(
@@ -1162,25 +834,6 @@ mod tests {
             ridge_runs(&line, thr, max_run, &mut Vec::new(), |c| got.push(c));
             proptest::prop_assert_eq!(got, ridge_runs_reference(&line, thr, max_run));
         }
-    }
-
-    #[test]
-    fn plane_fit_recovers_a_known_plane() -> TestResult {
-        let n = Vec3::new(0.1, -0.2, 0.97).normalize();
-        let d = 35.0;
-        let (e1, e2) = (n.cross(&Vec3::x()).normalize(), n.cross(&n.cross(&Vec3::x())).normalize());
-        let pts: Vec<Vec3> = (0..50)
-            .map(|i| {
-                let (a, b) = ((i % 7) as f64 - 3.0, (i / 7) as f64 - 3.0);
-                n * d + e1 * a + e2 * b + n * (if i % 2 == 0 { 1e-4 } else { -1e-4 })
-            })
-            .collect();
-        let p = fit_plane(&pts).ok_or("no fit")?;
-        assert!(p.angle_deg(&n) < 1e-3 && (p.d_mm - d).abs() < 1e-6, "{p:?}");
-        assert!((p.rms_mm - 1e-4).abs() < 1e-6);
-        let line: Vec<Vec3> = (0..10).map(|i| Vec3::new(i as f64, 0.0, 30.0)).collect();
-        assert!(fit_plane(&line).is_none());
-        Ok(())
     }
 
     /// A synthetic cross: the camera looks at the plane z = 35 mm; each light
@@ -1229,32 +882,16 @@ mod tests {
         let p = out.plane.ok_or("no plane")?;
         assert!(p.angle_deg(&surface) < 0.05, "normal off by {}°", p.angle_deg(&surface));
         assert!((p.d_mm - sd).abs() < 0.01, "d {}", p.d_mm);
-        let one = render(&[0])?;
-        let e = measure_cross_laser(
-            &one,
-            &planes,
-            &rays,
-            &CrossLaserParams::default(),
-            None,
-            &mut CrossLaserScratch::new(),
-            &mut out,
-        )
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+        let mut error_of = |img: &GrayImage, planes: &[LaserPlane]| {
+            let p = CrossLaserParams::default();
+            measure_cross_laser(img, planes, &rays, &p, None, &mut CrossLaserScratch::new(), &mut out)
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default()
+        };
+        let e = error_of(&render(&[0])?, &planes);
         assert!(e.contains("found 1 of the 2 stripes"), "{e}");
-        let e = measure_cross_laser(
-            &img,
-            &planes[..1],
-            &rays,
-            &CrossLaserParams::default(),
-            None,
-            &mut CrossLaserScratch::new(),
-            &mut out,
-        )
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+        let e = error_of(&img, &planes[..1]);
         assert!(e.contains("needs 2 light planes"), "{e}");
         Ok(())
     }

@@ -9,10 +9,14 @@
 //! convolution), [`fir`] (window-design FIR low-pass, Hamming), [`savgol`]
 //! (Savitzky–Golay derivative filters), [`peaks`] (local maxima, thresholds,
 //! non-maximum suppression, confidence intervals) and [`rank`] (the N largest
-//! values of a row).
+//! values of a row); [`hough`] is the line Hough transform of the cross-line
+//! laser, [`noise`] holds the robust noise σ and running median of
+//! the profile segmentation.
 
 pub mod fft;
 pub mod fir;
+pub mod hough;
+pub mod noise;
 pub mod peaks;
 pub mod rank;
 pub mod savgol;
