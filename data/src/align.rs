@@ -115,18 +115,15 @@ mod tests {
         (mean_row(2..p.cols / 2 - 1) - mean_row(p.cols / 2 + 1..p.cols - 2)) * p.row_pitch_mm
     }
 
+    /// `count` shift-0 butt-joint captures from `seed` into `out`.
+    fn butt_joints(out: &std::path::Path, count: usize, seed: u64) -> SimRequest {
+        SimRequest { scene: Scene::ButtJoint, count, seed, shift: 0, out: out.to_path_buf(), without: Default::default() }
+    }
+
     #[test]
     fn the_drawn_step_is_the_true_misalignment() -> TestResult {
-        let out = std::env::temp_dir().join(format!("weldsight-align-input-{}", std::process::id()));
-        let req = SimRequest {
-            scene: Scene::ButtJoint,
-            count: 24,
-            seed: 91,
-            shift: 0,
-            out: out.clone(),
-            without: Default::default(),
-        };
-        let sim = simulate(&req)?;
+        let out = crate::test_util::temp_dir("align-input")?;
+        let sim = simulate(&butt_joints(&out, 24, 91))?;
         let p = AlignInputParams::default();
         let mut pre = AlignPreprocessor::new(p.clone(), None)?;
         let mut x = vec![0.0f32; p.len()];
@@ -154,16 +151,8 @@ mod tests {
 
     #[test]
     fn a_dark_frame_is_a_clear_error() -> TestResult {
-        let out = std::env::temp_dir().join(format!("weldsight-align-dark-{}", std::process::id()));
-        let req = SimRequest {
-            scene: Scene::ButtJoint,
-            count: 1,
-            seed: 92,
-            shift: 0,
-            out: out.clone(),
-            without: Default::default(),
-        };
-        let sim = simulate(&req)?;
+        let out = crate::test_util::temp_dir("align-dark")?;
+        let sim = simulate(&butt_joints(&out, 1, 92))?;
         let path = sim.captures.first().ok_or("capture")?;
         let mut pre = AlignPreprocessor::new(AlignInputParams::default(), None)?;
         let dark = GrayImage::zeros(640, 480)?;

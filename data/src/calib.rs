@@ -108,20 +108,11 @@ mod tests {
     use super::*;
     use features::camera::{Camera, LaserPlane, RigidTransform};
     use std::path::PathBuf;
-    use std::sync::atomic::{AtomicUsize, Ordering};
 
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
     fn temp_dir(tag: &str) -> std::io::Result<PathBuf> {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!(
-            "weldsight-calib-{tag}-{}-{nanos}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir)?;
-        Ok(dir)
+        crate::test_util::temp_dir(&format!("calib-{tag}"))
     }
 
     fn sample() -> Calibration {

@@ -92,23 +92,7 @@ impl Kind {
     }
 }
 
-impl std::fmt::Display for Kind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl std::str::FromStr for Kind {
-    type Err = String;
-
-    /// Parses a kind name; the error lists the valid names.
-    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
-        Kind::ALL
-            .into_iter()
-            .find(|k| k.as_str() == s)
-            .ok_or_else(|| format!("unknown kind `{s}`; expected one of {}", Kind::ALL.map(|k| k.as_str()).join(", ")))
-    }
-}
+named_values!(Kind, "kind");
 
 /// The JSON sidecar of a capture. Unknown keys are ignored.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -462,20 +446,11 @@ pub fn collect_captures(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::{AtomicUsize, Ordering};
 
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
     fn temp_dir(tag: &str) -> std::io::Result<PathBuf> {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!(
-            "weldsight-capture-{tag}-{}-{nanos}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir)?;
-        Ok(dir)
+        crate::test_util::temp_dir(&format!("capture-{tag}"))
     }
 
     fn gradient8(w: u32, h: u32) -> image::GrayImage {

@@ -46,23 +46,7 @@ impl Split {
     }
 }
 
-impl std::fmt::Display for Split {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl std::str::FromStr for Split {
-    type Err = String;
-
-    /// Parses `train`, `val` or `test`; the error lists them.
-    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
-        Split::ALL
-            .into_iter()
-            .find(|k| k.as_str() == s)
-            .ok_or_else(|| format!("unknown split `{s}`; expected train, val or test"))
-    }
-}
+named_values!(Split, "split");
 
 /// One labelled capture of a dataset.
 #[derive(Debug, Clone, PartialEq)]
@@ -363,20 +347,11 @@ fn draw_missing_splits(samples: &mut [Sample], params: &SplitParams) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::sync::atomic::{AtomicUsize, Ordering};
 
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
     fn temp_dir(tag: &str) -> std::io::Result<PathBuf> {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!(
-            "weldsight-dataset-{tag}-{}-{nanos}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir)?;
-        Ok(dir)
+        crate::test_util::temp_dir(&format!("dataset-{tag}"))
     }
 
     fn touch(path: &Path) -> std::io::Result<()> {

@@ -277,9 +277,7 @@ mod tests {
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
     fn temp_dir(tag: &str) -> std::io::Result<PathBuf> {
-        let dir = std::env::temp_dir().join(format!("weldsight-target-{tag}-{}", std::process::id()));
-        std::fs::create_dir_all(&dir)?;
-        Ok(dir)
+        crate::test_util::temp_dir(&format!("target-{tag}"))
     }
 
     #[test]

@@ -91,42 +91,54 @@ struct Rig {
     base_from_target: Pose,
 }
 
+/// The ranges a simulated camera is drawn from (uniform in each).
+struct CameraRanges {
+    /// Image size, pixels.
+    size: [u32; 2],
+    /// Focal length, pixels; `fx` and `fy` are it times [`ASPECT_JITTER`].
+    f: [f64; 2],
+    /// Principal point at the image centre plus at most this, pixels.
+    centre_jitter: f64,
+    /// `k1, k2, p1, p2, k3`.
+    distortion: [[f64; 2]; 5],
+}
+
+/// Relative spread of `fx` and `fy` around the drawn focal length.
+const ASPECT_JITTER: [f64; 2] = [0.995, 1.005];
+
+/// Shift 0: a VGA camera with mild distortion.
+const CAMERA_SHIFT0: CameraRanges = CameraRanges {
+    size: [640, 480],
+    f: [690.0, 740.0],
+    centre_jitter: 8.0,
+    distortion: [[-0.18, 0.02], [-0.05, 0.08], [-1e-3, 1e-3], [-1e-3, 1e-3], [-0.02, 0.02]],
+};
+
+/// Shift 1: a 1280×1024 camera with strong barrel distortion.
+const CAMERA_SHIFT1: CameraRanges = CameraRanges {
+    size: [1280, 1024],
+    f: [1050.0, 1150.0],
+    centre_jitter: 15.0,
+    distortion: [[-0.34, -0.24], [0.08, 0.14], [-1.5e-3, 1.5e-3], [-1.5e-3, 1.5e-3], [-0.03, -0.01]],
+};
+
+/// Draws a camera from `r` (the draws in the order f, fx, fy, cx, cy, k1..k3).
+fn draw_camera<R: Rng>(rng: &mut R, r: &CameraRanges) -> Camera {
+    let f = uniform(rng, r.f[0], r.f[1]);
+    let [w, h] = r.size;
+    Camera {
+        width: w,
+        height: h,
+        fx: f * uniform(rng, ASPECT_JITTER[0], ASPECT_JITTER[1]),
+        fy: f * uniform(rng, ASPECT_JITTER[0], ASPECT_JITTER[1]),
+        cx: 0.5 * f64::from(w) - 0.5 + uniform(rng, -r.centre_jitter, r.centre_jitter),
+        cy: 0.5 * f64::from(h) - 0.5 + uniform(rng, -r.centre_jitter, r.centre_jitter),
+        distortion: r.distortion.iter().map(|d| uniform(rng, d[0], d[1])).collect(),
+    }
+}
+
 fn draw_rig<R: Rng>(rng: &mut R, shift: u8) -> Rig {
-    let camera = if shift == 0 {
-        let f = uniform(rng, 690.0, 740.0);
-        Camera {
-            width: 640,
-            height: 480,
-            fx: f * uniform(rng, 0.995, 1.005),
-            fy: f * uniform(rng, 0.995, 1.005),
-            cx: 319.5 + uniform(rng, -8.0, 8.0),
-            cy: 239.5 + uniform(rng, -8.0, 8.0),
-            distortion: vec![
-                uniform(rng, -0.18, 0.02),
-                uniform(rng, -0.05, 0.08),
-                uniform(rng, -1e-3, 1e-3),
-                uniform(rng, -1e-3, 1e-3),
-                uniform(rng, -0.02, 0.02),
-            ],
-        }
-    } else {
-        let f = uniform(rng, 1050.0, 1150.0);
-        Camera {
-            width: 1280,
-            height: 1024,
-            fx: f * uniform(rng, 0.995, 1.005),
-            fy: f * uniform(rng, 0.995, 1.005),
-            cx: 639.5 + uniform(rng, -15.0, 15.0),
-            cy: 511.5 + uniform(rng, -15.0, 15.0),
-            distortion: vec![
-                uniform(rng, -0.34, -0.24),
-                uniform(rng, 0.08, 0.14),
-                uniform(rng, -1.5e-3, 1.5e-3),
-                uniform(rng, -1.5e-3, 1.5e-3),
-                uniform(rng, -0.03, -0.01),
-            ],
-        }
-    };
+    let camera = draw_camera(rng, if shift == 0 { &CAMERA_SHIFT0 } else { &CAMERA_SHIFT1 });
     let depth_mm = if shift == 0 { [78.0, 125.0] } else { [75.0, 120.0] };
     let standoff = 0.5 * (depth_mm[0] + depth_mm[1]);
     let incidence = uniform(rng, 25.0, 35.0).to_radians();
