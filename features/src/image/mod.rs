@@ -4,8 +4,10 @@
 //! Pixels are stored as `u16` at full 16-bit scale: 8-bit captures are widened
 //! by ×257 on load, so one type serves both depths without losing precision.
 
+pub mod box_filters;
 mod components;
 pub mod edges;
+pub mod fill;
 mod integral;
 pub mod morphology;
 mod threshold;

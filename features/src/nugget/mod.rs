@@ -26,13 +26,15 @@
 //! centre within 1 px, axes within 2 %. Errors: an image too small, black or
 //! saturated is an image error; no nugget is a `NotFound` error.
 //!
-//! The kernels are written here (no crate offers Sobel, linear dilation and
-//! hole filling over reusable buffers in this frame budget, DEPENDENCIES.md):
-//! all per-frame buffers live in [`NuggetScratch`].
+//! The image kernels are in [`crate::image::box_filters`] and
+//! [`crate::image::fill`]; all per-frame buffers live in [`NuggetScratch`].
 
 mod relief;
+pub mod seed;
 
 use crate::fit::ellipse::{Ellipse, fit_ellipse, sampson_distance};
+use crate::image::box_filters::{bilinear, median3, percentile, reduce, reduce_f32, smooth3, sobel_l1};
+use crate::image::fill::{clear_border, dilate_lines, fill_holes};
 use crate::image::{BinaryImage, Components, FULL_SCALE, GrayImage, label_components};
 use crate::{FeatureError, Result};
 
@@ -70,8 +72,18 @@ pub const MIN_NUGGET_SHARE: f64 = 0.004;
 /// Rows of the segmentation image at most (the working image is reduced further to this).
 pub const SEG_HEIGHT: usize = 260;
 
+/// Plausible diameters of a spot weld's fusion zone (mm): 4√t for sheets of
+/// 0.25–9 mm, the range of resistance spot welding. With a scale, a fusion
+/// zone fitted outside it is refused, and the smallest is the area floor.
+pub const NUGGET_DIAMETER_MM: [f64; 2] = [2.0, 12.0];
+
 /// Radial spans (fractions of the current fit's radius) of the outer contour's refinement passes.
 const OUTER_SPANS: [[f64; 2]; 2] = [[0.6, 1.5], [0.9, 1.1]];
+/// Half-baseline (samples of 0.5 px) of the radial derivative in those
+/// passes: the wide search measures steps over ±4 px, so that a thin bright
+/// reflection on the fusion zone's edge (up, then down within 2 px) does
+/// not outweigh the heat-affected zone's soft edge; the narrow pass ±1 px.
+const OUTER_HALF: [usize; 2] = [8, 2];
 
 /// Which chain.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -183,6 +195,7 @@ pub struct NuggetScratch {
     col_top: Vec<u32>,
     col_bottom: Vec<u32>,
     relief: relief::ReliefScratch,
+    seed: seed::SeedScratch,
 }
 
 impl NuggetScratch {
@@ -253,516 +266,6 @@ fn check_exposure(img: &GrayImage) -> Result<()> {
     Ok(())
 }
 
-/// Reduces by `k` (box average) into DN (0–255 floats): one pass over the
-/// input, the block sums in integers (`acc`, reused; at k = 2 the two rows
-/// of a block are read together, no accumulator), then one scale per
-/// output pixel. Equal to [`reduce_reference`] (the sums are exact either way).
-fn reduce(img: &GrayImage, k: usize, acc: &mut Vec<u32>, out: &mut Vec<f32>) -> (usize, usize) {
-    let (w, h) = (img.width() / k, img.height() / k);
-    // Every element is written below: no clearing (no memset per frame).
-    out.resize(w * h, 0.0);
-    acc.clear();
-    acc.resize(w, 0);
-    let scale = 1.0 / (257.0 * (k * k) as f32);
-    let src = img.data();
-    let iw = img.width();
-    if k == 2 {
-        // Both input rows at once: the four-pixel sums straight into the
-        // output (the same integer sums, no accumulator to clear per row).
-        for (v, row) in out.chunks_exact_mut(w.max(1)).enumerate().take(h) {
-            let base = 2 * v * iw;
-            let (Some(l0), Some(l1)) = (src.get(base..base + 2 * w), src.get(base + iw..base + iw + 2 * w)) else {
-                row.iter_mut().for_each(|o| *o = 0.0);
-                continue;
-            };
-            for ((o, p), q) in row.iter_mut().zip(l0.chunks_exact(2)).zip(l1.chunks_exact(2)) {
-                let a = u32::from(p[0]) + u32::from(p[1]) + u32::from(q[0]) + u32::from(q[1]);
-                *o = a as f32 * scale;
-            }
-        }
-        return (w, h);
-    }
-    for (v, row) in out.chunks_exact_mut(w.max(1)).enumerate().take(h) {
-        acc.iter_mut().for_each(|a| *a = 0);
-        for dv in 0..k {
-            let base = (v * k + dv) * iw;
-            let Some(line) = src.get(base..base + w * k) else { continue };
-            for (a, chunk) in acc.iter_mut().zip(line.chunks_exact(k)) {
-                *a += chunk.iter().map(|&p| u32::from(p)).sum::<u32>();
-            }
-        }
-        for (o, &a) in row.iter_mut().zip(acc.iter()) {
-            *o = a as f32 * scale;
-        }
-    }
-    (w, h)
-}
-
-/// The plain reduction (the reference of [`reduce`]'s proptest).
-#[cfg(test)]
-fn reduce_reference(img: &GrayImage, k: usize, out: &mut Vec<f32>) -> (usize, usize) {
-    let (w, h) = (img.width() / k, img.height() / k);
-    out.clear();
-    out.resize(w * h, 0.0);
-    let scale = 1.0 / (257.0 * (k * k) as f32);
-    let src = img.data();
-    let iw = img.width();
-    for v in 0..h {
-        let row = &mut out[v * w..(v + 1) * w];
-        for dv in 0..k {
-            let base = (v * k + dv) * iw;
-            if let Some(line) = src.get(base..base + w * k) {
-                for (o, chunk) in row.iter_mut().zip(line.chunks_exact(k)) {
-                    *o += chunk.iter().map(|&p| f32::from(p)).sum::<f32>();
-                }
-            }
-        }
-        row.iter_mut().for_each(|o| *o *= scale);
-    }
-    (w, h)
-}
-
-/// Box-average reduction of a float image by `m`.
-fn reduce_f32(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec<f32>) -> (usize, usize) {
-    let (cw, ch) = (w / m, h / m);
-    out.clear();
-    out.resize(cw * ch, 0.0);
-    let scale = 1.0 / (m * m) as f32;
-    for v in 0..ch {
-        let row = &mut out[v * cw..(v + 1) * cw];
-        for dv in 0..m {
-            let base = (v * m + dv) * w;
-            if let Some(line) = src.get(base..base + cw * m) {
-                if m == 2 {
-                    for (o, pair) in row.iter_mut().zip(line.chunks_exact(2)) {
-                        *o += pair[0] + pair[1];
-                    }
-                } else {
-                    for (o, chunk) in row.iter_mut().zip(line.chunks_exact(m)) {
-                        *o += chunk.iter().sum::<f32>();
-                    }
-                }
-            }
-        }
-        row.iter_mut().for_each(|o| *o *= scale);
-    }
-    (cw, ch)
-}
-
-/// The plain float reduction (the reference of [`reduce_f32`]'s proptest).
-#[cfg(test)]
-fn reduce_f32_reference(src: &[f32], w: usize, h: usize, m: usize, out: &mut Vec<f32>) -> (usize, usize) {
-    let (cw, ch) = (w / m, h / m);
-    out.clear();
-    out.resize(cw * ch, 0.0);
-    let scale = 1.0 / (m * m) as f32;
-    for v in 0..ch {
-        for u in 0..cw {
-            let mut sum = 0.0f32;
-            for dv in 0..m {
-                for du in 0..m {
-                    sum += src[(v * m + dv) * w + u * m + du];
-                }
-            }
-            out[v * cw + u] = sum * scale;
-        }
-    }
-    (cw, ch)
-}
-
-/// Makes `out` the length of `src` and copies what a 3×3 filter leaves
-/// unwritten: the first and last rows and columns (and anything past
-/// `w·h`); the interior is left to the filter, so that no frame copies the
-/// whole image. `false` (and `out` a full copy) when the image is smaller
-/// than 3×3 or `src` shorter than `w·h`.
-fn copy_border(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) -> bool {
-    if w < 3 || h < 3 || src.len() < w * h {
-        out.clear();
-        out.extend_from_slice(src);
-        return false;
-    }
-    out.resize(src.len(), 0.0);
-    let last = (h - 1) * w;
-    out[..w].copy_from_slice(&src[..w]);
-    out[last..].copy_from_slice(&src[last..]);
-    for v in 1..h - 1 {
-        out[v * w] = src[v * w];
-        out[v * w + w - 1] = src[v * w + w - 1];
-    }
-    true
-}
-
-/// Smaller of two (one `minps`: no NaN handling, the inputs are finite).
-#[inline(always)]
-fn lo(a: f32, b: f32) -> f32 {
-    if a < b { a } else { b }
-}
-
-/// Larger of two (one `maxps`).
-#[inline(always)]
-fn hi(a: f32, b: f32) -> f32 {
-    if a > b { a } else { b }
-}
-
-/// Median of three.
-#[inline(always)]
-fn med3(a: f32, b: f32, c: f32) -> f32 {
-    hi(lo(a, b), lo(hi(a, b), c))
-}
-
-/// 3×3 median (impulse noise: salt and pepper, dust), borders copied.
-///
-/// The median of nine is the median of (the largest of the three column
-/// minima, the median of the column medians, the smallest of the column
-/// maxima), the last stage of Paeth's network (Graphics Gems, 1990); each
-/// column of three is sorted once per output row (in `cols`, reused) and
-/// serves three windows, so a pixel costs 18 min/max instead of the
-/// network's 38. Shifted slices of equal length keep both loops free of
-/// bounds checks so that they vectorise; min/max are plain comparisons
-/// (`minps`/`maxps`), exact for finite inputs (the reduced image is). Equal
-/// to [`median3_reference`] (the network per pixel), proptest below.
-pub fn median3(src: &[f32], w: usize, h: usize, cols: &mut Vec<f32>, out: &mut Vec<f32>) {
-    if !copy_border(src, w, h, out) {
-        return;
-    }
-    cols.clear();
-    cols.resize(3 * w, 0.0);
-    let n = w - 2;
-    for v in 1..h - 1 {
-        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
-        let (cl, rest) = cols.split_at_mut(w);
-        let (cm, ch) = rest.split_at_mut(w);
-        let ch = &mut ch[..w];
-        for i in 0..w {
-            let (a, b, c) = (up[i], mid[i], dn[i]);
-            let (l, m) = (lo(a, b), hi(a, b));
-            let (m, x) = (lo(m, c), hi(m, c));
-            let (l, m) = (lo(l, m), hi(l, m));
-            cl[i] = l;
-            cm[i] = m;
-            ch[i] = x;
-        }
-        let o = &mut out[v * w + 1..v * w + 1 + n];
-        let (l0, l1, l2) = (&cl[..n], &cl[1..n + 1], &cl[2..n + 2]);
-        let (m0, m1, m2) = (&cm[..n], &cm[1..n + 1], &cm[2..n + 2]);
-        let (h0, h1, h2) = (&ch[..n], &ch[1..n + 1], &ch[2..n + 2]);
-        for i in 0..n {
-            let a = hi(hi(l0[i], l1[i]), l2[i]);
-            let b = med3(m0[i], m1[i], m2[i]);
-            let c = lo(lo(h0[i], h1[i]), h2[i]);
-            o[i] = med3(a, b, c);
-        }
-    }
-}
-
-/// Median of nine by the 19-exchange network of Paeth (Graphics Gems, 1990),
-/// branch-free (min/max).
-#[cfg(test)]
-#[inline(always)]
-fn median9(p: [f32; 9]) -> f32 {
-    let [mut p0, mut p1, mut p2, mut p3, mut p4, mut p5, mut p6, mut p7, mut p8] = p;
-    macro_rules! s {
-        ($a:ident, $b:ident) => {{
-            let lo = $a.min($b);
-            $b = $a.max($b);
-            $a = lo;
-        }};
-    }
-    s!(p1, p2);
-    s!(p4, p5);
-    s!(p7, p8);
-    s!(p0, p1);
-    s!(p3, p4);
-    s!(p6, p7);
-    s!(p1, p2);
-    s!(p4, p5);
-    s!(p7, p8);
-    s!(p0, p3);
-    s!(p5, p8);
-    s!(p4, p7);
-    s!(p3, p6);
-    s!(p1, p4);
-    s!(p2, p5);
-    s!(p4, p7);
-    s!(p4, p2);
-    s!(p6, p4);
-    let _ = (p0, p1, p3, p5, p6, p7, p8);
-    // The last exchange, of which only the lower value is needed.
-    p4.min(p2)
-}
-
-/// The 3×3 median by the network per pixel (the reference of [`median3`]'s
-/// proptest), borders copied.
-#[cfg(test)]
-fn median3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    out.clear();
-    out.extend_from_slice(src);
-    if w < 3 || h < 3 || src.len() < w * h {
-        return;
-    }
-    let n = w - 2;
-    for v in 1..h - 1 {
-        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
-        let o = &mut out[v * w + 1..v * w + 1 + n];
-        let (u0, u1, u2) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
-        let (m0, m1, m2) = (&mid[..n], &mid[1..n + 1], &mid[2..n + 2]);
-        let (d0, d1, d2) = (&dn[..n], &dn[1..n + 1], &dn[2..n + 2]);
-        for i in 0..n {
-            o[i] = median9([u0[i], u1[i], u2[i], m0[i], m1[i], m2[i], d0[i], d1[i], d2[i]]);
-        }
-    }
-}
-
-/// 3×3 binomial smoothing, borders copied; shifted row slices (no bounds
-/// checks), the same sum in the same order as [`smooth3_reference`].
-fn smooth3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    if !copy_border(src, w, h, out) {
-        return;
-    }
-    let n = w - 2;
-    for v in 1..h - 1 {
-        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
-        let o = &mut out[v * w + 1..v * w + 1 + n];
-        let (u0, u1, u2) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
-        let (m0, m1, m2) = (&mid[..n], &mid[1..n + 1], &mid[2..n + 2]);
-        let (d0, d1, d2) = (&dn[..n], &dn[1..n + 1], &dn[2..n + 2]);
-        for i in 0..n {
-            let s = u0[i] + 2.0 * u1[i] + u2[i] + 2.0 * (m0[i] + 2.0 * m1[i] + m2[i]) + d0[i] + 2.0 * d1[i] + d2[i];
-            o[i] = s / 16.0;
-        }
-    }
-}
-
-/// The plain smoothing (the reference of [`smooth3`]'s proptest).
-#[cfg(test)]
-fn smooth3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    out.clear();
-    out.extend_from_slice(src);
-    for v in 1..h.saturating_sub(1) {
-        for u in 1..w - 1 {
-            let i = v * w + u;
-            let s = src[i - w - 1]
-                + 2.0 * src[i - w]
-                + src[i - w + 1]
-                + 2.0 * (src[i - 1] + 2.0 * src[i] + src[i + 1])
-                + src[i + w - 1]
-                + 2.0 * src[i + w]
-                + src[i + w + 1];
-            out[i] = s / 16.0;
-        }
-    }
-}
-
-/// Sobel magnitude `|gx| + |gy|`; border pixels 0.
-pub fn sobel_l1(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    if w < 3 || h < 3 || src.len() < w * h {
-        out.clear();
-        out.resize(w * h, 0.0);
-        return;
-    }
-    // The interior is written below; only the border is zeroed.
-    out.resize(w * h, 0.0);
-    out[..w].iter_mut().for_each(|x| *x = 0.0);
-    out[(h - 1) * w..].iter_mut().for_each(|x| *x = 0.0);
-    for v in 1..h - 1 {
-        out[v * w] = 0.0;
-        out[v * w + w - 1] = 0.0;
-    }
-    for v in 1..h - 1 {
-        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
-        let o = &mut out[v * w..(v + 1) * w];
-        for u in 1..w - 1 {
-            let gx = (up[u + 1] + 2.0 * mid[u + 1] + dn[u + 1]) - (up[u - 1] + 2.0 * mid[u - 1] + dn[u - 1]);
-            let gy = (dn[u - 1] + 2.0 * dn[u] + dn[u + 1]) - (up[u - 1] + 2.0 * up[u] + up[u + 1]);
-            o[u] = gx.abs() + gy.abs();
-        }
-    }
-}
-
-/// Dilation of a binary row-major mask by a centred line of `len` pixels,
-/// horizontal then vertical (the paper's two linear structuring elements).
-/// Each pass is an OR of shifted copies (row slices horizontally, whole rows
-/// vertically), so both loops are branch-free and vectorise; equal to the
-/// per-pixel reference (proptest `dilation_matches_the_reference`).
-pub fn dilate_lines(mask: &mut [u8], w: usize, h: usize, len: usize, tmp: &mut Vec<u8>) {
-    let r = len / 2;
-    tmp.clear();
-    tmp.resize(w * h, 0);
-    if w == 0 || h == 0 || mask.len() < w * h {
-        return;
-    }
-    for (row, out) in mask.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
-        // out[u] = OR of row[u − r ..= u + r] (clipped): each shift d adds
-        // row[u + d] to out[u] and row[u − d] to out[u].
-        for (o, &m) in out.iter_mut().zip(row) {
-            *o = u8::from(m != 0);
-        }
-        for d in 1..=r.min(w - 1) {
-            for (o, &m) in out[..w - d].iter_mut().zip(&row[d..]) {
-                *o |= u8::from(m != 0);
-            }
-            for (o, &m) in out[d..].iter_mut().zip(&row[..w - d]) {
-                *o |= u8::from(m != 0);
-            }
-        }
-    }
-    for v in 0..h {
-        let (a, b) = (v.saturating_sub(r), (v + r).min(h - 1));
-        let out = &mut mask[v * w..(v + 1) * w];
-        out.iter_mut().for_each(|x| *x = 0);
-        for src in tmp[a * w..(b + 1) * w].chunks_exact(w) {
-            for (o, &t) in out.iter_mut().zip(src) {
-                *o |= t;
-            }
-        }
-    }
-}
-
-/// Flood fill from the border over pixels equal to `value`, marking them 2
-/// (4-connected). Scanline fill: a seed grows into its whole run along the
-/// row, and each run seeds the runs of `value` it touches in the rows above
-/// and below, so a pixel is tested a few times instead of being pushed by
-/// each of its four neighbours (and no division per pixel). The filled set is
-/// the 4-connected component of the border seeds, whatever the order:
-/// equal to [`flood_from_border_reference`] (proptest).
-fn flood_from_border(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut Vec<usize>) {
-    if w == 0 || h == 0 || mask.len() < w * h {
-        return;
-    }
-    stack.clear();
-    for u in 0..w {
-        stack.push(u);
-        stack.push((h - 1) * w + u);
-    }
-    for v in 0..h {
-        stack.push(v * w);
-        stack.push(v * w + w - 1);
-    }
-    while let Some(i) = stack.pop() {
-        if mask.get(i) != Some(&value) {
-            continue;
-        }
-        let (v, row0) = (i / w, i - i % w);
-        let Some(row) = mask.get_mut(row0..row0 + w) else { continue };
-        let u = i - row0;
-        // The run through u.
-        let mut a = u;
-        while a > 0 && row[a - 1] == value {
-            a -= 1;
-        }
-        let mut b = u;
-        while b + 1 < w && row[b + 1] == value {
-            b += 1;
-        }
-        row[a..=b].iter_mut().for_each(|m| *m = 2);
-        // One seed per run of `value` in the neighbouring rows over [a, b].
-        for nv in [v.wrapping_sub(1), v + 1] {
-            if nv >= h {
-                continue;
-            }
-            let base = nv * w;
-            let Some(next) = mask.get(base + a..=base + b) else { continue };
-            let mut inside = false;
-            for (k, &m) in next.iter().enumerate() {
-                let on = m == value;
-                if on && !inside {
-                    stack.push(base + a + k);
-                }
-                inside = on;
-            }
-        }
-    }
-}
-
-/// The plain flood fill, pixel by pixel (the reference of [`flood_from_border`]'s proptest).
-#[cfg(test)]
-fn flood_from_border_reference(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut Vec<usize>) {
-    stack.clear();
-    for u in 0..w {
-        stack.push(u);
-        stack.push((h - 1) * w + u);
-    }
-    for v in 0..h {
-        stack.push(v * w);
-        stack.push(v * w + w - 1);
-    }
-    while let Some(i) = stack.pop() {
-        if mask.get(i) != Some(&value) {
-            continue;
-        }
-        mask[i] = 2;
-        let (u, v) = (i % w, i / w);
-        if u > 0 {
-            stack.push(i - 1);
-        }
-        if u + 1 < w {
-            stack.push(i + 1);
-        }
-        if v > 0 {
-            stack.push(i - w);
-        }
-        if v + 1 < h {
-            stack.push(i + w);
-        }
-    }
-}
-
-/// Fills holes (background not reached from the border becomes foreground).
-pub fn fill_holes(mask: &mut [u8], w: usize, h: usize, stack: &mut Vec<usize>) {
-    flood_from_border(mask, w, h, 0, stack);
-    for m in mask.iter_mut() {
-        *m = u8::from(*m != 2);
-    }
-}
-
-/// Removes the objects connected to the image border.
-pub fn clear_border(mask: &mut [u8], w: usize, h: usize, stack: &mut Vec<usize>) {
-    flood_from_border(mask, w, h, 1, stack);
-    for m in mask.iter_mut() {
-        *m = u8::from(*m == 1);
-    }
-}
-
-/// The `q` quantile of non-negative finite values by a 1024-bin histogram
-/// (plain comparisons for the maximum and truncation through i32: the same
-/// values as `f32::max` and `as usize` on such inputs, in fewer instructions).
-fn percentile(values: &[f32], q: f64) -> f32 {
-    let max = values.iter().copied().fold(0.0f32, hi);
-    if !(max > 0.0) {
-        return 0.0;
-    }
-    const BINS: usize = 1024;
-    let mut hist = [0usize; BINS];
-    let scale = (BINS - 1) as f32 / max;
-    for &x in values {
-        if let Some(c) = hist.get_mut((x * scale) as i32 as usize) {
-            *c += 1;
-        }
-    }
-    let target = q * values.len() as f64;
-    let mut acc = 0usize;
-    for (i, &c) in hist.iter().enumerate() {
-        acc += c;
-        if acc as f64 >= target {
-            return i as f32 / scale;
-        }
-    }
-    max
-}
-
-fn bilinear(img: &[f32], w: usize, h: usize, x: f64, y: f64) -> Option<f32> {
-    if !(x >= 0.0 && y >= 0.0 && x < (w - 1) as f64 && y < (h - 1) as f64) {
-        return None;
-    }
-    // 0 ≤ x, y < side − 1 here: through i64 the truncation is one
-    // instruction (the same value as `as usize`).
-    let (u, v) = (x as i64 as usize, y as i64 as usize);
-    let (fx, fy) = ((x - u as f64) as f32, (y - v as f64) as f32);
-    let i = v * w + u;
-    let (a, b, c, d) = (*img.get(i)?, *img.get(i + 1)?, *img.get(i + w)?, *img.get(i + w + 1)?);
-    Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
-}
-
 /// Fits, drops points beyond `trim` median Sampson distances, refits (twice).
 fn trimmed_fit(
     points: &[[f64; 2]],
@@ -828,6 +331,7 @@ fn ray_edges(
     rays: usize,
     step: Step,
     outermost: bool,
+    half: usize,
     limit: Option<&Ellipse>,
     profile: &mut Vec<f32>,
     deriv: &mut Vec<f32>,
@@ -865,34 +369,36 @@ fn ray_edges(
                 None => break,
             }
         }
-        if profile.len() < 5 {
+        if profile.len() < 2 * half + 1 {
             continue;
         }
-        // Derivative by the central difference over ±1 px (±2 samples),
-        // once per sample into `deriv` (0 where a neighbour is missing).
+        // Derivative by the central difference over ±half samples (half
+        // px), once per sample into `deriv` (0 where a neighbour is missing).
         let sign = if step == Step::Brighter { 1.0 } else { -1.0 };
         deriv.clear();
         deriv.resize(profile.len(), 0.0);
-        if let (Some(ahead), Some(behind), Some(dst)) =
-            (profile.get(4..), profile.get(..profile.len() - 4), deriv.get_mut(2..profile.len() - 2))
-        {
+        if let (Some(ahead), Some(behind), Some(dst)) = (
+            profile.get(2 * half..),
+            profile.get(..profile.len() - 2 * half),
+            deriv.get_mut(half..profile.len() - half),
+        ) {
             for ((o, &a), &b) in dst.iter_mut().zip(ahead).zip(behind) {
                 *o = sign * (a - b);
             }
         }
         let d = |i: usize| -> f32 { deriv.get(i).copied().unwrap_or(0.0) };
-        let m = profile.len() - 2;
-        let best = deriv.get(2..m).unwrap_or(&[]).iter().copied().fold(0.0f32, f32::max);
+        let m = profile.len() - half;
+        let best = deriv.get(half..m).unwrap_or(&[]).iter().copied().fold(0.0f32, f32::max);
         if !(best > 2.0) {
             continue;
         }
         let pick = if outermost {
-            (2..m).rev().find(|&i| {
+            (half..m).rev().find(|&i| {
                 let di = d(i);
                 di >= 0.6 * best && di >= d(i - 1) && di >= d(i + 1).max(0.0)
             })
         } else {
-            (2..m).find(|&i| d(i) == best)
+            (half..m).find(|&i| d(i) == best)
         };
         let Some(i) = pick else { continue };
         // Parabola through the three derivatives around the peak.
@@ -915,9 +421,109 @@ pub fn inscribed_rectangle(el: &Ellipse, method: NuggetMethod) -> [f64; 2] {
     }
 }
 
-/// Measures one nugget capture.
+/// The paper's segmentation mask on the segmentation image (`s.coarse`,
+/// `cw × ch`, `m` working pixels each): Sobel magnitude above a fraction of
+/// its 99.5th percentile, dilated by the linear elements, holes filled,
+/// border objects cleared, labelled into `s.comps`.
+fn gradient_mask(params: &NuggetParams, cw: usize, ch: usize, m: usize, s: &mut NuggetScratch) {
+    sobel_l1(&s.coarse, cw, ch, &mut s.grad);
+    let t = params.grad_fraction as f32 * percentile(&s.grad, 0.995);
+    s.mask.resize(cw, ch);
+    for (m, &g) in s.mask.data_mut().iter_mut().zip(&s.grad) {
+        *m = u8::from(g > t);
+    }
+    dilate_lines(s.mask.data_mut(), cw, ch, params.dilate_len.div_ceil(m).max(3), &mut s.tmp);
+    fill_holes(s.mask.data_mut(), cw, ch, &mut s.stack);
+    clear_border(s.mask.data_mut(), cw, ch, &mut s.stack);
+    label_components(&s.mask, &mut s.comps);
+}
+
+/// The robust chain's contour points of a mask (1 inside, `w × h`): the
+/// object's outermost pixels per row and per column, appended to `points`.
+fn outline_points(
+    mask: &[u8],
+    w: usize,
+    h: usize,
+    col_top: &mut Vec<u32>,
+    col_bottom: &mut Vec<u32>,
+    points: &mut Vec<[f64; 2]>,
+) {
+    for (v, row) in mask.chunks_exact(w.max(1)).take(h).enumerate() {
+        if let (Some(a), Some(b)) = (row.iter().position(|&l| l == 1), row.iter().rposition(|&l| l == 1)) {
+            points.push([a as f64, v as f64]);
+            points.push([b as f64, v as f64]);
+        }
+    }
+    // Per column, the first and last rows holding it: one pass over the
+    // rows (contiguous, branch-free) instead of a strided search per column.
+    const NONE: u32 = u32::MAX;
+    col_top.clear();
+    col_top.resize(w, NONE);
+    col_bottom.clear();
+    col_bottom.resize(w, 0);
+    for (v, row) in mask.chunks_exact(w.max(1)).take(h).enumerate() {
+        let v = u32::try_from(v).unwrap_or(NONE);
+        for ((t, b), &l) in col_top.iter_mut().zip(col_bottom.iter_mut()).zip(row) {
+            let hit = l == 1;
+            *t = (*t).min(if hit { v } else { NONE });
+            *b = if hit { v } else { *b };
+        }
+    }
+    for (u, (&a, &b)) in col_top.iter().zip(col_bottom.iter()).enumerate() {
+        if a != NONE {
+            points.push([u as f64, f64::from(a)]);
+            points.push([u as f64, f64::from(b)]);
+        }
+    }
+}
+
+/// The paper's location-based selection: in each half row, the perimeter
+/// pixel of any object nearest the image border.
+fn paper_points(labels: &[u32], cw: usize, ch: usize, points: &mut Vec<[f64; 2]>) {
+    let lab = |u: usize, v: usize| labels.get(v * cw + u).copied().unwrap_or(0);
+    let per = |u: usize, v: usize| {
+        lab(u, v) != 0
+            && (u == 0
+                || v == 0
+                || u + 1 == cw
+                || v + 1 == ch
+                || lab(u - 1, v) == 0
+                || lab(u + 1, v) == 0
+                || lab(u, v - 1) == 0
+                || lab(u, v + 1) == 0)
+    };
+    for v in 0..ch {
+        if let Some(a) = (0..cw / 2).find(|&u| per(u, v)) {
+            points.push([a as f64, v as f64]);
+        }
+        if let Some(b) = (cw / 2..cw).rev().find(|&u| per(u, v)) {
+            points.push([b as f64, v as f64]);
+        }
+    }
+}
+
+/// Measures one nugget capture without a scale (see [`measure_nugget_scaled`]).
 pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScratch) -> Result<NuggetMeasurement> {
+    measure_nugget_scaled(img, params, None, s)
+}
+
+/// Measures one nugget capture; with the capture's scale (`mm_per_px` of its
+/// calibration) the least nugget area follows [`NUGGET_DIAMETER_MM`] and a
+/// fusion zone whose fitted diameter lies outside it is refused (a
+/// `NotFound` error naming the diameter), so that a disc of the wrong size
+/// is not classified as a nugget.
+pub fn measure_nugget_scaled(
+    img: &GrayImage,
+    params: &NuggetParams,
+    mm_per_px: Option<f64>,
+    s: &mut NuggetScratch,
+) -> Result<NuggetMeasurement> {
     params.validate()?;
+    if let Some(mm) = mm_per_px
+        && !(mm > 0.0 && mm.is_finite())
+    {
+        return Err(FeatureError::param("mm_per_px", format!("expected a positive scale, got {mm}")));
+    }
     check_exposure(img)?;
     let k = img.height().div_ceil(params.work_height).max(1);
     let (w, h) = reduce(img, k, &mut s.acc, &mut s.work);
@@ -946,87 +552,44 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
             problem: "too small after reduction".into(),
         });
     }
-    sobel_l1(&s.coarse, cw, ch, &mut s.grad);
-    let t = params.grad_fraction as f32 * percentile(&s.grad, 0.995);
-    s.mask.resize(cw, ch);
-    for (m, &g) in s.mask.data_mut().iter_mut().zip(&s.grad) {
-        *m = u8::from(g > t);
-    }
-    dilate_lines(s.mask.data_mut(), cw, ch, params.dilate_len.div_ceil(m).max(3), &mut s.tmp);
-    fill_holes(s.mask.data_mut(), cw, ch, &mut s.stack);
-    clear_border(s.mask.data_mut(), cw, ch, &mut s.stack);
-    label_components(&s.mask, &mut s.comps);
     let not_found = |why: String| FeatureError::not_found("spot-weld nugget", why);
-    let (label, size) = s.comps.largest().ok_or_else(|| not_found("no closed contour inside the image".into()))?;
-    if (size as f64) < MIN_NUGGET_SHARE * (cw * ch) as f64 {
-        return Err(not_found(format!(
-            "the largest closed contour covers {size} px, expected at least {:.0}",
-            MIN_NUGGET_SHARE * (cw * ch) as f64
-        )));
-    }
-    // Perimeter pixels.
+    // The least area of a nugget (segmentation pixels): a share of the
+    // image, or with a scale the heat-affected zone of the smallest nugget.
+    let floor = match mm_per_px {
+        Some(mm) => {
+            let r = 0.5 * NUGGET_DIAMETER_MM[0] / (mm * (k * m) as f64);
+            std::f64::consts::PI * r * r
+        }
+        None => MIN_NUGGET_SHARE * (cw * ch) as f64,
+    };
     s.points.clear();
-    let labels = s.comps.labels();
-    let lab = |u: usize, v: usize| labels.get(v * cw + u).copied().unwrap_or(0);
-    match params.method {
-        NuggetMethod::Robust => {
-            // The largest object's outermost pixels per row and per column.
-            for v in 0..ch {
-                let row = labels.get(v * cw..(v + 1) * cw).unwrap_or(&[]);
-                if let (Some(a), Some(b)) =
-                    (row.iter().position(|&l| l == label), row.iter().rposition(|&l| l == label))
-                {
-                    s.points.push([a as f64, v as f64]);
-                    s.points.push([b as f64, v as f64]);
-                }
-            }
-            // Per column, the first and last rows holding it: one pass over
-            // the rows (contiguous, branch-free) instead of a strided search
-            // per column.
-            const NONE: u32 = u32::MAX;
-            s.col_top.clear();
-            s.col_top.resize(cw, NONE);
-            s.col_bottom.clear();
-            s.col_bottom.resize(cw, 0);
-            for (v, row) in labels.chunks_exact(cw.max(1)).take(ch).enumerate() {
-                let v = u32::try_from(v).unwrap_or(NONE);
-                for ((t, b), &l) in s.col_top.iter_mut().zip(s.col_bottom.iter_mut()).zip(row) {
-                    let hit = l == label;
-                    *t = (*t).min(if hit { v } else { NONE });
-                    *b = if hit { v } else { *b };
-                }
-            }
-            for (u, (&a, &b)) in s.col_top.iter().zip(&s.col_bottom).enumerate() {
-                if a != NONE {
-                    s.points.push([u as f64, f64::from(a)]);
-                    s.points.push([u as f64, f64::from(b)]);
-                }
-            }
+    // The robust chain's dark-zone seed, in seed pixels of `f` segmentation pixels each.
+    let seeded = match params.method {
+        NuggetMethod::Robust => seed::dark_seed(&s.coarse, cw, ch, floor, &mut s.seed),
+        NuggetMethod::Paper => None,
+    };
+    let m = if let Some(sd) = seeded {
+        outline_points(&s.seed.best, s.seed.w, s.seed.h, &mut s.col_top, &mut s.col_bottom, &mut s.points);
+        m * sd.factor
+    } else {
+        gradient_mask(params, cw, ch, m, s);
+        let (label, size) = s.comps.largest().ok_or_else(|| not_found("no closed contour inside the image".into()))?;
+        if (size as f64) < floor {
+            return Err(not_found(format!(
+                "the largest closed contour covers {size} px, expected at least {floor:.0}"
+            )));
         }
-        NuggetMethod::Paper => {
-            // Location-based selection: in each half row, the perimeter pixel
-            // of any object nearest the image border.
-            let per = |u: usize, v: usize| {
-                lab(u, v) != 0
-                    && (u == 0
-                        || v == 0
-                        || u + 1 == cw
-                        || v + 1 == ch
-                        || lab(u - 1, v) == 0
-                        || lab(u + 1, v) == 0
-                        || lab(u, v - 1) == 0
-                        || lab(u, v + 1) == 0)
-            };
-            for v in 0..ch {
-                if let Some(a) = (0..cw / 2).find(|&u| per(u, v)) {
-                    s.points.push([a as f64, v as f64]);
-                }
-                if let Some(b) = (cw / 2..cw).rev().find(|&u| per(u, v)) {
-                    s.points.push([b as f64, v as f64]);
-                }
+        let labels = s.comps.labels();
+        match params.method {
+            NuggetMethod::Robust => {
+                s.tmp.clear();
+                s.tmp.extend(labels.iter().map(|&l| u8::from(l == label)));
+                outline_points(&s.tmp, cw, ch, &mut s.col_top, &mut s.col_bottom, &mut s.points);
             }
+            NuggetMethod::Paper => paper_points(labels, cw, ch, &mut s.points),
         }
-    }
+        m
+    };
     let to_fine = |x: f64| (x + 0.5) * m as f64 - 0.5;
     for p in &mut s.points {
         *p = [to_fine(p[0]), to_fine(p[1])];
@@ -1045,7 +608,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         let mut pts = std::mem::take(&mut s.points);
         // A wide search first (the component may hold only part of the
         // zone), then a narrow one around its fit.
-        for span in OUTER_SPANS {
+        for (span, half) in OUTER_SPANS.into_iter().zip(OUTER_HALF) {
             ray_edges(
                 &s.smooth,
                 w,
@@ -1056,6 +619,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
                 params.rays,
                 Step::Brighter,
                 false,
+                half,
                 None,
                 &mut s.profile,
                 &mut s.deriv,
@@ -1095,6 +659,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         params.rays,
         Step::Darker,
         true,
+        2,
         Some(&outer),
         &mut s.profile,
         &mut s.deriv,
@@ -1122,6 +687,7 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
             params.rays,
             Step::Darker,
             false,
+            2,
             Some(&outer),
             &mut s.profile,
             &mut s.deriv,
@@ -1163,82 +729,22 @@ pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScra
         return Err(not_found("a feature of the nugget is not finite".into()));
     }
     let _ = FULL_SCALE;
-    Ok(NuggetMeasurement { outer: scale(outer), inner: scale(inner), features, outer_points })
+    let (outer, inner) = (scale(outer), scale(inner));
+    if let Some(mm) = mm_per_px {
+        let d = (inner.a + inner.b) * mm;
+        if !(NUGGET_DIAMETER_MM[0]..=NUGGET_DIAMETER_MM[1]).contains(&d) {
+            return Err(not_found(format!(
+                "the fusion zone fits {d:.2} mm across at {mm} mm/px; a spot weld's is {}–{} mm",
+                NUGGET_DIAMETER_MM[0], NUGGET_DIAMETER_MM[1]
+            )));
+        }
+    }
+    Ok(NuggetMeasurement { outer, inner, features, outer_points })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::*;
-
-    fn dilate_reference(mask: &[u8], w: usize, h: usize, len: usize) -> Vec<u8> {
-        let r = len as isize / 2;
-        let mut horiz = vec![0u8; w * h];
-        for v in 0..h as isize {
-            for u in 0..w as isize {
-                horiz[(v * w as isize + u) as usize] = u8::from((-r..=r).any(|d| {
-                    let x = u + d;
-                    x >= 0 && x < w as isize && mask[(v * w as isize + x) as usize] != 0
-                }));
-            }
-        }
-        let mut out = vec![0u8; w * h];
-        for v in 0..h as isize {
-            for u in 0..w as isize {
-                out[(v * w as isize + u) as usize] = u8::from((-r..=r).any(|d| {
-                    let y = v + d;
-                    y >= 0 && y < h as isize && horiz[(y * w as isize + u) as usize] != 0
-                }));
-            }
-        }
-        out
-    }
-
-    proptest! {
-        #[test]
-        fn dilation_matches_the_reference(bits in proptest::collection::vec(0u8..2, 12 * 9), len in 1usize..8) {
-            let mut m = bits.clone();
-            let mut tmp = Vec::new();
-            dilate_lines(&mut m, 12, 9, len, &mut tmp);
-            prop_assert_eq!(m, dilate_reference(&bits, 12, 9, len));
-        }
-    }
-
-    proptest! {
-        #[test]
-        fn scanline_flood_matches_the_reference(
-            (w, h, bits) in (1usize..14, 1usize..11).prop_flat_map(|(w, h)| {
-                (Just(w), Just(h), proptest::collection::vec(0u8..2, w * h))
-            }),
-            value in 0u8..2,
-        ) {
-            let (mut a, mut b) = (bits.clone(), bits);
-            let (mut s1, mut s2) = (Vec::new(), Vec::new());
-            flood_from_border(&mut a, w, h, value, &mut s1);
-            flood_from_border_reference(&mut b, w, h, value, &mut s2);
-            prop_assert_eq!(a, b);
-        }
-    }
-
-    #[test]
-    fn holes_fill_and_border_objects_clear() {
-        let (w, h) = (8, 6);
-        #[rustfmt::skip]
-        let mut m: Vec<u8> = vec![
-            1,0,0,0,0,0,0,0,
-            1,0,1,1,1,1,0,0,
-            0,0,1,0,0,1,0,0,
-            0,0,1,0,0,1,0,0,
-            0,0,1,1,1,1,0,0,
-            0,0,0,0,0,0,0,0,
-        ];
-        let mut stack = Vec::new();
-        fill_holes(&mut m, w, h, &mut stack);
-        assert_eq!(m.iter().filter(|&&x| x == 1).count(), 16 + 2);
-        clear_border(&mut m, w, h, &mut stack);
-        assert_eq!(m.iter().filter(|&&x| x == 1).count(), 16);
-        assert_eq!(m[0], 0);
-    }
 
     #[test]
     fn rectangles_follow_the_paper_and_the_largest_inscribed() {
@@ -1265,82 +771,5 @@ mod tests {
         assert!(matches!(e, Err(FeatureError::NotFound { .. })), "{e:?}");
         assert!(measure_nugget(&GrayImage::zeros(20, 20)?, &p, &mut s).is_err());
         Ok(())
-    }
-}
-
-#[cfg(test)]
-mod median_tests {
-    use super::*;
-    use proptest::prelude::*;
-
-    proptest! {
-        #[test]
-        fn reduction_matches_the_reference(
-            vals in proptest::collection::vec(any::<u16>(), 13 * 11),
-            k in 1usize..5,
-        ) {
-            let Ok(img) = GrayImage::new(13, 11, vals) else { return Err(TestCaseError::fail("image")) };
-            let (mut a, mut b, mut acc) = (Vec::new(), Vec::new(), Vec::new());
-            let fast = reduce(&img, k, &mut acc, &mut a);
-            let plain = reduce_reference(&img, k, &mut b);
-            prop_assert_eq!(fast, plain);
-            prop_assert_eq!(a, b);
-        }
-
-        #[test]
-        fn float_reduction_matches_the_reference(
-            vals in proptest::collection::vec(0.0f32..255.0, 13 * 11),
-            m in 1usize..5,
-        ) {
-            let (mut a, mut b) = (Vec::new(), Vec::new());
-            prop_assert_eq!(reduce_f32(&vals, 13, 11, m, &mut a), reduce_f32_reference(&vals, 13, 11, m, &mut b));
-            for (x, y) in a.iter().zip(&b) {
-                prop_assert!((x - y).abs() <= 1e-4 * y.abs().max(1.0), "{} vs {}", x, y);
-            }
-        }
-
-        #[test]
-        fn smoothing_matches_the_reference(
-            vals in proptest::collection::vec(0.0f32..255.0, 9 * 6),
-        ) {
-            let (mut a, mut b) = (Vec::new(), Vec::new());
-            smooth3(&vals, 9, 6, &mut a);
-            smooth3_reference(&vals, 9, 6, &mut b);
-            prop_assert_eq!(a, b);
-        }
-
-        #[test]
-        fn median_matches_the_network(
-            (w, h, vals) in (1usize..12, 1usize..9).prop_flat_map(|(w, h)| {
-                // Few levels, so that windows hold ties.
-                (Just(w), Just(h), proptest::collection::vec((0u8..6).prop_map(|x| f32::from(x) * 0.25), w * h))
-            }),
-        ) {
-            let (mut a, mut b, mut cols) = (Vec::new(), Vec::new(), Vec::new());
-            median3(&vals, w, h, &mut cols, &mut a);
-            median3_reference(&vals, w, h, &mut b);
-            prop_assert_eq!(a.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), b.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
-        }
-
-        #[test]
-        fn median_matches_the_network_on_any_levels(vals in proptest::collection::vec(0.0f32..255.0, 17 * 6)) {
-            let (mut a, mut b, mut cols) = (Vec::new(), Vec::new(), Vec::new());
-            median3(&vals, 17, 6, &mut cols, &mut a);
-            median3_reference(&vals, 17, 6, &mut b);
-            prop_assert_eq!(a, b);
-        }
-
-        #[test]
-        fn median_matches_sorting(vals in proptest::collection::vec(0.0f32..255.0, 7 * 5)) {
-            let (mut out, mut cols) = (Vec::new(), Vec::new());
-            median3(&vals, 7, 5, &mut cols, &mut out);
-            for v in 1..4 {
-                for u in 1..6 {
-                    let mut n: Vec<f32> = (0..9).map(|k| vals[(v + k / 3 - 1) * 7 + u + k % 3 - 1]).collect();
-                    n.sort_by(f32::total_cmp);
-                    prop_assert_eq!(out[v * 7 + u], n[4]);
-                }
-            }
-        }
     }
 }
