@@ -1,10 +1,10 @@
-//! The `weldsight` command line: parses arguments and calls into the crates.
+//! The `weldsight` command line: parses arguments ([`cli`]), calls into the
+//! crates ([`run`]) and draws progress bars on standard error ([`bar`]).
+//! Exit status: 0 success, 1 some capture failed, 2 bad usage.
 
-mod align_cli;
-mod calibrate;
+mod bar;
 mod cli;
-mod narrow_butt;
-mod spot;
+mod run;
 
 use std::process::ExitCode;
 
@@ -12,7 +12,7 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
-    match cli::run(args) {
+    match run::run(args) {
         Ok(code) => code,
         Err(e) => {
             // A closed pipe (`weldsight … | head`) is a normal end.
@@ -30,10 +30,10 @@ fn main() -> ExitCode {
                 }
             }
             eprintln!("error: {msg}");
-            if e.downcast_ref::<cli::UsageError>().is_some() {
-                ExitCode::from(cli::EXIT_USAGE)
+            if e.downcast_ref::<run::UsageError>().is_some() {
+                ExitCode::from(run::EXIT_USAGE)
             } else {
-                ExitCode::from(cli::EXIT_FAILED)
+                ExitCode::from(run::EXIT_FAILED)
             }
         }
     }

@@ -5,39 +5,16 @@
 use std::path::{Path, PathBuf};
 
 use data::capture::load_sidecar;
-use data::sim::{Scene, SimRequest, simulate};
+use data::sim::Scene;
 use features::bead::{AcceptanceLimits, BeadMethod, BeadParams};
 use features::butt_joint::JointParams;
 use infer::measure::{StripeStation, StripeTask};
 
-type TestResult = Result<(), Box<dyn std::error::Error>>;
+mod common;
+
+use common::{TempDir, TestResult, sim_set as sim};
 /// Relative width errors, relative height errors, and the count of failures.
 type BeadErrors = (Vec<f64>, Vec<f64>, usize);
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> Self {
-        Self(std::env::temp_dir().join(format!("weldsight-accuracy-{name}-{}", std::process::id())))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn sim(
-    scene: Scene,
-    count: usize,
-    seed: u64,
-    shift: u8,
-    dir: &Path,
-) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
-    Ok(simulate(&SimRequest { scene, count, seed, shift, out: dir.to_path_buf(), without: Default::default() })?
-        .captures)
-}
 
 fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
@@ -69,8 +46,8 @@ fn bead_errors(paths: &[PathBuf], method: BeadMethod) -> Result<BeadErrors, Box<
 
 #[test]
 fn robust_bead_method_is_accurate_at_shift_0() -> TestResult {
-    let dir = TempDir::new("bead0");
-    let paths = sim(Scene::Bead, 60, 424_242, 0, &dir.0)?;
+    let dir = TempDir::new("accuracy-bead0")?;
+    let paths = sim(Scene::Bead, 60, 424_242, 0, &dir.path())?;
     let (w, h, failed) = bead_errors(&paths, BeadMethod::Robust)?;
     assert_eq!(failed, 0, "every simulated bead is measured");
     // The floors are 1.5 % and 2.0 % on 500 captures; 60 captures scatter more.
@@ -81,8 +58,8 @@ fn robust_bead_method_is_accurate_at_shift_0() -> TestResult {
 
 #[test]
 fn paper_derivative_method_runs_and_is_worse() -> TestResult {
-    let dir = TempDir::new("beadpaper");
-    let paths = sim(Scene::Bead, 30, 515_151, 0, &dir.0)?;
+    let dir = TempDir::new("accuracy-beadpaper")?;
+    let paths = sim(Scene::Bead, 30, 515_151, 0, &dir.path())?;
     let (mut w, _, failed) = bead_errors(&paths, BeadMethod::Derivative)?;
     let (robust_w, _, _) = bead_errors(&paths, BeadMethod::Robust)?;
     assert!(failed <= 3, "{failed} of 30 failed");
@@ -95,8 +72,8 @@ fn paper_derivative_method_runs_and_is_worse() -> TestResult {
 
 #[test]
 fn joint_misalignment_and_labels_match_truth_at_shift_0() -> TestResult {
-    let dir = TempDir::new("joint0");
-    let paths = sim(Scene::ButtJoint, 60, 737_373, 0, &dir.0)?;
+    let dir = TempDir::new("accuracy-joint0")?;
+    let paths = sim(Scene::ButtJoint, 60, 737_373, 0, &dir.path())?;
     let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
     let (mut errors, mut correct) = (Vec::new(), 0);
     for p in &paths {
@@ -133,8 +110,8 @@ fn paint_glare(capture: &Path, u0: u32, u1: u32, v: f64) -> TestResult {
 
 #[test]
 fn glare_over_the_joint_fails_the_capture_and_glare_on_a_plate_does_not() -> TestResult {
-    let dir = TempDir::new("jointglare");
-    let paths = sim(Scene::ButtJoint, 2, 606_060, 0, &dir.0)?;
+    let dir = TempDir::new("accuracy-jointglare")?;
+    let paths = sim(Scene::ButtJoint, 2, 606_060, 0, &dir.path())?;
     let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
     let (Some(over), Some(beside)) = (paths.first(), paths.get(1)) else {
         return Err("two captures expected".into());
@@ -161,16 +138,16 @@ fn glare_over_the_joint_fails_the_capture_and_glare_on_a_plate_does_not() -> Tes
 
 #[test]
 fn hand_eye_calibration_maps_the_crest_to_the_tool_frame() -> TestResult {
-    let dir = TempDir::new("handeye");
-    let paths = sim(Scene::Bead, 1, 99, 0, &dir.0)?;
-    let calib_path = dir.0.join(data::sim::CALIBRATION_FILE);
+    let dir = TempDir::new("accuracy-handeye")?;
+    let paths = sim(Scene::Bead, 1, 99, 0, &dir.path())?;
+    let calib_path = dir.path().join(data::sim::CALIBRATION_FILE);
     let mut cal = data::calib::load_calibration(&calib_path)?;
     // A quarter turn about z and a shift: X_tool = R · X_cam + t.
     cal.tool_from_camera = Some(features::camera::RigidTransform {
         rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
         translation_mm: [10.0, -5.0, 120.0],
     });
-    let tool_calib = dir.0.join("tool.toml");
+    let tool_calib = dir.path().join("tool.toml");
     data::calib::save_calibration(&cal, &tool_calib)?;
     let params = BeadParams::default();
     let mut station = StripeStation::new(StripeTask::Bead(params, AcceptanceLimits::default()), Some(&tool_calib));
@@ -212,9 +189,9 @@ fn robust_bead_method_holds_on_another_camera_and_exposure() -> TestResult {
     // Captures the simulator did not make: the same scenes seen by a camera
     // with twice the resolution (the images upsampled, the intrinsics
     // scaled), and over-exposed three times so the stripe saturates.
-    let dir = TempDir::new("beadcamera");
-    let paths = sim(Scene::Bead, 40, 434_343, 0, &dir.0.join("sim"))?;
-    let cal = data::calib::load_calibration(&dir.0.join("sim").join(data::sim::CALIBRATION_FILE))?;
+    let dir = TempDir::new("accuracy-beadcamera")?;
+    let paths = sim(Scene::Bead, 40, 434_343, 0, &dir.path().join("sim"))?;
+    let cal = data::calib::load_calibration(&dir.path().join("sim").join(data::sim::CALIBRATION_FILE))?;
     let mut big = cal.clone();
     big.mm_per_px = cal.mm_per_px.map(|s| s / 2.0);
     let c = &mut big.camera;
@@ -222,11 +199,11 @@ fn robust_bead_method_holds_on_another_camera_and_exposure() -> TestResult {
     (c.fx, c.fy) = (2.0 * c.fx, 2.0 * c.fy);
     // Pixel centres at integer coordinates: u' = 2u + ½.
     (c.cx, c.cy) = (2.0 * c.cx + 0.5, 2.0 * c.cy + 0.5);
-    let upsampled = rewrite_set(&paths, &dir.0.join("2x"), &big, |img| {
+    let upsampled = rewrite_set(&paths, &dir.path().join("2x"), &big, |img| {
         let (w, h) = (2 * img.width(), 2 * img.height());
         image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle)
     })?;
-    let saturated = rewrite_set(&paths, &dir.0.join("bright"), &cal, |mut img| {
+    let saturated = rewrite_set(&paths, &dir.path().join("bright"), &cal, |mut img| {
         img.pixels_mut().for_each(|p| p.0[0] = p.0[0].saturating_mul(3));
         img
     })?;

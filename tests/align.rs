@@ -17,7 +17,9 @@ use data::align::AlignPreprocessor;
 use infer::align::{AlignSession, find_ort_library};
 use serde_json::Value;
 
-type TestResult = Result<(), Box<dyn Error>>;
+mod common;
+
+use common::{TestResult, describe, weldsight};
 
 /// Largest difference in probability allowed between Burn, ort and onnxruntime for Python.
 const PARITY_TOL: f64 = 1e-5;
@@ -25,19 +27,6 @@ const PARITY_TOL: f64 = 1e-5;
 const PARITY_CAPTURES: usize = 100;
 /// Accuracy the small CI model must reach on a held-out seed (chance is ≈ 60 %).
 const SMALL_MODEL_FLOOR: f64 = 0.85;
-
-fn weldsight() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_weldsight"))
-}
-
-fn describe(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 fn run(args: &[&str]) -> Result<Output, Box<dyn Error>> {
     Ok(weldsight().args(args).output()?)
@@ -341,6 +330,26 @@ fn report_renders_in_headless_chromium() -> TestResult {
         "--metrics",
         &s(&metrics),
     ])?;
+    let o = ok(&[
+        "evaluate",
+        "align",
+        "--model",
+        &s(&f.onnx),
+        &s(&f.test_dir),
+        "--report",
+        &s(&report),
+        "--format",
+        "json",
+    ])?;
+    let [summary] =
+        json_lines(&o)?.try_into().map_err(|v: Vec<Value>| format!("one JSON object expected, got {}", v.len()))?;
+    let captures = std::fs::read_dir(&f.test_dir)?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "png" || x == "jpg"))
+        .count();
+    assert_eq!(summary["captures"].as_u64(), Some(captures as u64), "{summary}");
+    let acc = summary["cnn_accuracy"].as_f64().unwrap_or(0.0);
+    assert!(acc >= SMALL_MODEL_FLOOR, "CNN accuracy {acc} in {summary}");
     let html = std::fs::read_to_string(&report)?;
     for part in ["Confusion matrix", "ROC", "Training curves", "geometric", "Misclassified", "<svg"] {
         assert!(html.contains(part), "report lacks {part}");

@@ -5,12 +5,12 @@
 
 use std::error::Error;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde_json::Value;
 
-type TestResult = Result<(), Box<dyn Error>>;
+mod common;
+
+use common::{TempDir, TestResult, describe, json_lines, weldsight};
 
 /// Relative tolerance of measured widths and heights against the truth.
 const REL_TOL: f64 = 0.10;
@@ -22,58 +22,6 @@ const MISALIGNMENT_TOL_MM: f64 = 0.3;
 const LABEL_MARGIN_MM: f64 = 0.2;
 /// The alignment threshold of FORMATS.md (mm).
 const ALIGNMENT_THRESHOLD_MM: f64 = 1.0;
-
-/// A fresh directory under the system's temp dir, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> std::io::Result<Self> {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!(
-            "weldsight-cli-{tag}-{}-{nanos}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir)?;
-        Ok(Self(dir))
-    }
-
-    fn join(&self, p: impl AsRef<Path>) -> PathBuf {
-        self.0.join(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn weldsight() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_weldsight"))
-}
-
-/// Status, stdout and stderr, for assertion messages.
-fn describe(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-/// Every non-empty line of stdout, parsed as JSON.
-fn json_lines(o: &Output) -> Result<Vec<Value>, Box<dyn Error>> {
-    let text = String::from_utf8(o.stdout.clone())?;
-    let mut v = Vec::new();
-    for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let value: Value = serde_json::from_str(line).map_err(|e| format!("not JSON: {line}: {e}"))?;
-        v.push(value);
-    }
-    Ok(v)
-}
 
 /// Runs `weldsight simulate KIND --count N --seed S --out DIR` and checks it succeeded.
 fn simulate(kind: &str, count: usize, seed: u64, out: &Path) -> TestResult {
@@ -672,19 +620,88 @@ fn multipass_streams_track_and_evaluate_with_the_sidecars_calibration() -> TestR
 }
 
 #[test]
-fn help_shows_examples() -> TestResult {
-    for cmd in [
-        &["simulate", "--help"][..],
-        &["measure", "bead", "--help"],
-        &["evaluate", "measure", "--help"],
-        &["track", "multipass", "--help"],
-        &["train", "spot", "--help"],
-        &["infer", "spot", "--help"],
-    ] {
-        let o = weldsight().args(cmd).output()?;
+fn help_of_every_command_shows_an_example() -> TestResult {
+    let commands: &[&[&str]] = &[
+        &["simulate"],
+        &["measure", "bead"],
+        &["measure", "butt-joint"],
+        &["measure", "profile"],
+        &["evaluate", "measure"],
+        &["evaluate", "narrow-butt"],
+        &["evaluate", "multipass"],
+        &["evaluate", "spot"],
+        &["evaluate", "align"],
+        &["track", "narrow-butt"],
+        &["track", "multipass"],
+        &["train", "align"],
+        &["train", "spot"],
+        &["export", "align"],
+        &["infer", "align"],
+        &["infer", "vessel"],
+        &["infer", "spot"],
+        &["calibrate", "camera"],
+        &["demo"],
+    ];
+    for cmd in commands {
+        let o = weldsight().args(*cmd).arg("--help").output()?;
         assert!(o.status.success(), "{cmd:?}: {}", describe(&o));
         let help = String::from_utf8_lossy(&o.stdout);
-        assert!(help.contains("Example") && help.contains("weldsight "), "{cmd:?}: {help}");
+        let example = help.lines().skip_while(|l| !l.starts_with("Example")).nth(1).unwrap_or("");
+        assert!(example.trim_start().starts_with("weldsight "), "{cmd:?} has no example:\n{help}");
+    }
+    Ok(())
+}
+
+#[test]
+fn a_bad_calib_is_one_error_not_one_per_capture() -> TestResult {
+    let dir = TempDir::new("badcalib-once")?;
+    let d = dir.join("D");
+    simulate("bead", 3, 31, &d)?;
+    let missing = dir.join("no-such-calib.toml");
+    for format in ["table", "json"] {
+        let o = weldsight().args(["measure", "bead", "--format", format, "--calib"]).arg(&missing).arg(&d).output()?;
+        assert!(o.status.code() == Some(1), "{}", describe(&o));
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(stderr.matches("no-such-calib.toml").count(), 1, "{}", describe(&o));
+        assert!(o.stdout.is_empty(), "no record is measured with a bad --calib: {}", describe(&o));
+    }
+    Ok(())
+}
+
+/// Progress bars go to a terminal only: with standard error a pipe (as
+/// here), a long command's standard error holds no bar, and its standard
+/// output only the JSON Lines.
+#[test]
+fn progress_bars_stay_off_pipes_and_out_of_the_json_lines() -> TestResult {
+    let dir = TempDir::new("bars")?;
+    let d = dir.join("D");
+    let o = weldsight().args(["simulate", "bead", "--count", "6", "--seed", "8", "--out"]).arg(&d).output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    assert!(o.stderr.is_empty(), "simulate drew on a pipe: {}", describe(&o));
+    for args in [&["measure", "bead", "--format", "json"][..], &["evaluate", "measure", "--format", "json"]] {
+        let o = weldsight().args(args).arg(&d).output()?;
+        assert!(o.status.success(), "{args:?}: {}", describe(&o));
+        assert!(o.stderr.is_empty(), "{args:?} drew on a pipe: {}", describe(&o));
+        let lines = json_lines(&o)?;
+        assert!(!lines.is_empty() && lines.iter().all(Value::is_object), "{args:?}: {}", describe(&o));
+    }
+    Ok(())
+}
+
+#[test]
+fn narrow_butt_streams_evaluate_as_one_json_object() -> TestResult {
+    let dir = TempDir::new("nbjson")?;
+    let d = dir.join("nb");
+    let o = weldsight().args(["simulate", "narrow-butt", "--frames", "4", "--seed", "3", "--out"]).arg(&d).output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    for method in ["robust", "paper"] {
+        let o =
+            weldsight().args(["evaluate", "narrow-butt", "--format", "json", "--method", method]).arg(&d).output()?;
+        assert!(o.status.success(), "{method}: {}", describe(&o));
+        let [acc] =
+            json_lines(&o)?.try_into().map_err(|v: Vec<Value>| format!("one object expected, got {}", v.len()))?;
+        assert!(num(&acc, "usls_frames")? + num(&acc, "laser_frames")? == 4.0, "{acc}");
+        assert!(num(&acc, "failed")? == 0.0, "{acc}");
     }
     Ok(())
 }

@@ -6,7 +6,6 @@
 
 use std::error::Error;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use data::sim::{Scene, SimRequest, simulate};
 use features::multipass::{MultipassMethod, MultipassParams};
@@ -14,7 +13,9 @@ use infer::evaluate::multipass::{BorderScore, MATCH_PX};
 use infer::multipass::track_dir;
 use serde_json::Value;
 
-type R = std::result::Result<(), Box<dyn Error>>;
+mod common;
+
+type R = common::TestResult;
 
 fn scratch(tag: &str) -> PathBuf {
     std::env::temp_dir().join(format!("weldsight-mp-{tag}-{}", std::process::id()))
@@ -94,7 +95,7 @@ fn shift0_streams_meet_the_floors() -> R {
 }
 
 fn weldsight(args: &[&str]) -> std::io::Result<std::process::Output> {
-    Command::new(env!("CARGO_BIN_EXE_weldsight")).args(args).output()
+    common::weldsight().args(args).output()
 }
 
 #[test]

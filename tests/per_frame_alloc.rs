@@ -29,7 +29,9 @@ use features::section::StripeGeometry;
 #[global_allocator]
 static ALLOCATOR: dhat::Alloc = dhat::Alloc;
 
-type TestResult = Result<(), Box<dyn Error>>;
+mod common;
+
+use common::TestResult;
 
 /// Heap blocks allocated (reallocations included) while `f` runs.
 fn allocations<T>(f: impl FnOnce() -> T) -> (T, u64) {
@@ -65,15 +67,12 @@ fn assert_warm_frames_allocate<T: PartialEq + std::fmt::Debug, E>(
 
 /// Simulated captures of `scene` and their calibration, if the scene has one.
 fn captures(scene: Scene, count: usize, name: &str) -> Result<(Vec<GrayImage>, Option<Calibration>), Box<dyn Error>> {
-    let out: PathBuf = std::env::temp_dir().join(format!("weldsight-alloc-{name}-{}", std::process::id()));
-    let req = SimRequest { scene, count, seed: 5, shift: 0, out: out.clone(), without: Default::default() };
-    let summary = simulate(&req)?;
+    let out = common::TempDir::new(&format!("alloc-{name}"))?;
     let mut images = Vec::new();
-    for path in &summary.captures {
+    for path in &common::sim_set(scene, count, 5, 0, out.path())? {
         images.push(load_capture(path)?.image);
     }
     let cal = load_calibration(&out.join(data::sim::CALIBRATION_FILE)).ok();
-    let _ = std::fs::remove_dir_all(&out);
     Ok((images, cal))
 }
 

@@ -4,7 +4,6 @@
 //! commands with their bad inputs (the batch goes on, the exit status tells).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use data::sim::nugget::NuggetCamera;
 use data::sim::{Scene, SimRequest, simulate};
@@ -13,27 +12,13 @@ use models::fsvm::{FsvmParams, Membership};
 use serde_json::Value;
 use train::spot::{Confusion, default_params, extract_dir, inject_label_noise, train_rows, usable};
 
-type TestResult = Result<(), Box<dyn std::error::Error>>;
+mod common;
+
+use common::{TempDir, TestResult, weldsight};
 
 /// Accuracy floors of the issue (7 classes, unseen seeds).
 const FLOOR_SHIFT0: f64 = 0.97;
 const FLOOR_SHIFT1: f64 = 0.93;
-
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(name: &str) -> std::io::Result<Self> {
-        let d = std::env::temp_dir().join(format!("weldsight-spot-{name}-{}", std::process::id()));
-        std::fs::create_dir_all(&d)?;
-        Ok(Self(d))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn sim(dir: &Path, count: usize, seed: u64, shift: u8) -> TestResult {
     simulate(&SimRequest {
@@ -58,8 +43,8 @@ fn accuracy(model: &models::fsvm::ensemble::SpotEnsemble, dir: &Path) -> Result<
 
 #[test]
 fn seven_modes_on_unseen_seeds_and_label_noise() -> TestResult {
-    let tmp = TempDir::new("accuracy")?;
-    let (train_dir, t0, t1) = (tmp.0.join("train"), tmp.0.join("t0"), tmp.0.join("t1"));
+    let tmp = TempDir::new("spot-accuracy")?;
+    let (train_dir, t0, t1) = (tmp.path().join("train"), tmp.path().join("t0"), tmp.path().join("t1"));
     sim(&train_dir, 350, 9100, 0)?;
     sim(&t0, 140, 9200, 0)?;
     sim(&t1, 140, 9300, 1)?;
@@ -79,10 +64,6 @@ fn seven_modes_on_unseen_seeds_and_label_noise() -> TestResult {
     Ok(())
 }
 
-fn weldsight() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_weldsight"))
-}
-
 fn write_png(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> u8) -> TestResult {
     let img = image::GrayImage::from_fn(w, h, |u, v| image::Luma([f(u, v)]));
     img.save(path)?;
@@ -91,8 +72,8 @@ fn write_png(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> u8) -> TestRes
 
 #[test]
 fn train_infer_evaluate_and_bad_input() -> TestResult {
-    let tmp = TempDir::new("cli")?;
-    let (train_dir, test_dir) = (tmp.0.join("train"), tmp.0.join("test"));
+    let tmp = TempDir::new("spot-cli")?;
+    let (train_dir, test_dir) = (tmp.path().join("train"), tmp.path().join("test"));
     let sim_cmd = |dir: &Path, n: &str, seed: &str| {
         weldsight()
             .args(["simulate", "nugget", "--camera", "vga", "--count", n, "--seed", seed, "--out"])
@@ -101,11 +82,11 @@ fn train_infer_evaluate_and_bad_input() -> TestResult {
     };
     assert!(sim_cmd(&train_dir, "70", "1")?.status.success());
     assert!(sim_cmd(&test_dir, "7", "2")?.status.success());
-    let model = tmp.0.join("m.json");
+    let model = tmp.path().join("m.json");
     let o = weldsight().args(["train", "spot", "--data"]).arg(&train_dir).arg("--out").arg(&model).output()?;
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // Bad captures beside good ones.
-    let bad = tmp.0.join("bad");
+    let bad = tmp.path().join("bad");
     std::fs::create_dir_all(&bad)?;
     write_png(&bad.join("black.png"), 640, 480, |_, _| 0)?;
     write_png(&bad.join("saturated.png"), 640, 480, |_, _| 255)?;
@@ -142,10 +123,10 @@ fn train_infer_evaluate_and_bad_input() -> TestResult {
     // without a sidecar to say so, are not nuggets: refused, never given a
     // failure mode.
     for (kind, name) in [("bead", "bead_00000.png"), ("butt-joint", "joint_00000.png")] {
-        let dir = tmp.0.join(kind);
+        let dir = tmp.path().join(kind);
         let o = weldsight().args(["simulate", kind, "--count", "1", "--seed", "5", "--out"]).arg(&dir).output()?;
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let alone = tmp.0.join(format!("unrelated-{kind}.png"));
+        let alone = tmp.path().join(format!("unrelated-{kind}.png"));
         std::fs::copy(dir.join(name), &alone)?;
         let o = weldsight().args(["infer", "spot", "--format", "json", "--model"]).arg(&model).arg(&alone).output()?;
         assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
@@ -155,19 +136,19 @@ fn train_infer_evaluate_and_bad_input() -> TestResult {
     }
     // A model from another version, and one whose data hash was changed.
     let text = std::fs::read_to_string(&model)?;
-    let other = tmp.0.join("v9.json");
+    let other = tmp.path().join("v9.json");
     std::fs::write(&other, text.replacen("\"version\":1", "\"version\":9", 1))?;
     let o = weldsight().args(["infer", "spot", "--model"]).arg(&other).arg(&good).output()?;
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("version 9"));
     let hash = serde_json::from_str::<Value>(&text)?["data_hash"].as_str().unwrap_or("").to_string();
-    let forged = tmp.0.join("forged.json");
+    let forged = tmp.path().join("forged.json");
     std::fs::write(&forged, text.replacen(&hash, "0123456789abcdef", 1))?;
     let o = weldsight().args(["infer", "spot", "--model"]).arg(&forged).arg(&good).output()?;
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("checksum"), "{}", String::from_utf8_lossy(&o.stderr));
     // Evaluate with the report.
-    let report = tmp.0.join("r.html");
+    let report = tmp.path().join("r.html");
     let o = weldsight()
         .args(["evaluate", "spot", "--model"])
         .arg(&model)

@@ -261,6 +261,18 @@ pub fn classify(
     calib: Option<&Path>,
     batch: usize,
 ) -> Result<Vec<Record<AlignResult>>> {
+    classify_with(session, paths, calib, batch, &crate::progress::NoProgress)
+}
+
+/// [`classify`], reporting one step per capture preprocessed.
+pub fn classify_with(
+    session: &mut AlignSession,
+    paths: &[PathBuf],
+    calib: Option<&Path>,
+    batch: usize,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Vec<Record<AlignResult>>> {
+    let tick = crate::progress::Ticker::new(progress, "classify", paths.len());
     let mut pre = AlignPreprocessor::new(session.input_params()?, calib)?;
     let n = session.input_len();
     let mut records = Vec::with_capacity(paths.len());
@@ -317,6 +329,7 @@ pub fn classify(
         if pending.len() >= batch.max(1) {
             flush(session, &mut x, &mut pending, &mut records, &mut probs)?;
         }
+        tick.tick();
     }
     flush(session, &mut x, &mut pending, &mut records, &mut probs)?;
     Ok(records)

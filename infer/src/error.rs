@@ -85,6 +85,30 @@ pub enum InferError {
     /// A directory that cannot be evaluated (no truth, or another kind).
     #[error("{0}")]
     Evaluate(String),
+    /// A target set with too few usable frames (the problem names the skipped ones).
+    #[error("{dir}: {problem}")]
+    TargetViews {
+        /// The target set's directory.
+        dir: PathBuf,
+        /// What was found and what is needed.
+        problem: String,
+    },
+    /// The camera calibration's fit failed.
+    #[error("calibrating from {dir}: {source}")]
+    Calibrate {
+        /// The target set's directory.
+        dir: PathBuf,
+        /// Why the fit failed.
+        source: features::FeatureError,
+    },
+    /// A file that cannot be written or read (a report, a model, a set).
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
     /// A model whose input is not what the preprocessing produces.
     #[error("model {path}: {problem}")]
     ModelShape {

@@ -3,12 +3,15 @@
 //! they print (FORMATS.md §4).
 
 pub mod align;
+pub mod calibrate;
 mod error;
 pub mod evaluate;
 pub mod finite;
 pub mod measure;
 pub mod multipass;
 pub mod narrow_butt;
+pub mod ort_install;
+pub mod progress;
 pub mod record;
 pub mod report;
 pub mod spot;

@@ -15,7 +15,6 @@
 //! Runs on Burn's pure-Rust CPU backend (`flex`) with autodiff. The same
 //! seed gives the same shuffling, augmentation, initial weights and model.
 
-use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -25,6 +24,7 @@ use burn::prelude::*;
 use data::align::AlignPreprocessor;
 use data::dataset::{Dataset, Split, SplitParams};
 use features::align_input::{AlignInputParams, StripeSource};
+use infer::progress::{NoProgress, Progress};
 use models::align_cnn::{AlignCnn, AlignCnnConfig, save_bundle};
 use models::align_meta::{AlignMeta, CLASS_NAMES, Fnv1a};
 use rand::seq::SliceRandom;
@@ -75,7 +75,7 @@ pub struct AlignTrainParams {
     pub calib: Option<PathBuf>,
     /// Stripe extractor of the input.
     pub source: StripeSource,
-    /// Show a progress bar on stderr.
+    /// Report each epoch's figures as a note of the progress.
     pub progress: bool,
 }
 
@@ -340,48 +340,20 @@ fn cross_entropy(p_mis: &[f32], y: &[usize]) -> (f64, f64) {
     (loss / n, right as f64 / n)
 }
 
-struct Progress {
-    on: bool,
-    tty: bool,
-}
-
-impl Progress {
-    fn batch(&self, epoch: usize, epochs: usize, done: usize, total: usize, loss: f64, acc: f64) {
-        if !(self.on && self.tty) {
-            return;
-        }
-        const WIDTH: usize = 24;
-        let filled = (done * WIDTH).checked_div(total).unwrap_or(0);
-        let bar: String = (0..WIDTH).map(|i| if i < filled { '#' } else { '.' }).collect();
-        let mut e = std::io::stderr().lock();
-        let _ =
-            write!(e, "\repoch {epoch:>3}/{epochs} [{bar}] {done}/{total} loss {loss:.4} acc {:.1} %   ", 100.0 * acc);
-        let _ = e.flush();
-    }
-
-    fn epoch(&self, m: &EpochMetrics, epochs: usize, best: bool) {
-        if !self.on {
-            return;
-        }
-        let mut e = std::io::stderr().lock();
-        let _ = writeln!(
-            e,
-            "{}epoch {:>3}/{epochs}: train loss {:.4} acc {:.2} % | val loss {:.4} acc {:.2} % | {:.0} s{}",
-            if self.tty { "\r" } else { "" },
-            m.epoch,
-            m.train_loss,
-            100.0 * m.train_accuracy,
-            m.val_loss,
-            100.0 * m.val_accuracy,
-            m.seconds,
-            if best { " *" } else { "" }
-        );
-    }
-}
-
 /// Trains on the dataset in `data_dir` and writes the model directory `out`
 /// (`config.json`, `model.bpk`, `meta.json`, `metrics.json`).
 pub fn train_align(data_dir: &Path, out: &Path, p: &AlignTrainParams) -> Result<TrainSummary> {
+    train_align_with(data_dir, out, p, &NoProgress)
+}
+
+/// [`train_align`], reporting each epoch as a stage of its batches, and
+/// (with [`AlignTrainParams::progress`]) each epoch's figures as a note.
+pub fn train_align_with(
+    data_dir: &Path,
+    out: &Path,
+    p: &AlignTrainParams,
+    progress: &dyn Progress,
+) -> Result<TrainSummary> {
     p.validate()?;
     let split = SplitParams { seed: p.seed, val_fraction: p.val_fraction, test_fraction: 0.0 };
     let ds = Dataset::open(data_dir, &split)?;
@@ -435,7 +407,6 @@ pub fn train_align(data_dir: &Path, out: &Path, p: &AlignTrainParams) -> Result<
     rng.set_stream(1);
     let noise =
         Normal::new(0.0f32, AUG_NOISE).map_err(|e| TrainError::Param { name: "noise", problem: e.to_string() })?;
-    let progress = Progress { on: p.progress, tty: std::io::stderr().is_terminal() };
     std::fs::create_dir_all(out).map_err(|source| TrainError::Io { path: out.into(), source })?;
 
     let n = rows * cols;
@@ -455,6 +426,7 @@ pub fn train_align(data_dir: &Path, out: &Path, p: &AlignTrainParams) -> Result<
     let mut aug = vec![0.0f32; n];
     let batches = train.len().div_ceil(p.batch);
     for epoch in 1..=p.epochs {
+        progress.stage(&format!("epoch {epoch}/{}", p.epochs), batches);
         order.shuffle(&mut rng);
         let (mut loss_sum, mut right, mut seen) = (0.0, 0usize, 0usize);
         for (bi, idx) in order.chunks(p.batch).enumerate() {
@@ -480,7 +452,7 @@ pub fn train_align(data_dir: &Path, out: &Path, p: &AlignTrainParams) -> Result<
             loss_sum += f64::from(lv) * b as f64;
             right += ok as usize;
             seen += b;
-            progress.batch(epoch, p.epochs, bi + 1, batches, loss_sum / seen as f64, right as f64 / seen as f64);
+            progress.set(bi + 1);
         }
         let valid = model.valid();
         let p_val = predict(&valid, &val.x, rows, cols, &valid_device(&device))?;
@@ -494,7 +466,19 @@ pub fn train_align(data_dir: &Path, out: &Path, p: &AlignTrainParams) -> Result<
             seconds: t0.elapsed().as_secs_f64(),
         };
         let improved = best.as_ref().is_none_or(|(l, _)| val_loss < *l);
-        progress.epoch(&m, p.epochs, improved);
+        if p.progress {
+            progress.note(&format!(
+                "epoch {:>3}/{}: train loss {:.4} acc {:.2} % | val loss {:.4} acc {:.2} % | {:.0} s{}",
+                m.epoch,
+                p.epochs,
+                m.train_loss,
+                100.0 * m.train_accuracy,
+                m.val_loss,
+                100.0 * m.val_accuracy,
+                m.seconds,
+                if improved { " *" } else { "" }
+            ));
+        }
         metrics.epochs.push(m);
         if improved {
             best = Some((val_loss, valid));
@@ -542,6 +526,15 @@ fn write_metrics(out: &Path, m: &MetricsFile) -> Result<()> {
     let text = serde_json::to_string_pretty(m)
         .map_err(|e| TrainError::Io { path: path.clone(), source: std::io::Error::other(e) })?;
     Ok(data::write_atomic(&path, text.as_bytes())?)
+}
+
+/// Exports the model directory written by [`train_align`] to an ONNX file
+/// (`export align`), written atomically.
+pub fn export_onnx_file(model_dir: &Path, out: &Path) -> Result<()> {
+    let device = Device::flex();
+    let (config, model, meta) = models::align_cnn::load_bundle(model_dir, &device)?;
+    let bytes = models::align_cnn::export_onnx(&config, &model, &meta)?;
+    Ok(data::write_atomic(out, &bytes)?)
 }
 
 /// Reads `metrics.json` of a model directory.

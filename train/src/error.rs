@@ -1,6 +1,8 @@
 use thiserror::Error;
 
-/// Everything that can go wrong while training or reporting.
+/// Everything that can go wrong while training, evaluating or reporting
+/// (the crate's one error enum: the alignment CNN, the spot-weld ensemble,
+/// the demo).
 #[derive(Debug, Error)]
 pub enum TrainError {
     /// The dataset cannot be read.
@@ -9,6 +11,12 @@ pub enum TrainError {
     /// The model cannot be built, saved or exported.
     #[error(transparent)]
     Model(#[from] models::ModelError),
+    /// The spot-weld ensemble cannot be trained, saved or run.
+    #[error(transparent)]
+    Fsvm(#[from] models::fsvm::ModelError),
+    /// A pipeline, an evaluation or a report of `infer` failed.
+    #[error(transparent)]
+    Infer(#[from] infer::InferError),
     /// A dataset that cannot train the model (empty, one class, unknown labels).
     #[error("dataset {path}: {problem}")]
     Dataset {
@@ -24,6 +32,16 @@ pub enum TrainError {
         name: &'static str,
         /// What is wrong and what was expected.
         problem: String,
+    },
+    /// An output (model, report) that cannot be written.
+    #[error("cannot write the {what} {path}: {source}")]
+    Write {
+        /// What the file is (`model`, `report`).
+        what: &'static str,
+        /// The file.
+        path: std::path::PathBuf,
+        /// The cause (it names the file too).
+        source: data::DataError,
     },
     /// A file that cannot be written.
     #[error("{path}: {source}")]

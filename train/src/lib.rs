@@ -2,9 +2,10 @@
 //! ground truth (the figures `weldsight evaluate measure` prints), and the
 //! alignment CNN's training loop ([`align`]) and evaluation report
 //! ([`report`]), and the spot-weld failure-mode ensemble ([`spot`],
-//! [`spot_report`]).
+//! [`spot_report`]), and the demo that runs every pipeline ([`demo`]).
 
 pub mod align;
+pub mod demo;
 mod error;
 pub mod report;
 pub mod spot;

@@ -16,6 +16,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use infer::progress::{NoProgress, Progress, Ticker};
+
 use data::capture::{NuggetTruth, load_capture, sidecar_path};
 use data::dataset::{Dataset, SplitParams};
 use features::image::{FULL_SCALE, GrayImage};
@@ -25,29 +27,13 @@ use models::fsvm::{FsvmParams, Membership};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use thiserror::Error;
 
-/// Errors of spot-weld training and evaluation.
-#[derive(Debug, Error)]
-pub enum SpotError {
-    /// Reading the dataset failed.
-    #[error(transparent)]
-    Data(#[from] data::DataError),
-    /// The model failed.
-    #[error(transparent)]
-    Model(#[from] models::fsvm::ModelError),
-    /// Too few usable captures.
-    #[error("{dir}: {problem}")]
-    Dataset {
-        /// The directory.
-        dir: PathBuf,
-        /// What is wrong.
-        problem: String,
-    },
-}
+use crate::spot_report::SpotReport;
 
-/// Result type of this module.
-pub type Result<T> = std::result::Result<T, SpotError>;
+use crate::TrainError;
+
+/// Result type of this module (the crate's one error enum).
+pub type Result<T> = std::result::Result<T, TrainError>;
 
 /// One capture's features, or why it has none.
 #[derive(Debug, Clone)]
@@ -75,9 +61,21 @@ pub fn salt_and_pepper(img: &mut GrayImage, density: f64, rng: &mut ChaCha8Rng) 
 /// Extracts the features of every capture of a dataset directory (all splits).
 /// `noise`: salt-and-pepper density and seed applied to each image first.
 pub fn extract_dir(dir: &Path, params: &NuggetParams, noise: Option<(f64, u64)>) -> Result<Vec<SpotSample>> {
+    extract_dir_with(dir, params, noise, &NoProgress)
+}
+
+/// [`extract_dir`], reporting one step per capture.
+pub fn extract_dir_with(
+    dir: &Path,
+    params: &NuggetParams,
+    noise: Option<(f64, u64)>,
+    progress: &dyn Progress,
+) -> Result<Vec<SpotSample>> {
     let ds = Dataset::open(dir, &SplitParams::default())?;
     ds.check_labels(&data::sim::nugget::MODES)?;
     let jobs: Vec<(PathBuf, String)> = ds.samples.iter().map(|s| (s.path.clone(), s.label.clone())).collect();
+    let what = dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let tick = Ticker::new(progress, &format!("features of {what}"), jobs.len());
     let next = AtomicUsize::new(0);
     let out: Mutex<Vec<(usize, SpotSample)>> = Mutex::new(Vec::with_capacity(jobs.len()));
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(jobs.len()).max(1);
@@ -106,13 +104,14 @@ pub fn extract_dir(dir: &Path, params: &NuggetParams, noise: Option<(f64, u64)>)
                     if let Ok(mut all) = out.lock() {
                         all.push((i, SpotSample { path: path.clone(), label, features }));
                     }
+                    tick.tick();
                 }
             });
         }
     });
     let mut all = out
         .into_inner()
-        .map_err(|_| SpotError::Dataset { dir: dir.to_path_buf(), problem: "a feature thread failed".into() })?;
+        .map_err(|_| TrainError::Dataset { path: dir.to_path_buf(), problem: "a feature thread failed".into() })?;
     all.sort_by_key(|(i, _)| *i);
     Ok(all.into_iter().map(|(_, s)| s).collect())
 }
@@ -249,12 +248,25 @@ pub fn salt_pepper_curve(
     params: &FsvmParams,
     seed: u64,
 ) -> Result<Vec<NoisePoint>> {
+    salt_pepper_curve_with(train_dir, test_dir, levels, nugget, params, seed, &NoProgress)
+}
+
+/// [`salt_pepper_curve`], reporting the feature extraction of each level.
+pub fn salt_pepper_curve_with(
+    train_dir: &Path,
+    test_dir: &Path,
+    levels: &[f64],
+    nugget: &NuggetParams,
+    params: &FsvmParams,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<Vec<NoisePoint>> {
     let plain = FsvmParams { membership: Membership::None, ..*params };
     levels
         .iter()
         .map(|&level| {
-            let (xtr, ytr) = usable(&extract_dir(train_dir, nugget, Some((level, seed)))?);
-            let (xte, yte) = usable(&extract_dir(test_dir, nugget, Some((level, seed ^ 0x5EED)))?);
+            let (xtr, ytr) = usable(&extract_dir_with(train_dir, nugget, Some((level, seed)), progress)?);
+            let (xte, yte) = usable(&extract_dir_with(test_dir, nugget, Some((level, seed ^ 0x5EED)), progress)?);
             let f = train_rows(&xtr, &ytr, params)?;
             let s = train_rows(&xtr, &ytr, &plain)?;
             Ok(NoisePoint {
@@ -264,6 +276,142 @@ pub fn salt_pepper_curve(
             })
         })
         .collect()
+}
+
+/// Label-noise levels of the evaluation (share of training labels replaced).
+pub const LABEL_NOISE: [f64; 4] = [0.0, 0.05, 0.1, 0.2];
+/// Salt-and-pepper densities of the evaluation (share of pixels).
+pub const SALT_PEPPER: [f64; 4] = [0.0, 0.01, 0.02, 0.05];
+
+/// What [`train_dir`] did.
+#[derive(Debug)]
+pub struct TrainedSpot {
+    /// The trained ensemble (also written to the model file).
+    pub model: SpotEnsemble,
+    /// Captures trained on.
+    pub samples: usize,
+    /// Captures left out (no features), with the reason.
+    pub skipped: Vec<(PathBuf, String)>,
+    /// Seconds in all (features, SMO, writing).
+    pub seconds: f64,
+    /// Seconds of the SMO training alone.
+    pub smo_seconds: f64,
+}
+
+/// Trains the ensemble on a directory of nugget captures (`train spot`)
+/// and writes the model file atomically. No usable capture is an error.
+pub fn train_dir(data: &Path, out: &Path, progress: &dyn Progress) -> Result<TrainedSpot> {
+    let t = std::time::Instant::now();
+    let samples = extract_dir_with(data, &NuggetParams::default(), None, progress)?;
+    let skipped: Vec<_> =
+        samples.iter().filter_map(|s| s.features.as_ref().err().map(|e| (s.path.clone(), e.clone()))).collect();
+    let (x, y) = usable(&samples);
+    if x.is_empty() {
+        return Err(TrainError::Dataset {
+            path: data.to_path_buf(),
+            problem: "no capture gave features; expected nugget captures".into(),
+        });
+    }
+    let t_train = std::time::Instant::now();
+    let model = train_rows(&x, &y, &default_params())?;
+    let smo_seconds = t_train.elapsed().as_secs_f64();
+    let text = model.to_json()?;
+    data::write_atomic(out, text.as_bytes()).map_err(|source| TrainError::Write {
+        what: "model",
+        path: out.to_path_buf(),
+        source,
+    })?;
+    Ok(TrainedSpot { model, samples: x.len(), skipped, seconds: t.elapsed().as_secs_f64(), smo_seconds })
+}
+
+impl TrainedSpot {
+    /// The lines `train spot` prints: one per skipped capture, then the summary.
+    pub fn summary(&self, out: &Path) -> String {
+        let mut s = String::new();
+        for (p, e) in &self.skipped {
+            s.push_str(&format!("skipped {}: {e}\n", p.display()));
+        }
+        s.push_str(&format!(
+            "trained on {} captures ({} skipped) in {:.2} s (SMO {:.2} s); model {} (data hash {})\n",
+            self.samples,
+            self.skipped.len(),
+            self.seconds,
+            self.smo_seconds,
+            out.display(),
+            self.model.data_hash
+        ));
+        s
+    }
+}
+
+/// Evaluates a model on a labelled directory (`evaluate spot`); with a
+/// training directory, also the plain SVM trained on it and the noise
+/// curves ([`LABEL_NOISE`], [`SALT_PEPPER`], seeded by `seed`). Writes the
+/// HTML report to `report` when asked.
+pub fn evaluate_spot(
+    model: &Path,
+    data: &Path,
+    train_dir: Option<&Path>,
+    report: Option<&Path>,
+    seed: u64,
+    progress: &dyn Progress,
+) -> Result<SpotReport> {
+    let m = infer::spot::load_model(model)?;
+    let nugget = NuggetParams::default();
+    let samples = extract_dir_with(data, &nugget, None, progress)?;
+    let failed = samples.iter().filter(|s| s.features.is_err()).count();
+    let (x, y) = usable(&samples);
+    let confusion = Confusion::of(&m, &x, &y)?;
+    let mut r = SpotReport {
+        data: data.display().to_string(),
+        model: model.display().to_string(),
+        captures: (samples.len(), failed),
+        confusion,
+        plain: None,
+        label_noise: Vec::new(),
+        salt_pepper: Vec::new(),
+    };
+    if let Some(td) = train_dir {
+        let (xt, yt) = usable(&extract_dir_with(td, &nugget, None, progress)?);
+        let params = m.params;
+        let plain = FsvmParams { membership: Membership::None, ..params };
+        r.plain = Some(Confusion::of(&train_rows(&xt, &yt, &plain)?, &x, &y)?);
+        r.label_noise = label_noise_curve((&xt, &yt), (&x, &y), &LABEL_NOISE, &params, seed)?;
+        r.salt_pepper = salt_pepper_curve_with(td, data, &SALT_PEPPER, &nugget, &params, seed, progress)?;
+    }
+    if let Some(p) = report {
+        data::write_atomic(p, r.html().as_bytes()).map_err(|source| TrainError::Write {
+            what: "report",
+            path: p.to_path_buf(),
+            source,
+        })?;
+    }
+    Ok(r)
+}
+
+/// The summary lines of a spot-weld evaluation (`evaluate spot`'s table).
+pub fn summary(r: &SpotReport) -> String {
+    let mut s = format!(
+        "spot welds in {}: {} captures, {} without features, accuracy {:.2} %\n",
+        r.data,
+        r.captures.0,
+        r.captures.1,
+        100.0 * r.confusion.accuracy()
+    );
+    if let Some(p) = &r.plain {
+        s.push_str(&format!("  plain SVM on the same data: {:.2} %\n", 100.0 * p.accuracy()));
+    }
+    for (name, pts) in [("label noise", &r.label_noise), ("salt-and-pepper", &r.salt_pepper)] {
+        for p in pts.iter() {
+            s.push_str(&format!(
+                "  {name} {:>4.0} %: FSVM {:.2} %, plain SVM {:.2} %\n",
+                100.0 * p.level,
+                100.0 * p.fsvm,
+                100.0 * p.svm
+            ));
+        }
+    }
+    s
 }
 
 #[cfg(test)]

@@ -15,6 +15,7 @@ use serde::Serialize;
 
 use super::metrics::{Agreement, ErrorStats};
 use crate::measure::{StripeStation, StripeTask, measure_profile};
+use crate::progress::{NoProgress, Progress, Ticker};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -161,6 +162,11 @@ fn stats(name: &str, pairs: &[(f64, f64)]) -> Option<(String, ErrorStats)> {
 
 /// Measures and evaluates a directory with truth.
 pub fn evaluate_dir(dir: &Path, method: EvalMethod) -> Result<Report> {
+    evaluate_dir_with(dir, method, &NoProgress)
+}
+
+/// [`evaluate_dir`], reporting one step per capture or profile measured.
+pub fn evaluate_dir_with(dir: &Path, method: EvalMethod, progress: &dyn Progress) -> Result<Report> {
     let all = files(dir)?;
     let images: Vec<&PathBuf> = all.iter().filter(|p| is_image_path(p)).collect();
     let profiles: Vec<&PathBuf> = all
@@ -171,11 +177,12 @@ pub fn evaluate_dir(dir: &Path, method: EvalMethod) -> Result<Report> {
         })
         .collect();
     let mut sections = Vec::new();
+    let tick = Ticker::new(progress, "evaluate", images.len() + profiles.len());
     // The kind of the stripe captures, from the first sidecar.
     let kind = images.iter().find_map(|p| load_sidecar(p).ok().flatten().map(|s| s.kind));
     match kind {
-        Some(Kind::Bead) => sections.push(eval_beads(&images, method)),
-        Some(Kind::ButtJoint) => sections.push(eval_joints(&images)),
+        Some(Kind::Bead) => sections.push(eval_beads(&images, method, &tick)),
+        Some(Kind::ButtJoint) => sections.push(eval_joints(&images, &tick)),
         Some(other) => {
             return Err(InferError::Evaluate(format!(
                 "{}: captures of kind `{other}` are evaluated by another command (evaluate {other})",
@@ -188,7 +195,7 @@ pub fn evaluate_dir(dir: &Path, method: EvalMethod) -> Result<Report> {
         None => {}
     }
     if !profiles.is_empty() {
-        sections.push(eval_profiles(&profiles, method));
+        sections.push(eval_profiles(&profiles, method, &tick));
     }
     if sections.is_empty() {
         return Err(InferError::Evaluate(format!("{}: no captures or profiles with truth", dir.display())));
@@ -196,7 +203,7 @@ pub fn evaluate_dir(dir: &Path, method: EvalMethod) -> Result<Report> {
     Ok(Report { dir: dir.to_path_buf(), sections })
 }
 
-fn eval_beads(images: &[&PathBuf], method: EvalMethod) -> Section {
+fn eval_beads(images: &[&PathBuf], method: EvalMethod, tick: &Ticker) -> Section {
     let (m, name) = match method {
         EvalMethod::Robust => (BeadMethod::Robust, "robust"),
         EvalMethod::Paper => (BeadMethod::Derivative, "derivative (paper)"),
@@ -214,13 +221,14 @@ fn eval_beads(images: &[&PathBuf], method: EvalMethod) -> Section {
             v.push((m.verdict, verdict(t.width_mm, t.height_mm, &limits).0));
         }
         records.push(r);
+        tick.tick();
     }
     let q = [stats("width_mm", &w), stats("height_mm", &h)].into_iter().flatten().collect();
     let labels = Some(("verdict agreement".into(), Agreement::from_pairs(&v)));
     section("bead", name, &records, |r| r.elapsed_us(), q, labels)
 }
 
-fn eval_joints(images: &[&PathBuf]) -> Section {
+fn eval_joints(images: &[&PathBuf], tick: &Ticker) -> Section {
     let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
     let (mut m, mut g, mut l) = (Vec::new(), Vec::new(), Vec::new());
     let mut records = Vec::with_capacity(images.len());
@@ -232,13 +240,14 @@ fn eval_joints(images: &[&PathBuf]) -> Section {
             l.push((j.label.as_str().to_string(), t.label.clone()));
         }
         records.push(r);
+        tick.tick();
     }
     let q = [stats("misalignment_mm", &m), stats("gap_mm", &g)].into_iter().flatten().collect();
     let labels = Some(("label accuracy".into(), Agreement::from_pairs(&l)));
     section("butt-joint", "geometric", &records, |r| r.elapsed_us(), q, labels)
 }
 
-fn eval_profiles(profiles: &[&PathBuf], method: EvalMethod) -> Section {
+fn eval_profiles(profiles: &[&PathBuf], method: EvalMethod, tick: &Ticker) -> Section {
     let (m, name) = match method {
         EvalMethod::Robust => (ProfileMethod::Robust, "robust"),
         EvalMethod::Paper => (ProfileMethod::Paper, "least squares (paper)"),
@@ -253,6 +262,7 @@ fn eval_profiles(profiles: &[&PathBuf], method: EvalMethod) -> Section {
             h.push((m.height_mm, t.height_mm));
         }
         records.push(r);
+        tick.tick();
     }
     let q = [stats("width_mm", &w), stats("height_mm", &h)].into_iter().flatten().collect();
     section("profile", name, &records, |r| r.elapsed_us, q, None)

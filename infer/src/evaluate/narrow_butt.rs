@@ -7,7 +7,7 @@ use std::path::Path;
 use data::capture::{decode_image, load_truth};
 use data::truth::NarrowButtTruth;
 use features::camera::Vec3;
-use features::narrow_butt::{Groove, GrooveTracker};
+use features::narrow_butt::{CrossLaserParams, Groove, GrooveMethod, GrooveParams, GrooveTracker};
 use serde::Serialize;
 
 use crate::Result;
@@ -48,6 +48,20 @@ fn angle_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
 
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
+}
+
+/// The options of a stream run by one of the two chains: weldsight's
+/// robust one (`robust`: dark threshold, span rule, sub-pixel groove edges,
+/// robust plane refit) or the paper's (Canny, closing, minimum APR, region
+/// centre, single plane fit), with the calibration from the sidecars.
+pub fn stream_options(robust: bool) -> StreamOptions {
+    let method = if robust { GrooveMethod::Robust } else { GrooveMethod::Paper };
+    StreamOptions {
+        groove: GrooveParams { method, ..GrooveParams::default() },
+        laser: CrossLaserParams { robust, ..CrossLaserParams::default() },
+        calib: None,
+        stage: None,
+    }
 }
 
 /// Tracks a stream and compares its records with the truth of its sidecars.

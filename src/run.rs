@@ -1,0 +1,437 @@
+//! Dispatch: each command maps its arguments to a library call and prints
+//! the result (JSON Lines or a table on stdout; errors of a table, progress
+//! and notes on stderr). The one input helper, [`expand_inputs`], turns
+//! files and directories into captures.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use data::capture::collect_captures;
+use data::sim::{Scene, SimRequest, simulate};
+use features::bead::{AcceptanceLimits, BeadMethod, BeadParams};
+use features::butt_joint::JointParams;
+use features::multipass::{MultipassMethod, MultipassParams};
+use features::profile::{ProfileMethod, ProfileParams};
+use infer::align::{ALIGN_COLUMNS, AlignSession, find_ort_library};
+use infer::evaluate::align::{AlignEvalJob, AlignSummary, evaluate_align};
+use infer::evaluate::measure::{EvalMethod, evaluate_dir_with};
+use infer::measure::{PROFILE_COLUMNS, StripeStation, StripeTask, measure_profile};
+use infer::narrow_butt::StreamOptions;
+use infer::record::{Format, Record, write_json_line, write_records};
+use serde::Serialize;
+#[cfg(not(feature = "training"))]
+use serde_json::Value;
+
+use crate::bar::Bar;
+use crate::cli::*;
+
+/// Exit status when some capture failed.
+pub const EXIT_FAILED: u8 = 1;
+/// Exit status for bad usage.
+pub const EXIT_USAGE: u8 = 2;
+
+/// A command line whose values are unusable (exit status 2, like clap's own errors).
+#[derive(Debug)]
+pub struct UsageError(pub String);
+
+impl std::fmt::Display for UsageError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for UsageError {}
+
+fn usage(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::Error::new(UsageError(e.to_string()))
+}
+
+fn exit(failed: bool) -> ExitCode {
+    if failed { ExitCode::from(EXIT_FAILED) } else { ExitCode::SUCCESS }
+}
+
+impl From<OutputFormat> for Format {
+    fn from(f: OutputFormat) -> Self {
+        match f {
+            OutputFormat::Table => Format::Table,
+            OutputFormat::Json => Format::Json,
+        }
+    }
+}
+
+/// Prints a summary: one JSON object, or its table text.
+fn summary<T: Serialize>(format: OutputFormat, value: &T, table: impl FnOnce() -> String) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    match format {
+        OutputFormat::Json => writeln!(out, "{}", serde_json::to_string(value)?)?,
+        OutputFormat::Table => write!(out, "{}", table())?,
+    }
+    Ok(())
+}
+
+/// Runs a parsed command line and returns the exit status.
+pub fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Simulate(a) => simulate_cmd(&a),
+        Command::Measure(MeasureCommand::Bead { stripe, method, limits }) => {
+            let method = if method == StripeMethod::Robust { BeadMethod::Robust } else { BeadMethod::Derivative };
+            let l = AcceptanceLimits {
+                height_mm: [limits.min_height, limits.max_height],
+                width_mm: [limits.min_width, limits.max_width],
+            };
+            l.validate().map_err(usage)?;
+            measure_stripes(StripeTask::Bead(BeadParams { method, ..BeadParams::default() }, l), &stripe)
+        }
+        Command::Measure(MeasureCommand::ButtJoint { stripe, threshold }) => {
+            let params = JointParams { threshold_mm: threshold, ..JointParams::default() };
+            params.validate().map_err(usage)?;
+            measure_stripes(StripeTask::Joint(params), &stripe)
+        }
+        Command::Measure(MeasureCommand::Profile { format, method, ds, files }) => {
+            let method = if method == Method::Robust { ProfileMethod::Robust } else { ProfileMethod::Paper };
+            let params = ProfileParams { method, ds_mm: ds, ..ProfileParams::default() };
+            params.validate().map_err(usage)?;
+            let bar = Bar::stage("measure", files.len());
+            let records: Vec<Record<_>> = files
+                .iter()
+                .map(|f| {
+                    bar.inc();
+                    measure_profile(f, &params)
+                })
+                .collect();
+            drop(bar);
+            print_records(&records, format.into(), PROFILE_COLUMNS)
+        }
+        Command::Evaluate(EvaluateCommand::Measure { dir, method, format }) => {
+            let m = if method == StripeMethod::Robust { EvalMethod::Robust } else { EvalMethod::Paper };
+            let report = evaluate_dir_with(&dir, m, &Bar::new())?;
+            summary(format, &report, || report.table())?;
+            Ok(exit(report.failed() > 0))
+        }
+        Command::Evaluate(EvaluateCommand::NarrowButt(a)) => {
+            let bar = Bar::new();
+            let (_, acc) = bar.spin("evaluate", || {
+                infer::evaluate::narrow_butt::stream_accuracy(&a.stream.frames_dir, &stream_options(&a))
+            })?;
+            drop(bar);
+            summary(a.stream.format, &acc, || acc.table())?;
+            Ok(exit(acc.failed > 0))
+        }
+        Command::Track(TrackCommand::NarrowButt(a)) => {
+            let records = Bar::new()
+                .spin("track", || infer::narrow_butt::track_stream(&a.stream.frames_dir, &stream_options(&a)))?;
+            print_records(&records, a.stream.format.into(), infer::narrow_butt::COLUMNS)
+        }
+        Command::Track(TrackCommand::Multipass(a)) => {
+            print_records(&track_multipass(&a)?, a.format.into(), infer::multipass::COLUMNS)
+        }
+        Command::Evaluate(EvaluateCommand::Multipass(a)) => {
+            let score = infer::evaluate::multipass::BorderScore::of(&track_multipass(&a)?)?;
+            summary(a.format, &score, || format!("multipass in {}: {}\n", a.frames_dir.display(), score.line()))?;
+            Ok(exit(score.failed > 0))
+        }
+        Command::Evaluate(EvaluateCommand::Spot { model, data, train, report, seed, format }) => {
+            let (r, text, failed) = evaluate_spot(&model, &data, train.as_deref(), report.as_deref(), seed)?;
+            summary(format, &r, || text)?;
+            Ok(exit(failed))
+        }
+        Command::Evaluate(EvaluateCommand::Align { ort, data, report, metrics, format }) => {
+            let mut session = open_session(&ort)?;
+            let job = AlignEvalJob { model: ort.model.clone(), data, calib: ort.calib.clone(), report, metrics };
+            let items = evaluate_align(&mut session, &job, &Bar::new())?;
+            let s = AlignSummary::of(&items);
+            summary(format, &s, || format!("{}\nreport written to {}\n", s.line(), job.report.display()))?;
+            Ok(exit(items.iter().any(|i| i.p_misaligned.is_none())))
+        }
+        #[cfg(feature = "training")]
+        Command::Train(TrainCommand::Align(a)) => {
+            let p = train::align::AlignTrainParams {
+                epochs: a.epochs,
+                batch: a.batch,
+                lr: a.lr,
+                seed: a.seed,
+                patience: a.patience,
+                calib: a.calib.clone(),
+                source: match a.stripe {
+                    Method::Robust => features::align_input::StripeSource::Robust,
+                    Method::Paper => features::align_input::StripeSource::Paper,
+                },
+                ..Default::default()
+            };
+            p.validate().map_err(usage)?;
+            let s = train::align::train_align_with(&a.data, &a.out, &p, &Bar::new())
+                .with_context(|| format!("training on {}", a.data.display()))?;
+            write!(std::io::stdout().lock(), "{}", train::demo::train_lines(&s, &a.out))?;
+            Ok(exit(!s.skipped.is_empty()))
+        }
+        #[cfg(feature = "training")]
+        Command::Train(TrainCommand::Spot { data, out }) => {
+            let t = train::spot::train_dir(&data, &out, &Bar::new())?;
+            write!(std::io::stdout().lock(), "{}", t.summary(&out))?;
+            Ok(ExitCode::SUCCESS)
+        }
+        #[cfg(feature = "training")]
+        Command::Export(ExportCommand::Align { model_dir, out }) => {
+            train::align::export_onnx_file(&model_dir, &out)?;
+            println!("exported {} to {}", model_dir.display(), out.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Infer(InferCommand::Align { ort, batch, format, inputs }) => {
+            if batch == 0 {
+                return Err(usage("--batch must be at least 1"));
+            }
+            let mut session = open_session(&ort)?;
+            let (mut paths, mut records) = (Vec::new(), Vec::new());
+            for item in expand_inputs(&inputs) {
+                match item {
+                    Ok(p) => paths.push(p),
+                    Err(r) => records.push(r),
+                }
+            }
+            let bar = Bar::new();
+            records.extend(infer::align::classify_with(&mut session, &paths, ort.calib.as_deref(), batch, &bar)?);
+            drop(bar);
+            print_records(&records, format.into(), ALIGN_COLUMNS)
+        }
+        Command::Infer(InferCommand::Vessel { ort, format, inputs }) => {
+            let mut session = open_session(&ort)?;
+            let mut records = Vec::new();
+            for input in &inputs {
+                match infer::vessel::vessel_frames(input) {
+                    Ok(vessels) => {
+                        let bar = Bar::stage("vessels", vessels.len());
+                        for (id, frames) in vessels {
+                            records.push(infer::vessel::inspect_vessel(
+                                &mut session,
+                                &id,
+                                &frames,
+                                ort.calib.as_deref(),
+                            )?);
+                            bar.inc();
+                        }
+                    }
+                    Err(e) => records.push(Record::failed(input.display().to_string(), e)),
+                }
+            }
+            print_records(&records, format.into(), infer::vessel::VESSEL_COLUMNS)
+        }
+        Command::Infer(InferCommand::Spot { model, format, inputs }) => {
+            let m = infer::spot::load_model(&model)?;
+            let mut station = infer::spot::SpotStation::new(m, features::nugget::NuggetParams::default())?;
+            emit(expand_inputs(&inputs), format.into(), infer::spot::SPOT_COLUMNS, |p| station.classify(p))
+        }
+        Command::Calibrate(CalibrateCommand::Camera(a)) => {
+            let flags = features::calib::CalibFlags {
+                fix_focal_length: false,
+                fix_principal_point: a.fix_principal_point,
+                fix_k1: a.fix_k1,
+                fix_k2: a.fix_k2,
+                fix_k3: a.fix_k3,
+                zero_tangent_dist: a.zero_tangent_dist,
+            };
+            let job = infer::calibrate::CameraJob {
+                dir: a.dir.clone(),
+                target: a.target.clone(),
+                out: a.out.clone(),
+                flags,
+                outlier_k: if a.outlier_k > 0.0 { a.outlier_k } else { f64::INFINITY },
+                truth: a.truth.clone(),
+            };
+            let r = Bar::new().spin("calibrate", || infer::calibrate::calibrate_dir(&job))?;
+            summary(a.format, &r.json(), || r.table())?;
+            Ok(ExitCode::SUCCESS)
+        }
+        #[cfg(feature = "training")]
+        Command::Demo(a) => demo(&a),
+    }
+}
+
+fn simulate_cmd(a: &SimulateArgs) -> Result<ExitCode> {
+    let bar = Bar::new();
+    let scene = match a.kind {
+        SimKind::Target => {
+            if a.count == 0 {
+                return Err(usage("--count must be at least 1"));
+            }
+            let req = data::sim::target::TargetRequest {
+                count: a.count,
+                seed: a.seed,
+                shift: a.shift,
+                laser: a.laser,
+                hand_eye: a.hand_eye,
+                out: a.out.clone(),
+            };
+            let frames = if a.laser { 2 * a.count } else { a.count };
+            let sum = bar.watch_dir("simulate", &a.out, frames, || data::sim::target::simulate_targets(&req))?;
+            drop(bar);
+            println!(
+                "wrote {} target poses ({} frames) to {}; the truth is in {}",
+                sum.ambient.len(),
+                sum.ambient.len() + sum.laser.len(),
+                a.out.display(),
+                a.out.join(data::sim::target::TRUTH_FILE).display()
+            );
+            return Ok(ExitCode::SUCCESS);
+        }
+        SimKind::ButtJoint => Scene::ButtJoint,
+        SimKind::Bead => Scene::Bead,
+        SimKind::Profile => Scene::Profile,
+        SimKind::NarrowButt => Scene::NarrowButt,
+        SimKind::Multipass => Scene::Multipass,
+        SimKind::Nugget => Scene::Nugget(match a.camera {
+            NuggetCameraArg::Paper => data::sim::nugget::NuggetCamera::Paper,
+            NuggetCameraArg::Vga => data::sim::nugget::NuggetCamera::Vga,
+        }),
+    };
+    let count = match a.frames {
+        Some(frames) => frames,
+        None if scene == Scene::Multipass => 30,
+        None => a.count,
+    };
+    if count == 0 {
+        return Err(usage("--count (or --frames) must be at least 1"));
+    }
+    // Old captures beside new ones would not be in the new manifest.
+    if let Ok(mut entries) = std::fs::read_dir(&a.out)
+        && entries.next().is_some()
+    {
+        return Err(usage(format!(
+            "{} is not empty; simulate into a new or empty directory, so that its manifest lists every capture in it",
+            a.out.display()
+        )));
+    }
+    let req = SimRequest { scene, count, seed: a.seed, shift: a.shift, out: a.out.clone(), without: a.without };
+    let sum = bar.watch_dir("simulate", &a.out, count, || simulate(&req))?;
+    drop(bar);
+    println!("wrote {} captures to {}", sum.captures.len(), a.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn stream_options(a: &NarrowButtArgs) -> StreamOptions {
+    StreamOptions {
+        calib: a.stream.calib.clone(),
+        stage: a.stage.clone(),
+        ..infer::evaluate::narrow_butt::stream_options(a.stream.method == Method::Robust)
+    }
+}
+
+fn track_multipass(a: &StreamArgs) -> Result<Vec<Record<infer::multipass::MultipassResult>>> {
+    let method = if a.method == Method::Robust { MultipassMethod::Robust } else { MultipassMethod::Paper };
+    let params = MultipassParams { method, ..Default::default() };
+    Ok(Bar::new().spin("track", || infer::multipass::track_dir(&a.frames_dir, a.calib.as_deref(), params))?)
+}
+
+fn open_session(a: &OrtArgs) -> Result<AlignSession> {
+    let lib = find_ort_library(a.ort_lib.as_deref())?;
+    Ok(AlignSession::open(&a.model, &lib, 1)?)
+}
+
+/// `evaluate spot`: the report, its summary lines, and whether a capture failed.
+#[cfg(feature = "training")]
+fn evaluate_spot(
+    model: &Path,
+    data: &Path,
+    train: Option<&Path>,
+    report: Option<&Path>,
+    seed: u64,
+) -> Result<(train::spot_report::SpotReport, String, bool)> {
+    let r = train::spot::evaluate_spot(model, data, train, report, seed, &Bar::new())?;
+    let (s, failed) = (train::spot::summary(&r), r.captures.1 > 0);
+    Ok((r, s, failed))
+}
+
+/// `evaluate spot` without the training stack: refused (its features and
+/// comparisons live in `train`).
+#[cfg(not(feature = "training"))]
+fn evaluate_spot(_: &Path, _: &Path, _: Option<&Path>, _: Option<&Path>, _: u64) -> Result<(Value, String, bool)> {
+    Err(usage("evaluate spot needs weldsight built with the `training` feature (cargo build --features training)"))
+}
+
+fn measure_stripes(task: StripeTask, a: &StripeArgs) -> Result<ExitCode> {
+    let columns = task.columns();
+    let mut station = StripeStation::new(task, a.calib.as_deref());
+    // A bad --calib is one error, not one per capture.
+    station.check_calibration()?;
+    emit(expand_inputs(&a.inputs), a.format.into(), columns, |p| station.measure(p))
+}
+
+/// Files and directories to captures: a directory expands to its images; a
+/// path that cannot be read becomes an error line like any bad capture.
+fn expand_inputs<T>(inputs: &[PathBuf]) -> Vec<std::result::Result<PathBuf, Record<T>>> {
+    let mut items = Vec::new();
+    for input in inputs {
+        if input.is_dir() {
+            match collect_captures(std::slice::from_ref(input)) {
+                Ok(paths) => items.extend(paths.into_iter().map(Ok)),
+                Err(e) => items.push(Err(Record::failed(input.display().to_string(), e))),
+            }
+        } else {
+            items.push(Ok(input.clone()));
+        }
+    }
+    items
+}
+
+/// Runs `one` on each capture and prints the records: JSON Lines as they
+/// come (a station reads them live), a table at the end; errors of the
+/// table go to standard error. Exit 1 when any capture failed.
+fn emit<T: Serialize>(
+    items: Vec<std::result::Result<PathBuf, Record<T>>>,
+    format: Format,
+    columns: &[&str],
+    mut one: impl FnMut(&Path) -> Record<T>,
+) -> Result<ExitCode> {
+    let mut out = std::io::stdout().lock();
+    let mut failed = false;
+    let mut table = Vec::new();
+    let bar = Bar::stage("measure", items.len());
+    for item in items {
+        let r = match item {
+            Ok(p) => one(&p),
+            Err(r) => r,
+        };
+        bar.inc();
+        failed |= !r.is_ok();
+        if format == Format::Json {
+            write_json_line(&mut out, &r)?;
+        } else {
+            table.push(r);
+        }
+    }
+    drop(bar);
+    if format == Format::Table {
+        write_records(&mut out, &mut std::io::stderr().lock(), &table, format, columns)?;
+    }
+    Ok(exit(failed))
+}
+
+fn print_records<T: Serialize>(records: &[Record<T>], format: Format, columns: &[&str]) -> Result<ExitCode> {
+    let mut out = std::io::stdout().lock();
+    write_records(&mut out, &mut std::io::stderr().lock(), records, format, columns)?;
+    Ok(exit(!records.iter().all(Record::is_ok)))
+}
+
+#[cfg(feature = "training")]
+fn demo(a: &DemoArgs) -> Result<ExitCode> {
+    let plan = match (a.full, a.count) {
+        (_, Some(0)) => return Err(usage("--count must be at least 1")),
+        (false, c) => train::demo::DemoPlan::quick(c.unwrap_or(train::demo::QUICK_COUNT)),
+        (true, c) => train::demo::DemoPlan::full(c.unwrap_or(train::demo::FULL_COUNT)),
+    };
+    let lib = infer::ort_install::ensure_ort_library(&mut std::io::stdout().lock())?;
+    let bar = Bar::new();
+    let mut out = std::io::stdout().lock();
+    let o = train::demo::run_demo(&a.out, &plan, a.seed, &lib, &mut out, &bar)?;
+    drop(bar);
+    writeln!(out, "\nReports (open them in a browser):")?;
+    for (what, path) in &o.reports {
+        writeln!(out, "  {what}: {}", path.display())?;
+    }
+    if let Some(c) = &o.calibration {
+        writeln!(out, "Camera calibration: {}", c.display())?;
+    }
+    writeln!(out, "Every set, model and report is under {}", a.out.display())?;
+    Ok(ExitCode::SUCCESS)
+}
