@@ -205,25 +205,32 @@ impl Fnv1a {
     }
 }
 
+/// A complete metadata record for an input of `rows × cols`, for the unit
+/// tests of this crate.
+#[cfg(test)]
+pub(crate) fn test_meta(rows: usize, cols: usize) -> AlignMeta {
+    AlignMeta {
+        rows,
+        cols,
+        row_pitch_mm: 0.125,
+        col_pitch_mm: 1.5,
+        line_sigma_rows: 1.0,
+        stripe_source: "robust".into(),
+        input_mean: 0.05,
+        input_std: 0.2,
+        classes: CLASS_NAMES.iter().map(|s| s.to_string()).collect(),
+        threshold_mm: 1.0,
+        weldsight_version: "0.1.0".into(),
+        data_hash: "0123456789abcdef".into(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn meta() -> AlignMeta {
-        AlignMeta {
-            rows: 32,
-            cols: 16,
-            row_pitch_mm: 0.125,
-            col_pitch_mm: 1.5,
-            line_sigma_rows: 1.0,
-            stripe_source: "robust".into(),
-            input_mean: 0.05,
-            input_std: 0.2,
-            classes: CLASS_NAMES.iter().map(|s| s.to_string()).collect(),
-            threshold_mm: 1.0,
-            weldsight_version: "0.1.0".into(),
-            data_hash: "0123456789abcdef".into(),
-        }
+        test_meta(32, 16)
     }
 
     /// The entries of an exported file: the metadata and a checksum.

@@ -76,6 +76,21 @@ pub(crate) struct Solution {
     pub(crate) iterations: usize,
 }
 
+/// LIBSVM's box clip of a pair with equal labels, whose sum `a + b = sum`
+/// the step keeps: `a` above its bound `c_a` is set to it (and `b` to the
+/// rest); otherwise a negative `b` is set to 0 (and `a` to the sum).
+fn clip_equal_labels(a: &mut f64, b: &mut f64, sum: f64, c_a: f64) {
+    if sum > c_a {
+        if *a > c_a {
+            *a = c_a;
+            *b = sum - c_a;
+        }
+    } else if *b < 0.0 {
+        *b = 0.0;
+        *a = sum;
+    }
+}
+
 /// Solves `min ½ αᵀQα − eᵀα`, `yᵀα = 0`, `0 ≤ α_i ≤ c_i`, `Q_ij = y_i y_j K_ij`.
 /// `y` holds ±1. Returns `None` when the iteration limit is reached.
 pub(crate) fn solve(cache: &mut KernelCache<'_>, y: &[f64], c: &[f64], eps: f64, max_iter: usize) -> Option<Solution> {
@@ -171,24 +186,8 @@ pub(crate) fn solve(cache: &mut KernelCache<'_>, y: &[f64], c: &[f64], eps: f64,
             let sum = ai + aj;
             ai -= delta;
             aj += delta;
-            if sum > ci {
-                if ai > ci {
-                    ai = ci;
-                    aj = sum - ci;
-                }
-            } else if aj < 0.0 {
-                aj = 0.0;
-                ai = sum;
-            }
-            if sum > cj {
-                if aj > cj {
-                    aj = cj;
-                    ai = sum - cj;
-                }
-            } else if ai < 0.0 {
-                ai = 0.0;
-                aj = sum;
-            }
+            clip_equal_labels(&mut ai, &mut aj, sum, ci);
+            clip_equal_labels(&mut aj, &mut ai, sum, cj);
         }
         alpha[i] = ai;
         alpha[j] = aj;
