@@ -1,12 +1,15 @@
 //! Calibration files (FORMATS.md §1): TOML or JSON with the same schema,
 //! chosen by extension, validated on load (plane normals normalised) so that a
 //! calibration that cannot be used is rejected with the field at fault.
+//! OpenCV `FileStorage` files (`.yml`, `.yaml`, `.xml`, and a `.json` with a
+//! `camera_matrix`) are read and written through [`crate::opencv`].
 
 use std::path::Path;
 
 use features::camera::Calibration;
 
 use crate::error::write_file;
+use crate::opencv::{OpenCvSyntax, is_opencv_json, parse_opencv, to_opencv};
 use crate::{DataError, Result};
 
 /// How a calibration file is encoded, from its extension.
@@ -14,6 +17,7 @@ use crate::{DataError, Result};
 enum Syntax {
     Toml,
     Json,
+    OpenCv(OpenCvSyntax),
 }
 
 fn syntax_of(path: &Path) -> Result<Syntax> {
@@ -21,22 +25,38 @@ fn syntax_of(path: &Path) -> Result<Syntax> {
     match ext.to_ascii_lowercase().as_str() {
         "toml" => Ok(Syntax::Toml),
         "json" => Ok(Syntax::Json),
-        _ => Err(DataError::parse(path, format!("unknown calibration extension `{ext}`; expected `.toml` or `.json`"))),
+        other => OpenCvSyntax::from_extension(other).map(Syntax::OpenCv).ok_or_else(|| {
+            DataError::parse(
+                path,
+                format!(
+                    "unknown calibration extension `{ext}`; expected `.toml` or `.json` (weldsight), or OpenCV's \
+                     `.yml`, `.yaml`, `.xml`"
+                ),
+            )
+        }),
     }
 }
 
 /// Reads, parses and validates a calibration file; `.toml` or `.json` by
-/// extension (case-insensitive).
+/// extension (case-insensitive), or an OpenCV file (`.yml`, `.yaml`, `.xml`,
+/// or `.json` with a `camera_matrix`).
 pub fn load_calibration(path: &Path) -> Result<Calibration> {
     let syntax = syntax_of(path)?;
     let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    parse_calibration(&text, syntax == Syntax::Json, path)
+    match syntax {
+        Syntax::OpenCv(s) => parse_opencv(&text, s, path),
+        Syntax::Json => parse_calibration(&text, true, path),
+        Syntax::Toml => parse_calibration(&text, false, path),
+    }
 }
 
 /// Parses and validates calibration text; `origin` names the file in errors.
 /// Unknown keys are ignored; TOML's `nan`/`inf` parse and are then rejected by
 /// validation with the field's name.
 pub fn parse_calibration(text: &str, json: bool, origin: &Path) -> Result<Calibration> {
+    if json && is_opencv_json(text) {
+        return parse_opencv(text, OpenCvSyntax::Json, origin);
+    }
     let mut cal: Calibration = if json {
         serde_json::from_str(text).map_err(|e| DataError::parse(origin, e.to_string()))?
     } else {
@@ -89,8 +109,9 @@ fn toml_field(text: &str, line: usize, column: usize) -> Option<String> {
     })
 }
 
-/// Writes a calibration, TOML or JSON by extension, creating missing parent
-/// directories. TOML puts the top-level keys (`mm_per_px`) before the tables.
+/// Writes a calibration, TOML or JSON by extension (or an OpenCV file for
+/// `.yml`, `.yaml`, `.xml`, refused when it would drop laser planes or a
+/// hand-eye transform), creating missing parent directories. TOML puts the top-level keys (`mm_per_px`) before the tables.
 pub fn save_calibration(cal: &Calibration, path: &Path) -> Result<()> {
     let text = match syntax_of(path)? {
         Syntax::Toml => toml::to_string(cal).map_err(|e| DataError::parse(path, e.to_string()))?,
@@ -98,6 +119,16 @@ pub fn save_calibration(cal: &Calibration, path: &Path) -> Result<()> {
             let mut s = serde_json::to_string_pretty(cal).map_err(|e| DataError::parse(path, e.to_string()))?;
             s.push('\n');
             s
+        }
+        Syntax::OpenCv(syntax) => {
+            if !cal.laser_planes.is_empty() || cal.tool_from_camera.is_some() || cal.mm_per_px.is_some() {
+                return Err(DataError::parse(
+                    path,
+                    "an OpenCV file holds the camera only; this calibration has laser planes, a hand-eye \
+                     transform or `mm_per_px`, which would be lost: write it as `.toml` or `.json`",
+                ));
+            }
+            to_opencv(cal, syntax)
         }
     };
     write_file(path, text.as_bytes())
@@ -247,13 +278,42 @@ translation_mm = [0.0, 0.0, 0.0]
     #[test]
     fn calib_rejects_unknown_extension_and_missing_file() -> TestResult {
         let dir = temp_dir("ext")?;
+        let ini = dir.join("cal.ini");
+        std::fs::write(&ini, VALID_TOML)?;
+        let e = load_calibration(&ini).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("cal.ini") && e.contains("`ini`") && e.contains(".yml"), "{e}");
+        assert!(matches!(save_calibration(&sample(), &ini), Err(DataError::Parse { .. })));
+        // A `.yaml` is read as OpenCV's: TOML text in it is named as not OpenCV YAML.
         let yaml = dir.join("cal.yaml");
         std::fs::write(&yaml, VALID_TOML)?;
         let e = load_calibration(&yaml).err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(e.contains("cal.yaml") && e.contains("`yaml`"), "{e}");
-        assert!(matches!(save_calibration(&sample(), &yaml), Err(DataError::Parse { .. })));
+        assert!(e.contains("cal.yaml") && e.contains("%YAML"), "{e}");
         let missing = dir.join("none.toml");
         assert!(matches!(load_calibration(&missing), Err(DataError::Io { .. })));
+        std::fs::remove_dir_all(&dir).ok();
+        Ok(())
+    }
+
+    #[test]
+    fn opencv_files_are_read_and_written_wherever_a_calibration_is() -> TestResult {
+        let dir = temp_dir("opencv")?;
+        let camera_only = Calibration { laser_planes: vec![], tool_from_camera: None, mm_per_px: None, ..sample() };
+        for name in ["cam.yml", "cam.yaml", "cam.xml"] {
+            let path = dir.join(name);
+            save_calibration(&camera_only, &path)?;
+            assert_eq!(load_calibration(&path)?.camera, camera_only.camera, "{name}");
+        }
+        // OpenCV's JSON flavour is told from weldsight's by its camera_matrix.
+        let cv_json = dir.join("cv.json");
+        std::fs::write(&cv_json, crate::opencv::to_opencv(&camera_only, OpenCvSyntax::Json))?;
+        assert_eq!(load_calibration(&cv_json)?.camera, camera_only.camera);
+        let own_json = dir.join("own.json");
+        save_calibration(&sample(), &own_json)?;
+        assert_eq!(load_calibration(&own_json)?.laser_planes.len(), sample().laser_planes.len());
+        // Planes or a hand-eye transform would be lost in an OpenCV file: refused, nothing written.
+        let lossy = dir.join("lossy.yml");
+        let e = save_calibration(&sample(), &lossy).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("camera only") && !lossy.exists(), "{e}");
         std::fs::remove_dir_all(&dir).ok();
         Ok(())
     }

@@ -1,0 +1,411 @@
+//! `weldsight calibrate laser`: the light plane from a directory of target
+//! captures (FORMATS.md §5) and an already calibrated camera. Each `ambient`
+//! frame gives the board's pose (corners, then PnP with the camera), the
+//! `laser` frame of the same `pose` number gives the stripe on the board
+//! (`features::calib::laser`), and the points of every placement are fitted
+//! by one robust plane. The input calibration is kept, camera and every
+//! other table, with its `laser_planes` replaced by the fitted plane, and
+//! written atomically.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use data::calib::{load_calibration, save_calibration};
+use data::capture::decode_image;
+use data::target::{Skipped, detect_views, load_target, load_target_frames, target_path};
+use features::calib::Pose;
+use features::calib::corners::CornerParams;
+use features::calib::laser::{
+    LaserCalibParams, LaserScratch, PlaneFit, StripePoint, expected_error_over_image, fit_laser_plane,
+    jackknife_error_over_image, stripe_points_on_target, triangulation_error,
+};
+use features::calib::refine::board_pose;
+use features::camera::{Calibration, Vec3};
+use serde::Serialize;
+
+use crate::{InferError, Result};
+
+/// What to calibrate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaserJob {
+    /// The directory of target captures (`ambient` and `laser` frames).
+    pub dir: PathBuf,
+    /// The camera's calibration; `None`: the one the sidecars name.
+    pub calib: Option<PathBuf>,
+    /// The target description; `None`: the one the sidecars name.
+    pub target: Option<PathBuf>,
+    /// Where the calibration with the fitted plane is written.
+    pub out: PathBuf,
+    /// A true calibration (camera and plane) to judge the result by.
+    pub truth: Option<PathBuf>,
+    /// The fit's parameters.
+    pub params: LaserCalibParams,
+}
+
+/// One placement's stripe.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PlacementFit {
+    /// The laser frame's file name.
+    pub frame: String,
+    /// The placement's `pose` number.
+    pub pose: u64,
+    /// Stripe points on the board.
+    pub points: usize,
+    /// Of those, rejected as outliers by the plane fit.
+    pub outliers: usize,
+    /// RMS distance of the kept points to the plane (mm).
+    pub rms_mm: f64,
+}
+
+/// The triangulation error against a true calibration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TriangulationError {
+    /// Mean 3-D distance between calibrated and true points (mm).
+    pub mean_mm: f64,
+    /// Largest distance (mm).
+    pub max_mm: f64,
+    /// Grid pixels counted (those in the working range).
+    pub pixels: usize,
+    /// The working range: depths of the target placements (mm).
+    pub z_range_mm: [f64; 2],
+}
+
+/// The result of [`calibrate_laser_dir`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaserReport {
+    /// Where the calibration was written.
+    pub out: PathBuf,
+    /// The fitted plane with its statistics and uncertainty.
+    pub fit: PlaneFit,
+    /// Each placement used.
+    pub placements: Vec<PlacementFit>,
+    /// Frames left out, with why.
+    pub skipped: Vec<Skipped>,
+    /// The expected triangulation error over the image in the working
+    /// range, `[mean, max]` (mm, 1 sigma): the jackknife over placements
+    /// (with at least 3), else the first-order propagation of the fit.
+    pub predicted_mm: Option<[f64; 2]>,
+    /// The working range: depths of the target placements (mm).
+    pub z_range_mm: [f64; 2],
+    /// Against `truth`, when given.
+    pub judged: Option<TriangulationError>,
+    /// Wall time (s).
+    pub total_s: f64,
+}
+
+fn views_error(dir: &Path, problem: String) -> InferError {
+    InferError::TargetViews { dir: dir.to_path_buf(), problem }
+}
+
+/// The camera calibration: `explicit`, else the first sidecar's
+/// `calibration`, relative to its frame.
+fn camera_calibration(job: &LaserJob, frames: &[data::target::TargetFrame]) -> Result<(PathBuf, Calibration)> {
+    let path = match &job.calib {
+        Some(p) => p.clone(),
+        None => frames
+            .iter()
+            .find_map(|f| {
+                let name = f.sidecar.calibration.as_deref()?;
+                Some(f.image.parent().map_or_else(|| PathBuf::from(name), |d| d.join(name)))
+            })
+            .ok_or_else(|| {
+                views_error(
+                    &job.dir,
+                    "no camera calibration: pass --calib (from `weldsight calibrate camera`) or name one in the \
+                     sidecars' `calibration`"
+                        .into(),
+                )
+            })?,
+    };
+    let cal = load_calibration(&path)?;
+    Ok((path, cal))
+}
+
+/// Calibrates the light plane (see the module doc) and writes the
+/// calibration to `job.out`.
+pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
+    let start = Instant::now();
+    job.params.validate()?;
+    let frames = load_target_frames(&job.dir)?;
+    let (_, board) = load_target(&target_path(&job.dir, &frames, job.target.as_deref()))?;
+    let (_, mut calibration) = camera_calibration(job, &frames)?;
+    let camera = calibration.camera.clone();
+    let found = detect_views(&frames, &board, &CornerParams::default());
+    let mut skipped = found.skipped.clone();
+    let mut poses: BTreeMap<u64, Pose> = BTreeMap::new();
+    for (view, frame) in found.views.iter().zip(&found.frames) {
+        let Some(number) = frame.sidecar.pose else {
+            skipped.push(Skipped { frame: frame.name(), why: "no `pose` number to pair it with a laser frame".into() });
+            continue;
+        };
+        match board_pose(&board, &camera, view) {
+            Ok(p) => {
+                poses.insert(number, p);
+            }
+            Err(e) => skipped.push(Skipped { frame: frame.name(), why: format!("no board pose: {e}") }),
+        }
+    }
+    let mut scratch = LaserScratch::default();
+    let mut stripe: Vec<StripePoint> = Vec::new();
+    let mut points: Vec<Vec3> = Vec::new();
+    let mut spans: Vec<(String, u64, std::ops::Range<usize>)> = Vec::new();
+    for frame in frames.iter().filter(|f| !f.is_ambient()) {
+        let Some(number) = frame.sidecar.pose else {
+            skipped.push(Skipped { frame: frame.name(), why: "a laser frame without a `pose` number".into() });
+            continue;
+        };
+        let Some(pose) = poses.get(&number) else {
+            skipped.push(Skipped {
+                frame: frame.name(),
+                why: format!("no ambient frame of pose {number} with the board found"),
+            });
+            continue;
+        };
+        let img = match decode_image(&frame.image) {
+            Ok(img) => img,
+            Err(e) => {
+                skipped.push(Skipped { frame: frame.name(), why: e.to_string() });
+                continue;
+            }
+        };
+        if (img.width() as u32, img.height() as u32) != (camera.width, camera.height) {
+            skipped.push(Skipped {
+                frame: frame.name(),
+                why: format!(
+                    "image is {}x{}, the calibration's camera {}x{}",
+                    img.width(),
+                    img.height(),
+                    camera.width,
+                    camera.height
+                ),
+            });
+            continue;
+        }
+        if let Err(e) = stripe_points_on_target(&img, &camera, &board, pose, &job.params, &mut scratch, &mut stripe) {
+            skipped.push(Skipped { frame: frame.name(), why: e.to_string() });
+            continue;
+        }
+        if stripe.len() < job.params.min_points_per_pose {
+            skipped.push(Skipped {
+                frame: frame.name(),
+                why: format!(
+                    "no stripe on the target: {} stripe points on the board, expected at least {}",
+                    stripe.len(),
+                    job.params.min_points_per_pose
+                ),
+            });
+            continue;
+        }
+        let from = points.len();
+        points.extend(stripe.iter().map(|p| p.point));
+        spans.push((frame.name(), number, from..points.len()));
+    }
+    if spans.len() < 2 {
+        let why: Vec<String> = skipped.iter().map(|s| format!("{}: {}", s.frame, s.why)).collect();
+        return Err(views_error(
+            &job.dir,
+            format!(
+                "{} laser frame(s) with the stripe on a located board; a plane needs at least 2 placements{}{}",
+                spans.len(),
+                if why.is_empty() { "" } else { "; skipped " },
+                why.join("; ")
+            ),
+        ));
+    }
+    let fit = fit_laser_plane(&points, &job.params)
+        .map_err(|e| views_error(&job.dir, format!("the laser plane could not be fitted: {e}")))?;
+    let n = Vec3::from(fit.plane.normal);
+    let placements = spans
+        .iter()
+        .map(|(frame, pose, range)| {
+            let kept: Vec<f64> = range
+                .clone()
+                .filter(|&i| fit.kept.get(i).copied().unwrap_or(false))
+                .filter_map(|i| points.get(i).map(|p| (p.dot(&n) - fit.plane.d_mm).powi(2)))
+                .collect();
+            PlacementFit {
+                frame: frame.clone(),
+                pose: *pose,
+                points: range.len(),
+                outliers: range.len() - kept.len(),
+                rms_mm: if kept.is_empty() { 0.0 } else { (kept.iter().sum::<f64>() / kept.len() as f64).sqrt() },
+            }
+        })
+        .collect();
+    let z_range_mm = points.iter().fold([f64::INFINITY, f64::NEG_INFINITY], |r, p| [r[0].min(p.z), r[1].max(p.z)]);
+    let judged = match &job.truth {
+        Some(path) => {
+            let truth = load_calibration(path)?;
+            let plane = truth.main_plane()?;
+            triangulation_error(&camera, &fit.plane, &truth.camera, plane, z_range_mm)
+                .map(|(mean_mm, max_mm, pixels)| TriangulationError { mean_mm, max_mm, pixels, z_range_mm })
+        }
+        None => None,
+    };
+    let groups: Vec<std::ops::Range<usize>> = spans.iter().map(|(_, _, r)| r.clone()).collect();
+    let predicted_mm = jackknife_error_over_image(&camera, &points, &fit.kept, &groups, &fit.plane, z_range_mm)
+        .or_else(|| expected_error_over_image(&camera, &fit, z_range_mm))
+        .map(|(mean, max)| [mean, max]);
+    calibration.laser_planes = vec![fit.plane.clone()];
+    save_calibration(&calibration, &job.out)?;
+    Ok(LaserReport {
+        out: job.out.clone(),
+        fit,
+        placements,
+        skipped,
+        predicted_mm,
+        z_range_mm,
+        judged,
+        total_s: start.elapsed().as_secs_f64(),
+    })
+}
+
+impl LaserReport {
+    /// The summary object of `--format json`.
+    pub fn json(&self) -> serde_json::Value {
+        let p = &self.fit.plane;
+        serde_json::json!({
+            "out": self.out.display().to_string(),
+            "plane": { "name": p.name, "normal": p.normal, "d_mm": p.d_mm },
+            "rms_mm": self.fit.rms_mm,
+            "points": self.fit.inliers + self.fit.outliers,
+            "outliers": self.fit.outliers,
+            "normal_std_deg": self.fit.normal_std_deg,
+            "d_std_mm": self.fit.d_std_mm,
+            "placements": self.placements,
+            "skipped": self.skipped,
+            "predicted_error_mm": self.predicted_mm,
+            "z_range_mm": self.z_range_mm,
+            "judged": self.judged,
+            "total_s": self.total_s,
+        })
+    }
+
+    /// The table `calibrate laser` prints.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "{:<28} {:>5} {:>7} {:>9} {:>9}", "laser frame", "pose", "points", "outliers", "rms_mm");
+        for p in &self.placements {
+            let _ = writeln!(s, "{:<28} {:>5} {:>7} {:>9} {:>9.4}", p.frame, p.pose, p.points, p.outliers, p.rms_mm);
+        }
+        for k in &self.skipped {
+            let _ = writeln!(s, "skipped {}: {}", k.frame, k.why);
+        }
+        let f = &self.fit;
+        let _ = writeln!(
+            s,
+            "plane: normal [{:.6}, {:.6}, {:.6}], d {:.4} mm; rms {:.4} mm over {} points ({} outliers); \
+             uncertainty: normal {:.4}°, d {:.4} mm (1 sigma)",
+            f.plane.normal[0],
+            f.plane.normal[1],
+            f.plane.normal[2],
+            f.plane.d_mm,
+            f.rms_mm,
+            f.inliers,
+            f.outliers,
+            f.normal_std_deg,
+            f.d_std_mm
+        );
+        if let Some([mean, max]) = self.predicted_mm {
+            let _ = writeln!(
+                s,
+                "expected triangulation error from the fit: {mean:.4} mm mean, {max:.4} mm max (1 sigma, depth {:.0}-{:.0} mm)",
+                self.z_range_mm[0], self.z_range_mm[1]
+            );
+        }
+        if let Some(j) = &self.judged {
+            let _ = writeln!(
+                s,
+                "against the truth: triangulation error {:.4} mm mean, {:.4} mm max over {} pixels (depth {:.0}-{:.0} mm)",
+                j.mean_mm, j.max_mm, j.pixels, j.z_range_mm[0], j.z_range_mm[1]
+            );
+        }
+        let _ = writeln!(s, "wrote {} ({:.2} s)", self.out.display(), self.total_s);
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use data::sim::target::{TRUTH_FILE, TargetRequest, simulate_targets};
+
+    fn temp(tag: &str) -> std::io::Result<PathBuf> {
+        let dir = std::env::temp_dir().join(format!("weldsight-laser-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)?;
+        Ok(dir)
+    }
+
+    /// Simulated target sets: with the true camera, the fitted plane
+    /// triangulates within the issue's 0.01 mm mean / 0.05 mm max, the
+    /// predicted uncertainty is of the size of the measured error, and the
+    /// rest of the calibration file is kept.
+    #[test]
+    fn simulated_laser_frames_give_the_true_plane() -> std::result::Result<(), Box<dyn std::error::Error>> {
+        for seed in [31u64, 32] {
+            let dir = temp(&format!("sim{seed}"))?;
+            let req = TargetRequest { count: 20, seed, shift: 0, laser: true, hand_eye: false, out: dir.clone() };
+            simulate_targets(&req)?;
+            let truth = dir.join(TRUTH_FILE);
+            // The camera as calibrated, with a hand-eye table that must survive.
+            let mut cal = load_calibration(&truth)?;
+            cal.laser_planes.clear();
+            cal.tool_from_camera = Some(features::camera::RigidTransform::identity());
+            let camera_file = dir.join("camera.toml");
+            save_calibration(&cal, &camera_file)?;
+            let job = LaserJob {
+                dir: dir.clone(),
+                calib: Some(camera_file),
+                target: None,
+                out: dir.join("out.toml"),
+                truth: Some(truth.clone()),
+                params: LaserCalibParams::default(),
+            };
+            let report = calibrate_laser_dir(&job)?;
+            eprintln!("{}", report.table());
+            let judged = report.judged.ok_or("no judgement")?;
+            assert!(report.placements.len() >= 6, "seed {seed}: {:?}", report.skipped);
+            assert!(judged.mean_mm <= 0.01 && judged.max_mm <= 0.05, "seed {seed}: {judged:?}");
+            let written = load_calibration(&job.out)?;
+            assert_eq!(written.laser_planes.len(), 1);
+            assert_eq!(written.tool_from_camera, cal.tool_from_camera);
+            assert_eq!(written.camera, cal.camera);
+            // The predicted d uncertainty is not far from what was achieved.
+            let true_plane = load_calibration(&truth)?.main_plane()?.clone();
+            let d_err = (report.fit.plane.d_mm - true_plane.d_mm).abs();
+            assert!(
+                d_err <= 5.0 * report.fit.d_std_mm + 1e-3,
+                "seed {seed}: d off {d_err}, std {}",
+                report.fit.d_std_mm
+            );
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_set_without_laser_frames_is_a_clear_error() -> std::result::Result<(), Box<dyn std::error::Error>> {
+        let dir = temp("nolaser")?;
+        let req = TargetRequest { count: 4, seed: 5, shift: 0, laser: false, hand_eye: false, out: dir.clone() };
+        simulate_targets(&req)?;
+        let job = LaserJob {
+            dir: dir.clone(),
+            calib: Some(dir.join(TRUTH_FILE)),
+            target: None,
+            out: dir.join("out.toml"),
+            truth: None,
+            params: LaserCalibParams::default(),
+        };
+        let e = calibrate_laser_dir(&job).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("0 laser frame(s)") && e.contains("at least 2 placements"), "{e}");
+        assert!(!job.out.exists(), "nothing is written on an error");
+        let no_calib = LaserJob { calib: None, ..job };
+        let e = calibrate_laser_dir(&no_calib).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("no camera calibration"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+        Ok(())
+    }
+}
