@@ -313,31 +313,8 @@ fn smooth3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
     }
 }
 
-/// Sobel magnitude `|gx| + |gy|`; border pixels 0.
-pub fn sobel_l1(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    if w < 3 || h < 3 || src.len() < w * h {
-        out.clear();
-        out.resize(w * h, 0.0);
-        return;
-    }
-    // The interior is written below; only the border is zeroed.
-    out.resize(w * h, 0.0);
-    out[..w].iter_mut().for_each(|x| *x = 0.0);
-    out[(h - 1) * w..].iter_mut().for_each(|x| *x = 0.0);
-    for v in 1..h - 1 {
-        out[v * w] = 0.0;
-        out[v * w + w - 1] = 0.0;
-    }
-    for v in 1..h - 1 {
-        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
-        let o = &mut out[v * w..(v + 1) * w];
-        for u in 1..w - 1 {
-            let gx = (up[u + 1] + 2.0 * mid[u + 1] + dn[u + 1]) - (up[u - 1] + 2.0 * mid[u - 1] + dn[u - 1]);
-            let gy = (dn[u - 1] + 2.0 * dn[u] + dn[u + 1]) - (up[u - 1] + 2.0 * up[u] + up[u + 1]);
-            o[u] = gx.abs() + gy.abs();
-        }
-    }
-}
+/// Sobel magnitude `|gx| + |gy|`; border pixels 0 (the kernel lives in [`super::edges`]).
+pub use super::edges::sobel_l1;
 
 /// The `q` quantile of non-negative finite values by a 1024-bin histogram
 /// (plain comparisons for the maximum and truncation through i32: the same

@@ -16,7 +16,9 @@
 //! The integer Sobel kernels of the multi-pass method's directional branch
 //! (Zeng et al. §5) are here too: [`sobel_row`], [`sobel_rows`] and the
 //! vectorised 8-bit [`sobel_rows_u8`], `|Gx| + |Gy|` of the 3×3 kernels with
-//! the first and last columns 0, each equal to [`sobel_reference`] (proptests).
+//! the first and last columns 0, each equal to [`sobel_reference`] (proptests),
+//! and the f32 whole-image [`sobel_l1`] of the nugget method, all from one
+//! scalar kernel.
 
 use super::{BinaryImage, GrayImage};
 use crate::{FeatureError, Result};
@@ -233,7 +235,7 @@ pub fn sobel_rows(up: &[u16], mid: &[u16], dn: &[u16], out: &mut [u32]) {
     let Some(w) = zero_ends(up, mid, dn, out) else {
         return;
     };
-    sobel_centres(up, mid, dn, &mut out[1..w - 1], |g| g);
+    sobel_centres((up, mid, dn), &mut out[1..w - 1], i32::from, |g| g);
 }
 
 /// Checks that three rows and `out` fit (`w ≥ 3` each, `out` at least `w`)
@@ -248,11 +250,46 @@ fn zero_ends<T, O: Default>(up: &[T], mid: &[T], dn: &[T], out: &mut [O]) -> Opt
     Some(w)
 }
 
+/// Pixel arithmetic of the Sobel kernels: exact integers (`i32`, magnitude
+/// `u32`) or `f32`; `twice` is `2 · x` in that arithmetic.
+trait SobelArith: Copy + std::ops::Add<Output = Self> + std::ops::Sub<Output = Self> {
+    /// The magnitude type.
+    type Mag;
+    fn twice(self) -> Self;
+    /// `|gx| + |gy|`.
+    fn l1(gx: Self, gy: Self) -> Self::Mag;
+}
+
+impl SobelArith for i32 {
+    type Mag = u32;
+    fn twice(self) -> Self {
+        2 * self
+    }
+    fn l1(gx: Self, gy: Self) -> u32 {
+        gx.unsigned_abs() + gy.unsigned_abs()
+    }
+}
+
+impl SobelArith for f32 {
+    type Mag = f32;
+    fn twice(self) -> Self {
+        2.0 * self
+    }
+    fn l1(gx: Self, gy: Self) -> f32 {
+        gx.abs() + gy.abs()
+    }
+}
+
 /// `|Gx| + |Gy|` of the centres of three rows, plain: `o[i]` is the centre
 /// `i + 1` (the rows hold at least `o.len() + 2` values; fewer: nothing is
-/// written), stored through `put`.
+/// written), pixels read through `at` and stored through `put`.
 #[inline]
-fn sobel_centres<T: Copy + Into<i32>, O>(up: &[T], mid: &[T], dn: &[T], o: &mut [O], put: impl Fn(u32) -> O) {
+fn sobel_centres<T: Copy, A: SobelArith, O>(
+    (up, mid, dn): (&[T], &[T], &[T]),
+    o: &mut [O],
+    at: impl Fn(T) -> A,
+    put: impl Fn(A::Mag) -> O,
+) {
     let n = o.len();
     let (Some(ul), Some(uc), Some(ur)) = (up.get(..n), up.get(1..n + 1), up.get(2..n + 2)) else {
         return;
@@ -263,11 +300,32 @@ fn sobel_centres<T: Copy + Into<i32>, O>(up: &[T], mid: &[T], dn: &[T], o: &mut 
     let (Some(dl), Some(dc), Some(dr)) = (dn.get(..n), dn.get(1..n + 1), dn.get(2..n + 2)) else {
         return;
     };
-    let v = |s: &[T], i: usize| -> i32 { s[i].into() };
+    let v = |s: &[T], i: usize| at(s[i]);
     for i in 0..n {
-        let gx = (v(ur, i) + 2 * v(mr, i) + v(dr, i)) - (v(ul, i) + 2 * v(ml, i) + v(dl, i));
-        let gy = (v(dl, i) + 2 * v(dc, i) + v(dr, i)) - (v(ul, i) + 2 * v(uc, i) + v(ur, i));
-        o[i] = put(gx.unsigned_abs() + gy.unsigned_abs());
+        let gx = (v(ur, i) + v(mr, i).twice() + v(dr, i)) - (v(ul, i) + v(ml, i).twice() + v(dl, i));
+        let gy = (v(dl, i) + v(dc, i).twice() + v(dr, i)) - (v(ul, i) + v(uc, i).twice() + v(ur, i));
+        o[i] = put(A::l1(gx, gy));
+    }
+}
+
+/// Sobel `|Gx| + |Gy|` of a `w × h` f32 image into `out` (resized to `w·h`),
+/// border pixels 0 (all 0 when the image is smaller than 3×3 or `src` short).
+pub fn sobel_l1(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
+    if w < 3 || h < 3 || src.len() < w * h {
+        out.clear();
+        out.resize(w * h, 0.0);
+        return;
+    }
+    // The interior is written below; only the border is zeroed.
+    out.resize(w * h, 0.0);
+    out[..w].iter_mut().for_each(|x| *x = 0.0);
+    out[(h - 1) * w..].iter_mut().for_each(|x| *x = 0.0);
+    for v in 1..h - 1 {
+        let rows = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
+        let o = &mut out[v * w..(v + 1) * w];
+        o[0] = 0.0;
+        o[w - 1] = 0.0;
+        sobel_centres(rows, &mut o[1..w - 1], |p: f32| p, |g| g);
     }
 }
 
@@ -306,7 +364,8 @@ pub fn sobel_rows_u8(up: &[u8], mid: &[u8], dn: &[u8], out: &mut [u16]) {
     }
     // The tail: at most 2040, so the u16 conversion never saturates.
     let tail = &mut out[1 + whole..w - 1];
-    sobel_centres(&up[whole..], &mid[whole..], &dn[whole..], tail, |g| u16::try_from(g).unwrap_or(u16::MAX));
+    let rows = (&up[whole..], &mid[whole..], &dn[whole..]);
+    sobel_centres(rows, tail, i32::from, |g| u16::try_from(g).unwrap_or(u16::MAX));
 }
 
 /// The plain reference Sobel at one pixel (0 on the image border).
@@ -328,6 +387,23 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
+        #[test]
+        fn sobel_l1_of_f32_equals_the_integer_reference(
+            w in 1usize..40, h in 1usize..12, seed in any::<u64>()
+        ) {
+            let img: Vec<u16> = (0..w * h).map(|i| (seed.wrapping_mul(6364136223846793005).wrapping_add(i as u64 * 1442695040888963407) >> 52) as u16).collect();
+            let f: Vec<f32> = img.iter().map(|&p| f32::from(p)).collect();
+            let mut out = vec![7.0f32; 3];
+            sobel_l1(&f, w, h, &mut out);
+            prop_assert_eq!(out.len(), w * h);
+            for v in 0..h {
+                for u in 0..w {
+                    let want = if w < 3 || h < 3 { 0 } else { sobel_reference(&img, w, h, u, v) };
+                    prop_assert_eq!(out[v * w + u], want as f32);
+                }
+            }
+        }
+
         #[test]
         fn sobel_rows_u8_equals_the_reference(
             w in 3usize..140, seed in any::<u64>()
