@@ -37,9 +37,7 @@
 
 use crate::butt_joint::{best_split, shared_wall_step, snap_to_gap};
 use crate::image::{BradleyRoth, GrayImage};
-use crate::section::{
-    SectionPoint, StrayScratch, StripeGeometry, drop_outliers, project_to_section, stripe_direction, triangulate,
-};
+use crate::section::{SectionPoint, StrayScratch, StripeGeometry, stripe_section};
 use crate::stripe::one_pixel::{OnePixelScratch, paper_stripe};
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
@@ -212,28 +210,19 @@ pub fn align_input(
         return Err(FeatureError::param("out", format!("expected {} values, got {}", p.len(), out.len())));
     }
     geo.check_size(img.width(), img.height())?;
-    match p.source {
+    let centres = match p.source {
         StripeSource::Robust => {
             extract_stripe(img, &p.ridge, &mut s.stripe_scratch, &mut s.stripe)?;
-            triangulate(&s.stripe.centres, geo, &mut s.points);
+            &s.stripe.centres
         }
         StripeSource::Paper => {
             paper_stripe(img, &p.bradley_roth, &mut s.one_pixel, &mut s.rows)?;
             s.centres.clear();
             s.centres.extend(s.rows.iter().map(|r| r.map(|v| v as f64)));
-            triangulate(&s.centres, geo, &mut s.points);
+            &s.centres
         }
-    }
-    if s.points.len() < MIN_POINTS {
-        return Err(FeatureError::not_found(
-            "laser stripe",
-            format!("only {} stripe points triangulated, expected at least {MIN_POINTS}", s.points.len()),
-        ));
-    }
-    let dir = stripe_direction(&s.points, &mut s.xy)
-        .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
-    project_to_section(&mut s.points, &dir);
-    drop_outliers(&mut s.points, &mut s.stray);
+    };
+    stripe_section(centres, geo, MIN_POINTS, &mut s.points, &mut s.xy, &mut s.stray)?;
     let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
     let (Some(last_l), Some(first_r)) = (s.points.get(split), s.points.get(split + 1)) else {
         return Err(FeatureError::not_found("butt joint", "the stripe does not split into two plates"));

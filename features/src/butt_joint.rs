@@ -21,9 +21,7 @@
 
 use crate::fit::{Polynomial, cholesky3, fit_polynomial_robust, fit_quadratic_step_robust, forward3};
 use crate::image::{FULL_SCALE, GrayImage};
-use crate::section::{
-    SectionPoint, StrayScratch, StripeGeometry, drop_outliers, project_to_section, stripe_direction, triangulate,
-};
+use crate::section::{SectionPoint, StrayScratch, StripeGeometry, stripe_section};
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
 
@@ -172,17 +170,7 @@ pub fn measure_joint(
     p.validate()?;
     geo.check_size(img.width(), img.height())?;
     extract_stripe(img, &p.ridge, &mut s.stripe_scratch, &mut s.stripe)?;
-    triangulate(&s.stripe.centres, geo, &mut s.points);
-    if s.points.len() < 2 * MIN_POINTS_PER_PLATE {
-        return Err(FeatureError::not_found(
-            "laser stripe",
-            format!("only {} stripe points triangulated", s.points.len()),
-        ));
-    }
-    let dir = stripe_direction(&s.points, &mut s.xy)
-        .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
-    project_to_section(&mut s.points, &dir);
-    drop_outliers(&mut s.points, &mut s.stray);
+    stripe_section(&s.stripe.centres, geo, 2 * MIN_POINTS_PER_PLATE, &mut s.points, &mut s.xy, &mut s.stray)?;
     let split = snap_to_gap(&s.points, best_split(&s.points, &mut s.moments)?);
     let (left, right) = s.points.split_at(split + 1);
     let (Some(last_l), Some(first_r)) = (left.last(), right.first()) else {

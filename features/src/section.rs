@@ -97,6 +97,44 @@ pub fn project_to_section(points: &mut [SectionPoint], dir: &Vec3) {
     }
 }
 
+/// The cross-section axis of triangulated stripe points: refuses fewer than
+/// `min_points` (naming how many there were), finds the stripe direction
+/// ([`stripe_direction`]) and fills every point's `s` and `z`
+/// ([`project_to_section`]). `xy` is scratch.
+pub fn section_axis(points: &mut [SectionPoint], min_points: usize, xy: &mut Vec<[f64; 2]>) -> Result<Vec3> {
+    if points.len() < min_points {
+        return Err(FeatureError::not_found(
+            "laser stripe",
+            format!("only {} stripe points triangulated, expected at least {min_points}", points.len()),
+        ));
+    }
+    let dir = stripe_direction(points, xy)
+        .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
+    project_to_section(points, &dir);
+    Ok(dir)
+}
+
+/// The stripe → triangulation → section front end every single-stripe
+/// measurement shares (beads, butt joints, the alignment CNN's input):
+/// the stripe centres (one row per column) triangulated on the laser plane
+/// ([`triangulate`]), the cross-section axis ([`section_axis`], at least
+/// `min_points` points), then the outliers dropped ([`drop_outliers`]).
+/// Returns the stripe direction; the points, ordered by column, are in
+/// `points`. Allocation-free once the buffers are warm.
+pub fn stripe_section(
+    centres: &[Option<f64>],
+    geo: &StripeGeometry,
+    min_points: usize,
+    points: &mut Vec<SectionPoint>,
+    xy: &mut Vec<[f64; 2]>,
+    stray: &mut StrayScratch,
+) -> Result<Vec3> {
+    triangulate(centres, geo, points);
+    let dir = section_axis(points, min_points, xy)?;
+    drop_outliers(points, stray);
+    Ok(dir)
+}
+
 /// Half-window (points) of the running median that finds spikes.
 const DESPIKE_HALF: usize = 7;
 /// A point this far (mm) from its running median is a spike...

@@ -12,6 +12,13 @@
 //! applied. Shift 1 is a harder domain: another camera and calibration, camera
 //! tilt, a wider and dimmer stripe, glare, spatter, stripe dropouts and JPEG.
 //!
+//! Beads are drawn from four cap families ([`CapFamily`]: parabolic,
+//! circular, power-law, and smooth bells whose flanks run into the plate at
+//! 5–10°), each zero exactly at its toes, so the truth's width is the
+//! distance between the points where the added metal's thickness reaches
+//! zero. At shift 1 the stripe also drops out over 1–3 mm at one or both
+//! toes in about a third of the bead captures (a dull or shadowed toe).
+//!
 //! World frame: X across the weld (the stripe direction), Y along the weld,
 //! heights h toward the camera; the nominal camera centre is at h = D above
 //! the origin. Truth is computed from the noise-free model in the weld's
@@ -143,9 +150,103 @@ pub struct JointScene {
     pub reflectance: [f64; 2],
 }
 
+/// The shape family of a bead's cap: the thickness of the added metal
+/// across the bead, `h · shape(ξ)` with `ξ` −1 at the left toe, 0 at the
+/// centre, +1 at the right toe. Every family is zero at `|ξ| = 1` and only
+/// there: the toes are where the cap's thickness reaches zero.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CapFamily {
+    /// `1 − ξ²`.
+    Parabolic,
+    /// A circular arc through both toes with sagitta `h` (per side, with that
+    /// side's half-width).
+    Circular,
+    /// `1 − |ξ|^p`, `p` = [`BeadScene::exponent`] (1.6–3.2).
+    PowerLaw,
+    /// A smooth bell (a Gaussian of width [`BeadScene::bell_sigma`] in `ξ`,
+    /// truncated and rescaled to run from 1 at the centre to 0 at the toes),
+    /// whose flanks run into the plate at a shallow angle (5–10°, drawn), with
+    /// long convex skirts; its toes are far outside where it falls to a third
+    /// of its height.
+    Bell,
+}
+
+impl CapFamily {
+    /// The four families, in the order [`CapFamily::index`] numbers them.
+    pub const ALL: [CapFamily; 4] = [Self::Parabolic, Self::Circular, Self::PowerLaw, Self::Bell];
+
+    /// `parabolic`, `circular`, `power-law` or `bell`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Self::Parabolic => "parabolic",
+            Self::Circular => "circular",
+            Self::PowerLaw => "power-law",
+            Self::Bell => "bell",
+        }
+    }
+
+    /// Position in [`CapFamily::ALL`].
+    pub fn index(&self) -> usize {
+        match self {
+            Self::Parabolic => 0,
+            Self::Circular => 1,
+            Self::PowerLaw => 2,
+            Self::Bell => 3,
+        }
+    }
+}
+
+/// Toe angles (degrees) of the bell family's flanks where they meet the plate.
+const BELL_TOE_ANGLE_DEG: [f64; 2] = [5.0, 10.0];
+/// Range of the bell's Gaussian width in `ξ` (narrower is a peakier bell with longer skirts).
+const BELL_SIGMA_RANGE: [f64; 2] = [0.25, 0.9];
+/// Chance, at shift 1, that the stripe drops out at a toe (one or both).
+const TOE_DROPOUT_CHANCE: f64 = 0.35;
+/// Widths (mm) of a stripe dropout at a toe, across the weld.
+const TOE_DROPOUT_MM: [f64; 2] = [1.0, 3.0];
+/// Laser reflectance factor inside a toe dropout (the stripe is gone).
+const TOE_DROPOUT_FACTOR: [f64; 2] = [0.0, 0.08];
+
+/// Slope `−shape'(1)` of the truncated Gaussian bell of width `sigma` at its toe.
+fn bell_toe_slope(sigma: f64) -> f64 {
+    let e = (-0.5 / (sigma * sigma)).exp();
+    e / (sigma * sigma * (1.0 - e))
+}
+
+/// The bell's width whose toe slope (in `ξ`) is `slope`, by bisection
+/// (the slope grows with the width, toward 2, the parabola's), clamped to
+/// [`BELL_SIGMA_RANGE`].
+fn bell_sigma_for_slope(slope: f64) -> f64 {
+    let [mut lo, mut hi] = BELL_SIGMA_RANGE;
+    if bell_toe_slope(hi) <= slope {
+        return hi;
+    }
+    if bell_toe_slope(lo) >= slope {
+        return lo;
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if bell_toe_slope(mid) < slope {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 /// A finished weld bead: a cap between two toes on the (possibly stepped) wall.
 #[derive(Debug, Clone)]
 pub struct BeadScene {
+    /// Shape family of the cap.
+    pub family: CapFamily,
+    /// Width σ (in `ξ`) of the [`CapFamily::Bell`] cap's Gaussian.
+    pub bell_sigma: f64,
+    /// Stripe dropouts at the toes, `(start, end, factor)` in mm across the
+    /// weld relative to the left (index 0) or right toe, and the laser
+    /// reflectance factor inside: the stripe is missing over 1–3 mm there
+    /// (a dull or shadowed toe, as another sensor sees it).
+    pub toe_dropouts: [Option<[f64; 3]>; 2],
     /// The wall.
     pub wall: Wall,
     /// Bead centre across the weld at Y = 0 (mm).
@@ -231,16 +332,49 @@ impl Surface for JointScene {
 impl BeadScene {
     /// Draws a bead: widths 6–10 mm, heights 0.4–1.9 mm, so that the paper's
     /// accept / warn / reject limits are all exercised.
+    /// The cap family is drawn uniformly from [`CapFamily::ALL`]; at shift 1
+    /// the stripe drops out at one or both toes in [`TOE_DROPOUT_CHANCE`] of
+    /// the captures.
     pub fn draw<R: Rng>(rng: &mut R, shift: u8) -> Self {
+        let family = CapFamily::ALL.get(rng.random_range(0..CapFamily::ALL.len())).copied();
+        Self::draw_family(rng, shift, family.unwrap_or(CapFamily::PowerLaw))
+    }
+
+    /// [`BeadScene::draw`] with the cap family given.
+    pub fn draw_family<R: Rng>(rng: &mut R, shift: u8, family: CapFamily) -> Self {
         let width = uniform(rng, 6.0, 10.0);
         let asym = uniform(rng, -0.12, 0.12);
         let plate_step = if shift > 0 { uniform(rng, -0.4, 0.4) } else { uniform(rng, -0.2, 0.2) };
+        let height_mm = uniform(rng, 0.4, 1.9);
+        let drawn_exponent = uniform(rng, 1.6, 3.2);
+        let exponent = if family == CapFamily::Parabolic { 2.0 } else { drawn_exponent };
+        // The bell's width that gives its flanks the drawn toe angle.
+        let toe_angle = uniform(rng, BELL_TOE_ANGLE_DEG[0], BELL_TOE_ANGLE_DEG[1]).to_radians();
+        let bell_sigma = bell_sigma_for_slope(toe_angle.tan() * width / 2.0 / height_mm);
+        let mut toe_dropouts = [None, None];
+        if shift > 0 && rng.random::<f64>() < TOE_DROPOUT_CHANCE {
+            let which = rng.random_range(0..3usize);
+            for (k, slot) in toe_dropouts.iter_mut().enumerate() {
+                let len = uniform(rng, TOE_DROPOUT_MM[0], TOE_DROPOUT_MM[1]);
+                // The part of the gap on the plate's side of the toe.
+                let outside = len * uniform(rng, 0.2, 0.8);
+                let factor = uniform(rng, TOE_DROPOUT_FACTOR[0], TOE_DROPOUT_FACTOR[1]);
+                if which == 2 || which == k {
+                    // Left toe: the plate is at smaller x; right toe: larger.
+                    *slot =
+                        Some(if k == 0 { [-outside, len - outside, factor] } else { [outside - len, outside, factor] });
+                }
+            }
+        }
         Self {
+            family,
+            bell_sigma,
+            toe_dropouts,
             wall: Wall::draw(rng),
             centre_x_mm: uniform(rng, -8.0, 8.0),
             half_width_mm: [width / 2.0 * (1.0 + asym), width / 2.0 * (1.0 - asym)],
-            height_mm: uniform(rng, 0.4, 1.9),
-            exponent: uniform(rng, 1.6, 3.2),
+            height_mm,
+            exponent,
             skew: uniform(rng, -0.15, 0.15),
             ripple: [uniform(rng, 0.0, 0.03), uniform(rng, 3.0, 6.0), uniform(rng, 0.0, std::f64::consts::TAU)],
             meander: [uniform(rng, 0.0, 0.3), uniform(rng, 15.0, 40.0), uniform(rng, 0.0, std::f64::consts::TAU)],
@@ -268,7 +402,28 @@ impl BeadScene {
         }
         let [a, l, p] = self.ripple;
         let h = self.height_mm * (1.0 + a * (std::f64::consts::TAU * y / l + p).sin());
-        h * (1.0 - xi.abs().powf(self.exponent)) * (1.0 + self.skew * xi)
+        h * self.shape(xi, if x < c { self.half_width_mm[0] } else { self.half_width_mm[1] }, h)
+            * (1.0 + self.skew * xi)
+    }
+
+    /// The cap's thickness over its height at `ξ` (|ξ| < 1), on a side of
+    /// half-width `half` (mm) and height `h` (mm).
+    fn shape(&self, xi: f64, half: f64, h: f64) -> f64 {
+        let a = xi.abs();
+        match self.family {
+            CapFamily::Parabolic | CapFamily::PowerLaw => 1.0 - a.powf(self.exponent),
+            CapFamily::Circular => {
+                // Radius of the arc through the toe with sagitta h.
+                let r = (half * half + h * h) / (2.0 * h.max(1e-9));
+                let x = a * half;
+                (((r * r - x * x).max(0.0)).sqrt() - (r - h)) / h.max(1e-9)
+            }
+            CapFamily::Bell => {
+                let s2 = self.bell_sigma * self.bell_sigma;
+                let e1 = (-0.5 / s2).exp();
+                ((-0.5 * a * a / s2).exp() - e1) / (1.0 - e1)
+            }
+        }
     }
 
     fn plate_level(&self, x: f64, y: f64) -> f64 {
@@ -313,7 +468,13 @@ impl Surface for BeadScene {
 
     fn reflectance(&self, x: f64, y: f64) -> f64 {
         let [l, r] = self.toes(y);
-        if x > l && x < r { self.reflectance[1] } else { self.reflectance[0] }
+        let base = if x > l && x < r { self.reflectance[1] } else { self.reflectance[0] };
+        let dropout = self
+            .toe_dropouts
+            .iter()
+            .zip([l, r])
+            .find_map(|(d, toe)| d.filter(|[a, b, _]| x - toe >= *a && x - toe <= *b).map(|[_, _, f]| f));
+        base * dropout.unwrap_or(1.0)
     }
 }
 
@@ -618,6 +779,41 @@ mod tests {
         let (w, h, toes, crest) = bead.section_truth(0.0);
         assert!((w - 8.0).abs() < 1e-9 && (h - 1.2).abs() < 1e-6, "{w} {h}");
         assert!((crest - bead.centre_x_mm).abs() < 2e-3 && (toes[0][0] + 4.0 - bead.centre_x_mm).abs() < 1e-9);
+    }
+
+    #[test]
+    fn every_cap_family_is_zero_at_its_toes_only_and_bells_meet_the_plate_at_the_drawn_angle() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for family in CapFamily::ALL {
+            for _ in 0..20 {
+                let mut bead = BeadScene::draw_family(&mut rng, 0, family);
+                bead.ripple[0] = 0.0;
+                bead.meander[0] = 0.0;
+                let [l, r] = bead.toes(0.0);
+                let c = bead.centre(0.0);
+                assert_eq!(bead.cap(l, 0.0), 0.0);
+                assert_eq!(bead.cap(r, 0.0), 0.0);
+                for k in 1..200 {
+                    let x = l + (r - l) * k as f64 / 200.0;
+                    assert!(bead.cap(x, 0.0) > 0.0, "{family:?} at {x} ({l}..{r})");
+                }
+                // At the centre the cap has its nominal height.
+                assert!((bead.cap(c, 0.0) - bead.height_mm).abs() < 1e-9, "{family:?}");
+                if family == CapFamily::Bell {
+                    // The flank's angle 1 µm inside the right toe, without the skew,
+                    // is the slope the bell's width was chosen for: 5–10° unless clamped.
+                    let d = 1e-6;
+                    let slope = (bead.cap(r - d, 0.0) / (1.0 + bead.skew)) / d;
+                    let want = bead.height_mm / bead.half_width_mm[1] * bell_toe_slope(bead.bell_sigma);
+                    assert!((slope - want).abs() < 1e-3 * want.max(1e-3), "{slope} vs {want}");
+                    let clamped =
+                        bead.bell_sigma <= BELL_SIGMA_RANGE[0] + 1e-9 || bead.bell_sigma >= BELL_SIGMA_RANGE[1] - 1e-9;
+                    let mean_half = 0.5 * (bead.half_width_mm[0] + bead.half_width_mm[1]);
+                    let angle = (bead.height_mm / mean_half * bell_toe_slope(bead.bell_sigma)).atan().to_degrees();
+                    assert!(clamped || (4.99..=10.01).contains(&angle), "bell toe angle {angle}");
+                }
+            }
+        }
     }
 
     #[test]
