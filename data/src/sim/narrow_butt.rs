@@ -18,6 +18,16 @@
 //! the tool's y axis (and a little along x), which the stream's `stage.csv`
 //! records as the paper's `l_x, l_y` (Eq. 23).
 //!
+//! Each stream also draws its plate's look ([`PlateLook`], from its own
+//! random stream, so the geometry of a seed does not depend on it): the
+//! stained plate above; a bright, polished plate near or past saturation
+//! whose groove is a sharp dark line (less blur, a darker groove, little
+//! texture); or a dull, under-lit plate. Each look comes clean (no stains or
+//! scratches) or dirty, with a groove whose width opens and closes along the
+//! seam (up to ±30 % over 4–15 mm, as a real gap does) or stays constant,
+//! and with an exposure that changes from frame to frame (auto exposure, a
+//! flickering supply) or holds.
+//!
 //! Shift 1 is a harder domain: another camera and calibration, stainless steel
 //! (darker, rougher base metal, lower contrast), more blur and noise, more tilt,
 //! more stains, scratches and spatter, and welding from the start.
@@ -52,6 +62,10 @@ pub const NOMINAL_STANDOFF_MM: f64 = 35.0;
 const FRAME_US: u64 = 33_333;
 /// Bisection steps of the truth search along a row (resolution < 1e-4 px).
 const TRUTH_BISECTION_STEPS: usize = 40;
+/// Salt of the random stream that draws a stream's [`PlateLook`].
+const LOOK_SALT: u64 = 0x100C_B216;
+/// Narrowest groove (mm) where its width swings along the seam.
+const MIN_WIDTH_MM: f64 = 0.08;
 /// Name of the stage-displacement file of a stream.
 pub const STAGE_FILE: &str = "stage.csv";
 
@@ -127,6 +141,78 @@ impl NarrowButtSensor {
     }
 }
 
+/// The base metal's appearance under the USLS.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Plate {
+    /// The stained plate: base metal 0.9–1.0 of full scale (shift 1:
+    /// stainless, 0.6–0.85), textured.
+    Stained,
+    /// A bright, polished plate: base metal 1.0–1.6 of full scale before
+    /// clipping (near or past saturation), the groove a sharp dark line.
+    Bright,
+    /// A dull or under-lit plate: base metal 0.3–0.55 of full scale.
+    Dull,
+}
+
+/// How one stream's plate looks and is exposed, drawn per seed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlateLook {
+    /// The base metal.
+    pub plate: Plate,
+    /// No stains or scratches on the plate.
+    pub clean: bool,
+    /// Relative swing of the groove width along the seam (0: constant).
+    pub width_swing: f64,
+    /// Period of the swing along the seam (mm).
+    pub width_period_mm: f64,
+    /// Phase of the swing (rad).
+    pub width_phase: f64,
+    /// Exposure of the stream (gain factor).
+    pub exposure: f64,
+    /// Frame-to-frame change of the exposure (relative, uniform ±).
+    pub exposure_step: f64,
+    seed: u64,
+}
+
+impl PlateLook {
+    /// The look of the stream simulated with `seed` at `shift`.
+    pub fn of_seed(seed: u64, shift: u8) -> Self {
+        let mut rng = rng_for(seed ^ LOOK_SALT, 0);
+        let r: f64 = rng.random();
+        let plate = if r < 0.4 {
+            Plate::Stained
+        } else if r < 0.8 {
+            Plate::Bright
+        } else {
+            Plate::Dull
+        };
+        let clean = rng.random::<f64>() < if plate == Plate::Bright { 0.6 } else { 0.25 };
+        let swings = rng.random::<f64>() < 0.6;
+        let width_swing = uniform(&mut rng, 0.05, 0.3);
+        let width_period_mm = uniform(&mut rng, 4.0, 15.0);
+        let width_phase = uniform(&mut rng, 0.0, std::f64::consts::TAU);
+        let exposure = if shift > 0 { uniform(&mut rng, 0.75, 1.3) } else { uniform(&mut rng, 0.85, 1.2) };
+        let steps = rng.random::<f64>() < 0.5;
+        let exposure_step = uniform(&mut rng, 0.02, 0.15);
+        Self {
+            plate,
+            clean,
+            width_swing: if swings { width_swing } else { 0.0 },
+            width_period_mm,
+            width_phase,
+            exposure,
+            exposure_step: if steps { exposure_step } else { 0.0 },
+            seed: rng.random(),
+        }
+    }
+
+    /// Exposure of frame `i`.
+    fn exposure_at(&self, i: usize) -> f64 {
+        let mut rng = rng_for(self.seed, i as u64 + 1);
+        self.exposure * (1.0 + uniform(&mut rng, -self.exposure_step, self.exposure_step))
+    }
+}
+
 /// A dark region on the base metal: an oxide stain (elliptic, larger than the
 /// groove) or a scratch (long and thin), in plate coordinates.
 #[derive(Debug, Clone, Copy)]
@@ -169,7 +255,7 @@ pub struct Workpiece {
     amp: f64,
     wavelength: f64,
     phase: f64,
-    /// Groove width (mm).
+    /// Mean groove width (mm); it swings by `look.width_swing` along the seam.
     width_mm: f64,
     /// Stage step along tool y per frame (mm), amplitude and period of the x motion.
     step_mm: f64,
@@ -183,10 +269,11 @@ pub struct Workpiece {
     /// First frame with the arc on.
     arc_from: usize,
     texture_seed: u64,
+    look: PlateLook,
 }
 
 impl Workpiece {
-    fn draw<R: Rng>(rng: &mut R, shift: u8, frames: usize) -> Self {
+    fn draw<R: Rng>(rng: &mut R, shift: u8, frames: usize, look: PlateLook) -> Self {
         let hard = shift > 0;
         let tilt = if hard { 14.0f64 } else { 10.0 }.to_radians();
         let r = rotation(uniform(rng, -tilt, tilt), uniform(rng, -tilt, tilt), uniform(rng, -0.15, 0.15));
@@ -194,6 +281,7 @@ impl Workpiece {
         let origin = Vec3::new(uniform(rng, -1.0, 1.0), uniform(rng, -1.0, 1.0), standoff);
         let curved = rng.random::<f64>() < 0.5;
         let width_mm = uniform(rng, 0.1, 0.8);
+        let widest = width_mm * (1.0 + look.width_swing);
         let step_mm = if hard { uniform(rng, 0.3, 1.2) } else { uniform(rng, 0.1, 0.6) };
         // Stains larger than the groove (Fig. 11d), and scratches, placed
         // along the path the stage will bring into view.
@@ -205,7 +293,7 @@ impl Workpiece {
             let a = uniform(rng, 1.0, 2.2);
             let side = if rng.random::<f64>() < 0.5 { -1.0 } else { 1.0 };
             marks.push(Mark {
-                t: side * uniform(rng, width_mm / 2.0 + a + 1.0, 8.5),
+                t: side * uniform(rng, widest / 2.0 + a + 1.0, 8.5),
                 s: uniform(rng, -12.0, path_len - 8.0),
                 a,
                 b: a * uniform(rng, 0.6, 1.0),
@@ -216,7 +304,7 @@ impl Workpiece {
         for _ in 0..n_scratches {
             let side = if rng.random::<f64>() < 0.5 { -1.0 } else { 1.0 };
             marks.push(Mark {
-                t: side * uniform(rng, width_mm / 2.0 + 1.0, 9.5),
+                t: side * uniform(rng, widest / 2.0 + 1.0, 9.5),
                 s: uniform(rng, -12.0, path_len - 8.0),
                 a: if hard { uniform(rng, 0.5, 3.0) } else { uniform(rng, 0.3, 1.2) },
                 b: uniform(rng, 0.012, 0.03),
@@ -224,29 +312,70 @@ impl Workpiece {
                 level: uniform(rng, 0.1, 0.5),
             });
         }
+        if look.clean {
+            marks.clear();
+        }
+        // In the order the fields were always drawn: a seed keeps its plate.
+        let t0 = uniform(rng, -2.5, 2.5);
+        let slope = if curved { 0.0 } else { uniform(rng, -0.12, 0.12) };
+        let amp = if curved { uniform(rng, 0.5, 1.5) } else { 0.0 };
+        let wavelength = uniform(rng, 25.0, 45.0);
+        let phase = uniform(rng, 0.0, std::f64::consts::TAU);
+        let lx_amp = uniform(rng, 0.0, 1.0);
+        let lx_period = uniform(rng, 30.0, 80.0);
+        let (mut base_level, mut groove_level, mut roughness) = (
+            if hard { uniform(rng, 0.6, 0.85) } else { uniform(rng, 0.9, 1.0) },
+            if hard { uniform(rng, 0.06, 0.15) } else { uniform(rng, 0.01, 0.05) },
+            if hard { uniform(rng, 0.12, 0.25) } else { uniform(rng, 0.04, 0.1) },
+        );
+        let arc_from = if hard { 0 } else { rng.random_range(frames / 3..=frames) };
+        let texture_seed = rng.random();
+        // The look's own draws come last, from its own stream: the plate's
+        // geometry, marks and arc are those of the seed whatever the look.
+        let mut lr = rng_for(look.seed, 0);
+        match look.plate {
+            Plate::Stained => {}
+            Plate::Bright => {
+                base_level = uniform(&mut lr, 1.0, 1.6);
+                groove_level = uniform(&mut lr, 0.0, 0.03);
+                roughness = uniform(&mut lr, 0.01, 0.05);
+            }
+            Plate::Dull => {
+                base_level = uniform(&mut lr, 0.3, 0.55);
+                groove_level = base_level * uniform(&mut lr, 0.03, 0.12);
+            }
+        }
         Self {
             axes: r,
             origin,
-            t0: uniform(rng, -2.5, 2.5),
-            slope: if curved { 0.0 } else { uniform(rng, -0.12, 0.12) },
-            amp: if curved { uniform(rng, 0.5, 1.5) } else { 0.0 },
-            wavelength: uniform(rng, 25.0, 45.0),
-            phase: uniform(rng, 0.0, std::f64::consts::TAU),
+            t0,
+            slope,
+            amp,
+            wavelength,
+            phase,
             width_mm,
             step_mm,
-            lx_amp: uniform(rng, 0.0, 1.0),
-            lx_period: uniform(rng, 30.0, 80.0),
-            base_level: if hard { uniform(rng, 0.6, 0.85) } else { uniform(rng, 0.9, 1.0) },
-            groove_level: if hard { uniform(rng, 0.06, 0.15) } else { uniform(rng, 0.01, 0.05) },
-            roughness: if hard { uniform(rng, 0.12, 0.25) } else { uniform(rng, 0.04, 0.1) },
+            lx_amp,
+            lx_period,
+            base_level,
+            groove_level,
+            roughness,
             marks,
-            arc_from: if hard { 0 } else { rng.random_range(frames / 3..=frames) },
-            texture_seed: rng.random(),
+            arc_from,
+            texture_seed,
+            look,
         }
     }
 
     fn centre(&self, s: f64) -> f64 {
         self.t0 + s * self.slope + self.amp * (std::f64::consts::TAU * s / self.wavelength + self.phase).sin()
+    }
+
+    /// Half the groove width at `s` along the seam (mm).
+    fn half_width(&self, s: f64) -> f64 {
+        let l = &self.look;
+        let swing = l.width_swing * (std::f64::consts::TAU * s / l.width_period_mm + l.width_phase).sin();
+        (self.width_mm * (1.0 + swing)).max(MIN_WIDTH_MM) / 2.0
     }
 
     fn centre_slope(&self, s: f64) -> f64 {
@@ -318,12 +447,19 @@ struct Optics {
 }
 
 impl Optics {
-    fn draw<R: Rng>(rng: &mut R, shift: u8) -> Self {
-        if shift > 0 {
+    /// The optics of a frame; a bright plate's groove is a sharp line (a
+    /// third less blur), `exposure` scales the gain.
+    fn draw<R: Rng>(rng: &mut R, shift: u8, look: &PlateLook, exposure: f64) -> Self {
+        let mut o = if shift > 0 {
             Self { blur_px: uniform(rng, 0.9, 1.6), read_noise: uniform(rng, 2.0, 4.0), gain: uniform(rng, 0.8, 1.1) }
         } else {
             Self { blur_px: uniform(rng, 0.6, 1.0), read_noise: uniform(rng, 0.8, 2.0), gain: uniform(rng, 0.95, 1.05) }
+        };
+        if look.plate == Plate::Bright {
+            o.blur_px *= 2.0 / 3.0;
         }
+        o.gain *= exposure;
+        o
     }
 }
 
@@ -384,8 +520,11 @@ fn expose<R: Rng>(rng: &mut R, mut img: Vec<f32>, w: usize, h: usize, o: &Optics
 }
 
 /// The groove coverage of every pixel: the fraction of its footprint inside
-/// `|t − c(s)| < w/2`, from the offset at the pixel and its neighbours.
-fn coverage(offsets: &[f32], w: usize, h: usize, half_width: f64, out: &mut [f32]) {
+/// `|t − c(s)| < w(s)/2`, from the offset at the pixel and its neighbours
+/// (offsets in half-widths, so the band is `|o| < 1`; the width changes
+/// over millimetres, the footprint over 12.5 µm).
+fn coverage(offsets: &[f32], w: usize, h: usize, out: &mut [f32]) {
+    let half_width = 1.0;
     for v in 0..h {
         for u in 0..w {
             let at = |uu: usize, vv: usize| offsets.get(vv * w + uu).copied().map(f64::from);
@@ -427,14 +566,14 @@ fn render_frame<R: Rng>(
             let (t, s) = pose.plate(&p);
             let idx = v * w + u;
             if let (Some(o), Some(q), Some(hp)) = (offsets.get_mut(idx), points.get_mut(idx), hits.get_mut(idx)) {
-                *o = (t - wp.centre(s)) as f32;
+                *o = ((t - wp.centre(s)) / wp.half_width(s)) as f32;
                 *q = [t as f32, s as f32];
                 *hp = p;
             }
         }
     }
     let mut cov = vec![0.0f32; w * h];
-    coverage(&offsets, w, h, wp.width_mm / 2.0, &mut cov);
+    coverage(&offsets, w, h, &mut cov);
     let usls = i.is_multiple_of(2);
     let welding = i >= wp.arc_from;
     let mut img = vec![0.0f32; w * h];
@@ -485,7 +624,7 @@ fn render_frame<R: Rng>(
     if welding {
         add_arc(rng, &mut img, w, h, shift, if usls { 1.2 } else { 1.5 });
     }
-    let optics = Optics::draw(rng, shift);
+    let optics = Optics::draw(rng, shift, &wp.look, wp.look.exposure_at(i));
     expose(rng, img, w, h, &optics)
 }
 
@@ -532,7 +671,7 @@ fn truth_of(sensor: &NarrowButtSensor, wp: &Workpiece, i: usize) -> serde_json::
     // its perpendicular width shrinks by cos(atan c').
     let width = point.map(|p| {
         let (_, s) = pose.plate(&p);
-        wp.width_mm / (1.0 + wp.centre_slope(s).powi(2)).sqrt()
+        2.0 * wp.half_width(s) / (1.0 + wp.centre_slope(s).powi(2)).sqrt()
     });
     json!({
         "groove_u_px": us,
@@ -549,7 +688,8 @@ fn truth_of(sensor: &NarrowButtSensor, wp: &Workpiece, i: usize) -> serde_json::
 /// laser), its calibration, `stage.csv` and `manifest.csv`.
 pub fn simulate_stream(req: &SimRequest) -> Result<SimSummary> {
     let sensor = NarrowButtSensor::draw(&mut rng_for(req.seed, 0), req.shift);
-    let wp = Workpiece::draw(&mut rng_for(req.seed ^ 0x5EED, 0), req.shift, req.count);
+    let look = PlateLook::of_seed(req.seed, req.shift);
+    let wp = Workpiece::draw(&mut rng_for(req.seed ^ 0x5EED, 0), req.shift, req.count, look);
     save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
     let rays = RayTable::new(&sensor.camera)
         .map_err(|source| DataError::Calibration { path: req.out.join(CALIBRATION_FILE), source })?;
@@ -626,7 +766,7 @@ mod tests {
     #[test]
     fn truth_centre_lies_on_the_groove_line() -> TestResult {
         let sensor = NarrowButtSensor::draw(&mut ChaCha8Rng::seed_from_u64(1), 0);
-        let wp = Workpiece::draw(&mut ChaCha8Rng::seed_from_u64(2), 0, 10);
+        let wp = Workpiece::draw(&mut ChaCha8Rng::seed_from_u64(2), 0, 10, PlateLook::of_seed(2, 0));
         let t = truth_of(&sensor, &wp, 2);
         let us = t["groove_u_px"].as_array().ok_or("no groove_u_px")?;
         assert_eq!(us.len(), HEIGHT as usize);
@@ -637,7 +777,45 @@ mod tests {
             assert!(pose.offset(&p).abs() < 1e-6);
         }
         let w = t["groove_width_mm"].as_f64().ok_or("no width")?;
-        assert!((0.09..0.81).contains(&w));
+        let p = pose.plate(
+            &sensor
+                .camera
+                .ray(us[600].as_f64().ok_or("no centre")?, 600.0)
+                .and_then(|r| pose.hit(&r))
+                .ok_or("no hit")?,
+        );
+        let across = 2.0 * wp.half_width(p.1) / (1.0 + wp.centre_slope(p.1).powi(2)).sqrt();
+        assert!((w - across).abs() < 1e-9 && (MIN_WIDTH_MM * 0.9..0.8 * 1.3).contains(&w), "{w} vs {across}");
         Ok(())
+    }
+
+    #[test]
+    fn looks_span_the_plates_and_are_reproducible() {
+        let looks: Vec<PlateLook> = (0..300).map(|s| PlateLook::of_seed(s, 0)).collect();
+        for plate in [Plate::Stained, Plate::Bright, Plate::Dull] {
+            for clean in [false, true] {
+                assert!(looks.iter().any(|l| l.plate == plate && l.clean == clean), "{plate:?} clean {clean}");
+            }
+        }
+        assert!(looks.iter().any(|l| l.width_swing == 0.0) && looks.iter().any(|l| l.width_swing >= 0.2));
+        assert!(looks.iter().any(|l| l.exposure_step == 0.0) && looks.iter().any(|l| l.exposure_step >= 0.1));
+        assert!(looks.iter().all(|l| (0.85..1.2).contains(&l.exposure)));
+        assert_eq!(PlateLook::of_seed(17, 1), PlateLook::of_seed(17, 1));
+        // Frame exposures move within the step and repeat.
+        let l = looks.iter().find(|l| l.exposure_step > 0.0).copied().unwrap_or(looks[0]);
+        let e: Vec<f64> = (0..6).map(|i| l.exposure_at(i)).collect();
+        assert!(e.iter().all(|x| (x / l.exposure - 1.0).abs() <= l.exposure_step));
+        assert!(e.windows(2).any(|w| w[0] != w[1]));
+        assert_eq!(e, (0..6).map(|i| l.exposure_at(i)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn the_groove_width_swings_along_the_seam_within_its_bounds() {
+        let look = PlateLook { width_swing: 0.3, width_period_mm: 5.0, ..PlateLook::of_seed(3, 0) };
+        let wp = Workpiece::draw(&mut ChaCha8Rng::seed_from_u64(4), 0, 10, look);
+        let widths: Vec<f64> = (0..500).map(|k| 2.0 * wp.half_width(k as f64 * 0.01)).collect();
+        let (lo, hi) = widths.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &w| (a.min(w), b.max(w)));
+        let expect_lo = (wp.width_mm * 0.7).max(MIN_WIDTH_MM);
+        assert!((lo - expect_lo).abs() < 1e-3 * wp.width_mm && (hi - wp.width_mm * 1.3).abs() < 1e-3, "{lo} {hi}");
     }
 }
