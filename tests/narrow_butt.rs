@@ -2,76 +2,26 @@
 //! `evaluate narrow-butt` on simulated streams against the sidecars' truth
 //! (the Done-when floors at shift 0), and `track narrow-butt` on bad input:
 //! a frame without a groove, a saturated frame, laser frames with one stripe
-//! or none, a calibration with a single plane.
+//! or none, a calibration with a single plane; the user's bright-plate
+//! stream (issue 19) and the simulator's bright, clean plates.
 
-use std::error::Error;
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use data::calib::{load_calibration, save_calibration};
 use data::capture::{Kind, Sidecar, save_png8, save_sidecar};
-use data::sim::{Scene, SimRequest, simulate};
+use data::sim::Scene;
+use data::sim::narrow_butt::{Plate, PlateLook};
 use features::image::GrayImage;
 use infer::evaluate::narrow_butt::stream_accuracy;
 use infer::narrow_butt::{Light, StreamOptions};
 use serde_json::Value;
 
-type TestResult = Result<(), Box<dyn Error>>;
-
-/// A fresh directory under the system's temp dir, removed when dropped.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> std::io::Result<Self> {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!(
-            "weldsight-nb-{tag}-{}-{nanos}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir)?;
-        Ok(Self(dir))
-    }
-
-    fn join(&self, p: impl AsRef<Path>) -> PathBuf {
-        self.0.join(p)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn weldsight() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_weldsight"))
-}
-
-fn describe(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn json_lines(o: &Output) -> Result<Vec<Value>, Box<dyn Error>> {
-    Ok(String::from_utf8(o.stdout.clone())?.lines().map(serde_json::from_str).collect::<Result<_, _>>()?)
-}
+use common::{TempDir, TestResult, describe, json_lines, sim_set, weldsight};
 
 fn sim(dir: &Path, frames: usize, seed: u64, shift: u8) -> TestResult {
-    simulate(&SimRequest {
-        scene: Scene::NarrowButt,
-        count: frames,
-        seed,
-        shift,
-        out: dir.to_path_buf(),
-        without: Default::default(),
-    })?;
+    sim_set(Scene::NarrowButt, frames, seed, shift, dir)?;
     Ok(())
 }
 
@@ -96,6 +46,57 @@ fn shift0_stream_meets_the_accuracy_floors() -> TestResult {
         assert!(acc.point_err_mm.map_or(f64::INFINITY, |x| x[1]) <= 0.05, "seed {seed}: {acc:?}");
         assert!(acc.normal_err_deg.map_or(f64::INFINITY, |x| x[1]) <= 0.2, "seed {seed}: {acc:?}");
         assert!(acc.width_err_mm.map_or(f64::INFINITY, |x| x[1]) <= 0.02, "seed {seed}: {acc:?}");
+    }
+    Ok(())
+}
+
+/// Asserts the issue's groove floors on a stream: no USLS frame refused,
+/// centre ≤ 0.5 px median and ≤ 2 px max, and a centre on most rows.
+fn assert_groove_floors(dir: &Path, usls: usize, min_rows: usize, what: &str) -> TestResult {
+    let (records, acc) = stream_accuracy(dir, &StreamOptions::default())?;
+    let refused: Vec<String> = records
+        .iter()
+        .filter(|r| r.value().is_none())
+        .map(|r| format!("{}: {}", r.capture(), r.error().unwrap_or_default()))
+        .collect();
+    assert!(refused.is_empty(), "{what}: refused {refused:?}");
+    assert_eq!(acc.usls_frames, usls, "{what}: {acc:?}");
+    assert!(acc.rows >= min_rows, "{what}: {} rows with a centre, expected {min_rows}: {acc:?}", acc.rows);
+    let [med, max] = acc.centre_err_px.ok_or("no centre measured")?;
+    assert!(med <= 0.5 && max <= 2.0, "{what}: centre error median {med} px, max {max} px: {acc:?}");
+    Ok(())
+}
+
+// Issue 19 item 3: the user's bright, clean plate (a saturated base metal,
+// the groove a sharp dark line whose width swings 47–66 px along the seam).
+// Its USLS frames were refused "groove not found within 150 rows of the
+// middle row": the width screen dropped every row whose width was 1.5 px
+// off the frame's median width.
+#[test]
+fn reported_bright_plate_stream() -> TestResult {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/reported/narrow-butt-bright");
+    // The first frame's 1200 rows and the tracked frame's 600, 95 % of them.
+    assert_groove_floors(&dir, 2, 1710, "reported narrow-butt-bright")
+}
+
+// The simulator's bright, clean plates with a swinging groove width, on
+// seeds picked by their look (the first two from 1900 on; not the seeds the
+// fix was developed on).
+#[test]
+fn simulated_bright_clean_plates_meet_the_floors() -> TestResult {
+    let dir = TempDir::new("bright")?;
+    let seeds: Vec<u64> = (1900u64..)
+        .filter(|&s| {
+            let l = PlateLook::of_seed(s, 0);
+            l.plate == Plate::Bright && l.clean && l.width_swing >= 0.15
+        })
+        .take(2)
+        .collect();
+    for seed in seeds {
+        let d = dir.join(format!("s{seed}"));
+        sim(&d, 6, seed, 0)?;
+        // Frame 0 whole (1200 rows), frames 2 and 4 tracked (600 each).
+        assert_groove_floors(&d, 3, 2200, &format!("seed {seed}"))?;
     }
     Ok(())
 }
@@ -187,11 +188,11 @@ fn bad_frames_give_clear_records_and_the_stream_goes_on() -> TestResult {
 #[test]
 fn stage_csv_gives_the_groove_path() -> TestResult {
     let dir = TempDir::new("path")?;
-    sim(&dir.0, 6, 9, 0)?;
+    sim(&dir.path(), 6, 9, 0)?;
     let o = weldsight()
         .args(["track", "narrow-butt", "--format", "json", "--stage"])
         .arg(dir.join("stage.csv"))
-        .arg(&dir.0)
+        .arg(&dir.path())
         .output()?;
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     let mut n = 0;
