@@ -59,21 +59,26 @@ fn reported_captures_are_all_segmented() -> TestResult {
     Ok(())
 }
 
-/// Segmentation failures and the worst outer-centre error (px) of the robust
-/// chain over a simulated set.
-fn unsegmented(images: &[(GrayImage, [f64; 2])]) -> (usize, f64) {
+/// Segmentation failures, outer centres further than 5 px from the truth,
+/// and the worst outer-centre error (px) of the robust chain over a
+/// simulated set.
+fn unsegmented(images: &[(GrayImage, [f64; 2])]) -> (usize, usize, f64) {
     let (mut s, p) = (NuggetScratch::new(), NuggetParams::default());
-    let (mut failed, mut worst) = (0, 0.0f64);
+    let (mut failed, mut off, mut worst) = (0, 0, 0.0f64);
     for (img, [cx, cy]) in images {
         match measure_nugget(img, &p, &mut s) {
-            Ok(m) => worst = worst.max((m.outer.cx - cx).hypot(m.outer.cy - cy)),
+            Ok(m) => {
+                let d = (m.outer.cx - cx).hypot(m.outer.cy - cy);
+                off += usize::from(d > 5.0);
+                worst = worst.max(d);
+            }
             Err(e) => {
                 eprintln!("unsegmented: {e}");
                 failed += 1;
             }
         }
     }
-    (failed, worst)
+    (failed, off, worst)
 }
 
 /// Fresh seeds (not developed on) of the simulator's other stations: 140
@@ -98,8 +103,11 @@ fn simulated_other_stations_are_segmented() -> TestResult {
         ("shift 1 paper", draw(NuggetCamera::Paper, 14, 19_720_000, None)?),
         ("other station vga", draw(NuggetCamera::Vga, 70, 19_730_000, Some(&StationRange::OTHER_STATION))?),
     ] {
-        let (failed, worst) = unsegmented(&set);
-        eprintln!("{name}: {failed} of {} unsegmented, worst outer centre {worst:.2} px", set.len());
+        let (failed, off, worst) = unsegmented(&set);
+        eprintln!(
+            "{name}: {failed} of {} unsegmented, {off} outer centres beyond 5 px, worst {worst:.2} px",
+            set.len()
+        );
         assert!(failed as f64 <= 0.01 * set.len() as f64, "{name}: {failed} of {} unsegmented", set.len());
     }
     Ok(())
