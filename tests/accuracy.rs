@@ -47,7 +47,7 @@ fn bead_errors(paths: &[PathBuf], method: BeadMethod) -> Result<BeadErrors, Box<
 #[test]
 fn robust_bead_method_is_accurate_at_shift_0() -> TestResult {
     let dir = TempDir::new("accuracy-bead0")?;
-    let paths = sim(Scene::Bead, 60, 424_242, 0, &dir.path())?;
+    let paths = sim(Scene::Bead, 60, 424_242, 0, dir.path())?;
     let (w, h, failed) = bead_errors(&paths, BeadMethod::Robust)?;
     assert_eq!(failed, 0, "every simulated bead is measured");
     // The floors are 1.5 % and 2.0 % on 500 captures; 60 captures scatter more.
@@ -59,7 +59,7 @@ fn robust_bead_method_is_accurate_at_shift_0() -> TestResult {
 #[test]
 fn paper_derivative_method_runs_and_is_worse() -> TestResult {
     let dir = TempDir::new("accuracy-beadpaper")?;
-    let paths = sim(Scene::Bead, 30, 515_151, 0, &dir.path())?;
+    let paths = sim(Scene::Bead, 30, 515_151, 0, dir.path())?;
     let (mut w, _, failed) = bead_errors(&paths, BeadMethod::Derivative)?;
     let (robust_w, _, _) = bead_errors(&paths, BeadMethod::Robust)?;
     assert!(failed <= 3, "{failed} of 30 failed");
@@ -73,7 +73,7 @@ fn paper_derivative_method_runs_and_is_worse() -> TestResult {
 #[test]
 fn joint_misalignment_and_labels_match_truth_at_shift_0() -> TestResult {
     let dir = TempDir::new("accuracy-joint0")?;
-    let paths = sim(Scene::ButtJoint, 60, 737_373, 0, &dir.path())?;
+    let paths = sim(Scene::ButtJoint, 60, 737_373, 0, dir.path())?;
     let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
     let (mut errors, mut correct) = (Vec::new(), 0);
     for p in &paths {
@@ -111,7 +111,7 @@ fn paint_glare(capture: &Path, u0: u32, u1: u32, v: f64) -> TestResult {
 #[test]
 fn glare_over_the_joint_fails_the_capture_and_glare_on_a_plate_does_not() -> TestResult {
     let dir = TempDir::new("accuracy-jointglare")?;
-    let paths = sim(Scene::ButtJoint, 2, 606_060, 0, &dir.path())?;
+    let paths = sim(Scene::ButtJoint, 2, 606_060, 0, dir.path())?;
     let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
     let (Some(over), Some(beside)) = (paths.first(), paths.get(1)) else {
         return Err("two captures expected".into());
@@ -139,7 +139,7 @@ fn glare_over_the_joint_fails_the_capture_and_glare_on_a_plate_does_not() -> Tes
 #[test]
 fn hand_eye_calibration_maps_the_crest_to_the_tool_frame() -> TestResult {
     let dir = TempDir::new("accuracy-handeye")?;
-    let paths = sim(Scene::Bead, 1, 99, 0, &dir.path())?;
+    let paths = sim(Scene::Bead, 1, 99, 0, dir.path())?;
     let calib_path = dir.path().join(data::sim::CALIBRATION_FILE);
     let mut cal = data::calib::load_calibration(&calib_path)?;
     // A quarter turn about z and a shift: X_tool = R · X_cam + t.

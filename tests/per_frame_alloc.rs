@@ -8,12 +8,11 @@
 //! counts are process-wide.
 
 use std::error::Error;
-use std::path::PathBuf;
 
 use data::calib::load_calibration;
 use data::capture::load_capture;
+use data::sim::Scene;
 use data::sim::nugget::NuggetCamera;
-use data::sim::{Scene, SimRequest, simulate};
 use features::bead::{BeadMethod, BeadParams, BeadScratch, measure_bead};
 use features::butt_joint::{JointParams, JointScratch, measure_joint};
 use features::camera::{Calibration, RayTable};

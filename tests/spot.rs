@@ -3,7 +3,7 @@
 //! label noise, and the `train spot` / `infer spot` / `evaluate spot`
 //! commands with their bad inputs (the batch goes on, the exit status tells).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use data::sim::nugget::NuggetCamera;
 use data::sim::{Scene, SimRequest, simulate};
