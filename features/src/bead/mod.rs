@@ -69,7 +69,6 @@ pub const DEFAULT_MAX_TOE_UNCERTAINTY_MM: f64 = 0.5;
 const MIN_STRIPE_POINTS: usize = 20;
 /// Smallest bead height (mm) the robust method accepts as a bead.
 pub const MIN_BEAD_HEIGHT_MM: f64 = 0.08;
-/// The wall that locates the bead is fitted on about this many points.
 
 /// Which bead method runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -10,6 +10,7 @@ use crate::camera::{LaserPlane, Vec3};
 use crate::fit::{Polynomial, fit_polynomial_robust, fit_quadratic_step_robust};
 use crate::{FeatureError, Result};
 
+/// The wall that locates the bead is fitted on about this many points.
 const WALL_FIT_POINTS: usize = 200;
 /// A bump narrower than this (mm, at the toe-guess level) is not a bead.
 const MIN_BEAD_WIDTH_MM: f64 = 4.0;
@@ -187,8 +188,7 @@ pub(super) fn floor_guess(
     let start = pts.partition_point(|q| q[0] < from).min(pts.len().saturating_sub(1));
     let mut i = start;
     let mut at = from;
-    loop {
-        let Some(q) = pts.get(i) else { break };
+    while let Some(q) = pts.get(i) {
         if (q[0] - from).abs() > FLOOR_WALK_MAX_MM {
             break;
         }

@@ -316,7 +316,7 @@ mod tests {
         // A concave flank 0.6·d − 0.05·d².
         let pts = kinked(|d| 0.6 * d - 0.05 * d * d, 0.0..0.0);
         let t = hinge_toe(&pts, &FLAT, 3.0, 2.0, 1.0, 0.01, 0.5, &mut Vec::new());
-        assert!(t.is_ok_and(|t| (t.at - 3.37).abs() < 2e-3 && t.gap_mm == 0.0), "{t:?}");
+        assert!(t.as_ref().is_ok_and(|t| (t.at - 3.37).abs() < 2e-3 && t.gap_mm == 0.0), "{t:?}");
     }
 
     #[test]
@@ -327,20 +327,21 @@ mod tests {
         let flank = |d: f64| 0.0875 * d + 0.04 * d * d;
         let pts = kinked(flank, 0.0..0.0);
         let t = hinge_toe(&pts, &FLAT, 4.07, 1.0, 1.0, 0.005, 0.5, &mut Vec::new());
-        assert!(t.is_ok_and(|t| (t.at - 3.37).abs() < 0.02), "{t:?}");
+        assert!(t.as_ref().is_ok_and(|t| (t.at - 3.37).abs() < 0.02), "{t:?}");
     }
 
     #[test]
-    fn a_toe_inside_a_stripe_gap_is_estimated_where_base_and_flank_meet() {
+    fn a_toe_inside_a_stripe_gap_is_estimated_where_base_and_flank_meet() -> std::result::Result<(), String> {
         // The stripe is missing from 2.8 to 4.6 mm, over the toe: estimated
         // across the gap from the flank past it, with the gap and an
         // uncertainty below the gap's half-width.
         let pts = kinked(|d| 0.6 * d - 0.05 * d * d, 2.8..4.6);
         let t = hinge_toe(&pts, &FLAT, 3.0, 2.0, 1.0, 0.01, 0.5, &mut Vec::new());
-        let Ok(t) = t else { panic!("{t:?}") };
+        let t = t.map_err(|e| e.to_string())?;
         assert!((t.at - 3.37).abs() < 0.05, "{t:?}");
         assert!((t.gap_mm - 1.9).abs() < 0.11, "{t:?}");
         assert!(t.uncertainty_mm > 0.0 && t.uncertainty_mm < 0.9, "{t:?}");
+        Ok(())
     }
 
     #[test]
