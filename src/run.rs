@@ -7,7 +7,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+#[cfg(feature = "training")]
+use anyhow::Context;
+use anyhow::Result;
 use data::capture::collect_captures;
 use data::sim::{Scene, SimRequest, simulate};
 use features::bead::{AcceptanceLimits, BeadMethod, BeadParams};
