@@ -791,8 +791,8 @@ mod tests {
                 bead.meander[0] = 0.0;
                 let [l, r] = bead.toes(0.0);
                 let c = bead.centre(0.0);
-                assert_eq!(bead.cap(l, 0.0), 0.0);
-                assert_eq!(bead.cap(r, 0.0), 0.0);
+                // Zero at the toes, to rounding of ξ = ±1.
+                assert!(bead.cap(l, 0.0).abs() < 1e-12 && bead.cap(r, 0.0).abs() < 1e-12, "{family:?}");
                 for k in 1..200 {
                     let x = l + (r - l) * k as f64 / 200.0;
                     assert!(bead.cap(x, 0.0) > 0.0, "{family:?} at {x} ({l}..{r})");
