@@ -188,11 +188,11 @@ fn bad_frames_give_clear_records_and_the_stream_goes_on() -> TestResult {
 #[test]
 fn stage_csv_gives_the_groove_path() -> TestResult {
     let dir = TempDir::new("path")?;
-    sim(&dir.path(), 6, 9, 0)?;
+    sim(dir.path(), 6, 9, 0)?;
     let o = weldsight()
         .args(["track", "narrow-butt", "--format", "json", "--stage"])
         .arg(dir.join("stage.csv"))
-        .arg(&dir.path())
+        .arg(dir.path())
         .output()?;
     assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
     let mut n = 0;
