@@ -454,6 +454,44 @@ pub enum CalibrateCommand {
         after_help = "Example:\n  weldsight simulate target --count 20 --seed 7 --out target\n  weldsight calibrate camera target --out calib.toml --truth target/truth-calib.toml"
     )]
     Camera(CameraArgs),
+    /// The laser plane from ambient + laser frames of a target and a calibrated camera.
+    #[command(
+        after_help = "Example:\n  weldsight simulate target --laser --count 20 --seed 7 --out target\n  weldsight calibrate camera target --out camera.toml\n  weldsight calibrate laser --calib camera.toml target --out calib.toml --truth target/truth-calib.toml"
+    )]
+    Laser(LaserArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct LaserArgs {
+    /// The camera's calibration (any format); default: the sidecars' `calibration`.
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
+    /// Target description (`target.toml`); default: the sidecars' `target`, else DIR/target.toml.
+    #[arg(long)]
+    pub target: Option<PathBuf>,
+    /// Calibration to write: the input's, with the fitted plane as `laser_planes`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A true calibration (camera and plane) to judge the plane by (FORMATS.md §5).
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Output: a table for people, or one JSON summary object.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: OutputFormat,
+    /// Directory of target captures (ambient and laser frames) with their sidecars.
+    pub dir: PathBuf,
+}
+
+/// What `calibrate camera` prints.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum CameraFormat {
+    /// Per-frame and overall RMS, for people.
+    #[default]
+    Table,
+    /// One JSON summary object.
+    Json,
+    /// The calibration as an OpenCV FileStorage YAML (`cv::FileStorage` reads it).
+    Opencv,
 }
 
 #[derive(Debug, Args)]
@@ -461,7 +499,7 @@ pub struct CameraArgs {
     /// Target description (`target.toml`); default: the sidecars' `target`, else DIR/target.toml.
     #[arg(long)]
     pub target: Option<PathBuf>,
-    /// Calibration file to write (`.toml` or `.json`), atomically.
+    /// Calibration file to write (`.toml`, `.json`, or OpenCV's `.yml`/`.xml`), atomically.
     #[arg(long)]
     pub out: PathBuf,
     /// Hold k1 at 0 (OpenCV's CALIB_FIX_K1).
@@ -485,9 +523,9 @@ pub struct CameraArgs {
     /// A true calibration to judge the result by (the error field of FORMATS.md §5).
     #[arg(long)]
     pub truth: Option<PathBuf>,
-    /// Output: a table for people, or one JSON summary object.
+    /// Output: a table, one JSON summary object, or the calibration as OpenCV YAML.
     #[arg(long, value_enum, default_value_t)]
-    pub format: OutputFormat,
+    pub format: CameraFormat,
     /// Directory of target captures with their sidecars.
     pub dir: PathBuf,
 }

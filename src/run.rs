@@ -242,6 +242,31 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 truth: a.truth.clone(),
             };
             let r = Bar::new().spin("calibrate", || infer::calibrate::calibrate_dir(&job))?;
+            match a.format {
+                CameraFormat::Table => summary(OutputFormat::Table, &r.json(), || r.table())?,
+                CameraFormat::Json => summary(OutputFormat::Json, &r.json(), || r.table())?,
+                CameraFormat::Opencv => {
+                    let cal = features::camera::Calibration {
+                        mm_per_px: None,
+                        camera: r.camera.clone(),
+                        laser_planes: vec![],
+                        tool_from_camera: None,
+                    };
+                    print!("{}", data::opencv::to_opencv(&cal, data::opencv::OpenCvSyntax::Yaml));
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Calibrate(CalibrateCommand::Laser(a)) => {
+            let job = infer::calibrate_laser::LaserJob {
+                dir: a.dir.clone(),
+                calib: a.calib.clone(),
+                target: a.target.clone(),
+                out: a.out.clone(),
+                truth: a.truth.clone(),
+                params: features::calib::laser::LaserCalibParams::default(),
+            };
+            let r = Bar::new().spin("calibrate laser", || infer::calibrate_laser::calibrate_laser_dir(&job))?;
             summary(a.format, &r.json(), || r.table())?;
             Ok(ExitCode::SUCCESS)
         }

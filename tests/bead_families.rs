@@ -140,6 +140,26 @@ fn every_cap_family_is_within_the_floors_at_nominal_conditions() -> TestResult {
     Ok(())
 }
 
+/// The three families the simulator drew before issue 19 (parabolic,
+/// circular, power-law) are measured as before the bells came: none refused,
+/// width < 2 % and height < 2.5 % mean on 24 captures each (the bounds
+/// tests/accuracy.rs holds 60 captures to; the issue's 1.5 % / 2 % are for
+/// 500, and 24 scatter more). The bell family is the open part (above).
+#[test]
+fn the_families_before_the_bells_are_measured_as_before() -> TestResult {
+    let (count, seed) = (env_or("WELDSIGHT_BEAD_FAMILIES_COUNT", COUNT), env_or("WELDSIGHT_BEAD_FAMILIES_SEED", SEED));
+    let mut bad = Vec::new();
+    for family in CapFamily::ALL.into_iter().filter(|f| *f != CapFamily::Bell) {
+        let f = family_figures(family, count, seed, 0)?;
+        eprintln!("shift 0 seed {seed} {}", f.line(family.as_str()));
+        if !f.refused.is_empty() || Figures::mean(&f.width) >= 0.02 || Figures::mean(&f.height) >= 0.025 {
+            bad.push(format!("{} {:?}", f.line(family.as_str()), f.refused));
+        }
+    }
+    assert!(bad.is_empty(), "families over the bounds (width 2 %, height 2.5 %, none refused): {bad:#?}");
+    Ok(())
+}
+
 #[test]
 #[ignore = "issue 19: shift 1 not yet within the floors (21 % refused, 6.2 % width on seed 6); run with --ignored"]
 fn another_sensor_with_toe_dropouts_is_measured_within_the_floors() -> TestResult {

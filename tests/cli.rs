@@ -640,6 +640,7 @@ fn help_of_every_command_shows_an_example() -> TestResult {
         &["infer", "vessel"],
         &["infer", "spot"],
         &["calibrate", "camera"],
+        &["calibrate", "laser"],
         &["demo"],
     ];
     for cmd in commands {
@@ -703,5 +704,60 @@ fn narrow_butt_streams_evaluate_as_one_json_object() -> TestResult {
         assert!(num(&acc, "usls_frames")? + num(&acc, "laser_frames")? == 4.0, "{acc}");
         assert!(num(&acc, "failed")? == 0.0, "{acc}");
     }
+    Ok(())
+}
+
+/// `calibrate laser` from a simulated set with the camera given as an
+/// OpenCV YAML (written by `calibrate camera --format opencv`'s sibling,
+/// `--out cam.yml`): the plane is written into a TOML calibration that keeps
+/// the camera, and the JSON summary carries the judged error; a set without
+/// laser frames is an error naming why, and writes nothing.
+#[test]
+fn calibrate_laser_from_target_frames_with_an_opencv_camera() -> TestResult {
+    let dir = TempDir::new("calib-laser")?;
+    let set = dir.join("T");
+    let o = weldsight()
+        .args(["simulate", "target", "--laser", "--count", "6", "--seed", "16017", "--out"])
+        .arg(&set)
+        .output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    let truth = set.join("truth-calib.toml");
+    // The true camera as an OpenCV file (camera only).
+    let text = std::fs::read_to_string(&truth)?;
+    let camera_only: String = text.split("[[laser_planes]]").next().unwrap_or_default().to_string();
+    let cam_toml = dir.join("cam.toml");
+    std::fs::write(&cam_toml, camera_only)?;
+    let o = weldsight().args(["calibrate", "camera"]).arg(&set).arg("--out").arg(dir.join("cam.yml")).output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    let out = dir.join("calib.toml");
+    let o = weldsight()
+        .args(["calibrate", "laser", "--format", "json", "--calib"])
+        .arg(dir.join("cam.yml"))
+        .arg(&set)
+        .arg("--out")
+        .arg(&out)
+        .arg("--truth")
+        .arg(&truth)
+        .output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    let v: Value = serde_json::from_slice(&o.stdout)?;
+    let mean = v["judged"]["mean_mm"].as_f64().ok_or("no judged error")?;
+    assert!(mean < 0.2, "triangulation error {mean} mm with a 6-placement camera calibration");
+    let written = std::fs::read_to_string(&out)?;
+    assert!(written.contains("[camera]") && written.contains("[[laser_planes]]"), "{written}");
+    // Without laser frames: an error, nothing written.
+    let plain = dir.join("P");
+    let o = weldsight().args(["simulate", "target", "--count", "3", "--seed", "3", "--out"]).arg(&plain).output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    let none = dir.join("none.toml");
+    let o = weldsight()
+        .args(["calibrate", "laser", "--calib"])
+        .arg(&cam_toml)
+        .arg(&plain)
+        .arg("--out")
+        .arg(&none)
+        .output()?;
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("laser frame"), "{}", describe(&o));
+    assert!(!none.exists());
     Ok(())
 }

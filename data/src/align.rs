@@ -117,7 +117,14 @@ mod tests {
 
     /// `count` shift-0 butt-joint captures from `seed` into `out`.
     fn butt_joints(out: &std::path::Path, count: usize, seed: u64) -> SimRequest {
-        SimRequest { scene: Scene::ButtJoint, count, seed, shift: 0, out: out.to_path_buf(), without: Default::default() }
+        SimRequest {
+            scene: Scene::ButtJoint,
+            count,
+            seed,
+            shift: 0,
+            out: out.to_path_buf(),
+            without: Default::default(),
+        }
     }
 
     #[test]

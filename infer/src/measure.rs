@@ -143,6 +143,8 @@ impl StripeStation {
                     verdict,
                     reasons,
                     stripe_gaps: m.gaps,
+                    toe_gap_mm: m.toe_gap_mm,
+                    toe_uncertainty_mm: m.toe_uncertainty_mm,
                     crest_camera_mm,
                     crest_tool_mm,
                     elapsed_us,
@@ -201,6 +203,12 @@ pub struct BeadResult {
     pub reasons: Vec<String>,
     /// Gaps in the stripe, `[first, last]` column.
     pub stripe_gaps: Vec<[usize; 2]>,
+    /// Width of the stripe gap each toe (left, right) was estimated across
+    /// (mm); 0 where the stripe reaches the toe.
+    pub toe_gap_mm: [f64; 2],
+    /// Uncertainty of each toe's position along the section (mm, about one
+    /// sigma); larger where the toe was estimated across a gap.
+    pub toe_uncertainty_mm: [f64; 2],
     /// Crest in the camera frame (mm).
     pub crest_camera_mm: [f64; 3],
     /// Crest in the tool frame (mm), with a hand-eye calibration.

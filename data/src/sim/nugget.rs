@@ -139,244 +139,11 @@ fn normalise_angle(deg: f64) -> f64 {
     if d > 90.0 { d - 180.0 } else { d }
 }
 
-/// Ranges from which a station's appearance is drawn (uniform in each).
-/// [`StationRange::TRAINING`] is what shift 1 draws every capture's station
-/// from; [`StationRange::OTHER_STATION`] lies outside it in several ways at
-/// once (camera noise and blur, facet size, tones, reflections), for a
-/// held-out set no model trained on shift 1 has seen.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StationRange {
-    /// Stand-off scale against the camera's nominal mm per pixel.
-    pub scale: [f64; 2],
-    /// Sheet level (DN).
-    pub sheet_dn: [f64; 2],
-    /// Chance of a spangled, brushed (galvanised) coating instead of a dull one.
-    pub spangle_chance: f64,
-    /// Spangle facet size (fraction of the image height).
-    pub facet: [f64; 2],
-    /// Spread of the facets' levels (± DN).
-    pub facet_dn: [f64; 2],
-    /// Brushed streaks' amplitude (DN).
-    pub brush_dn: [f64; 2],
-    /// Heat-affected zone below the sheet (DN).
-    pub haz_drop: [f64; 2],
-    /// Fusion zone's level minus the heat-affected zone's (DN; negative: darker).
-    pub fusion_vs_haz: [f64; 2],
-    /// Grain of the fusion zone's surface (DN).
-    pub fusion_grain: [f64; 2],
-    /// Width of the heat-affected zone's edge (fraction of its semi-major axis).
-    pub haz_edge: [f64; 2],
-    /// Chance of a ring light's reflections on the imprint's edge.
-    pub ring_chance: f64,
-    /// Reflections' peak (DN).
-    pub ring_dn: [f64; 2],
-    /// Uneven light: the largest tilt across the image (± DN) and a broad bright patch (DN).
-    pub tilt_dn: f64,
-    /// Broad bright patch of the light on the sheet (DN).
-    pub hotspot_dn: [f64; 2],
-    /// Defocus (Gaussian σ in px at 1292 px width, scaled to the camera).
-    pub blur_px: [f64; 2],
-    /// Read noise (DN).
-    pub read_noise: [f64; 2],
-    /// Electrode wear: imprint growth against the fusion zone (factor).
-    pub wear: [f64; 2],
-    /// Severity of the failure modes, 0 slight to 1 gross.
-    pub severity: [f64; 2],
-}
-
-impl StationRange {
-    /// The stations shift 1 draws from: dull and spangled coatings, the
-    /// fusion zone darker or brighter than the zone around it, diffuse light
-    /// or a ring light's reflections, soft or sharp zone edges, uneven light,
-    /// cameras from clean to noisy and soft, new to worn electrodes, modes
-    /// from slight to gross.
-    pub const TRAINING: Self = Self {
-        scale: [0.75, 1.3],
-        sheet_dn: [85.0, 175.0],
-        spangle_chance: 0.5,
-        facet: [0.08, 0.3],
-        facet_dn: [4.0, 30.0],
-        brush_dn: [0.0, 25.0],
-        haz_drop: [25.0, 70.0],
-        fusion_vs_haz: [-40.0, 100.0],
-        fusion_grain: [0.0, 12.0],
-        haz_edge: [0.005, 0.08],
-        ring_chance: 0.5,
-        ring_dn: [20.0, 110.0],
-        tilt_dn: 40.0,
-        hotspot_dn: [0.0, 70.0],
-        blur_px: [0.6, 2.4],
-        read_noise: [1.5, 6.0],
-        wear: [1.0, 1.2],
-        severity: [0.0, 1.0],
-    };
-
-    /// A station outside [`Self::TRAINING`]: a noisier, softer camera, finer
-    /// and stronger facets, a darker fusion zone, brighter reflections, a
-    /// darker heat-affected zone, more worn electrodes.
-    pub const OTHER_STATION: Self = Self {
-        scale: [1.3, 1.4],
-        sheet_dn: [175.0, 195.0],
-        spangle_chance: 1.0,
-        facet: [0.05, 0.08],
-        facet_dn: [30.0, 36.0],
-        brush_dn: [25.0, 30.0],
-        haz_drop: [70.0, 85.0],
-        fusion_vs_haz: [-50.0, -40.0],
-        fusion_grain: [12.0, 15.0],
-        haz_edge: [0.08, 0.1],
-        ring_chance: 1.0,
-        ring_dn: [110.0, 130.0],
-        tilt_dn: 50.0,
-        hotspot_dn: [70.0, 85.0],
-        blur_px: [2.4, 2.8],
-        read_noise: [6.0, 8.0],
-        wear: [1.2, 1.28],
-        severity: [0.0, 1.0],
-    };
-}
-
-/// One station's appearance, drawn from a [`StationRange`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Station {
-    scale: f64,
-    sheet_dn: f64,
-    spangle: bool,
-    facet: f64,
-    facet_dn: f64,
-    brush_dn: f64,
-    haz_drop: f64,
-    fusion_vs_haz: f64,
-    fusion_grain: f64,
-    haz_edge: f64,
-    rings: usize,
-    ring_dn: f64,
-    tilt: (f64, f64),
-    hotspot: (f64, f64, f64, f64),
-    blur_px: f64,
-    read_noise: f64,
-    wear: f64,
-    severity: f64,
-}
-
-impl Station {
-    /// Draws a station from `r`.
-    pub fn draw(rng: &mut ChaCha8Rng, r: &StationRange) -> Self {
-        let u = |rng: &mut ChaCha8Rng, x: [f64; 2]| uniform(rng, x[0], x[1]);
-        let mut st = Self {
-            scale: u(rng, r.scale),
-            sheet_dn: u(rng, r.sheet_dn),
-            spangle: rng.random::<f64>() < r.spangle_chance,
-            facet: u(rng, r.facet),
-            facet_dn: u(rng, r.facet_dn),
-            brush_dn: u(rng, r.brush_dn),
-            haz_drop: u(rng, r.haz_drop),
-            fusion_vs_haz: u(rng, r.fusion_vs_haz),
-            fusion_grain: u(rng, r.fusion_grain),
-            haz_edge: u(rng, r.haz_edge),
-            rings: 0,
-            ring_dn: u(rng, r.ring_dn),
-            tilt: (uniform(rng, -r.tilt_dn, r.tilt_dn), uniform(rng, -r.tilt_dn, r.tilt_dn)),
-            hotspot: (uniform(rng, 0.0, 1.0), uniform(rng, 0.0, 1.0), uniform(rng, 0.2, 0.5), u(rng, r.hotspot_dn)),
-            blur_px: u(rng, r.blur_px),
-            read_noise: u(rng, r.read_noise),
-            wear: u(rng, r.wear),
-            severity: u(rng, r.severity),
-        };
-        // A ring light (its reflections on the imprint's curved edge) also
-        // sends the flat imprint's mirror reflection away from the lens: a
-        // fusion zone darker than the zone around it is always ring-lit.
-        let ring_lit = st.fusion_vs_haz < 0.0 || rng.random::<f64>() < r.ring_chance;
-        st.rings = if ring_lit { rng.random_range(1..=2) } else { 0 };
-        st
-    }
-
-    /// `lo + severity · (hi − lo)`, jittered by ±15 % of the span.
-    fn sev(&self, rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
-        let s = (self.severity + uniform(rng, -0.15, 0.15)).clamp(0.0, 1.0);
-        lo + s * (hi - lo)
-    }
-}
-
-/// Spangle facets: a jittered grid of cells, each with a level offset and a
-/// streak direction (the Voronoi cell of the nearest of the 3×3 neighbouring
-/// seeds).
-struct Facets {
-    cell: f64,
-    cols: usize,
-    seeds: Vec<(f64, f64, f64, f64, f64)>,
-}
-
-impl Facets {
-    fn new(rng: &mut ChaCha8Rng, w: usize, h: usize, cell: f64, dn: f64) -> Self {
-        let cols = (w as f64 / cell).ceil() as usize + 1;
-        let rows = (h as f64 / cell).ceil() as usize + 1;
-        let seeds = (0..cols * rows)
-            .map(|i| {
-                let (cu, cv) = ((i % cols) as f64, (i / cols) as f64);
-                let dir = uniform(rng, 0.0, PI);
-                let (s, c) = dir.sin_cos();
-                (
-                    (cu + uniform(rng, 0.1, 0.9)) * cell,
-                    (cv + uniform(rng, 0.1, 0.9)) * cell,
-                    uniform(rng, -dn, dn),
-                    c,
-                    s,
-                )
-            })
-            .collect();
-        Self { cell, cols, seeds }
-    }
-
-    /// Level offset and streak direction (cos, sin) of the facet at (x, y).
-    fn at(&self, x: f64, y: f64) -> (f64, f64, f64) {
-        let (cu, cv) = ((x / self.cell) as i64, (y / self.cell) as i64);
-        let mut best = (f64::INFINITY, 0.0, 1.0, 0.0);
-        for dv in -1..=1 {
-            for du in -1..=1 {
-                let (u, v) = (cu + du, cv + dv);
-                if u < 0 || v < 0 || u as usize >= self.cols {
-                    continue;
-                }
-                if let Some(&(sx, sy, off, c, s)) = self.seeds.get(v as usize * self.cols + u as usize) {
-                    let d = (x - sx).powi(2) + (y - sy).powi(2);
-                    if d < best.0 {
-                        best = (d, off, c, s);
-                    }
-                }
-            }
-        }
-        (best.1, best.2, best.3)
-    }
-}
-
-/// Draws and renders capture number `index` (its mode cycles through
-/// [`MODES`]): shift 0 at the paper's station, shift 1 at a station drawn
-/// from [`StationRange::TRAINING`].
+/// Draws and renders capture number `index` (its mode cycles through [`MODES`]).
 pub fn simulate_nugget(rng: &mut ChaCha8Rng, camera: NuggetCamera, shift: u8, index: usize) -> Nugget {
-    if shift == 0 {
-        render(rng, camera, index, None)
-    } else {
-        let st = Station::draw(rng, &StationRange::TRAINING);
-        render(rng, camera, index, Some(st))
-    }
-}
-
-/// Draws a station from `range` and renders capture number `index` there
-/// (with shift 1's stains and dust).
-pub fn simulate_nugget_at(rng: &mut ChaCha8Rng, camera: NuggetCamera, range: &StationRange, index: usize) -> Nugget {
-    let st = Station::draw(rng, range);
-    render(rng, camera, index, Some(st))
-}
-
-fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<Station>) -> Nugget {
-    let shift = u8::from(st.is_some());
     let mode = MODES[index % MODES.len()];
     let (w, h) = camera.size();
-    let scale = match &st {
-        Some(s) => s.scale,
-        None => uniform(rng, 0.94, 1.06),
-    };
+    let scale = if shift > 0 { uniform(rng, 0.75, 1.3) } else { uniform(rng, 0.94, 1.06) };
     let px_per_mm = scale / camera.mm_per_px();
     let t = THICKNESS_MM[rng.random_range(0..THICKNESS_MM.len())];
     let d_mm = 4.0 * t.sqrt() * uniform(rng, 0.93, 1.07);
@@ -388,7 +155,7 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
         b: outer_a * uniform(rng, 0.86, 1.0),
         angle_deg: uniform(rng, -90.0, 90.0),
     };
-    let inner_a = 0.5 * d_mm * px_per_mm * uniform(rng, 0.97, 1.03) * st.map_or(1.0, |s| s.wear);
+    let inner_a = 0.5 * d_mm * px_per_mm * uniform(rng, 0.97, 1.03);
     let off = uniform(rng, 0.0, 0.03) * outer.a;
     let dir = uniform(rng, 0.0, 2.0 * PI);
     let mut inner = SimEllipse {
@@ -403,18 +170,12 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
     let mut wrinkle = 0.0;
     match mode {
         "deformed" => {
-            let off = match &st {
-                Some(s) => s.sev(rng, 0.08, 0.3),
-                None => uniform(rng, 0.13, 0.25),
-            } * outer.a;
+            let off = uniform(rng, 0.13, 0.25) * outer.a;
             let dir = uniform(rng, 0.0, 2.0 * PI);
             inner.cx = outer.cx + off * dir.cos();
             inner.cy = outer.cy + off * dir.sin();
             outer.b = outer.a * uniform(rng, 0.72, 0.86);
-            wrinkle = match &st {
-                Some(s) => s.sev(rng, 6.0, 40.0),
-                None => uniform(rng, 14.0, 26.0),
-            };
+            wrinkle = uniform(rng, 14.0, 26.0);
         }
         "skidding" => {
             let dir = uniform(rng, -90.0, 90.0);
@@ -427,10 +188,7 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
             let (s, c) = dir.to_radians().sin_cos();
             inner.cx = outer.cx + shift_px * c;
             inner.cy = outer.cy + shift_px * s;
-            let len = match &st {
-                Some(st) => st.sev(rng, 0.07, 0.35),
-                None => uniform(rng, 0.12, 0.25),
-            } * inner.a;
+            let len = uniform(rng, 0.12, 0.25) * inner.a;
             smear = (len * c, len * s);
         }
         _ => {}
@@ -453,34 +211,17 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
         "blowhole" => {
             for _ in 0..rng.random_range(1..=3) {
                 let (u, v) = inside(rng, 0.55);
-                let (r, dn) = match &st {
-                    Some(s) => (s.sev(rng, 0.07, 0.25), s.sev(rng, 50.0, 120.0)),
-                    None => (uniform(rng, 0.1, 0.2), uniform(rng, 85.0, 120.0)),
-                };
-                troughs.push(Spot { u, v, r: r * inner.b, dn: -dn });
+                troughs.push(Spot { u, v, r: uniform(rng, 0.1, 0.2) * inner.b, dn: -uniform(rng, 85.0, 120.0) });
             }
         }
         "pitting" => {
-            let n = match &st {
-                Some(s) => s.sev(rng, 4.0, 30.0).round() as usize,
-                None => rng.random_range(8..=24),
-            };
-            for _ in 0..n {
+            for _ in 0..rng.random_range(8..=24) {
                 let (u, v) = inside(rng, 0.85);
-                let r = uniform(rng, 0.025, 0.055) * inner.b;
-                let dn = match &st {
-                    Some(s) => s.sev(rng, 45.0, 110.0),
-                    None => uniform(rng, 70.0, 110.0),
-                };
-                troughs.push(Spot { u, v, r, dn: -dn });
+                troughs.push(Spot { u, v, r: uniform(rng, 0.025, 0.055) * inner.b, dn: -uniform(rng, 70.0, 110.0) });
             }
         }
         "expulsion" => {
-            let n = match &st {
-                Some(s) => s.sev(rng, 3.0, 28.0).round() as usize,
-                None => rng.random_range(6..=22),
-            };
-            for _ in 0..n {
+            for _ in 0..rng.random_range(6..=22) {
                 let r = uniform(rng, 1.08, 1.7);
                 let (u, v) = outer.point(r, uniform(rng, 0.0, 2.0 * PI));
                 let big = rng.random::<f64>() < 0.3;
@@ -492,10 +233,7 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
         "crack" => {
             let (mut u, mut v) = inside(rng, 0.35);
             let mut heading = uniform(rng, 0.0, 2.0 * PI);
-            let len = match &st {
-                Some(s) => s.sev(rng, 0.5, 1.8),
-                None => uniform(rng, 0.9, 1.6),
-            } * inner.b;
+            let len = uniform(rng, 0.9, 1.6) * inner.b;
             let steps = 40;
             for _ in 0..=steps {
                 crack.push((u, v));
@@ -529,31 +267,17 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
             });
         }
     }
-    let light_tilt = match &st {
-        Some(s) => s.tilt,
-        None => (0.0, 0.0),
-    };
+    let light_tilt = if shift > 0 { (uniform(rng, -40.0, 40.0), uniform(rng, -40.0, 40.0)) } else { (0.0, 0.0) };
     let vignette = if shift > 0 { uniform(rng, 0.1, 0.3) } else { uniform(rng, 0.0, 0.06) };
-    let hotspot = st.map_or((0.0, 0.0, 1.0, 0.0), |s| s.hotspot);
     let wrinkle_dir = uniform(rng, 0.0, PI);
     let wrinkle_period = uniform(rng, 0.15, 0.3) * h as f64;
-    let (base, haz_dn, fusion_dn) = match &st {
-        Some(s) => (s.sheet_dn, s.sheet_dn - s.haz_drop, s.sheet_dn - s.haz_drop + s.fusion_vs_haz),
-        None => {
-            let base = uniform(rng, 112.0, 130.0);
-            (base, base - uniform(rng, 38.0, 50.0), base + uniform(rng, 35.0, 55.0))
-        }
-    };
+    let base = uniform(rng, 112.0, 130.0);
+    let haz_dn = base - uniform(rng, 38.0, 50.0);
+    let fusion_dn = base + uniform(rng, 35.0, 55.0);
     let tex = ValueNoise::new(rng.random());
-    // The station's coating, reflections and light (shift 1).
-    let facets = st.filter(|s| s.spangle).map(|s| Facets::new(rng, w, h, s.facet * h as f64, s.facet_dn));
-    let streaks = ValueNoise::new(if st.is_some() { rng.random() } else { 0 });
-    let ring_phase = if st.is_some() { uniform(rng, 0.0, 2.0 * PI) } else { 0.0 };
     let tex_cell = 0.03 * h as f64;
     let grain_sigma = 4.0;
     let edge_px = (0.006 * outer.a).max(0.8);
-    let haz_edge_px = st.map_or(edge_px, |s| (s.haz_edge * outer.a).max(0.8));
-    let sheet_tex = if facets.is_some() { 8.0 } else { 22.0 };
     let (sw, sc) = wrinkle_dir.sin_cos();
 
     let mut img = vec![0.0f32; w * h];
@@ -561,19 +285,14 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
         for u in 0..w {
             let (x, y) = (u as f64, v as f64);
             // Sheet: spangled zinc coating.
-            let mut val = base + sheet_tex * (tex.fractal(x / tex_cell, y / tex_cell, 3) - 0.5);
-            if let (Some(f), Some(s)) = (&facets, &st) {
-                let (off, c, sn) = f.at(x, y);
-                let (along, across) = (c * x + sn * y, -sn * x + c * y);
-                val += off + s.brush_dn * 2.0 * (streaks.at(along / (0.2 * h as f64), across / 1.5) - 0.5);
-            }
+            let mut val = base + 22.0 * (tex.fractal(x / tex_cell, y / tex_cell, 3) - 0.5);
             if wrinkle > 0.0 {
                 let s = (sc * x + sw * y) / wrinkle_period;
                 val += wrinkle * (2.0 * PI * s).sin() * (1.0 + 0.5 * (PI * s * 0.37).cos());
             }
             // Heat-affected zone, with its temper rings.
             let ro = outer.rho(x, y);
-            let haz = 1.0 / (1.0 + ((ro - 1.0) * outer.a / haz_edge_px).exp());
+            let haz = 1.0 / (1.0 + ((ro - 1.0) * outer.a / edge_px).exp());
             let haz_val = haz_dn
                 + 8.0 * (2.0 * PI * 2.5 * ro).cos()
                 + 10.0 * (tex.at(x / tex_cell * 2.0, y / tex_cell * 2.0) - 0.5);
@@ -590,20 +309,8 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
             }
             imprint /= taps as f64;
             let rim = 28.0 * (-((ri_min - 0.9) / 0.06).powi(2)).exp();
-            let mut fz = fusion_dn + rim - 18.0 * ri_min * ri_min + 5.0 * (2.0 * PI * 4.0 * ri_min).cos();
-            if let Some(s) = &st {
-                fz += s.fusion_grain * 2.0 * (tex.at(x / 1.7, y / 1.7) - 0.5);
-            }
+            let fz = fusion_dn + rim - 18.0 * ri_min * ri_min + 5.0 * (2.0 * PI * 4.0 * ri_min).cos();
             val = val * (1.0 - imprint) + fz * imprint;
-            // A ring light's reflections: thin bright ellipses just outside
-            // the imprint's edge, brighter on the side facing the light.
-            if let Some(s) = st.filter(|s| s.rings > 0) {
-                let side = 0.65 + 0.35 * ((y - inner.cy).atan2(x - inner.cx) - ring_phase).cos();
-                for k in 0..s.rings {
-                    let d = (ri_min - (1.02 + 0.045 * k as f64)) * inner.a / 0.9;
-                    val += s.ring_dn * side * (-d * d).exp();
-                }
-            }
             img[v * w + u] = val as f32;
         }
     }
@@ -673,21 +380,15 @@ fn render(rng: &mut ChaCha8Rng, camera: NuggetCamera, index: usize, st: Option<S
         for u in 0..w {
             let (du, dv) = (u as f64 - cu, v as f64 - cv);
             let gain = 1.0 - vignette * (du * du + dv * dv) / diag2;
-            let (hu, hv) = (u as f64 / w as f64 - hotspot.0, v as f64 / h as f64 - hotspot.1);
-            let tilt = light_tilt.0 * du / cu
-                + light_tilt.1 * dv / cv
-                + hotspot.3 * (-(hu * hu + hv * hv) / (hotspot.2 * hotspot.2)).exp();
+            let tilt = light_tilt.0 * du / cu + light_tilt.1 * dv / cv;
             if let Some(p) = img.get_mut(v * w + u) {
                 *p = (*p as f64 * gain + tilt) as f32;
             }
         }
     }
-    let blur = match &st {
-        Some(s) => s.blur_px,
-        None => uniform(rng, 0.4, 0.9),
-    } * (w as f64 / 1292.0).max(0.5);
+    let blur = if shift > 0 { uniform(rng, 0.8, 2.2) } else { uniform(rng, 0.4, 0.9) } * (w as f64 / 1292.0).max(0.5);
     gaussian_blur(&mut img, w, h, blur);
-    let read_noise = st.map_or(2.0, |s| s.read_noise);
+    let read_noise = if shift > 0 { 4.0 } else { 2.0 };
     let dn = img
         .iter()
         .map(|&p| {

@@ -563,32 +563,43 @@ pub fn measure_nugget_scaled(
         None => MIN_NUGGET_SHARE * (cw * ch) as f64,
     };
     s.points.clear();
-    // The robust chain's dark-zone seed, in seed pixels of `f` segmentation pixels each.
-    let seeded = match params.method {
-        NuggetMethod::Robust => seed::dark_seed(&s.coarse, cw, ch, floor, &mut s.seed),
-        NuggetMethod::Paper => None,
-    };
-    let m = if let Some(sd) = seeded {
-        outline_points(&s.seed.best, s.seed.w, s.seed.h, &mut s.col_top, &mut s.col_bottom, &mut s.points);
-        m * sd.factor
-    } else {
-        gradient_mask(params, cw, ch, m, s);
-        let (label, size) = s.comps.largest().ok_or_else(|| not_found("no closed contour inside the image".into()))?;
-        if (size as f64) < floor {
-            return Err(not_found(format!(
-                "the largest closed contour covers {size} px, expected at least {floor:.0}"
-            )));
-        }
-        let labels = s.comps.labels();
-        match params.method {
-            NuggetMethod::Robust => {
-                s.tmp.clear();
-                s.tmp.extend(labels.iter().map(|&l| u8::from(l == label)));
-                outline_points(&s.tmp, cw, ch, &mut s.col_top, &mut s.col_bottom, &mut s.points);
+    // The gradient mask's largest closed contour first (the paper's chain, and
+    // the robust chain wherever it segments: its figures on the captures it
+    // found stay as they were); where it finds none large enough, the robust
+    // chain's dark-zone seed, in seed pixels of `f` segmentation pixels each.
+    gradient_mask(params, cw, ch, m, s);
+    let largest = s.comps.largest();
+    let mut via_seed = false;
+    let m = match largest {
+        Some((label, size)) if (size as f64) >= floor => {
+            let labels = s.comps.labels();
+            match params.method {
+                NuggetMethod::Robust => {
+                    s.tmp.clear();
+                    s.tmp.extend(labels.iter().map(|&l| u8::from(l == label)));
+                    outline_points(&s.tmp, cw, ch, &mut s.col_top, &mut s.col_bottom, &mut s.points);
+                }
+                NuggetMethod::Paper => paper_points(labels, cw, ch, &mut s.points),
             }
-            NuggetMethod::Paper => paper_points(labels, cw, ch, &mut s.points),
+            m
         }
-        m
+        _ => {
+            let seeded = match params.method {
+                NuggetMethod::Robust => seed::dark_seed(&s.coarse, cw, ch, floor, &mut s.seed),
+                NuggetMethod::Paper => None,
+            };
+            let Some(sd) = seeded else {
+                return Err(match largest {
+                    None => not_found("no closed contour inside the image".into()),
+                    Some((_, size)) => {
+                        not_found(format!("the largest closed contour covers {size} px, expected at least {floor:.0}"))
+                    }
+                });
+            };
+            via_seed = true;
+            outline_points(&s.seed.best, s.seed.w, s.seed.h, &mut s.col_top, &mut s.col_bottom, &mut s.points);
+            m * sd.factor
+        }
     };
     let to_fine = |x: f64| (x + 0.5) * m as f64 - 0.5;
     for p in &mut s.points {
@@ -608,7 +619,11 @@ pub fn measure_nugget_scaled(
         let mut pts = std::mem::take(&mut s.points);
         // A wide search first (the component may hold only part of the
         // zone), then a narrow one around its fit.
-        for (span, half) in OUTER_SPANS.into_iter().zip(OUTER_HALF) {
+        // The seed's contour may sit on a ring light's reflection: there the
+        // wide pass measures steps over ±4 px (OUTER_HALF); after the gradient
+        // mask both passes measure ±1 px, as the chain always did.
+        let halves = if via_seed { OUTER_HALF } else { [OUTER_HALF[1]; 2] };
+        for (span, half) in OUTER_SPANS.into_iter().zip(halves) {
             ray_edges(
                 &s.smooth,
                 w,
