@@ -203,13 +203,16 @@ pub fn target_path(dir: &Path, frames: &[TargetFrame], explicit: Option<&Path>) 
     if let Some(p) = explicit {
         return p.to_path_buf();
     }
-    frames
-        .iter()
-        .find_map(|f| {
-            let name = f.sidecar.target.as_deref()?;
-            Some(f.image.parent().map_or_else(|| PathBuf::from(name), |d| d.join(name)))
-        })
-        .unwrap_or_else(|| dir.join(TARGET_FILE))
+    named_by_sidecars(frames, |s| s.target.as_deref()).unwrap_or_else(|| dir.join(TARGET_FILE))
+}
+
+/// The file the first sidecar that has `key` names (a path relative to the
+/// sidecar), resolved beside its frame; `None` when no sidecar names one.
+pub fn named_by_sidecars(frames: &[TargetFrame], key: impl Fn(&TargetSidecar) -> Option<&str>) -> Option<PathBuf> {
+    frames.iter().find_map(|f| {
+        let name = key(&f.sidecar)?;
+        Some(f.image.parent().map_or_else(|| PathBuf::from(name), |d| d.join(name)))
+    })
 }
 
 /// A frame left out of a calibration, and why.

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use data::calib::{load_calibration, save_calibration};
 use data::capture::decode_image;
-use data::target::{Skipped, detect_views, load_target, load_target_frames, target_path};
+use data::target::{Skipped, detect_views, load_target, load_target_frames, named_by_sidecars, target_path};
 use features::calib::Pose;
 use features::calib::corners::CornerParams;
 use features::calib::laser::{
@@ -101,26 +101,19 @@ fn views_error(dir: &Path, problem: String) -> InferError {
 
 /// The camera calibration: `explicit`, else the first sidecar's
 /// `calibration`, relative to its frame.
-fn camera_calibration(job: &LaserJob, frames: &[data::target::TargetFrame]) -> Result<(PathBuf, Calibration)> {
+fn camera_calibration(job: &LaserJob, frames: &[data::target::TargetFrame]) -> Result<Calibration> {
     let path = match &job.calib {
         Some(p) => p.clone(),
-        None => frames
-            .iter()
-            .find_map(|f| {
-                let name = f.sidecar.calibration.as_deref()?;
-                Some(f.image.parent().map_or_else(|| PathBuf::from(name), |d| d.join(name)))
-            })
-            .ok_or_else(|| {
-                views_error(
-                    &job.dir,
-                    "no camera calibration: pass --calib (from `weldsight calibrate camera`) or name one in the \
+        None => named_by_sidecars(frames, |s| s.calibration.as_deref()).ok_or_else(|| {
+            views_error(
+                &job.dir,
+                "no camera calibration: pass --calib (from `weldsight calibrate camera`) or name one in the \
                      sidecars' `calibration`"
-                        .into(),
-                )
-            })?,
+                    .into(),
+            )
+        })?,
     };
-    let cal = load_calibration(&path)?;
-    Ok((path, cal))
+    Ok(load_calibration(&path)?)
 }
 
 /// Calibrates the light plane (see the module doc) and writes the
@@ -130,7 +123,7 @@ pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
     job.params.validate()?;
     let frames = load_target_frames(&job.dir)?;
     let (_, board) = load_target(&target_path(&job.dir, &frames, job.target.as_deref()))?;
-    let (_, mut calibration) = camera_calibration(job, &frames)?;
+    let mut calibration = camera_calibration(job, &frames)?;
     let camera = calibration.camera.clone();
     let found = detect_views(&frames, &board, &CornerParams::default());
     let mut skipped = found.skipped.clone();

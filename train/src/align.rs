@@ -31,7 +31,6 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution as _, Normal};
-use serde::{Deserialize, Serialize};
 
 use crate::{Result, TrainError};
 
@@ -115,37 +114,7 @@ impl AlignTrainParams {
     }
 }
 
-/// One epoch's figures, as written to `metrics.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpochMetrics {
-    /// Epoch, from 1.
-    pub epoch: usize,
-    /// Mean training cross-entropy (augmented batches).
-    pub train_loss: f64,
-    /// Training accuracy (augmented batches).
-    pub train_accuracy: f64,
-    /// Validation cross-entropy.
-    pub val_loss: f64,
-    /// Validation accuracy.
-    pub val_accuracy: f64,
-    /// Seconds since training started.
-    pub seconds: f64,
-}
-
-/// `metrics.json`: every epoch, the best one and why training stopped.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MetricsFile {
-    /// Every epoch run.
-    pub epochs: Vec<EpochMetrics>,
-    /// The epoch whose weights were kept (lowest validation loss).
-    pub best_epoch: usize,
-    /// True when early stopping ended training before `--epochs`.
-    pub stopped_early: bool,
-    /// Captures used for training and validation.
-    pub train_samples: usize,
-    /// See `train_samples`.
-    pub val_samples: usize,
-}
+pub use infer::report::align::{EpochMetrics, MetricsFile};
 
 /// What [`train_align`] did.
 #[derive(Debug, Clone)]

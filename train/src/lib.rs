@@ -1,13 +1,12 @@
 //! weldsight's training and evaluation: accuracy of measurements against
 //! ground truth (the figures `weldsight evaluate measure` prints), and the
-//! alignment CNN's training loop ([`align`]) and evaluation report
-//! ([`report`]), and the spot-weld failure-mode ensemble ([`spot`],
+//! alignment CNN's training loop ([`align`]; its evaluation report is
+//! `infer::report::align`), the spot-weld failure-mode ensemble ([`spot`],
 //! [`spot_report`]), and the demo that runs every pipeline ([`demo`]).
 
 pub mod align;
 pub mod demo;
 mod error;
-pub mod report;
 pub mod spot;
 pub mod spot_report;
 

@@ -204,16 +204,7 @@ impl Confusion {
     }
 }
 
-/// One point of a robustness curve.
-#[derive(Debug, Clone, Serialize)]
-pub struct NoisePoint {
-    /// Noise level (share of labels or of pixels).
-    pub level: f64,
-    /// Accuracy of the FSVM.
-    pub fsvm: f64,
-    /// Accuracy of the plain SVM.
-    pub svm: f64,
-}
+pub use infer::report::spot::NoisePoint;
 
 /// Accuracy of FSVM and plain SVM trained with label noise, on clean test rows.
 pub fn label_noise_curve(

@@ -29,17 +29,14 @@ impl SpotReport {
     pub fn html(&self) -> String {
         let conf =
             |c: &Confusion| infer::evaluate::metrics::Confusion { classes: c.modes.clone(), counts: c.counts.clone() };
-        let curve = |v: &[NoisePoint]| -> Vec<infer::report::spot::NoisePoint> {
-            v.iter().map(|p| infer::report::spot::NoisePoint { level: p.level, fsvm: p.fsvm, svm: p.svm }).collect()
-        };
         infer::report::spot::SpotReport {
             data: self.data.clone(),
             model: self.model.clone(),
             captures: self.captures,
             confusion: conf(&self.confusion),
             plain: self.plain.as_ref().map(conf),
-            label_noise: curve(&self.label_noise),
-            salt_pepper: curve(&self.salt_pepper),
+            label_noise: self.label_noise.clone(),
+            salt_pepper: self.salt_pepper.clone(),
         }
         .html()
     }

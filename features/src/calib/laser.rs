@@ -27,10 +27,11 @@
 //! `d_mm > 0` (the plane in front of the camera, its normal pointing away
 //! from the camera centre). Nothing here reads files.
 
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use nalgebra::Vector3;
 
 use super::{Checkerboard, Pose};
 use crate::camera::{Camera, LaserPlane, Vec3};
+use crate::fit::plane::principal_axes;
 use crate::image::GrayImage;
 use crate::stats::{MAD_TO_SIGMA, median};
 use crate::stripe::centre::{RidgeParams, Stripe, StripeScratch, extract_stripe};
@@ -187,26 +188,12 @@ pub struct PlaneFit {
     pub kept: Vec<bool>,
 }
 
-/// Total-least-squares plane through `points` (weights 0/1 by `kept`):
-/// centroid, eigenvalues ascending, eigenvectors.
+/// Total-least-squares plane through the `kept` points
+/// ([`principal_axes`]): centroid, eigenvalues ascending (clamped at 0),
+/// eigenvectors.
 fn tls(points: &[Vec3], kept: &[bool]) -> Option<(Vec3, [f64; 3], [Vec3; 3])> {
-    let n = kept.iter().filter(|k| **k).count();
-    if n < 3 {
-        return None;
-    }
-    let c = points.iter().zip(kept).filter(|(_, k)| **k).fold(Vec3::zeros(), |a, (p, _)| a + p) / n as f64;
-    let mut m = Matrix3::zeros();
-    for (p, _) in points.iter().zip(kept).filter(|(_, k)| **k) {
-        let q = p - c;
-        m += q * q.transpose();
-    }
-    m /= n as f64;
-    let eig = SymmetricEigen::new(m);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let vals = order.map(|i| eig.eigenvalues[i].max(0.0));
-    let vecs = order.map(|i| eig.eigenvectors.column(i).into_owned());
-    Some((c, vals, vecs))
+    let inliers = points.iter().zip(kept).filter(|(_, k)| **k).map(|(p, _)| p);
+    principal_axes(inliers).map(|(c, vals, vecs)| (c, vals.map(|v| v.max(0.0)), vecs))
 }
 
 /// Fits the light plane to the stripe points of every placement, robustly

@@ -52,20 +52,12 @@ pub fn centroid_scatter(points: &[Vec3]) -> (Vec3, Matrix3<f64>) {
 /// eigenvector of the covariance with the smallest eigenvalue, `d = n·Ḡ`,
 /// oriented so that `d > 0`. `None` for fewer than 3 points or collinear ones.
 pub fn fit_plane(points: &[Vec3]) -> Option<SurfacePlane> {
-    if points.len() < 3 {
-        return None;
-    }
-    let (mean, mut cov) = centroid_scatter(points);
-    cov /= points.len() as f64;
-    let eig = SymmetricEigen::new(cov);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let (lo, mid) = (eig.eigenvalues[order[0]], eig.eigenvalues[order[1]]);
-    // Collinear points: two vanishing eigenvalues.
+    let (mean, vals, vecs) = principal_axes(points.iter())?;
+    let (lo, mid) = (vals[0], vals[1]);
     if !(mid > 1e-12) {
         return None;
     }
-    let mut normal: Vec3 = eig.eigenvectors.column(order[0]).into_owned();
+    let mut normal: Vec3 = vecs[0];
     normal /= normal.norm();
     let mut d = normal.dot(&mean);
     if d < 0.0 {
@@ -73,6 +65,29 @@ pub fn fit_plane(points: &[Vec3]) -> Option<SurfacePlane> {
         d = -d;
     }
     Some(SurfacePlane { normal, d_mm: d, rms_mm: lo.max(0.0).sqrt(), points: points.len(), spread_mm: mid.sqrt() })
+}
+
+/// The principal axes of 3-D points: their centroid, the eigenvalues of
+/// their covariance (divided by the count) in ascending order, and the unit
+/// eigenvectors in the same order; the first is the total-least-squares
+/// plane's normal. `None` for fewer than 3 points. Takes an iterator so that
+/// a caller can fit a subset (the inliers) without copying it.
+pub fn principal_axes<'a>(points: impl Iterator<Item = &'a Vec3> + Clone) -> Option<(Vec3, [f64; 3], [Vec3; 3])> {
+    let n = points.clone().count();
+    if n < 3 {
+        return None;
+    }
+    let mean = points.clone().fold(Vec3::zeros(), |a, p| a + p) / n as f64;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p - mean;
+        cov += d * d.transpose();
+    }
+    cov /= n as f64;
+    let eig = SymmetricEigen::new(cov);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    Some((mean, order.map(|i| eig.eigenvalues[i]), order.map(|i| eig.eigenvectors.column(i).into_owned())))
 }
 
 #[cfg(test)]
