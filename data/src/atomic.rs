@@ -1,9 +1,9 @@
 //! Atomic file writes: every file weldsight writes goes to a temporary file in
 //! the target's directory, is flushed to disk, then renamed over the target,
 //! so that a full disk or a crash leaves either the old file or the new one,
-//! never a truncated mix (issue 21).
+//! never a truncated mix (issue 21). The write itself is `fsio`'s (shared
+//! with `models`); this module names the path in a [`DataError`].
 
-use std::io::Write;
 use std::path::Path;
 
 use crate::{DataError, Result};
@@ -12,44 +12,20 @@ use crate::{DataError, Result};
 /// first. On any error the old file (if any) is left as it was and no
 /// temporary file is left behind.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    write_atomic_with(path, |f| f.write_all(bytes))
+    fsio::write_atomic(path, bytes).map_err(|e| DataError::io(path, e))
 }
 
 /// Like [`write_atomic`], but `fill` writes the content into the temporary
 /// file (for encoders that stream). An error from `fill` aborts the write:
 /// the temporary file is removed and the target is untouched.
 pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>) -> Result<()> {
-    let io = |e| DataError::io(path, e);
-    let name = path.file_name().ok_or_else(|| io(std::io::Error::other("the path names no file")))?;
-    let dir = match path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        Some(parent) => {
-            std::fs::create_dir_all(parent).map_err(|e| DataError::io(parent, e))?;
-            parent
-        }
-        None => Path::new("."),
-    };
-    let mut prefix = std::ffi::OsString::from(".");
-    prefix.push(name);
-    prefix.push(".");
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(&prefix).suffix(".tmp");
-    // Ordinary permissions (0666 less the umask), not the 0600 of a temp file.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
-    }
-    let mut tmp = builder.tempfile_in(dir).map_err(io)?;
-    fill(tmp.as_file_mut()).map_err(io)?;
-    tmp.as_file_mut().flush().map_err(io)?;
-    tmp.as_file().sync_all().map_err(io)?;
-    tmp.persist(path).map_err(|e| io(e.error))?;
-    Ok(())
+    fsio::write_atomic_with(path, fill).map_err(|e| DataError::io(path, e))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Write;
     use std::path::PathBuf;
 
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;

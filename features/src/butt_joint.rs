@@ -19,7 +19,7 @@
 //! Contract: millimetres; `misalignment_mm` positive when the plate at larger
 //! `u` is higher (closer to the camera), as in FORMATS.md; `gap_mm` ≥ 0.
 
-use crate::fit::{Polynomial, cholesky3, fit_polynomial_robust, fit_quadratic_step_robust, forward3};
+use crate::fit::{Polynomial, cholesky3, fit_quadratic_step_robust, fit_side_robust, forward3};
 use crate::image::{FULL_SCALE, GrayImage};
 use crate::section::{SectionPoint, StrayScratch, StripeGeometry, stripe_section};
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
@@ -157,6 +157,12 @@ impl JointScratch {
     /// Empty buffers.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The stripe points of the last measured section, in stripe order
+    /// (image `u`, `v` and section `s`, `z`); what an overlay draws.
+    pub fn section_points(&self) -> &[SectionPoint] {
+        &self.points
     }
 }
 
@@ -418,10 +424,7 @@ fn plate(
             ),
         ));
     }
-    let span = side.last().map_or(0.0, |q| q[0]) - side.first().map_or(0.0, |q| q[0]);
-    let degree = if span > 8.0 { 2 } else { 1 };
-    fit_polynomial_robust(side, degree, w)
-        .ok_or_else(|| FeatureError::not_found("plate", "the plate could not be fitted"))
+    fit_side_robust(side, 8.0, w).ok_or_else(|| FeatureError::not_found("plate", "the plate could not be fitted"))
 }
 
 #[cfg(test)]

@@ -333,6 +333,15 @@ pub fn fit_polynomial_robust(points: &[[f64; 2]], degree: usize, scratch: &mut V
     Some((fit, scale))
 }
 
+/// A plate or base-metal side, its points in order along the section:
+/// [`fit_polynomial_robust`] of a line, or of a quadratic where the points
+/// span more than `quadratic_span` (a curved wall needs the quadratic; a
+/// short span cannot support it).
+pub fn fit_side_robust(points: &[[f64; 2]], quadratic_span: f64, scratch: &mut Vec<f64>) -> Option<(Polynomial, f64)> {
+    let span = points.last().map_or(0.0, |q| q[0]) - points.first().map_or(0.0, |q| q[0]);
+    fit_polynomial_robust(points, if span > quadratic_span { 2 } else { 1 }, scratch)
+}
+
 /// Robust (Tukey) least squares of `h = a + b·x + c·x² + m·[i ≥ split]` over
 /// `rows` `[x, h]`: one wall (offset, slope, curvature) under two plates and
 /// the step `m` of the second (the rows from `split` on) over the first.

@@ -10,7 +10,7 @@
 use std::fmt::Display;
 
 use serde::Serialize;
-use serde::ser::{self, Impossible};
+use serde::ser;
 
 /// The path of the first non-finite number in `value` (`width_mm`,
 /// `borders_mm[2][1]`, `plane.normal[0]`), or `None` when every number is
@@ -190,185 +190,40 @@ impl<'a> ser::Serializer for &'a mut Walker {
     }
 }
 
-impl ser::SerializeSeq for Seq<'_> {
-    type Ok = ();
-    type Error = Found;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Found> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), Found> {
-        Ok(())
-    }
+/// The four sequence-like serde traits, each walking its elements in order.
+macro_rules! walk_elements {
+    ($($trait:ident :: $method:ident),*) => {$(
+        impl ser::$trait for Seq<'_> {
+            type Ok = ();
+            type Error = Found;
+            fn $method<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Found> {
+                self.element(value)
+            }
+            fn end(self) -> Result<(), Found> {
+                Ok(())
+            }
+        }
+    )*};
 }
 
-impl ser::SerializeTuple for Seq<'_> {
-    type Ok = ();
-    type Error = Found;
-    fn serialize_element<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Found> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), Found> {
-        Ok(())
-    }
-}
-
-impl ser::SerializeTupleStruct for Seq<'_> {
-    type Ok = ();
-    type Error = Found;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Found> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), Found> {
-        Ok(())
-    }
-}
-
-impl ser::SerializeTupleVariant for Seq<'_> {
-    type Ok = ();
-    type Error = Found;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Found> {
-        self.element(value)
-    }
-    fn end(self) -> Result<(), Found> {
-        Ok(())
-    }
-}
-
-/// Map keys are walked for their text only (a key is never a measurement).
-struct KeyText(String);
-
-impl ser::Serializer for &mut KeyText {
-    type Ok = ();
-    type Error = Found;
-    type SerializeSeq = Impossible<(), Found>;
-    type SerializeTuple = Impossible<(), Found>;
-    type SerializeTupleStruct = Impossible<(), Found>;
-    type SerializeTupleVariant = Impossible<(), Found>;
-    type SerializeMap = Impossible<(), Found>;
-    type SerializeStruct = Impossible<(), Found>;
-    type SerializeStructVariant = Impossible<(), Found>;
-
-    fn serialize_bool(self, v: bool) -> Result<(), Found> {
-        self.0 = v.to_string();
-        Ok(())
-    }
-    fn serialize_i8(self, v: i8) -> Result<(), Found> {
-        self.serialize_i64(i64::from(v))
-    }
-    fn serialize_i16(self, v: i16) -> Result<(), Found> {
-        self.serialize_i64(i64::from(v))
-    }
-    fn serialize_i32(self, v: i32) -> Result<(), Found> {
-        self.serialize_i64(i64::from(v))
-    }
-    fn serialize_i64(self, v: i64) -> Result<(), Found> {
-        self.0 = v.to_string();
-        Ok(())
-    }
-    fn serialize_u8(self, v: u8) -> Result<(), Found> {
-        self.serialize_u64(u64::from(v))
-    }
-    fn serialize_u16(self, v: u16) -> Result<(), Found> {
-        self.serialize_u64(u64::from(v))
-    }
-    fn serialize_u32(self, v: u32) -> Result<(), Found> {
-        self.serialize_u64(u64::from(v))
-    }
-    fn serialize_u64(self, v: u64) -> Result<(), Found> {
-        self.0 = v.to_string();
-        Ok(())
-    }
-    fn serialize_f32(self, v: f32) -> Result<(), Found> {
-        self.serialize_f64(f64::from(v))
-    }
-    fn serialize_f64(self, v: f64) -> Result<(), Found> {
-        self.0 = v.to_string();
-        Ok(())
-    }
-    fn serialize_char(self, v: char) -> Result<(), Found> {
-        self.0 = v.to_string();
-        Ok(())
-    }
-    fn serialize_str(self, v: &str) -> Result<(), Found> {
-        self.0 = v.to_string();
-        Ok(())
-    }
-    fn serialize_bytes(self, _v: &[u8]) -> Result<(), Found> {
-        self.0 = "(bytes)".into();
-        Ok(())
-    }
-    fn serialize_none(self) -> Result<(), Found> {
-        Ok(())
-    }
-    fn serialize_some<T: Serialize + ?Sized>(self, value: &T) -> Result<(), Found> {
-        value.serialize(self)
-    }
-    fn serialize_unit(self) -> Result<(), Found> {
-        Ok(())
-    }
-    fn serialize_unit_struct(self, name: &'static str) -> Result<(), Found> {
-        self.0 = name.into();
-        Ok(())
-    }
-    fn serialize_unit_variant(self, _name: &'static str, _i: u32, variant: &'static str) -> Result<(), Found> {
-        self.0 = variant.into();
-        Ok(())
-    }
-    fn serialize_newtype_struct<T: Serialize + ?Sized>(self, _name: &'static str, value: &T) -> Result<(), Found> {
-        value.serialize(self)
-    }
-    fn serialize_newtype_variant<T: Serialize + ?Sized>(
-        self,
-        _name: &'static str,
-        _i: u32,
-        variant: &'static str,
-        _value: &T,
-    ) -> Result<(), Found> {
-        self.0 = variant.into();
-        Ok(())
-    }
-    fn serialize_seq(self, _len: Option<usize>) -> Result<Self::SerializeSeq, Found> {
-        Err(Found("(a map key that is a sequence)".into()))
-    }
-    fn serialize_tuple(self, _len: usize) -> Result<Self::SerializeTuple, Found> {
-        Err(Found("(a map key that is a tuple)".into()))
-    }
-    fn serialize_tuple_struct(self, _name: &'static str, _len: usize) -> Result<Self::SerializeTupleStruct, Found> {
-        Err(Found("(a map key that is a tuple)".into()))
-    }
-    fn serialize_tuple_variant(
-        self,
-        _name: &'static str,
-        _i: u32,
-        _variant: &'static str,
-        _len: usize,
-    ) -> Result<Self::SerializeTupleVariant, Found> {
-        Err(Found("(a map key that is a tuple)".into()))
-    }
-    fn serialize_map(self, _len: Option<usize>) -> Result<Self::SerializeMap, Found> {
-        Err(Found("(a map key that is a map)".into()))
-    }
-    fn serialize_struct(self, _name: &'static str, _len: usize) -> Result<Self::SerializeStruct, Found> {
-        Err(Found("(a map key that is a struct)".into()))
-    }
-    fn serialize_struct_variant(
-        self,
-        _name: &'static str,
-        _i: u32,
-        _variant: &'static str,
-        _len: usize,
-    ) -> Result<Self::SerializeStructVariant, Found> {
-        Err(Found("(a map key that is a struct)".into()))
-    }
-}
+walk_elements!(
+    SerializeSeq::serialize_element,
+    SerializeTuple::serialize_element,
+    SerializeTupleStruct::serialize_field,
+    SerializeTupleVariant::serialize_field
+);
 
 impl ser::SerializeMap for MapWalk<'_> {
     type Ok = ();
     type Error = Found;
+    /// A key is walked for its text only (a key is never a measurement):
+    /// a string as it is, anything else as JSON.
     fn serialize_key<T: Serialize + ?Sized>(&mut self, key: &T) -> Result<(), Found> {
-        let mut k = KeyText(String::new());
-        key.serialize(&mut k)?;
-        self.key = k.0;
+        self.key = match serde_json::to_value(key) {
+            Ok(serde_json::Value::String(k)) => k,
+            Ok(other) => other.to_string(),
+            Err(e) => return Err(Found(format!("(a map key that is not serialisable: {e})"))),
+        };
         Ok(())
     }
     fn serialize_value<T: Serialize + ?Sized>(&mut self, value: &T) -> Result<(), Found> {
@@ -380,27 +235,23 @@ impl ser::SerializeMap for MapWalk<'_> {
     }
 }
 
-impl ser::SerializeStruct for MapWalk<'_> {
-    type Ok = ();
-    type Error = Found;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, value: &T) -> Result<(), Found> {
-        self.walker.at(Step::Key(key.to_string()), value)
-    }
-    fn end(self) -> Result<(), Found> {
-        Ok(())
-    }
+/// The two struct serde traits, each walking its fields by name.
+macro_rules! walk_fields {
+    ($($trait:ident),*) => {$(
+        impl ser::$trait for MapWalk<'_> {
+            type Ok = ();
+            type Error = Found;
+            fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, value: &T) -> Result<(), Found> {
+                self.walker.at(Step::Key(key.to_string()), value)
+            }
+            fn end(self) -> Result<(), Found> {
+                Ok(())
+            }
+        }
+    )*};
 }
 
-impl ser::SerializeStructVariant for MapWalk<'_> {
-    type Ok = ();
-    type Error = Found;
-    fn serialize_field<T: Serialize + ?Sized>(&mut self, key: &'static str, value: &T) -> Result<(), Found> {
-        self.walker.at(Step::Key(key.to_string()), value)
-    }
-    fn end(self) -> Result<(), Found> {
-        Ok(())
-    }
-}
+walk_fields!(SerializeStruct, SerializeStructVariant);
 
 #[cfg(test)]
 mod tests {

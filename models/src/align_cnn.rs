@@ -267,20 +267,7 @@ mod tests {
     }
 
     fn meta(c: &AlignCnnConfig) -> AlignMeta {
-        AlignMeta {
-            rows: c.rows,
-            cols: c.cols,
-            row_pitch_mm: 0.125,
-            col_pitch_mm: 1.5,
-            line_sigma_rows: 1.0,
-            stripe_source: "robust".into(),
-            input_mean: 0.05,
-            input_std: 0.2,
-            classes: crate::align_meta::CLASS_NAMES.iter().map(|s| s.to_string()).collect(),
-            threshold_mm: 1.0,
-            weldsight_version: "0.1.0".into(),
-            data_hash: "0123456789abcdef".into(),
-        }
+        crate::align_meta::test_meta(c.rows, c.cols)
     }
 
     /// The model with every weight of `fc2` set to `value`.

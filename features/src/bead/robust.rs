@@ -7,7 +7,7 @@ use super::crest::crest_height;
 use super::toe::hinge_toe;
 use super::{BeadMeasurement, BeadParams, BeadScratch, MIN_BEAD_HEIGHT_MM, fill_section, finish};
 use crate::camera::{LaserPlane, Vec3};
-use crate::fit::{Polynomial, fit_polynomial_robust, fit_quadratic_step_robust};
+use crate::fit::{Polynomial, fit_polynomial_robust, fit_quadratic_step_robust, fit_side_robust};
 use crate::{FeatureError, Result};
 
 /// The wall that locates the bead is fitted on about this many points.
@@ -367,10 +367,7 @@ pub(super) fn side_base(
             format!("fewer than 8 stripe points between {lo:.1} and {hi:.1} mm"),
         ));
     }
-    let span = side.last().map_or(0.0, |q| q[0]) - side.first().map_or(0.0, |q| q[0]);
-    // A curved wall needs the quadratic; a short span cannot support it.
-    let degree = if span > 6.0 { 2 } else { 1 };
-    fit_polynomial_robust(side, degree, w)
+    fit_side_robust(side, 6.0, w)
         .ok_or_else(|| FeatureError::not_found("base metal", "the base metal could not be fitted"))
 }
 

@@ -255,11 +255,16 @@ fn median9(p: [f32; 9]) -> f32 {
 /// proptest), borders copied.
 #[cfg(test)]
 fn median3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    out.clear();
-    out.extend_from_slice(src);
-    if w < 3 || h < 3 || src.len() < w * h {
-        return;
+    if copy_border(src, w, h, out) {
+        window3(src, w, h, out, median9);
     }
+}
+
+/// `out[v, u] = f(the 3×3 window at (v, u))` for every inner pixel, the
+/// window in row order; shifted row slices, so no bounds checks in the loop
+/// (`f` inlines). The caller has sized `out` and set its border.
+#[inline(always)]
+fn window3(src: &[f32], w: usize, h: usize, out: &mut [f32], f: impl Fn([f32; 9]) -> f32) {
     let n = w - 2;
     for v in 1..h - 1 {
         let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
@@ -268,7 +273,7 @@ fn median3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
         let (m0, m1, m2) = (&mid[..n], &mid[1..n + 1], &mid[2..n + 2]);
         let (d0, d1, d2) = (&dn[..n], &dn[1..n + 1], &dn[2..n + 2]);
         for i in 0..n {
-            o[i] = median9([u0[i], u1[i], u2[i], m0[i], m1[i], m2[i], d0[i], d1[i], d2[i]]);
+            o[i] = f([u0[i], u1[i], u2[i], m0[i], m1[i], m2[i], d0[i], d1[i], d2[i]]);
         }
     }
 }
@@ -276,20 +281,10 @@ fn median3_reference(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
 /// 3×3 binomial smoothing, borders copied; shifted row slices (no bounds
 /// checks), the same sum in the same order as [`smooth3_reference`].
 pub fn smooth3(src: &[f32], w: usize, h: usize, out: &mut Vec<f32>) {
-    if !copy_border(src, w, h, out) {
-        return;
-    }
-    let n = w - 2;
-    for v in 1..h - 1 {
-        let (up, mid, dn) = (&src[(v - 1) * w..v * w], &src[v * w..(v + 1) * w], &src[(v + 1) * w..(v + 2) * w]);
-        let o = &mut out[v * w + 1..v * w + 1 + n];
-        let (u0, u1, u2) = (&up[..n], &up[1..n + 1], &up[2..n + 2]);
-        let (m0, m1, m2) = (&mid[..n], &mid[1..n + 1], &mid[2..n + 2]);
-        let (d0, d1, d2) = (&dn[..n], &dn[1..n + 1], &dn[2..n + 2]);
-        for i in 0..n {
-            let s = u0[i] + 2.0 * u1[i] + u2[i] + 2.0 * (m0[i] + 2.0 * m1[i] + m2[i]) + d0[i] + 2.0 * d1[i] + d2[i];
-            o[i] = s / 16.0;
-        }
+    if copy_border(src, w, h, out) {
+        window3(src, w, h, out, |[u0, u1, u2, m0, m1, m2, d0, d1, d2]| {
+            (u0 + 2.0 * u1 + u2 + 2.0 * (m0 + 2.0 * m1 + m2) + d0 + 2.0 * d1 + d2) / 16.0
+        });
     }
 }
 

@@ -49,6 +49,22 @@ pub fn dilate_lines(mask: &mut [u8], w: usize, h: usize, len: usize, tmp: &mut V
     }
 }
 
+/// Every border pixel's index onto a cleared `stack` (the seeds of a flood from the border).
+fn push_border_seeds(stack: &mut Vec<usize>, w: usize, h: usize) {
+    stack.clear();
+    if w == 0 || h == 0 {
+        return;
+    }
+    for u in 0..w {
+        stack.push(u);
+        stack.push((h - 1) * w + u);
+    }
+    for v in 0..h {
+        stack.push(v * w);
+        stack.push(v * w + w - 1);
+    }
+}
+
 /// Flood fill from the border over pixels equal to `value`, marking them 2
 /// (4-connected). Scanline fill: a seed grows into its whole run along the
 /// row, and each run seeds the runs of `value` it touches in the rows above
@@ -60,15 +76,7 @@ fn flood_from_border(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut
     if w == 0 || h == 0 || mask.len() < w * h {
         return;
     }
-    stack.clear();
-    for u in 0..w {
-        stack.push(u);
-        stack.push((h - 1) * w + u);
-    }
-    for v in 0..h {
-        stack.push(v * w);
-        stack.push(v * w + w - 1);
-    }
+    push_border_seeds(stack, w, h);
     while let Some(i) = stack.pop() {
         if mask.get(i) != Some(&value) {
             continue;
@@ -108,15 +116,7 @@ fn flood_from_border(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut
 /// The plain flood fill, pixel by pixel (the reference of [`flood_from_border`]'s proptest).
 #[cfg(test)]
 fn flood_from_border_reference(mask: &mut [u8], w: usize, h: usize, value: u8, stack: &mut Vec<usize>) {
-    stack.clear();
-    for u in 0..w {
-        stack.push(u);
-        stack.push((h - 1) * w + u);
-    }
-    for v in 0..h {
-        stack.push(v * w);
-        stack.push(v * w + w - 1);
-    }
+    push_border_seeds(stack, w, h);
     while let Some(i) = stack.pop() {
         if mask.get(i) != Some(&value) {
             continue;

@@ -1,7 +1,8 @@
 //! Progress of long library loops (evaluating a directory, extracting a
 //! training set's features, training, classifying in batches), reported
 //! through a small trait so that the library crates draw nothing: the
-//! binary draws the bars (indicatif), a test can count the calls, and
+//! binary draws the bars ([`terminal`], indicatif, behind the `terminal`
+//! feature), a test can count the calls, and
 //! [`NoProgress`] ignores them.
 //!
 //! Contract: a loop calls [`Progress::stage`] once with its name and the
@@ -11,6 +12,9 @@
 //! the training set, then of the test set) calls `stage` again for each.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
+
+#[cfg(feature = "terminal")]
+pub mod terminal;
 
 /// Receives the progress of a long loop.
 pub trait Progress: Sync {
