@@ -5,7 +5,10 @@
 //! is loaded, validated and turned into a ray table once, then reused; the
 //! per-capture scratch buffers are reused too. A capture that fails yields an
 //! error record and the batch goes on. `elapsed_us` times the method alone
-//! (decoding and calibration loading excluded).
+//! (decoding and calibration loading excluded). With an overlay directory
+//! ([`StripeStation::with_overlay`]) each measured capture is also drawn
+//! there ([`crate::overlay`]); a failed write keeps the record and is kept
+//! for [`StripeStation::take_overlay_errors`].
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -21,6 +24,7 @@ use features::profile::{ProfileParams, segment_profile};
 use features::section::StripeGeometry;
 use serde::Serialize;
 
+use crate::overlay::{self, BeadOverlay, JointOverlay, draw_bead, draw_joint, write_overlay_for};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -60,6 +64,8 @@ pub struct StripeStation {
     joint: JointScratch,
 }
 
+    overlay: Option<PathBuf>,
+    overlay_errors: Vec<String>,
 impl StripeStation {
     /// A station for `task`; `calib` overrides the captures' sidecars.
     pub fn new(task: StripeTask, calib: Option<&Path>) -> Self {
@@ -71,9 +77,24 @@ impl StripeStation {
             joint: JointScratch::new(),
         }
     }
+            overlay: None,
+            overlay_errors: Vec::new(),
 
     /// Loads and checks the calibration given to [`StripeStation::new`]
     /// (when one was), so that a bad file is reported once, before any
+    /// Draws each measured capture into `dir` (`<stem>.png`, [`crate::overlay`]);
+    /// `None` draws nothing and allocates nothing for it.
+    pub fn with_overlay(mut self, dir: Option<&Path>) -> Self {
+        self.overlay = dir.map(Path::to_path_buf);
+        self
+    }
+
+    /// The overlays that could not be written since the last call, one
+    /// sentence each (their measurements are in the records as usual).
+    pub fn take_overlay_errors(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.overlay_errors)
+    }
+
     /// capture; captures whose sidecars name calibrations are checked as they come.
     pub fn check_calibration(&mut self) -> Result<()> {
         match self.calib.clone() {
@@ -137,6 +158,14 @@ impl StripeStation {
                 let (crest_camera_mm, crest_tool_mm) = point(geo, &Vec3::new(x, y, z));
                 Ok(StripeResult::Bead(BeadResult {
                     width_mm: m.width_mm,
+                if let Some(dir) = &self.overlay {
+                    let pts = self.bead.section_points();
+                    let toes_s = [m.toes_mm[0][0], m.toes_mm[1][0]];
+                    let o = BeadOverlay::from_section(pts, toes_s, m.toes_px, m.crest_px, params.base_span_mm);
+                    if let Err(e) = write_overlay_for(dir, path, &draw_bead(&capture.image, &o)) {
+                        self.overlay_errors.push(overlay::failure(path, &e));
+                    }
+                }
                     height_mm: m.height_mm,
                     toes_px: m.toes_px,
                     crest_px: m.crest_px,
@@ -156,6 +185,15 @@ impl StripeStation {
                 let elapsed_us = t.elapsed().as_micros() as u64;
                 let p = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]);
                 let (joint_camera_mm, joint_tool_mm) = match p {
+                if let Some(dir) = &self.overlay {
+                    let pts = self.joint.section_points();
+                    let edges_s = [m.edges_mm[0][0], m.edges_mm[1][0]];
+                    let (margin, span) = (params.edge_margin_mm, params.fit_span_mm);
+                    let o = JointOverlay::from_section(pts, edges_s, m.joint_px, margin, span);
+                    if let Err(e) = write_overlay_for(dir, path, &draw_joint(&capture.image, &o)) {
+                        self.overlay_errors.push(overlay::failure(path, &e));
+                    }
+                }
                     Some(p) => {
                         let (c, t) = point(geo, &p);
                         (Some(c), t)

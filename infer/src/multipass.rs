@@ -11,6 +11,10 @@
 //! without a light, a set missing frames of a light, frames of another size
 //! than the calibration and a set saturated by the arc each yield an error
 //! record naming the frame set and the stream goes on.
+//!
+//! With an overlay directory ([`MultipassTracker::with_overlay`],
+//! [`track_dir_with`]) each measured set's borders are drawn on its L3 frame,
+//! named after that frame ([`crate::overlay`]); a failed write keeps the record.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -20,6 +24,7 @@ use data::capture::{Capture, load_capture};
 use features::multipass::{Borders, Frame8, FrameSet8, MultipassDetector, MultipassParams};
 use serde::Serialize;
 
+use crate::overlay::{self, draw_borders, write_overlay_for};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -57,6 +62,8 @@ pub struct MultipassTracker {
     history: [Vec<(u64, PathBuf, Frame8Buf)>; 3],
     borders: Borders,
     sets_seen: usize,
+    overlay: Option<PathBuf>,
+    overlay_errors: Vec<String>,
 }
 
 impl MultipassTracker {
@@ -64,7 +71,26 @@ impl MultipassTracker {
     pub fn new(calib: &Path, params: MultipassParams) -> Result<Self> {
         let cal = load_calibration(calib)?;
         let detector = MultipassDetector::new(&cal, params)?;
-        Ok(Self { detector, history: [Vec::new(), Vec::new(), Vec::new()], borders: Borders::default(), sets_seen: 0 })
+        Ok(Self {
+            detector,
+            history: [Vec::new(), Vec::new(), Vec::new()],
+            borders: Borders::default(),
+            sets_seen: 0,
+            overlay: None,
+            overlay_errors: Vec::new(),
+        })
+    }
+
+    /// Draws each measured set's borders into `dir`, on its L3 frame
+    /// (`<stem of the L3 frame>.png`, [`crate::overlay`]).
+    pub fn with_overlay(mut self, dir: Option<&Path>) -> Self {
+        self.overlay = dir.map(Path::to_path_buf);
+        self
+    }
+
+    /// The overlays that could not be written since the last call, one sentence each.
+    pub fn take_overlay_errors(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.overlay_errors)
     }
 
     /// Feeds one frame file; returns a record when it closes a frame set (or fails).
@@ -142,6 +168,13 @@ impl MultipassTracker {
             Err(e) => Record::failed(name, format!("frame set ending at sequence {seq}: {}", InferError::from(e))),
             Ok(()) => {
                 let b = &self.borders;
+                if let (Some(dir), Some((_, l3, f))) = (&self.overlay, self.history[2].last()) {
+                    let pts: Vec<[f64; 2]> = b.u_px.iter().zip(&b.v_px).map(|(&u, &v)| [u, v]).collect();
+                    let img = draw_borders(f.width, f.height, &f.data, &pts);
+                    if let Err(e) = write_overlay_for(dir, l3, &img) {
+                        self.overlay_errors.push(overlay::failure(l3, &e));
+                    }
+                }
                 let result = MultipassResult {
                     sequence: seq,
                     borders_u_px: b.u_px.iter().map(|u| (u * 100.0).round() / 100.0).collect(),
@@ -200,6 +233,17 @@ pub struct StepUs {
 /// Tracks the frames of `dir` (sorted by their sidecars' `sequence`) with
 /// `calib`, or with the calibration the first sidecar names.
 pub fn track_dir(dir: &Path, calib: Option<&Path>, params: MultipassParams) -> Result<Vec<Record<MultipassResult>>> {
+    track_dir_with(dir, calib, params, None).map(|(records, _)| records)
+}
+
+/// [`track_dir`], drawing each measured set into `overlay` when given;
+/// returns the records and the overlays that could not be written.
+pub fn track_dir_with(
+    dir: &Path,
+    calib: Option<&Path>,
+    params: MultipassParams,
+    overlay: Option<&Path>,
+) -> Result<(Vec<Record<MultipassResult>>, Vec<String>)> {
     let paths = data::capture::collect_captures(&[dir.to_path_buf()])?;
     let calib = match calib {
         Some(c) => c.to_path_buf(),
@@ -211,7 +255,7 @@ pub fn track_dir(dir: &Path, calib: Option<&Path>, params: MultipassParams) -> R
             })
             .ok_or_else(|| InferError::NoCalibration { path: dir.to_path_buf() })?,
     };
-    let mut tracker = MultipassTracker::new(&calib, params)?;
+    let mut tracker = MultipassTracker::new(&calib, params)?.with_overlay(overlay);
     // Order by sequence without decoding: sidecars only.
     let mut keyed: Vec<(u64, PathBuf)> = paths
         .into_iter()
@@ -240,5 +284,5 @@ pub fn track_dir(dir: &Path, calib: Option<&Path>, params: MultipassParams) -> R
             }
         }
     }
-    Ok(records)
+    Ok((records, tracker.take_overlay_errors()))
 }

@@ -18,6 +18,11 @@
 //! naming the reason; a USLS frame whose groove is found but which has no
 //! usable plane is `ok: true` with `missing` saying what is absent.
 //! `elapsed_us` times the method alone (decoding excluded).
+//!
+//! With [`StreamOptions::overlay`] each measured frame is drawn there, named
+//! after the frame: the groove's edges and centre on a USLS frame, the
+//! cross-laser lines on a laser frame ([`crate::overlay`]); a failed write
+//! keeps the record ([`track_stream_with`] returns the failures).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -33,6 +38,7 @@ use features::narrow_butt::{
 };
 use serde::Serialize;
 
+use crate::overlay;
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -56,6 +62,8 @@ pub struct StreamOptions {
     pub calib: Option<PathBuf>,
     /// Stage displacements, CSV `sequence,lx_mm,ly_mm`.
     pub stage: Option<PathBuf>,
+    /// Directory to draw each measured frame into (`<stem>.png`).
+    pub overlay: Option<PathBuf>,
 }
 
 /// Which light lit a frame (serialised `usls` / `laser`).
@@ -277,7 +285,27 @@ fn arr(p: &Vec3) -> [f64; 3] {
 
 /// Runs a stream directory and returns one record per frame, in frame order.
 /// Only an unreadable directory is an error; every frame's problem is a record.
+/// Overlays that could not be written are reported on standard error here;
+/// [`track_stream_with`] returns them instead.
 pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record<FrameResult>>> {
+    let (records, overlay_errors) = track_stream_with(dir, opts)?;
+    for e in overlay_errors {
+        eprintln!("warning: {e}");
+    }
+    Ok(records)
+}
+
+/// [`track_stream`], returning with the records the overlays that could
+/// not be written (one sentence each).
+pub fn track_stream_with(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record<FrameResult>>, Vec<String>)> {
+    let mut overlay_errors = Vec::new();
+    let mut draw = |path: &Path, img: &image::RgbImage| {
+        if let Some(out) = &opts.overlay
+            && let Err(e) = overlay::write_overlay_for(out, path, img)
+        {
+            overlay_errors.push(overlay::failure(path, &e));
+        }
+    };
     let stage = opts.stage.as_deref().map(read_stage_csv).transpose()?;
     let mut frames = frames_of(dir)?;
     frames.sort_by_key(|f| match f {
@@ -360,6 +388,9 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record<Frame
                 let elapsed = start.elapsed().as_micros() as u64;
                 match (r, laser.plane) {
                     (Ok(()), Some(p)) => {
+                        if opts.overlay.is_some() {
+                            draw(&f.path, &overlay::draw_cross_laser(&img, &laser.lines));
+                        }
                         let result = LaserFrameResult {
                             light: Light::Laser,
                             sequence: f.sequence,
@@ -390,6 +421,9 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record<Frame
                         ));
                         continue;
                     };
+                    if opts.overlay.is_some() {
+                        draw(&f.path, &overlay::draw_groove(&img, &groove.centres, &groove.widths_px));
+                    }
                     let row = |v: usize| groove.centre_near(v, NEAR_ROWS);
                     let gf = GrooveFrame {
                         u_mid,
@@ -521,5 +555,5 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record<Frame
             None => f.missing = Some("tool_point_mm: the calibration has no tool_from_camera".into()),
         }
     }
-    Ok(records.into_iter().map(Record::rechecked).collect())
+    Ok((records.into_iter().map(Record::rechecked).collect(), overlay_errors))
 }

@@ -2,10 +2,13 @@
 //! model file (JSON, [`SpotEnsemble`]) is loaded and checked once (format
 //! version, checksum); each capture goes through the nugget feature chain
 //! ([`features::nugget`]) and the fuzzy SVM ensemble with reused buffers.
-//! `elapsed_us` times features plus ensemble (decoding excluded).
+//! `elapsed_us` times features plus ensemble (decoding excluded). With an
+//! overlay directory ([`SpotStation::with_overlay`]) each classified capture
+//! is drawn there (ellipses and the fusion zone's edge points,
+//! [`crate::overlay`]); a failed write keeps the record.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use data::capture::{Kind, load_capture};
@@ -15,6 +18,7 @@ use features::nugget::{FEATURE_NAMES, NuggetMeasurement, NuggetParams, NuggetScr
 use models::fsvm::ensemble::{Prediction, SpotEnsemble};
 use serde::Serialize;
 
+use crate::overlay::{self, draw_nugget, write_overlay_for};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -50,6 +54,8 @@ pub struct SpotStation {
     params: NuggetParams,
     scratch: NuggetScratch,
     z: Vec<f64>,
+    overlay: Option<PathBuf>,
+    overlay_errors: Vec<String>,
 }
 
 impl SpotStation {
@@ -62,7 +68,25 @@ impl SpotStation {
                 expected: FEATURE_NAMES.join(", "),
             });
         }
-        Ok(Self { model, params, scratch: NuggetScratch::new(), z: Vec::new() })
+        Ok(Self {
+            model,
+            params,
+            scratch: NuggetScratch::new(),
+            z: Vec::new(),
+            overlay: None,
+            overlay_errors: Vec::new(),
+        })
+    }
+
+    /// Draws each classified capture into `dir` (`<stem>.png`, [`crate::overlay`]).
+    pub fn with_overlay(mut self, dir: Option<&Path>) -> Self {
+        self.overlay = dir.map(Path::to_path_buf);
+        self
+    }
+
+    /// The overlays that could not be written since the last call, one sentence each.
+    pub fn take_overlay_errors(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.overlay_errors)
     }
 
     /// Features and failure mode of one image. An image with at least
@@ -105,6 +129,14 @@ impl SpotStation {
         let t = Instant::now();
         let (m, p) = self.classify_image(&capture.image)?;
         let elapsed = t.elapsed().as_micros() as u64;
+        if let Some(dir) = &self.overlay {
+            let mut edge = Vec::new();
+            self.scratch.fusion_edge_points(&mut edge);
+            let img = draw_nugget(&capture.image, &m.outer, &m.inner, &edge);
+            if let Err(e) = write_overlay_for(dir, path, &img) {
+                self.overlay_errors.push(overlay::failure(path, &e));
+            }
+        }
         Ok(NuggetResult::new(&m, &p, elapsed))
     }
 }

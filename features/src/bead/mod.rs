@@ -273,6 +273,12 @@ impl BeadScratch {
     pub fn new() -> Self {
         Self::default()
     }
+
+    /// The stripe points of the last measured section, in stripe order
+    /// (image `u`, `v` and section `s`, `z`); what an overlay draws.
+    pub fn section_points(&self) -> &[SectionPoint] {
+        &self.points
+    }
 }
 
 /// Measures the bead in one capture.

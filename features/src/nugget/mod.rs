@@ -177,6 +177,8 @@ pub struct NuggetMeasurement {
 pub struct NuggetScratch {
     w: usize,
     h: usize,
+    /// Reduction factor of the working image (input pixels per working pixel).
+    k: usize,
     acc: Vec<u32>,
     work: Vec<f32>,
     smooth: Vec<f32>,
@@ -202,6 +204,14 @@ impl NuggetScratch {
     /// Empty buffers; they grow on the first frame.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The fusion zone's edge points the last measurement fitted its inner
+    /// ellipse to, in input pixels `[u, v]`, appended to `out`; what an
+    /// overlay draws as the segmented contour.
+    pub fn fusion_edge_points(&self, out: &mut Vec<[f64; 2]>) {
+        let k = self.k.max(1) as f64;
+        out.extend(self.points.iter().map(|p| [(p[0] + 0.5) * k - 0.5, (p[1] + 0.5) * k - 0.5]));
     }
 }
 
@@ -528,6 +538,7 @@ pub fn measure_nugget_scaled(
     let k = img.height().div_ceil(params.work_height).max(1);
     let (w, h) = reduce(img, k, &mut s.acc, &mut s.work);
     s.w = w;
+    s.k = k;
     s.h = h;
     if w < MIN_SIDE_PX / 2 || h < MIN_SIDE_PX / 2 {
         return Err(FeatureError::Image {

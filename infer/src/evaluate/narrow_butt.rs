@@ -61,6 +61,7 @@ pub fn stream_options(robust: bool) -> StreamOptions {
         laser: CrossLaserParams { robust, ..CrossLaserParams::default() },
         calib: None,
         stage: None,
+        overlay: None,
     }
 }
 
