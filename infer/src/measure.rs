@@ -62,10 +62,10 @@ pub struct StripeStation {
     geometries: HashMap<PathBuf, std::result::Result<StripeGeometry, String>>,
     bead: BeadScratch,
     joint: JointScratch,
-}
-
     overlay: Option<PathBuf>,
     overlay_errors: Vec<String>,
+}
+
 impl StripeStation {
     /// A station for `task`; `calib` overrides the captures' sidecars.
     pub fn new(task: StripeTask, calib: Option<&Path>) -> Self {
@@ -75,13 +75,11 @@ impl StripeStation {
             geometries: HashMap::new(),
             bead: BeadScratch::new(),
             joint: JointScratch::new(),
-        }
-    }
             overlay: None,
             overlay_errors: Vec::new(),
+        }
+    }
 
-    /// Loads and checks the calibration given to [`StripeStation::new`]
-    /// (when one was), so that a bad file is reported once, before any
     /// Draws each measured capture into `dir` (`<stem>.png`, [`crate::overlay`]);
     /// `None` draws nothing and allocates nothing for it.
     pub fn with_overlay(mut self, dir: Option<&Path>) -> Self {
@@ -95,6 +93,8 @@ impl StripeStation {
         std::mem::take(&mut self.overlay_errors)
     }
 
+    /// Loads and checks the calibration given to [`StripeStation::new`]
+    /// (when one was), so that a bad file is reported once, before any
     /// capture; captures whose sidecars name calibrations are checked as they come.
     pub fn check_calibration(&mut self) -> Result<()> {
         match self.calib.clone() {
@@ -156,8 +156,6 @@ impl StripeStation {
                 let elapsed_us = t.elapsed().as_micros() as u64;
                 let [x, y, z] = m.crest_camera_mm;
                 let (crest_camera_mm, crest_tool_mm) = point(geo, &Vec3::new(x, y, z));
-                Ok(StripeResult::Bead(BeadResult {
-                    width_mm: m.width_mm,
                 if let Some(dir) = &self.overlay {
                     let pts = self.bead.section_points();
                     let toes_s = [m.toes_mm[0][0], m.toes_mm[1][0]];
@@ -166,6 +164,8 @@ impl StripeStation {
                         self.overlay_errors.push(overlay::failure(path, &e));
                     }
                 }
+                Ok(StripeResult::Bead(BeadResult {
+                    width_mm: m.width_mm,
                     height_mm: m.height_mm,
                     toes_px: m.toes_px,
                     crest_px: m.crest_px,
@@ -183,8 +183,6 @@ impl StripeStation {
                 let t = Instant::now();
                 let m = measure_joint(&capture.image, geo, params, &mut self.joint)?;
                 let elapsed_us = t.elapsed().as_micros() as u64;
-                let p = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]);
-                let (joint_camera_mm, joint_tool_mm) = match p {
                 if let Some(dir) = &self.overlay {
                     let pts = self.joint.section_points();
                     let edges_s = [m.edges_mm[0][0], m.edges_mm[1][0]];
@@ -194,6 +192,8 @@ impl StripeStation {
                         self.overlay_errors.push(overlay::failure(path, &e));
                     }
                 }
+                let p = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]);
+                let (joint_camera_mm, joint_tool_mm) = match p {
                     Some(p) => {
                         let (c, t) = point(geo, &p);
                         (Some(c), t)
