@@ -81,16 +81,25 @@ fn joint_misalignment_and_labels_match_truth_at_shift_0() -> TestResult {
     let dir = TempDir::new("accuracy-joint0")?;
     let paths = sim(Scene::ButtJoint, 60, 737_373, 0, dir.path())?;
     let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
-    let (mut errors, mut correct) = (Vec::new(), 0);
+    let (mut errors, mut correct, mut covered, mut flagged) = (Vec::new(), 0, 0, 0);
     for p in &paths {
         let r = station.measure(p);
         let truth = load_sidecar(p)?.and_then(|s| s.joint_truth()).ok_or("simulated capture without truth")?;
         let j = r.value().and_then(|v| v.joint()).ok_or("joint not measured")?;
-        errors.push((j.misalignment_mm - truth.misalignment_mm).abs());
-        correct += usize::from(j.label.as_str() == truth.label.as_str());
+        let e = (j.misalignment_mm - truth.misalignment_mm).abs();
+        errors.push(e);
+        let right = j.label.as_str() == truth.label.as_str();
+        correct += usize::from(right);
+        // The per-capture uncertainty covers the truth (95 % by design), and
+        // a joint whose label is wrong is one sent to a second look.
+        covered += usize::from(e <= 1.96 * j.misalignment_uncertainty_mm);
+        flagged += usize::from(j.second_look);
+        assert!(right || j.second_look, "{}: a wrong label without second_look: {:?}", p.display(), r.to_json());
     }
     assert!(mean(&errors) < 0.05, "misalignment MAE {:.4} mm", mean(&errors));
     assert!(correct >= 58, "{correct} of 60 labels right");
+    assert!(covered >= 54, "the 95 % uncertainty covers {covered} of 60 errors");
+    assert!(flagged <= 6, "{flagged} of 60 joints sent to a second look");
     Ok(())
 }
 

@@ -232,7 +232,7 @@ pub fn align_input(
     let joint_u = 0.5 * (last_l.u + first_r.u);
     let half = 0.5 * p.cols as f64 * p.col_pitch_mm;
     let (left, right) = s.points.split_at(split + 1);
-    let (beta, _) = shared_wall_step(
+    let (beta, _, _) = shared_wall_step(
         left,
         right,
         [edge_l, edge_r],

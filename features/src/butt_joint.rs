@@ -19,9 +19,12 @@
 //! Contract: millimetres; `misalignment_mm` positive when the plate at larger
 //! `u` is higher (closer to the camera), as in FORMATS.md; `gap_mm` ≥ 0.
 
-use crate::fit::{Polynomial, cholesky3, fit_quadratic_step_robust, fit_side_robust, forward3};
+use crate::fit::{
+    Polynomial, cholesky3, fit_quadratic_step_robust, fit_side_robust, forward3, quadratic_step_variance,
+};
 use crate::image::{FULL_SCALE, GrayImage};
 use crate::section::{SectionPoint, StrayScratch, StripeGeometry, stripe_section};
+use crate::stats::autocorrelation_time;
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
 
@@ -36,6 +39,25 @@ pub const DEFAULT_EDGE_MARGIN_MM: f64 = 0.6;
 const MIN_SPLIT_POINTS: usize = 40;
 /// Fewest stripe points each plate must have.
 const MIN_POINTS_PER_PLATE: usize = 12;
+/// Stripe columns per independent sample of the plate noise where it cannot
+/// be measured from the residuals (speckle moves the stripe centre in runs
+/// of neighbouring columns).
+const DEFAULT_CORRELATION_COLUMNS: f64 = 6.0;
+/// Longest lag (columns) of the residuals' autocorrelation.
+const MAX_CORRELATION_LAG: usize = 40;
+/// What the wall model, the stripe's sub-pixel centre and the step's
+/// definition leave beyond the fit's noise (mm, one sigma), added in
+/// quadrature to the uncertainty. Measured: on simulated joints without any
+/// nuisance the errors exceed the fit's noise by about this much
+/// (seed 55001, 400 joints; checked on other seeds and shift 1,
+/// docs/RESULTS.md).
+pub const MODEL_SD_MM: f64 = 0.012;
+/// The part of that model error that grows with the step (a fraction of
+/// |misalignment|, one sigma).
+pub const MODEL_RELATIVE_SD: f64 = 0.003;
+/// Standard deviation at the end of a separately fitted plate over that of
+/// its mean (a line or quadratic extrapolated to the joint).
+const SEPARATE_FIT_END_FACTOR: f64 = 2.0;
 /// Reweighting iterations of the shared-wall step fit.
 const SHARED_FIT_ITERATIONS: usize = 6;
 /// A stripe gap this close (columns) to the least-squares split is the joint.
@@ -124,6 +146,12 @@ impl JointParams {
 pub struct JointMeasurement {
     /// Signed step between the plates (mm), + when the right plate is higher.
     pub misalignment_mm: f64,
+    /// Standard uncertainty of `misalignment_mm` (mm, one sigma): the step's
+    /// standard error from the plate fit's residuals (their correlation
+    /// along the stripe measured in each capture) and [`MODEL_SD_MM`],
+    /// [`MODEL_RELATIVE_SD`] for what the wall model leaves, in quadrature. A joint within about two of them of the
+    /// threshold deserves a second look.
+    pub misalignment_uncertainty_mm: f64,
     /// Root opening (mm).
     pub gap_mm: f64,
     /// The class at the threshold.
@@ -211,7 +239,7 @@ pub fn measure_joint(
     // slope, curvature) and a step term, so neither plate's curvature is
     // extrapolated on its own across the joint. Two separate plate fits are
     // the fallback when one side is too short for it.
-    let (step, slope, heights, noise) = match shared_wall_step(
+    let (step, slope, heights, noise, step_sd) = match shared_wall_step(
         left,
         right,
         [edge_l, edge_r],
@@ -220,26 +248,39 @@ pub fn measure_joint(
         &mut s.side,
         &mut s.weights,
     ) {
-        Some((beta, scale)) => {
+        Some((beta, scale, split)) => {
             let wall = |x: f64| beta[0] + beta[1] * x + beta[2] * x * x;
             let (xl, xr) = (edge_l - joint_s, edge_r - joint_s);
-            (beta[3], beta[1], [wall(xl), wall(xr) + beta[3]], [scale, scale])
+            let n = s.side.len();
+            let var = quadratic_step_variance(&s.side, split, &s.weights).unwrap_or(f64::INFINITY);
+            let tau = residual_correlation(s.weights.get(n..2 * n).unwrap_or(&[]), split);
+            (beta[3], beta[1], [wall(xl), wall(xr) + beta[3]], [scale, scale], scale * (tau * var).sqrt())
         }
         None => {
             let (fl, nl) = plate(left, edge_l - p.fit_span_mm, edge_l - margin, &mut s.side, &mut s.weights)?;
+            let nl_points = s.side.len();
             let (fr, nr) = plate(right, edge_r + margin, edge_r + p.fit_span_mm, &mut s.side, &mut s.weights)?;
+            let nr_points = s.side.len();
             let step = fr.at(joint_s) - fl.at(joint_s);
-            (step, 0.5 * (fl.slope(joint_s) + fr.slope(joint_s)), [fl.at(edge_l), fr.at(edge_r)], [nl, nr])
+            // Each plate's own fit extrapolated to the joint: the end of a
+            // fitted span has about [`SEPARATE_FIT_END_FACTOR`]² times the
+            // variance of its mean.
+            let var = nl * nl / nl_points.max(1) as f64 + nr * nr / nr_points.max(1) as f64;
+            let sd = SEPARATE_FIT_END_FACTOR * (DEFAULT_CORRELATION_COLUMNS * var).sqrt();
+            (step, 0.5 * (fl.slope(joint_s) + fr.slope(joint_s)), [fl.at(edge_l), fr.at(edge_r)], [nl, nr], sd)
         }
     };
     let misalignment = step / (1.0 + slope * slope).sqrt();
+    let model_sd = MODEL_SD_MM.hypot(MODEL_RELATIVE_SD * misalignment);
+    let uncertainty = (step_sd * step_sd / (1.0 + slope * slope) + model_sd * model_sd).sqrt();
     let gap = ((edge_r - edge_l) * (1.0 + slope * slope).sqrt()).max(0.0);
-    if !(misalignment.is_finite() && gap.is_finite()) {
+    if !(misalignment.is_finite() && gap.is_finite() && uncertainty.is_finite()) {
         return Err(FeatureError::not_found("butt joint", "the plate fits did not converge"));
     }
     let joint_px = [0.5 * (last_l.u + first_r.u), 0.5 * (last_l.v + first_r.v)];
     Ok(JointMeasurement {
         misalignment_mm: misalignment,
+        misalignment_uncertainty_mm: uncertainty,
         gap_mm: gap,
         label: JointLabel::from_misalignment(misalignment, p.threshold_mm),
         joint_px,
@@ -248,6 +289,20 @@ pub fn measure_joint(
         stripe_points: s.points.len(),
         gaps: s.stripe.gaps.clone(),
     })
+}
+
+/// How many neighbouring stripe columns count as one independent sample of
+/// the plate noise: the autocorrelation time of the fit's residuals (in
+/// stripe order, left plate then right), each plate's series on its own,
+/// averaged by length. Speckle of another sensor or optics correlates over
+/// another number of columns; this reads it off each capture.
+fn residual_correlation(resid: &[f64], split: usize) -> f64 {
+    let (l, r) = resid.split_at(split.min(resid.len()));
+    let n = (l.len() + r.len()).max(1) as f64;
+    let tau = (autocorrelation_time(l, MAX_CORRELATION_LAG) * l.len() as f64
+        + autocorrelation_time(r, MAX_CORRELATION_LAG) * r.len() as f64)
+        / n;
+    tau.max(1.0)
 }
 
 /// Index of the last point of the left plate: the split where one quadratic
@@ -380,7 +435,9 @@ fn edge(plate: &[SectionPoint], stripe: &Stripe, dir: f64) -> f64 {
 
 /// Robust least squares of `h = a + b·x + c·x² + m·[right plate]` (x from
 /// the joint) over each plate's points between `margin` and `span` (mm) from
-/// its edge; returns `[a, b, c, m]` and the robust residual scale. The
+/// its edge; returns `[a, b, c, m]`, the robust residual scale and the
+/// index of the first right-plate row in `rows` (the weights of the fit stay
+/// in `w`). The
 /// alignment CNN's input levels the section with the same fit
 /// ([`crate::align_input`]), so the step it is drawn with is this one.
 #[allow(clippy::too_many_arguments)]
@@ -392,7 +449,7 @@ pub(crate) fn shared_wall_step(
     [margin, span]: [f64; 2],
     rows: &mut Vec<[f64; 2]>,
     w: &mut Vec<f64>,
-) -> Option<([f64; 4], f64)> {
+) -> Option<([f64; 4], f64, usize)> {
     // Left-plate rows first, then the right plate's from index `split`.
     rows.clear();
     let in_left = |q: &&SectionPoint| q.s >= edges[0] - span && q.s <= edges[0] - margin;
@@ -403,7 +460,7 @@ pub(crate) fn shared_wall_step(
     if split < MIN_POINTS_PER_PLATE || rows.len() - split < MIN_POINTS_PER_PLATE {
         return None;
     }
-    fit_quadratic_step_robust(rows, split, SHARED_FIT_ITERATIONS, w)
+    fit_quadratic_step_robust(rows, split, SHARED_FIT_ITERATIONS, w).map(|(beta, scale)| (beta, scale, split))
 }
 
 fn plate(

@@ -387,6 +387,28 @@ pub fn fit_quadratic_step_robust(
     beta.iter().all(|b| b.is_finite()).then_some((beta, scale))
 }
 
+/// The step's variance factor of a [`fit_quadratic_step_robust`] fit: the
+/// `[m, m]` element of `(AᵀWA)⁻¹` for its rows and final `weights`, so that
+/// `scale²·factor` is the step's variance when the residuals are
+/// independent (the weights held fixed, as for any M-estimate's asymptotic
+/// covariance). `None` when the system is singular or the lengths differ.
+pub fn quadratic_step_variance(rows: &[[f64; 2]], split: usize, weights: &[f64]) -> Option<f64> {
+    if weights.len() < rows.len() || split > rows.len() {
+        return None;
+    }
+    let mut ata = [[0.0f64; 4]; 4];
+    for (i, (r, wi)) in rows.iter().zip(weights).enumerate() {
+        let f = [1.0, r[0], r[0] * r[0], if i >= split { 1.0 } else { 0.0 }];
+        for a in 0..4 {
+            for b in 0..=a {
+                ata[a][b] += wi * f[a] * f[b];
+            }
+        }
+    }
+    let x = solve4(ata, [0.0, 0.0, 0.0, 1.0])?;
+    (x[3].is_finite() && x[3] > 0.0).then_some(x[3])
+}
+
 /// Lower Cholesky factor `L` (`A = L·Lᵀ`) of a symmetric positive-definite
 /// N×N matrix, from its lower triangle; `None` when a pivot is not above 1e-12.
 fn cholesky<const N: usize>(a: &[[f64; N]; N]) -> Option<[[f64; N]; N]> {
@@ -454,6 +476,49 @@ pub(crate) fn solve4(a: [[f64; 4]; 4], b: [f64; 4]) -> Option<[f64; 4]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_step_variance_of_two_flat_plates_is_the_two_means_variance() -> Result<(), String> {
+        // A flat wall (a, b, c) plus a step: with x spread symmetric on each
+        // side the step's variance tends to 1/n1 + 1/n2 times the extra
+        // variance of extrapolating the shared wall; with unit weights and
+        // the wall terms free it is at least 1/n1 + 1/n2.
+        let rows: Vec<[f64; 2]> = (0..40)
+            .map(|i| [-10.0 + 0.2 * i as f64, 0.0])
+            .chain((0..40).map(|i| [2.2 + 0.2 * i as f64, 1.0]))
+            .collect();
+        let w = vec![1.0; rows.len()];
+        let v = quadratic_step_variance(&rows, 40, &w).ok_or("singular")?;
+        assert!(v >= 1.0 / 40.0 + 1.0 / 40.0 - 1e-12, "{v}");
+        // Halving the weights doubles the variance factor.
+        let half = vec![0.5; rows.len()];
+        let v2 = quadratic_step_variance(&rows, 40, &half).ok_or("singular")?;
+        assert!((v2 - 2.0 * v).abs() < 1e-9 * v, "{v2} vs {v}");
+        // Monte Carlo: the spread of the fitted step over noisy draws matches.
+        let mut state = 12345u64;
+        let mut gauss = || {
+            let mut u = || {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
+            let (a, b) = (u(), u());
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        };
+        let sigma = 0.05;
+        let mut steps = Vec::new();
+        let mut scratch = Vec::new();
+        for _ in 0..400 {
+            let noisy: Vec<[f64; 2]> = rows.iter().map(|r| [r[0], r[1] + sigma * gauss()]).collect();
+            let (beta, _) = fit_quadratic_step_robust(&noisy, 40, 1, &mut scratch).ok_or("fit")?;
+            steps.push(beta[3]);
+        }
+        let mean = steps.iter().sum::<f64>() / steps.len() as f64;
+        let sd = (steps.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (steps.len() - 1) as f64).sqrt();
+        let predicted = sigma * v.sqrt();
+        assert!((sd / predicted - 1.0).abs() < 0.15, "measured {sd}, predicted {predicted}");
+        assert!(quadratic_step_variance(&rows, 40, &w[..10]).is_none());
+        Ok(())
+    }
 
     #[test]
     fn line_fits_recover_exact_lines() {

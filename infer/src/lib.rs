@@ -4,6 +4,7 @@
 
 pub mod align;
 pub mod calibrate;
+pub mod calibrate_hand_eye;
 pub mod calibrate_laser;
 mod error;
 pub mod evaluate;

@@ -49,7 +49,9 @@ impl StripeTask {
     pub fn columns(&self) -> &'static [&'static str] {
         match self {
             Self::Bead(..) => &["width_mm", "height_mm", "verdict", "elapsed_us"],
-            Self::Joint(_) => &["misalignment_mm", "gap_mm", "label", "elapsed_us"],
+            Self::Joint(_) => {
+                &["misalignment_mm", "misalignment_uncertainty_mm", "gap_mm", "label", "second_look", "elapsed_us"]
+            }
         }
     }
 }
@@ -202,6 +204,9 @@ impl StripeStation {
                 };
                 Ok(StripeResult::Joint(JointResult {
                     misalignment_mm: m.misalignment_mm,
+                    misalignment_uncertainty_mm: m.misalignment_uncertainty_mm,
+                    second_look: (m.misalignment_mm.abs() - params.threshold_mm).abs()
+                        < SECOND_LOOK_SIGMAS * m.misalignment_uncertainty_mm,
                     gap_mm: m.gap_mm,
                     label: m.label,
                     joint_px: m.joint_px,
@@ -261,6 +266,11 @@ pub struct BeadResult {
 pub struct JointResult {
     /// Signed step between the plates along the plate normal (mm).
     pub misalignment_mm: f64,
+    /// Its standard uncertainty (mm, one sigma; `features::butt_joint`).
+    pub misalignment_uncertainty_mm: f64,
+    /// The threshold lies within [`SECOND_LOOK_SIGMAS`] uncertainties of
+    /// |misalignment|: the label could be either; send the joint to a second look.
+    pub second_look: bool,
     /// Root opening (mm).
     pub gap_mm: f64,
     /// Aligned or misaligned at the threshold.
@@ -278,6 +288,10 @@ pub struct JointResult {
     /// Time of the method alone (µs).
     pub elapsed_us: u64,
 }
+
+/// A joint whose |misalignment| is within this many uncertainties of the
+/// threshold is flagged `second_look` (1.96: the label is 95 % sure outside).
+pub const SECOND_LOOK_SIGMAS: f64 = 1.96;
 
 /// What a stripe station gives: a bead or a joint.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -12,6 +12,7 @@ pub mod narrow_butt;
 pub mod noise;
 pub mod nugget;
 pub mod profile;
+pub mod sphere;
 pub mod target;
 
 use std::path::{Path, PathBuf};

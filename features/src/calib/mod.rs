@@ -2,8 +2,9 @@
 //! detection ([`corners`]), Zhang's closed form ([`zhang`], homographies by
 //! normalised DLT in [`homography`]), Levenberg–Marquardt refinement of
 //! intrinsics, Brown–Conrady distortion and board poses with outlier
-//! rejection ([`refine`]), and the error field by which a calibration is
-//! judged against the truth ([`error_field`]).
+//! rejection ([`refine`]), the error field by which a calibration is
+//! judged against the truth ([`error_field`]), the light plane ([`laser`])
+//! and the hand-eye transform ([`hand_eye`]).
 //!
 //! Contract: pixels with the origin at the centre of the top-left pixel,
 //! millimetres in space, the target frame of FORMATS.md §5 (origin at the
@@ -12,6 +13,7 @@
 
 pub mod corners;
 pub mod error_field;
+pub mod hand_eye;
 pub mod homography;
 pub mod laser;
 pub mod refine;
