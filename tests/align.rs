@@ -307,11 +307,6 @@ fn bad_datasets_give_clear_errors_and_unreadable_images_are_listed() -> TestResu
     Ok(())
 }
 
-/// Chromium, as `.ci/run` installs it.
-fn chromium() -> Option<PathBuf> {
-    ["/usr/bin/chromium", "/usr/bin/chromium-browser"].into_iter().map(PathBuf::from).find(|p| p.is_file())
-}
-
 #[test]
 fn report_renders_in_headless_chromium() -> TestResult {
     let f = fixture()?;
@@ -355,25 +350,6 @@ fn report_renders_in_headless_chromium() -> TestResult {
         assert!(html.contains(part), "report lacks {part}");
     }
     assert!(!html.contains("src=\"http") && !html.contains("<script"), "the page must be self-contained");
-    let chrome = chromium().ok_or("chromium is not installed (.ci/run installs Debian's chromium)")?;
-    let shot = dir.join("shot.png");
-    let profile = dir.join("profile");
-    let o = Command::new(&chrome)
-        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"])
-        .args(["--disable-component-update", "--disable-sync", "--no-first-run", "--enable-logging=stderr", "--v=0"])
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .arg(format!("--screenshot={}", shot.display()))
-        .arg("--window-size=1200,2000")
-        .arg(format!("file://{}", report.display()))
-        .output()?;
-    assert!(o.status.success(), "chromium: {}", describe(&o));
-    let log = stderr(&o);
-    let console_errors: Vec<&str> =
-        log.lines().filter(|l| l.contains("CONSOLE") && (l.contains("ERROR") || l.contains("Uncaught"))).collect();
-    assert!(console_errors.is_empty(), "console errors: {console_errors:?}");
-    let img = image::open(&shot)?.to_luma8();
-    let (min, max) = img.pixels().fold((255u8, 0u8), |(lo, hi), p| (lo.min(p.0[0]), hi.max(p.0[0])));
-    let dark = img.pixels().filter(|p| p.0[0] < 128).count();
-    assert!(max > min + 100 && dark > 1000, "blank screenshot: grey {min}..{max}, {dark} dark pixels");
+    common::screenshot(&report, &dir.join("shot.png"), (1200, 2000))?;
     Ok(())
 }

@@ -10,7 +10,7 @@ use data::sim::{Scene, SimRequest, simulate};
 use features::nugget::NuggetParams;
 use models::fsvm::{FsvmParams, Membership};
 use serde_json::Value;
-use train::spot::{Confusion, default_params, extract_dir, inject_label_noise, train_rows, usable};
+use train::spot::{confusion_of, default_params, extract_dir, inject_label_noise, train_rows, usable};
 
 mod common;
 
@@ -36,7 +36,7 @@ fn sim(dir: &Path, count: usize, seed: u64, shift: u8) -> TestResult {
 fn accuracy(model: &models::fsvm::ensemble::SpotEnsemble, dir: &Path) -> Result<f64, Box<dyn std::error::Error>> {
     let samples = extract_dir(dir, &NuggetParams::default(), None)?;
     let (x, y) = usable(&samples);
-    let c = Confusion::of(model, &x, &y)?;
+    let c = confusion_of(model, &x, &y)?;
     let right: usize = (0..7).map(|i| c.counts[i][i]).sum();
     Ok(right as f64 / samples.len() as f64)
 }

@@ -1,7 +1,8 @@
 //! Helpers shared by the integration tests (`mod common;` in each file): a
 //! temporary directory removed on drop, the binary under test, the
-//! description of a run for assertion messages, JSON Lines parsing, and a
-//! simulated set. Each test binary uses a part of them.
+//! description of a run for assertion messages, JSON Lines parsing, a
+//! simulated set, and the headless-Chromium screenshot of an HTML report.
+//! Each test binary uses a part of them.
 #![allow(dead_code)]
 
 use std::error::Error;
@@ -84,4 +85,43 @@ pub fn sim_set(
 ) -> Result<Vec<PathBuf>, Box<dyn Error>> {
     let req = data::sim::SimRequest { scene, count, seed, shift, out: dir.to_path_buf(), without: Default::default() };
     Ok(data::sim::simulate(&req)?.captures)
+}
+
+/// Chromium, as `.ci/run` installs it.
+pub fn chromium() -> Option<PathBuf> {
+    ["/usr/bin/chromium", "/usr/bin/chromium-browser"].into_iter().map(PathBuf::from).find(|p| p.is_file())
+}
+
+/// Renders the HTML `page` in headless Chromium into the PNG `shot` (the
+/// window `width` × `height` px) and checks it: Chromium succeeded, logged
+/// no console error, and the screenshot is not blank (a grey range over 100
+/// levels and more than 1000 dark pixels: text and axes were drawn).
+pub fn screenshot(page: &Path, shot: &Path, (width, height): (u32, u32)) -> TestResult {
+    let chrome = chromium().ok_or("chromium is not installed (.ci/run installs Debian's chromium)")?;
+    let profile = shot.with_extension("chromium-profile");
+    let o = Command::new(&chrome)
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking"])
+        .args(["--disable-component-update", "--disable-sync", "--no-first-run", "--enable-logging=stderr", "--v=0"])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!("--window-size={width},{height}"))
+        .arg(format!("file://{}", page.display()))
+        .output()?;
+    let _ = std::fs::remove_dir_all(&profile);
+    if !o.status.success() {
+        return Err(format!("chromium on {}: {}", page.display(), describe(&o)).into());
+    }
+    let log = String::from_utf8_lossy(&o.stderr);
+    let console_errors: Vec<&str> =
+        log.lines().filter(|l| l.contains("CONSOLE") && (l.contains("ERROR") || l.contains("Uncaught"))).collect();
+    if !console_errors.is_empty() {
+        return Err(format!("{}: console errors: {console_errors:?}", page.display()).into());
+    }
+    let img = image::open(shot)?.to_luma8();
+    let (min, max) = img.pixels().fold((255u8, 0u8), |(lo, hi), p| (lo.min(p.0[0]), hi.max(p.0[0])));
+    let dark = img.pixels().filter(|p| p.0[0] < 128).count();
+    if !(max > min + 100 && dark > 1000) {
+        return Err(format!("{}: blank screenshot: grey {min}..{max}, {dark} dark pixels", shot.display()).into());
+    }
+    Ok(())
 }

@@ -122,7 +122,9 @@ pub fn run_demo(
 ) -> Result<DemoOutputs> {
     let mut outputs = DemoOutputs::default();
     let e = io(root);
-    stripe_sets(root, plan, seed, out, progress)?;
+    for (name, report) in stripe_sets(root, plan, seed, out, progress)? {
+        outputs.reports.push((format!("measurements against truth on {name}"), report));
+    }
     narrow_butt(root, plan, seed, out)?;
     multipass(root, plan, seed, out)?;
     let spot = spot(root, plan, seed, out, progress)?;
@@ -136,7 +138,16 @@ pub fn run_demo(
     Ok(outputs)
 }
 
-fn stripe_sets(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write, progress: &dyn Progress) -> Result<()> {
+/// The bead, butt-joint and profile sets, measured and compared with their
+/// truth; the robust method's report of each shift-0 set is written to
+/// `measure-report-SET.html` in `root` (set name, report path).
+fn stripe_sets(
+    root: &Path,
+    plan: &DemoPlan,
+    seed: u64,
+    out: &mut dyn Write,
+    progress: &dyn Progress,
+) -> Result<Vec<(String, PathBuf)>> {
     let e = io(root);
     let sets = [
         ("bead-shift0", Scene::Bead, 0u8),
@@ -146,6 +157,7 @@ fn stripe_sets(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write, pro
         ("profile-shift0", Scene::Profile, 0),
         ("profile-shift1", Scene::Profile, 1),
     ];
+    let mut reports = Vec::new();
     for (i, (name, scene, shift)) in sets.iter().enumerate() {
         let dir = sim(*scene, plan.stripe_count, seed + i as u64, *shift, root.join(name))?;
         writeln!(out, "== {name}: {} simulated captures in {}", plan.stripe_count, dir.display()).map_err(&e)?;
@@ -154,10 +166,16 @@ fn stripe_sets(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write, pro
         for &method in methods {
             let report = evaluate_dir_with(&dir, method, progress)?;
             write!(out, "{}", report.table()).map_err(&e)?;
+            if *shift == 0 && method == EvalMethod::Robust {
+                let html = root.join(format!("measure-report-{name}.html"));
+                infer::report::measure::write(&report, &html)?;
+                writeln!(out, "report written to {}", html.display()).map_err(&e)?;
+                reports.push((name.to_string(), html));
+            }
         }
         writeln!(out).map_err(&e)?;
     }
-    Ok(())
+    Ok(reports)
 }
 
 fn narrow_butt(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write) -> Result<()> {

@@ -1,14 +1,14 @@
 //! weldsight's training and evaluation: accuracy of measurements against
 //! ground truth (the figures `weldsight evaluate measure` prints), and the
 //! alignment CNN's training loop ([`align`]; its evaluation report is
-//! `infer::report::align`), the spot-weld failure-mode ensemble ([`spot`],
-//! [`spot_report`]), and the demo that runs every pipeline ([`demo`]).
+//! `infer::report::align`), the spot-weld failure-mode ensemble ([`spot`];
+//! its report is `infer::report::spot`), and the demo that runs every
+//! pipeline ([`demo`]).
 
 pub mod align;
 pub mod demo;
 mod error;
 pub mod spot;
-pub mod spot_report;
 
 pub use error::TrainError;
 

@@ -26,9 +26,9 @@ use models::fsvm::ensemble::{DEFAULT_GROUPS, SpotEnsemble};
 use models::fsvm::{FsvmParams, Membership};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
 
-use crate::spot_report::SpotReport;
+pub use infer::evaluate::metrics::Confusion;
+pub use infer::report::spot::SpotReport;
 
 use crate::TrainError;
 
@@ -154,57 +154,37 @@ pub fn modes() -> Vec<String> {
     data::sim::nugget::MODES.iter().map(|m| m.to_string()).collect()
 }
 
-/// Confusion matrix and accuracy of a model on feature rows.
-#[derive(Debug, Clone, Serialize)]
-pub struct Confusion {
-    /// Mode names, row and column order.
-    pub modes: Vec<String>,
-    /// `counts[truth][predicted]`.
-    pub counts: Vec<Vec<usize>>,
-}
-
-impl Confusion {
-    /// Evaluates `model` on rows with known labels.
-    pub fn of(model: &SpotEnsemble, x: &[Vec<f64>], labels: &[String]) -> Result<Self> {
-        let modes = modes();
-        let mut counts = vec![vec![0; modes.len()]; modes.len()];
-        let mut scratch = Vec::new();
-        for (row, l) in x.iter().zip(labels) {
-            let p = model.predict_with(row, &mut scratch)?;
-            if let (Some(t), Some(q)) = (modes.iter().position(|m| m == l), modes.iter().position(|m| *m == p.mode))
-                && let Some(c) = counts.get_mut(t).and_then(|r| r.get_mut(q))
-            {
-                *c += 1;
-            }
-        }
-        Ok(Self { modes, counts })
+/// The confusion matrix over [`modes`] of `model` on rows with known
+/// labels; a label or prediction outside the modes is not counted.
+pub fn confusion_of(model: &SpotEnsemble, x: &[Vec<f64>], labels: &[String]) -> Result<Confusion> {
+    let mut c = Confusion::new(modes());
+    let mut scratch = Vec::new();
+    for (row, l) in x.iter().zip(labels) {
+        let p = model.predict_with(row, &mut scratch)?;
+        c.add_named(l, &p.mode);
     }
-
-    /// Share of correct predictions.
-    pub fn accuracy(&self) -> f64 {
-        let total: usize = self.counts.iter().flatten().sum();
-        let right: usize =
-            (0..self.modes.len()).map(|i| self.counts.get(i).and_then(|r| r.get(i)).copied().unwrap_or(0)).sum();
-        if total == 0 { f64::NAN } else { right as f64 / total as f64 }
-    }
-
-    /// Precision and recall of each mode.
-    pub fn precision_recall(&self) -> Vec<(String, f64, f64)> {
-        let n = self.modes.len();
-        (0..n)
-            .map(|i| {
-                let tp = self.counts.get(i).and_then(|r| r.get(i)).copied().unwrap_or(0) as f64;
-                let predicted: usize = self.counts.iter().map(|r| r.get(i).copied().unwrap_or(0)).sum();
-                let actual: usize = self.counts.get(i).map_or(0, |r| r.iter().sum());
-                let p = if predicted > 0 { tp / predicted as f64 } else { f64::NAN };
-                let r = if actual > 0 { tp / actual as f64 } else { f64::NAN };
-                (self.modes.get(i).cloned().unwrap_or_default(), p, r)
-            })
-            .collect()
-    }
+    Ok(c)
 }
 
 pub use infer::report::spot::NoisePoint;
+
+/// The FSVM and the plain SVM (every membership 1) trained on the same
+/// rows, and their accuracy on the test rows at noise `level`.
+fn noise_point(
+    level: f64,
+    train: (&[Vec<f64>], &[String]),
+    test: (&[Vec<f64>], &[String]),
+    params: &FsvmParams,
+) -> Result<NoisePoint> {
+    let plain = FsvmParams { membership: Membership::None, ..*params };
+    let f = train_rows(train.0, train.1, params)?;
+    let s = train_rows(train.0, train.1, &plain)?;
+    Ok(NoisePoint {
+        level,
+        fsvm: confusion_of(&f, test.0, test.1)?.accuracy(),
+        svm: confusion_of(&s, test.0, test.1)?.accuracy(),
+    })
+}
 
 /// Accuracy of FSVM and plain SVM trained with label noise, on clean test rows.
 pub fn label_noise_curve(
@@ -214,19 +194,9 @@ pub fn label_noise_curve(
     params: &FsvmParams,
     seed: u64,
 ) -> Result<Vec<NoisePoint>> {
-    let plain = FsvmParams { membership: Membership::None, ..*params };
     levels
         .iter()
-        .map(|&level| {
-            let noisy = inject_label_noise(train.1, level, seed);
-            let f = train_rows(train.0, &noisy, params)?;
-            let s = train_rows(train.0, &noisy, &plain)?;
-            Ok(NoisePoint {
-                level,
-                fsvm: Confusion::of(&f, test.0, test.1)?.accuracy(),
-                svm: Confusion::of(&s, test.0, test.1)?.accuracy(),
-            })
-        })
+        .map(|&level| noise_point(level, (train.0, &inject_label_noise(train.1, level, seed)), test, params))
         .collect()
 }
 
@@ -252,19 +222,12 @@ pub fn salt_pepper_curve_with(
     seed: u64,
     progress: &dyn Progress,
 ) -> Result<Vec<NoisePoint>> {
-    let plain = FsvmParams { membership: Membership::None, ..*params };
     levels
         .iter()
         .map(|&level| {
             let (xtr, ytr) = usable(&extract_dir_with(train_dir, nugget, Some((level, seed)), progress)?);
             let (xte, yte) = usable(&extract_dir_with(test_dir, nugget, Some((level, seed ^ 0x5EED)), progress)?);
-            let f = train_rows(&xtr, &ytr, params)?;
-            let s = train_rows(&xtr, &ytr, &plain)?;
-            Ok(NoisePoint {
-                level,
-                fsvm: Confusion::of(&f, &xte, &yte)?.accuracy(),
-                svm: Confusion::of(&s, &xte, &yte)?.accuracy(),
-            })
+            noise_point(level, (&xtr, &ytr), (&xte, &yte), params)
         })
         .collect()
 }
@@ -352,7 +315,7 @@ pub fn evaluate_spot(
     let samples = extract_dir_with(data, &nugget, None, progress)?;
     let failed = samples.iter().filter(|s| s.features.is_err()).count();
     let (x, y) = usable(&samples);
-    let confusion = Confusion::of(&m, &x, &y)?;
+    let confusion = confusion_of(&m, &x, &y)?;
     let mut r = SpotReport {
         data: data.display().to_string(),
         model: model.display().to_string(),
@@ -366,7 +329,7 @@ pub fn evaluate_spot(
         let (xt, yt) = usable(&extract_dir_with(td, &nugget, None, progress)?);
         let params = m.params;
         let plain = FsvmParams { membership: Membership::None, ..params };
-        r.plain = Some(Confusion::of(&train_rows(&xt, &yt, &plain)?, &x, &y)?);
+        r.plain = Some(confusion_of(&train_rows(&xt, &yt, &plain)?, &x, &y)?);
         r.label_noise = label_noise_curve((&xt, &yt), (&x, &y), &LABEL_NOISE, &params, seed)?;
         r.salt_pepper = salt_pepper_curve_with(td, data, &SALT_PEPPER, &nugget, &params, seed, progress)?;
     }
@@ -445,7 +408,7 @@ mod tests {
         let (x, y) = rows(140, 1);
         let m = train_rows(&x, &y, &default_params())?;
         let (xt, yt) = rows(70, 2);
-        let c = Confusion::of(&m, &xt, &yt)?;
+        let c = confusion_of(&m, &xt, &yt)?;
         assert_eq!(c.counts.iter().flatten().sum::<usize>(), 70);
         assert!(c.accuracy() > 0.98, "accuracy {}", c.accuracy());
         let pr = c.precision_recall();

@@ -42,12 +42,34 @@ pub struct Section {
     pub failed: usize,
     /// Error statistics per quantity.
     pub quantities: Vec<(String, ErrorStats)>,
+    /// Per quantity, each input's `(truth, measured)`, in input order: what
+    /// the statistics were computed from, for the report's plots (not in
+    /// the JSON summary).
+    #[serde(skip)]
+    pub pairs: Vec<QuantityPairs>,
     /// Label agreement, when the result has a label.
     pub labels: Option<(String, Agreement)>,
     /// Median time of the method per input (µs).
     pub median_elapsed_us: Option<f64>,
     /// The first failures, `(input, error)`.
     pub failures: Vec<(String, String)>,
+}
+
+/// One quantity's values per input that has both a measurement and truth
+/// (finite ones: the pairs [`ErrorStats`] counts).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct QuantityPairs {
+    /// The quantity, as in [`Section::quantities`] (`width_mm`).
+    pub name: String,
+    /// `(truth, measured)` per input.
+    pub pairs: Vec<(f64, f64)>,
+}
+
+impl QuantityPairs {
+    /// The signed errors `measured − truth`, in input order.
+    pub fn errors(&self) -> Vec<f64> {
+        self.pairs.iter().map(|(t, m)| m - t).collect()
+    }
 }
 
 /// The summary of a directory.
@@ -128,9 +150,18 @@ fn section<T: Serialize>(
     method: &str,
     records: &[Record<T>],
     elapsed_us: impl Fn(&T) -> u64,
-    quantities: Vec<(String, ErrorStats)>,
+    measured: &[(&str, &[(f64, f64)])],
     labels: Option<(String, Agreement)>,
 ) -> Section {
+    let quantities =
+        measured.iter().filter_map(|(name, mt)| ErrorStats::from_pairs(mt).map(|s| (name.to_string(), s))).collect();
+    let pairs = measured
+        .iter()
+        .map(|(name, mt)| QuantityPairs {
+            name: name.to_string(),
+            pairs: mt.iter().filter(|(m, t)| m.is_finite() && t.is_finite()).map(|&(m, t)| (t, m)).collect(),
+        })
+        .collect();
     let failures: Vec<(String, String)> =
         records.iter().filter_map(|r| r.error().map(|e| (r.capture().to_string(), e.to_string()))).collect();
     let mut times: Vec<f64> = records.iter().filter_map(|r| r.value().map(|v| elapsed_us(v) as f64)).collect();
@@ -140,6 +171,7 @@ fn section<T: Serialize>(
         inputs: records.len(),
         failed: failures.len(),
         quantities,
+        pairs,
         labels,
         median_elapsed_us: features::stats::upper_median(&mut times),
         failures: failures.into_iter().take(LISTED_FAILURES).collect(),
@@ -154,10 +186,6 @@ fn with_truth<T: Serialize, U: Truth>(r: Record<T>, path: &Path) -> (Record<T>, 
         Ok(t) => (r, t),
         Err(e) => (Record::failed(r.capture().to_string(), e), None),
     }
-}
-
-fn stats(name: &str, pairs: &[(f64, f64)]) -> Option<(String, ErrorStats)> {
-    ErrorStats::from_pairs(pairs).map(|s| (name.to_string(), s))
 }
 
 /// Measures and evaluates a directory with truth.
@@ -223,9 +251,8 @@ fn eval_beads(images: &[&PathBuf], method: EvalMethod, tick: &Ticker) -> Section
         records.push(r);
         tick.tick();
     }
-    let q = [stats("width_mm", &w), stats("height_mm", &h)].into_iter().flatten().collect();
     let labels = Some(("verdict agreement".into(), Agreement::from_pairs(&v)));
-    section("bead", name, &records, |r| r.elapsed_us(), q, labels)
+    section("bead", name, &records, |r| r.elapsed_us(), &[("width_mm", &w), ("height_mm", &h)], labels)
 }
 
 fn eval_joints(images: &[&PathBuf], tick: &Ticker) -> Section {
@@ -242,9 +269,9 @@ fn eval_joints(images: &[&PathBuf], tick: &Ticker) -> Section {
         records.push(r);
         tick.tick();
     }
-    let q = [stats("misalignment_mm", &m), stats("gap_mm", &g)].into_iter().flatten().collect();
     let labels = Some(("label accuracy".into(), Agreement::from_pairs(&l)));
-    section("butt-joint", "geometric", &records, |r| r.elapsed_us(), q, labels)
+    let q: [(&str, &[(f64, f64)]); 2] = [("misalignment_mm", &m), ("gap_mm", &g)];
+    section("butt-joint", "geometric", &records, |r| r.elapsed_us(), &q, labels)
 }
 
 fn eval_profiles(profiles: &[&PathBuf], method: EvalMethod, tick: &Ticker) -> Section {
@@ -264,6 +291,5 @@ fn eval_profiles(profiles: &[&PathBuf], method: EvalMethod, tick: &Ticker) -> Se
         records.push(r);
         tick.tick();
     }
-    let q = [stats("width_mm", &w), stats("height_mm", &h)].into_iter().flatten().collect();
-    section("profile", name, &records, |r| r.elapsed_us, q, None)
+    section("profile", name, &records, |r| r.elapsed_us, &[("width_mm", &w), ("height_mm", &h)], None)
 }

@@ -130,6 +130,16 @@ impl Confusion {
         }
     }
 
+    /// Counts one `(truth, predicted)` pair by class name; false (and
+    /// nothing counted) when either is not a class.
+    pub fn add_named(&mut self, truth: &str, predicted: &str) -> bool {
+        let at = |name: &str| self.classes.iter().position(|c| c == name);
+        match (at(truth), at(predicted)) {
+            (Some(t), Some(p)) => self.add(t, p),
+            _ => false,
+        }
+    }
+
     /// The count of `(truth, predicted)` (0 outside the matrix).
     pub fn count(&self, truth: usize, predicted: usize) -> usize {
         self.counts.get(truth).and_then(|r| r.get(predicted)).copied().unwrap_or(0)
@@ -225,6 +235,7 @@ mod tests {
             assert!(m.add(t, p));
         }
         assert!(!m.add(3, 0));
+
         assert_eq!(m.total(), 6);
         assert!((m.accuracy() - 4.0 / 6.0).abs() < 1e-12);
         let pr = m.precision_recall();
@@ -234,5 +245,10 @@ mod tests {
         let mut b = Confusion::from_pairs([(1, 1)]);
         assert!(b.merge(&c) && b.count(1, 1) == 2);
         assert!(!b.merge(&m));
+        // By name: unknown names are not counted.
+        let mut n = Confusion::new(vec!["a".into(), "b".into()]);
+        assert!(!n.add_named("a", "z") && !n.add_named("z", "a"));
+        assert!(n.add_named("b", "a"));
+        assert_eq!(n.counts, vec![vec![0, 0], vec![1, 0]]);
     }
 }

@@ -4,12 +4,16 @@
 //! misalignment bin from sidecar truth, the ROC curve with its AUC, the
 //! training curves of `metrics.json`, the CNN beside the geometric joint
 //! measurement on the same captures, and a gallery of misclassified captures.
+//! The plots are [`crate::report::plot`]'s, so that their axes, ticks and
+//! legends follow one contract.
 
 use std::fmt::Write as _;
 
+use features::butt_joint::MISALIGNMENT_THRESHOLD_MM;
 use serde::{Deserialize, Serialize};
 
 pub use crate::evaluate::metrics::Confusion;
+use crate::report::plot::{self, Axis, COLOURS, GREY, Legend, Mark, SIZE, Series, Ticks};
 use crate::report::{esc, pct};
 
 fn pct2(x: f64) -> String {
@@ -111,173 +115,6 @@ pub fn roc(scored: &[(f64, usize)]) -> (Vec<(f64, f64)>, f64) {
     (pts, auc)
 }
 
-/// A named, coloured series of `(x, y)` points.
-type Series<'a> = (&'a str, &'a str, Vec<(f64, f64)>);
-/// A named, coloured series of bar heights (`None`: no bar).
-type Bars<'a> = (&'a str, &'a str, Vec<Option<f64>>);
-
-/// A line chart: series of `(x, y)` with names and colours, y in `[0, y_max]`.
-fn line_chart(title: &str, x_label: &str, series: &[Series<'_>], y_max: f64) -> String {
-    let (w, h, m) = (520.0, 300.0, 44.0);
-    let x_max = series.iter().flat_map(|s| s.2.iter().map(|p| p.0)).fold(1.0f64, f64::max);
-    let sx = |x: f64| m + x / x_max * (w - 2.0 * m);
-    let sy = |y: f64| h - m - (y / y_max).clamp(0.0, 1.0) * (h - 2.0 * m);
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" role=\"img\"><title>{}</title>\
-         <rect x=\"0\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"#fff\"/>",
-        esc(title)
-    );
-    let _ = write!(
-        s,
-        "<line x1=\"{m}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"#333\"/><line x1=\"{m}\" y1=\"{m}\" x2=\"{m}\" y2=\"{}\" stroke=\"#333\"/>",
-        h - m,
-        w - m,
-        h - m,
-        h - m
-    );
-    for k in 0..=4 {
-        let y = y_max * f64::from(k) / 4.0;
-        let _ = write!(s, "<text x=\"4\" y=\"{:.1}\" font-size=\"11\">{y:.2}</text>", sy(y) + 4.0);
-    }
-    let _ =
-        write!(s, "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"12\">{}</text>", w / 2.0 - 30.0, h - 8.0, esc(x_label));
-    let _ = write!(s, "<text x=\"{m}\" y=\"16\" font-size=\"13\" font-weight=\"bold\">{}</text>", esc(title));
-    for (i, (name, colour, pts)) in series.iter().enumerate() {
-        let path: Vec<String> = pts.iter().map(|&(x, y)| format!("{:.1},{:.1}", sx(x), sy(y))).collect();
-        let _ =
-            write!(s, "<polyline fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\" points=\"{}\"/>", path.join(" "));
-        let _ = write!(
-            s,
-            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"12\" fill=\"{colour}\">{}</text>",
-            w - m - 150.0,
-            m + 16.0 * i as f64,
-            esc(name)
-        );
-    }
-    s.push_str("</svg>");
-    s
-}
-
-fn bar_chart(title: &str, labels: &[String], series: &[Bars<'_>], y_min: f64) -> String {
-    let (w, h, m) = (720.0, 300.0, 44.0);
-    let groups = labels.len().max(1) as f64;
-    let gw = (w - 2.0 * m) / groups;
-    let bw = gw / (series.len() as f64 + 1.0);
-    let sy = |y: f64| h - m - ((y - y_min) / (1.0 - y_min)).clamp(0.0, 1.0) * (h - 2.0 * m);
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" role=\"img\"><title>{}</title>\
-         <rect x=\"0\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"#fff\"/>\
-         <text x=\"{m}\" y=\"16\" font-size=\"13\" font-weight=\"bold\">{}</text>",
-        esc(title),
-        esc(title)
-    );
-    for k in 0..=4 {
-        let y = y_min + (1.0 - y_min) * f64::from(k) / 4.0;
-        let _ = write!(
-            s,
-            "<text x=\"2\" y=\"{:.1}\" font-size=\"11\">{:.0} %</text><line x1=\"{m}\" x2=\"{}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"#ddd\"/>",
-            sy(y) + 4.0,
-            100.0 * y,
-            w - m,
-            sy(y),
-            sy(y)
-        );
-    }
-    for (g, label) in labels.iter().enumerate() {
-        let x0 = m + gw * g as f64;
-        let _ =
-            write!(s, "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"10\">{}</text>", x0 + 2.0, h - m + 14.0, esc(label));
-        for (k, (_, colour, vals)) in series.iter().enumerate() {
-            if let Some(Some(v)) = vals.get(g) {
-                let x = x0 + bw * (k as f64 + 0.5);
-                let _ = write!(
-                    s,
-                    "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{colour}\"/>",
-                    sy(*v),
-                    bw * 0.9,
-                    (h - m - sy(*v)).max(0.0)
-                );
-            }
-        }
-    }
-    for (k, (name, colour, _)) in series.iter().enumerate() {
-        let _ = write!(
-            s,
-            "<text x=\"{:.1}\" y=\"16\" font-size=\"12\" fill=\"{colour}\">{}</text>",
-            w - m - 260.0 + 130.0 * k as f64,
-            esc(name)
-        );
-    }
-    s.push_str("</svg>");
-    s
-}
-
-fn confusion_svg(c: &Confusion) -> String {
-    let cells = [[c.count(0, 0), c.count(0, 1)], [c.count(1, 0), c.count(1, 1)]];
-    let max = cells.iter().flatten().copied().max().unwrap_or(1).max(1) as f64;
-    let mut s = String::from(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"340\" height=\"260\" role=\"img\"><title>Confusion matrix</title>\
-         <rect width=\"340\" height=\"260\" fill=\"#fff\"/>\
-         <text x=\"150\" y=\"16\" font-size=\"12\">predicted</text>\
-         <text x=\"110\" y=\"36\" font-size=\"12\">aligned</text><text x=\"220\" y=\"36\" font-size=\"12\">misaligned</text>\
-         <text x=\"4\" y=\"100\" font-size=\"12\">aligned</text><text x=\"4\" y=\"200\" font-size=\"12\">misaligned</text>",
-    );
-    for (r, row) in cells.iter().enumerate() {
-        for (k, &v) in row.iter().enumerate() {
-            let shade = 255.0 - 180.0 * v as f64 / max;
-            let (x, y) = (90.0 + 110.0 * k as f64, 45.0 + 100.0 * r as f64);
-            let _ = write!(
-                s,
-                "<rect x=\"{x}\" y=\"{y}\" width=\"108\" height=\"98\" fill=\"rgb({shade:.0},{shade:.0},255)\" stroke=\"#333\"/>\
-                 <text x=\"{tx:.0}\" y=\"{ty:.0}\" font-size=\"20\" text-anchor=\"middle\">{v}</text>",
-                tx = x + 54.0,
-                ty = y + 56.0
-            );
-        }
-    }
-    s.push_str("</svg>");
-    s
-}
-
-fn scatter_svg(items: &[EvalItem]) -> String {
-    let (w, h, m) = (520.0, 300.0, 44.0);
-    let sx = |x: f64| m + (x.clamp(-2.5, 2.5) + 2.5) / 5.0 * (w - 2.0 * m);
-    let sy = |y: f64| h - m - y.clamp(0.0, 1.0) * (h - 2.0 * m);
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" role=\"img\"><title>p(misaligned) against the true misalignment</title>\
-         <rect width=\"{w}\" height=\"{h}\" fill=\"#fff\"/>\
-         <text x=\"{m}\" y=\"16\" font-size=\"13\" font-weight=\"bold\">p(misaligned) against the true misalignment (mm)</text>"
-    );
-    for t in [-1.0, 1.0] {
-        let _ = write!(
-            s,
-            "<line x1=\"{0:.1}\" x2=\"{0:.1}\" y1=\"{m}\" y2=\"{1:.1}\" stroke=\"#c00\" stroke-dasharray=\"4\"/>",
-            sx(t),
-            h - m
-        );
-    }
-    for k in -2..=2 {
-        let _ = write!(
-            s,
-            "<text x=\"{:.1}\" y=\"{:.1}\" font-size=\"11\">{k}</text>",
-            sx(f64::from(k)) - 3.0,
-            h - m + 14.0
-        );
-    }
-    for it in items {
-        if let (Some(x), Some(p)) = (it.misalignment_mm, it.p_misaligned) {
-            let _ = write!(
-                s,
-                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2\" fill=\"#1565c0\" fill-opacity=\"0.6\"/>",
-                sx(x),
-                sy(p)
-            );
-        }
-    }
-    s.push_str("</svg>");
-    s
-}
-
 /// The CNN's class at probability 0.5.
 pub fn cnn_class(p: f64) -> usize {
     usize::from(p >= 0.5)
@@ -291,6 +128,130 @@ pub fn band_accuracy(items: &[EvalItem], band: [f64; 2]) -> (Confusion, Confusio
     );
     let geo = Confusion::from_pairs(items.iter().filter(inside).filter_map(|it| Some((it.truth?, it.geometric?))));
     (cnn, geo)
+}
+
+/// The misalignment bin of `mm` (by |mm|, the last bin open-ended).
+fn bin_of(mm: f64, bins: usize) -> usize {
+    ((mm.abs() / BIN_MM).floor() as usize).min(bins.saturating_sub(1))
+}
+
+/// Accuracy of the CNN and the geometric method per misalignment bin: bars
+/// from zero and a table of the figures with their counts.
+fn by_bin(items: &[EvalItem]) -> String {
+    let bins = (BIN_MAX_MM / BIN_MM).round() as usize;
+    let mut per = vec![(Confusion::from_pairs([]), Confusion::from_pairs([])); bins];
+    for it in items {
+        let (Some(m), Some(t)) = (it.misalignment_mm, it.truth) else { continue };
+        if let Some(slot) = per.get_mut(bin_of(m, bins)) {
+            if let Some(p) = it.p_misaligned {
+                slot.0.add(usize::from(t == 1), cnn_class(p));
+            }
+            if let Some(g) = it.geometric {
+                slot.1.add(usize::from(t == 1), usize::from(g == 1));
+            }
+        }
+    }
+    let labels: Vec<String> = (0..bins).map(|b| format!("{:.2}", b as f64 * BIN_MM)).collect();
+    let acc = |c: &Confusion| (c.total() > 0).then(|| c.accuracy());
+    let chart = plot::bar_chart(
+        "Accuracy by |misalignment| bin",
+        (760, 360),
+        "|misalignment| bin, lower edge (mm)",
+        &labels,
+        &Axis::new("accuracy", 0.0, 1.0, Ticks::Percent),
+        &[
+            ("CNN".into(), COLOURS[0], per.iter().map(|p| acc(&p.0)).collect()),
+            ("geometric".into(), COLOURS[1], per.iter().map(|p| acc(&p.1)).collect()),
+        ],
+    );
+    let mut t = String::from("<table><tr><th>bin (mm)</th><th>captures</th><th>CNN</th><th>geometric</th></tr>");
+    for (label, (c, g)) in labels.iter().zip(&per) {
+        let _ = write!(
+            t,
+            "<tr><td>{label}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            c.total().max(g.total()),
+            pct2(c.accuracy()),
+            pct2(g.accuracy())
+        );
+    }
+    t.push_str("</table>");
+    format!("<h2>Accuracy by |misalignment| (bins of {BIN_MM} mm, from sidecar truth)</h2>{chart}{t}")
+}
+
+/// The CNN's probability and the geometric measurement against the true
+/// misalignment, with the class threshold marked.
+fn beside(items: &[EvalItem]) -> String {
+    let p: Vec<(f64, f64)> = items.iter().filter_map(|it| Some((it.misalignment_mm?, it.p_misaligned?))).collect();
+    let g: Vec<(f64, f64)> = items.iter().filter_map(|it| Some((it.misalignment_mm?, it.geometric_mm?))).collect();
+    let t = MISALIGNMENT_THRESHOLD_MM;
+    let x = Axis::spanning("true misalignment (mm)", p.iter().chain(&g).map(|q| q.0), Ticks::Number).holding(-t, t);
+    let cnn = plot::xy_chart(
+        "p(misaligned) of the CNN against the true misalignment",
+        SIZE,
+        (&x, &Axis::new("p(misaligned)", -0.02, 1.02, Ticks::Number)),
+        &[Series::new("CNN", COLOURS[0], p, Mark::Points)],
+        &[(-t, "class threshold"), (t, "")],
+        Legend::MiddleMiddle,
+    );
+    let (lo, hi) = (x.min, x.max);
+    let y = Axis::spanning("measured misalignment (mm)", g.iter().map(|q| q.1), Ticks::Number).holding(lo, hi);
+    let geo = plot::xy_chart(
+        "Geometric measurement against the true misalignment",
+        SIZE,
+        (&x, &y),
+        &[
+            Series::new("geometric", COLOURS[1], g, Mark::Points),
+            Series::new("measured = true", GREY, vec![(lo, lo), (hi, hi)], Mark::Dashed),
+        ],
+        &[(-t, "class threshold"), (t, "")],
+        Legend::LowerRight,
+    );
+    format!("<h2>CNN beside the geometric measurement</h2>{cnn}{geo}")
+}
+
+/// The training curves of `metrics.json`: train solid, validation dashed,
+/// both with markers, so that neither hides the other.
+fn training(metrics: Option<&MetricsFile>) -> String {
+    let Some(m) = metrics.filter(|m| !m.epochs.is_empty()) else {
+        return "<h2>Training curves</h2><p>No metrics.json was given or found beside the model.</p>".into();
+    };
+    let e =
+        |f: fn(&EpochMetrics) -> f64| -> Vec<(f64, f64)> { m.epochs.iter().map(|x| (x.epoch as f64, f(x))).collect() };
+    let epochs = Axis::spanning("epoch", m.epochs.iter().map(|x| x.epoch as f64), Ticks::Integer);
+    let curves = |title: &str, y: Axis, train: Vec<(f64, f64)>, val: Vec<(f64, f64)>, legend: Legend| {
+        plot::xy_chart(
+            title,
+            SIZE,
+            (&epochs, &y),
+            &[
+                Series::new("train", COLOURS[0], train, Mark::LineAndPoints),
+                Series::new("validation", COLOURS[1], val, Mark::DashedAndPoints),
+            ],
+            &[(m.best_epoch as f64, "best epoch")],
+            legend,
+        )
+    };
+    let losses = m.epochs.iter().flat_map(|x| [x.train_loss, x.val_loss]);
+    let accs = m.epochs.iter().flat_map(|x| [x.train_accuracy, x.val_accuracy]);
+    format!(
+        "<h2>Training curves (metrics.json; best epoch {}{})</h2>{}{}",
+        m.best_epoch,
+        if m.stopped_early { ", stopped early" } else { "" },
+        curves(
+            "Cross-entropy loss",
+            Axis::spanning("loss", losses, Ticks::Number).holding(0.0, 0.0),
+            e(|x| x.train_loss),
+            e(|x| x.val_loss),
+            Legend::UpperRight
+        ),
+        curves(
+            "Accuracy",
+            Axis::spanning("accuracy", accs, Ticks::Percent),
+            e(|x| x.train_accuracy),
+            e(|x| x.val_accuracy),
+            Legend::LowerRight
+        )
+    )
 }
 
 /// Renders the report.
@@ -342,75 +303,31 @@ pub fn render_report(title: &str, items: &[EvalItem], metrics: Option<&MetricsFi
         pct2(band_geo.accuracy()),
         if auc.is_finite() { format!("{auc:.5}") } else { "–".into() }
     );
-    let _ = write!(h, "<h2>Confusion matrix (CNN)</h2>{}", confusion_svg(&cnn));
-    // Accuracy by bin.
-    let bins = (BIN_MAX_MM / BIN_MM).round() as usize;
-    let bin_of = |m: f64| ((m.abs() / BIN_MM).floor() as usize).min(bins - 1);
-    let mut per = vec![(Confusion::from_pairs([]), Confusion::from_pairs([])); bins];
-    for it in items {
-        let (Some(m), Some(t)) = (it.misalignment_mm, it.truth) else { continue };
-        if let Some(slot) = per.get_mut(bin_of(m)) {
-            if let Some(p) = it.p_misaligned {
-                slot.0.add(usize::from(t == 1), cnn_class(p));
-            }
-            if let Some(g) = it.geometric {
-                slot.1.add(usize::from(t == 1), usize::from(g == 1));
-            }
-        }
-    }
-    let labels: Vec<String> = (0..bins).map(|b| format!("{:.2}", b as f64 * BIN_MM)).collect();
-    let acc = |c: &Confusion| (c.total() > 0).then(|| c.accuracy());
-    let _ = write!(
-        h,
-        "<h2>Accuracy by |misalignment| (bins of {BIN_MM} mm, from sidecar truth)</h2>{}",
-        bar_chart(
-            "Accuracy by |misalignment| bin (mm, lower edge)",
-            &labels,
-            &[
-                ("CNN", "#1565c0", per.iter().map(|p| acc(&p.0)).collect()),
-                ("geometric", "#ef6c00", per.iter().map(|p| acc(&p.1)).collect()),
-            ],
-            0.5
-        )
-    );
+    let classes = ["aligned".to_string(), "misaligned".to_string()];
+    let _ =
+        write!(h, "<h2>Confusion matrix (CNN)</h2>{}", plot::matrix("Confusion matrix (CNN)", &classes, &cnn.counts));
+    h.push_str(&by_bin(items));
+    let auc_text = if auc.is_finite() { format!("{auc:.4}") } else { "–".into() };
     let _ = write!(
         h,
         "<h2>ROC curve (CNN)</h2>{}",
-        line_chart(
-            &format!("ROC, AUC {}", if auc.is_finite() { format!("{auc:.4}") } else { "–".into() }),
-            "false positive rate",
-            &[("CNN", "#1565c0", roc_pts), ("chance", "#999", vec![(0.0, 0.0), (1.0, 1.0)])],
-            1.0
+        plot::xy_chart(
+            &format!("ROC of the CNN, AUC {auc_text}"),
+            (480, 440),
+            (
+                &Axis::new("false positive rate", 0.0, 1.0, Ticks::Number),
+                &Axis::new("true positive rate", 0.0, 1.0, Ticks::Number)
+            ),
+            &[
+                Series::new("CNN", COLOURS[0], roc_pts, Mark::LineAndPoints),
+                Series::new("chance", GREY, vec![(0.0, 0.0), (1.0, 1.0)], Mark::Dashed),
+            ],
+            &[],
+            Legend::LowerRight,
         )
     );
-    let _ = write!(h, "<h2>CNN beside the geometric measurement</h2>{}", scatter_svg(items));
-    match metrics {
-        Some(m) if !m.epochs.is_empty() => {
-            let e = |f: fn(&EpochMetrics) -> f64| -> Vec<(f64, f64)> {
-                m.epochs.iter().map(|x| (x.epoch as f64, f(x))).collect()
-            };
-            let max_loss = m.epochs.iter().flat_map(|x| [x.train_loss, x.val_loss]).fold(0.1f64, f64::max);
-            let _ = write!(
-                h,
-                "<h2>Training curves (metrics.json; best epoch {}{})</h2>{}{}",
-                m.best_epoch,
-                if m.stopped_early { ", stopped early" } else { "" },
-                line_chart(
-                    "Loss",
-                    "epoch",
-                    &[("train", "#1565c0", e(|x| x.train_loss)), ("validation", "#ef6c00", e(|x| x.val_loss))],
-                    max_loss
-                ),
-                line_chart(
-                    "Accuracy",
-                    "epoch",
-                    &[("train", "#1565c0", e(|x| x.train_accuracy)), ("validation", "#ef6c00", e(|x| x.val_accuracy))],
-                    1.0
-                )
-            );
-        }
-        _ => h.push_str("<h2>Training curves</h2><p>No metrics.json was given or found beside the model.</p>"),
-    }
+    h.push_str(&beside(items));
+    h.push_str(&training(metrics));
     h.push_str("<h2>Misclassified captures</h2>");
     let wrong: Vec<&EvalItem> = items
         .iter()

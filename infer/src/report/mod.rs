@@ -6,6 +6,7 @@
 //! them; `train` only adds what needs its training data.
 
 pub mod align;
+pub mod measure;
 pub mod plot;
 pub mod spot;
 

@@ -12,6 +12,10 @@
 //! only estimates text extents. A plot that cannot be drawn gives an HTML
 //! paragraph saying so in place of the picture, never a panic.
 
+use plotters::chart::MeshStyle;
+/// Where an x–y chart's legend sits inside the plot (pick the corner the
+/// data leave empty).
+pub use plotters::chart::SeriesLabelPosition as Legend;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -138,6 +142,9 @@ pub enum Mark {
     Points,
     /// A line with a point at each value.
     LineAndPoints,
+    /// A dashed line with a point at each value (a second curve that may
+    /// lie on a first: both stay visible).
+    DashedAndPoints,
 }
 
 /// A named series of `(x, y)` points.
@@ -180,37 +187,46 @@ fn svg(title: &str, size: (u32, u32), draw: impl FnOnce(&Area<'_>) -> Result<(),
     }
 }
 
-/// An x–y chart: lines and/or points, a legend when any series is named,
-/// dashed vertical reference lines at `vlines` (x, legend name).
+/// The frame every plot shares: title, margin and the label areas
+/// `(below, left)` in px.
+fn frame<'a, 'b, 'c>(root: &'a Area<'c>, title: &str, areas: (u32, u32)) -> ChartBuilder<'a, 'b, SVGBackend<'c>> {
+    let mut b = ChartBuilder::on(root);
+    b.caption(title, (FONT, TITLE_PX)).margin(12).x_label_area_size(areas.0).y_label_area_size(areas.1);
+    b
+}
+
+/// The axis descriptions, fonts and light grid every plot shares.
+fn styled<'m, 'a, 'b, X: Ranged, Y: Ranged, DB: DrawingBackend>(
+    mesh: &'m mut MeshStyle<'a, 'b, X, Y, DB>,
+    x_desc: &str,
+    y_desc: &str,
+) -> &'m mut MeshStyle<'a, 'b, X, Y, DB> {
+    mesh.x_desc(x_desc)
+        .y_desc(y_desc)
+        .axis_desc_style((FONT, DESC_PX))
+        .label_style((FONT, TICK_PX))
+        .light_line_style(RGBColor(238, 238, 238))
+}
+
+/// An x–y chart: lines and/or points, a legend at `legend` when any series
+/// is named, dashed vertical reference lines at `vlines` (x, legend name).
 pub fn xy_chart(
     title: &str,
     size: (u32, u32),
-    x: &Axis,
-    y: &Axis,
+    (x, y): (&Axis, &Axis),
     series: &[Series],
     vlines: &[(f64, &str)],
+    legend: Legend,
 ) -> String {
     svg(title, size, |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT, TITLE_PX))
-            .margin(12)
-            .x_label_area_size(46)
-            .y_label_area_size(64)
-            .build_cartesian_2d(x.min..x.max, y.min..y.max)
-            .map_err(fail)?;
+        let mut chart = frame(root, title, (46, 64)).build_cartesian_2d(x.min..x.max, y.min..y.max).map_err(fail)?;
         let fx = |v: &f64| x.format(*v);
         let fy = |v: &f64| y.format(*v);
-        chart
-            .configure_mesh()
-            .x_desc(x.label.as_str())
-            .y_desc(y.label.as_str())
+        styled(&mut chart.configure_mesh(), &x.label, &y.label)
             .x_labels(TICKS)
             .y_labels(TICKS)
             .x_label_formatter(&fx)
             .y_label_formatter(&fy)
-            .axis_desc_style((FONT, DESC_PX))
-            .label_style((FONT, TICK_PX))
-            .light_line_style(RGBColor(238, 238, 238))
             .draw()
             .map_err(fail)?;
         let mut named = false;
@@ -246,6 +262,10 @@ pub fn xy_chart(
                     chart.draw_series(LineSeries::new(pts.iter().copied(), line)).map_err(fail)?;
                     chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled()))).map_err(fail)?
                 }
+                Mark::DashedAndPoints => {
+                    chart.draw_series(DashedLineSeries::new(pts.iter().copied(), 8, 5, line)).map_err(fail)?;
+                    chart.draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 4, colour.filled()))).map_err(fail)?
+                }
             };
             if !s.name.is_empty() {
                 named = true;
@@ -253,7 +273,7 @@ pub fn xy_chart(
                     Mark::Points => ShapeStyle::from(&colour.mix(0.0)),
                     _ => ShapeStyle::from(&colour).stroke_width(2),
                 };
-                let r = if matches!(s.mark, Mark::Points | Mark::LineAndPoints) { 3 } else { 0 };
+                let r = if matches!(s.mark, Mark::Line | Mark::Dashed) { 0 } else { 3 };
                 anno.label(s.name.as_str()).legend(move |(x, y)| {
                     EmptyElement::at((x, y))
                         + PathElement::new(vec![(0, 0), (18, 0)], line)
@@ -264,7 +284,7 @@ pub fn xy_chart(
         if named {
             chart
                 .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
+                .position(legend)
                 .label_font((FONT, TICK_PX))
                 .background_style(WHITE.mix(0.85))
                 .border_style(RGBColor(180, 180, 180))
@@ -276,8 +296,8 @@ pub fn xy_chart(
 }
 
 /// A grouped bar chart: one group per category, one bar per series
-/// (`None`: no bar; the group's label still shows). The value axis starts
-/// at zero.
+/// (`None`: no bar; the group's label still shows). The value axis holds
+/// zero whatever `y` says: bars are lengths from zero.
 pub fn bar_chart(
     title: &str,
     size: (u32, u32),
@@ -286,44 +306,36 @@ pub fn bar_chart(
     y: &Axis,
     series: &[(String, RGBColor, Vec<Option<f64>>)],
 ) -> String {
+    let y = &y.clone().holding(0.0, 0.0);
     svg(title, size, |root| {
         let n = categories.len().max(1);
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT, TITLE_PX))
-            .margin(12)
-            .x_label_area_size(46)
-            .y_label_area_size(64)
-            .build_cartesian_2d((0..n).into_segmented(), y.min..y.max)
+        let mut chart = frame(root, title, (46, 64))
+            // plotters' integer ranges hold both ends: 0..n - 1 is n segments.
+            .build_cartesian_2d((0..n.saturating_sub(1).max(1)).into_segmented(), y.min..y.max)
             .map_err(fail)?;
         let fx = |v: &SegmentValue<usize>| match v {
             SegmentValue::CenterOf(i) => categories.get(*i).cloned().unwrap_or_default(),
             _ => String::new(),
         };
         let fy = |v: &f64| y.format(*v);
-        chart
-            .configure_mesh()
+        styled(&mut chart.configure_mesh(), x_label, &y.label)
             .disable_x_mesh()
-            .x_desc(x_label)
-            .y_desc(y.label.as_str())
             .x_labels(n)
             .y_labels(TICKS)
             .x_label_formatter(&fx)
             .y_label_formatter(&fy)
-            .axis_desc_style((FONT, DESC_PX))
-            .label_style((FONT, TICK_PX))
-            .light_line_style(RGBColor(238, 238, 238))
             .draw()
             .map_err(fail)?;
         // Bars in the plotting area's pixels: plotters' segmented coordinate
         // has no sub-segment positions.
         let k = series.len().max(1);
-        for (si, (name, colour, values)) in series.iter().enumerate() {
+        for (si, (_, colour, values)) in series.iter().enumerate() {
             let colour = *colour;
             let area = chart.plotting_area();
             let screen = area.use_screen_coord();
             for (g, v) in values.iter().enumerate() {
                 let Some(v) = v.filter(|v| v.is_finite()) else { continue };
-                let (x0, yb) = area.map_coordinate(&(SegmentValue::Exact(g), y.min.max(0.0).min(y.max)));
+                let (x0, yb) = area.map_coordinate(&(SegmentValue::Exact(g), 0.0));
                 let (x1, yt) = area.map_coordinate(&(SegmentValue::Exact(g + 1), v.clamp(y.min, y.max)));
                 let w = f64::from(x1 - x0);
                 let bw = 0.8 * w / k as f64;
@@ -334,20 +346,16 @@ pub fn bar_chart(
                 );
                 screen.draw(&rect).map_err(fail)?;
             }
-            chart
-                .draw_series(std::iter::empty::<Circle<(SegmentValue<usize>, f64), i32>>())
-                .map_err(fail)?
-                .label(name.as_str())
-                .legend(move |(lx, ly)| Rectangle::new([(lx, ly - 5), (lx + 14, ly + 5)], colour.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font((FONT, TICK_PX))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .draw()
-            .map_err(fail)?;
+        // The legend above the plot, right-aligned, where no bar can lie.
+        let mut right = i32::try_from(size.0).unwrap_or(i32::MAX) - 12;
+        for (name, colour, _) in series.iter().rev() {
+            let width = 20 + 7 * i32::try_from(name.chars().count()).unwrap_or(0);
+            let left = right - width;
+            root.draw(&Rectangle::new([(left, 10), (left + 12, 20)], colour.filled())).map_err(fail)?;
+            root.draw(&Text::new(name.clone(), (left + 16, 9), (FONT, TICK_PX))).map_err(fail)?;
+            right = left - 14;
+        }
         Ok(())
     })
 }
@@ -387,27 +395,15 @@ pub fn histogram(
     let x = Axis::new(x_label, lo, hi, Ticks::Number);
     let y = Axis::new("captures", 0.0, top, Ticks::Integer);
     svg(title, size, |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT, TITLE_PX))
-            .margin(12)
-            .x_label_area_size(46)
-            .y_label_area_size(64)
-            .build_cartesian_2d(x.min..x.max, y.min..y.max)
-            .map_err(fail)?;
+        let mut chart = frame(root, title, (46, 64)).build_cartesian_2d(x.min..x.max, y.min..y.max).map_err(fail)?;
         let fx = |v: &f64| x.format(*v);
         let y_ticks = (top as usize).clamp(1, TICKS);
-        chart
-            .configure_mesh()
+        styled(&mut chart.configure_mesh(), &x.label, &y.label)
             .disable_x_mesh()
-            .x_desc(x.label.as_str())
-            .y_desc(y.label.as_str())
             .x_labels(TICKS)
             .y_labels(y_ticks)
             .x_label_formatter(&fx)
             .y_label_formatter(&|v: &f64| if (v - v.round()).abs() < 1e-9 { format!("{v:.0}") } else { String::new() })
-            .axis_desc_style((FONT, DESC_PX))
-            .label_style((FONT, TICK_PX))
-            .light_line_style(RGBColor(238, 238, 238))
             .draw()
             .map_err(fail)?;
         chart
@@ -438,13 +434,7 @@ pub fn matrix(title: &str, classes: &[String], counts: &[Vec<usize>]) -> String 
     let cell = if n > 3 { 62 } else { 110 };
     let size = (150 + cell * n as u32, 120 + cell * n as u32);
     svg(title, size, |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, (FONT, TITLE_PX))
-            .margin(12)
-            .x_label_area_size(52)
-            .y_label_area_size(110)
-            .build_cartesian_2d(0.0..n as f64, 0.0..n as f64)
-            .map_err(fail)?;
+        let mut chart = frame(root, title, (52, 110)).build_cartesian_2d(0.0..n as f64, 0.0..n as f64).map_err(fail)?;
         let name_at = |v: f64, flip: bool| -> String {
             let k = v - 0.5;
             if (k - k.round()).abs() > 1e-6 || k < -0.1 {
@@ -456,17 +446,12 @@ pub fn matrix(title: &str, classes: &[String], counts: &[Vec<usize>]) -> String 
         };
         let fx = |v: &f64| name_at(*v, false);
         let fy = |v: &f64| name_at(*v, true);
-        chart
-            .configure_mesh()
+        styled(&mut chart.configure_mesh(), "predicted", "truth")
             .disable_mesh()
-            .x_desc("predicted")
-            .y_desc("truth")
             .x_labels(2 * n + 1)
             .y_labels(2 * n + 1)
             .x_label_formatter(&fx)
             .y_label_formatter(&fy)
-            .axis_desc_style((FONT, DESC_PX))
-            .label_style((FONT, TICK_PX))
             .draw()
             .map_err(fail)?;
         for (i, row) in counts.iter().enumerate() {
@@ -549,19 +534,48 @@ mod tests {
     }
 
     #[test]
+    fn a_percentage_axis_over_99_to_100_has_distinct_tick_labels() {
+        let x = Axis::new("level", 0.0, 1.0, Ticks::Number);
+        let y = Axis::new("accuracy", 0.99, 1.0, Ticks::Percent);
+        let line = [Series::new("", COLOURS[0], vec![(0.0, 0.995)], Mark::Line)];
+        let s = xy_chart("Accuracy", SIZE, (&x, &y), &line, &[], Legend::UpperRight);
+        let ticks: Vec<String> = texts(&s).into_iter().filter(|t| t.ends_with(" %")).collect();
+        assert!(ticks.len() >= 5, "{ticks:?}");
+        let mut unique = ticks.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), ticks.len(), "repeated tick labels: {ticks:?}");
+        assert!(ticks.iter().all(|t| t.starts_with("99.") || t == "100.0 %"), "{ticks:?}");
+    }
+
+    #[test]
+    fn a_bar_axis_starts_at_zero_whatever_it_is_given() {
+        let bars = bar_chart(
+            "Accuracy",
+            SIZE,
+            "bin",
+            &["a".into(), "b".into()],
+            &Axis::new("accuracy", 0.5, 1.0, Ticks::Percent),
+            &[("CNN".into(), COLOURS[0], vec![Some(0.97), Some(0.6)])],
+        );
+        has(&bars, &["0 %", "100 %", "accuracy", "bin"]);
+        assert!(!texts(&bars).iter().any(|t| t.starts_with('-')), "no tick below zero");
+    }
+
+    #[test]
     fn charts_are_svg_with_ticks_labels_and_legends() {
         let x = Axis::new("epoch", 1.0, 10.0, Ticks::Integer);
         let y = Axis::new("loss", 0.0, 1.0, Ticks::Number);
         let s = xy_chart(
             "Loss",
             SIZE,
-            &x,
-            &y,
+            (&x, &y),
             &[
                 Series::new("train", COLOURS[0], vec![(1.0, 0.9), (10.0, 0.1)], Mark::LineAndPoints),
                 Series::new("validation", COLOURS[1], vec![(1.0, 0.8), (10.0, 0.2)], Mark::Dashed),
             ],
             &[],
+            Legend::UpperRight,
         );
         assert!(s.starts_with("<svg"), "{s}");
         has(&s, &["epoch", "loss", "train", "validation", "Loss", "0.4", "5"]);

@@ -1,7 +1,9 @@
 //! The spot-weld evaluation report: one self-contained HTML page with inline
 //! SVG (no scripts, no external files): the 7×7 confusion matrix, precision
 //! and recall per mode, the FSVM beside the plain SVM, and accuracy against
-//! label noise and salt-and-pepper noise.
+//! label noise and salt-and-pepper noise. The plots are
+//! [`crate::report::plot`]'s. [`SpotReport`] is also the JSON summary of
+//! `evaluate spot --format json`.
 
 use std::fmt::Write as _;
 
@@ -9,9 +11,10 @@ use serde::Serialize;
 
 pub use crate::evaluate::metrics::Confusion;
 use crate::report::esc;
+use crate::report::plot::{self, Axis, COLOURS, Legend, Mark, SIZE, Series, Ticks};
 
 fn pct(x: f64) -> String {
-    crate::report::pct(x, 1)
+    crate::report::pct(x, 2)
 }
 
 /// One point of a robustness curve.
@@ -44,114 +47,39 @@ pub struct SpotReport {
     pub salt_pepper: Vec<NoisePoint>,
 }
 
-fn matrix_svg(c: &Confusion) -> String {
-    let n = c.classes.len();
-    let (cell, left, top) = (56.0, 90.0, 90.0);
-    let size = left + cell * n as f64 + 10.0;
-    let mut s = format!(
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}" font-family="sans-serif" font-size="11">"#
-    );
-    for (i, row) in c.counts.iter().enumerate() {
-        let total: usize = row.iter().sum::<usize>().max(1);
-        for (j, &k) in row.iter().enumerate() {
-            let share = k as f64 / total as f64;
-            let (x, y) = (left + cell * j as f64, top + cell * i as f64);
-            let shade = (255.0 * (1.0 - share)) as u8;
-            let color = if i == j {
-                format!("rgb({shade},{},{shade})", 200u8.max(shade))
-            } else {
-                format!("rgb(255,{shade},{shade})")
-            };
-            let _ =
-                write!(s, r##"<rect x="{x}" y="{y}" width="{cell}" height="{cell}" fill="{color}" stroke="#999"/>"##);
-            let _ = write!(
-                s,
-                r#"<text x="{}" y="{}" text-anchor="middle">{k}</text>"#,
-                x + cell / 2.0,
-                y + cell / 2.0 + 4.0
-            );
-        }
-    }
-    for (i, m) in c.classes.iter().enumerate() {
-        let y = top + cell * i as f64 + cell / 2.0 + 4.0;
-        let _ = write!(s, r#"<text x="{}" y="{y}" text-anchor="end">{}</text>"#, left - 6.0, esc(m));
-        let x = left + cell * i as f64 + cell / 2.0;
-        let _ = write!(
-            s,
-            r#"<text x="{x}" y="{}" text-anchor="start" transform="rotate(-45 {x} {})">{}</text>"#,
-            top - 8.0,
-            top - 8.0,
-            esc(m)
-        );
-    }
-    let _ = write!(s, r#"<text x="{}" y="12" text-anchor="middle">predicted</text>"#, left + cell * n as f64 / 2.0);
-    let _ = write!(
-        s,
-        r#"<text x="12" y="{}" transform="rotate(-90 12 {})" text-anchor="middle">truth</text>"#,
-        top + cell * n as f64 / 2.0,
-        top + cell * n as f64 / 2.0
-    );
-    s.push_str("</svg>");
-    s
+/// Accuracy of the FSVM (solid) and the plain SVM (dashed), both with
+/// markers, against a noise level.
+fn curve_svg(title: &str, points: &[NoisePoint], xlabel: &str) -> String {
+    let x = Axis::spanning(xlabel, points.iter().map(|p| p.level), Ticks::Percent);
+    let y = Axis::spanning("accuracy", points.iter().flat_map(|p| [p.fsvm, p.svm]), Ticks::Percent);
+    let of = |f: fn(&NoisePoint) -> f64| points.iter().map(|p| (p.level, f(p))).collect::<Vec<_>>();
+    plot::xy_chart(
+        title,
+        SIZE,
+        (&x, &y),
+        &[
+            Series::new("FSVM", COLOURS[0], of(|p| p.fsvm), Mark::LineAndPoints),
+            Series::new("plain SVM", COLOURS[1], of(|p| p.svm), Mark::DashedAndPoints),
+        ],
+        &[],
+        Legend::LowerLeft,
+    )
 }
 
-fn curve_svg(points: &[NoisePoint], xlabel: &str) -> String {
-    let (w, h, l, b) = (420.0, 260.0, 50.0, 40.0);
-    let xmax = points.iter().map(|p| p.level).fold(0.0, f64::max).max(1e-9);
-    let lo = points.iter().flat_map(|p| [p.fsvm, p.svm]).filter(|v| v.is_finite()).fold(1.0, f64::min).min(0.9);
-    let ymin = (lo * 10.0).floor() / 10.0;
-    let px = |x: f64| l + (w - l - 20.0) * x / xmax;
-    let py = |y: f64| (h - b) - (h - b - 20.0) * (y - ymin) / (1.0 - ymin).max(1e-9);
-    let mut s = format!(
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="11">"#
-    );
-    let _ = write!(
-        s,
-        r##"<line x1="{l}" y1="{}" x2="{}" y2="{}" stroke="#000"/><line x1="{l}" y1="20" x2="{l}" y2="{}" stroke="#000"/>"##,
-        h - b,
-        w - 20.0,
-        h - b,
-        h - b
-    );
-    for k in 0..=4 {
-        let y = ymin + (1.0 - ymin) * k as f64 / 4.0;
-        let _ = write!(s, r#"<text x="{}" y="{}" text-anchor="end">{:.0} %</text>"#, l - 4.0, py(y) + 4.0, 100.0 * y);
-    }
-    for p in points {
-        let _ = write!(
-            s,
-            r#"<text x="{}" y="{}" text-anchor="middle">{:.0} %</text>"#,
-            px(p.level),
-            h - b + 14.0,
-            100.0 * p.level
-        );
-    }
-    let _ = write!(s, r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#, (l + w) / 2.0, h - 6.0, esc(xlabel));
-    for (name, color, get) in [
-        ("FSVM", "#1f77b4", (|p: &NoisePoint| p.fsvm) as fn(&NoisePoint) -> f64),
-        ("plain SVM", "#d62728", |p: &NoisePoint| p.svm),
-    ] {
-        let pts: Vec<String> = points
-            .iter()
-            .filter(|p| get(p).is_finite())
-            .map(|p| format!("{:.1},{:.1}", px(p.level), py(get(p))))
-            .collect();
-        let _ = write!(s, r#"<polyline fill="none" stroke="{color}" stroke-width="2" points="{}"/>"#, pts.join(" "));
-        for p in points.iter().filter(|p| get(p).is_finite()) {
-            let _ = write!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{color}"/>"#, px(p.level), py(get(p)));
-        }
-        let ly = if name == "FSVM" { 30.0 } else { 46.0 };
-        let _ = write!(
-            s,
-            r#"<rect x="{}" y="{}" width="12" height="3" fill="{color}"/><text x="{}" y="{}">{name}</text>"#,
-            w - 120.0,
-            ly - 4.0,
-            w - 104.0,
-            ly
-        );
-    }
-    s.push_str("</svg>");
-    s
+/// Precision and recall per class, as bars from zero.
+fn precision_recall_svg(c: &Confusion) -> String {
+    let pr = c.precision_recall();
+    plot::bar_chart(
+        "Precision and recall per failure mode",
+        (760, 360),
+        "failure mode",
+        &pr.iter().map(|(m, _, _)| m.clone()).collect::<Vec<_>>(),
+        &Axis::new("share", 0.0, 1.0, Ticks::Percent),
+        &[
+            ("precision".into(), COLOURS[0], pr.iter().map(|(_, p, _)| Some(*p)).collect()),
+            ("recall".into(), COLOURS[2], pr.iter().map(|(_, _, r)| Some(*r)).collect()),
+        ],
+    )
 }
 
 fn curve_table(points: &[NoisePoint]) -> String {
@@ -183,13 +111,14 @@ impl SpotReport {
             h,
             "<h2>Confusion matrix (accuracy {})</h2>{}",
             pct(self.confusion.accuracy()),
-            matrix_svg(&self.confusion)
+            plot::matrix("Confusion matrix (FSVM ensemble)", &self.confusion.classes, &self.confusion.counts)
         );
         h.push_str("<h2>Precision and recall</h2><table><tr><th>mode</th><th>precision</th><th>recall</th></tr>");
         for (m, p, r) in self.confusion.precision_recall() {
             let _ = write!(h, "<tr><td>{}</td><td>{}</td><td>{}</td></tr>", esc(&m), pct(p), pct(r));
         }
         h.push_str("</table>");
+        h.push_str(&precision_recall_svg(&self.confusion));
         if let Some(plain) = &self.plain {
             let _ = write!(
                 h,
@@ -197,14 +126,14 @@ impl SpotReport {
                  <table><tr><th>model</th><th>accuracy</th></tr><tr><td>FSVM</td><td>{}</td></tr><tr><td>plain SVM</td><td>{}</td></tr></table>{}",
                 pct(self.confusion.accuracy()),
                 pct(plain.accuracy()),
-                matrix_svg(plain)
+                plot::matrix("Confusion matrix (plain SVM)", &plain.classes, &plain.counts)
             );
         }
         if !self.label_noise.is_empty() {
             let _ = write!(
                 h,
                 "<h2>Accuracy against label noise</h2>{}{}",
-                curve_svg(&self.label_noise, "training labels replaced"),
+                curve_svg("Accuracy against label noise", &self.label_noise, "training labels replaced"),
                 curve_table(&self.label_noise)
             );
         }
@@ -212,7 +141,7 @@ impl SpotReport {
             let _ = write!(
                 h,
                 "<h2>Accuracy against salt-and-pepper noise</h2>{}{}",
-                curve_svg(&self.salt_pepper, "pixels set black or white"),
+                curve_svg("Accuracy against salt-and-pepper noise", &self.salt_pepper, "pixels set black or white"),
                 curve_table(&self.salt_pepper)
             );
         }
@@ -243,8 +172,10 @@ mod tests {
             salt_pepper: pts,
         };
         let html = r.html();
-        assert!(html.contains("90.0 %"), "accuracy 63/70");
-        assert_eq!(html.matches("<svg").count(), 4);
+        assert!(html.contains("90.00 %"), "accuracy 63/70");
+        // Two matrices, the precision/recall bars, two noise curves.
+        assert_eq!(html.matches("<svg").count(), 5);
+        assert!(html.contains("plain SVM") && html.contains("pixels set black or white"));
         assert!(html.contains("m&lt;") && !html.contains("<script"));
     }
 }
