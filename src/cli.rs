@@ -52,6 +52,14 @@ pub enum Command {
     Demo(DemoArgs),
 }
 
+/// A count of one or more.
+fn at_least_one(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("`{s}` is not a whole number of at least 1")),
+    }
+}
+
 /// Output format.
 #[derive(Debug, Clone, Copy, ValueEnum, Default, PartialEq, Eq)]
 pub enum OutputFormat {
@@ -98,6 +106,8 @@ pub enum SimKind {
     Nugget,
     /// Checkerboard calibration-target captures with truth (truth-calib.toml).
     Target,
+    /// Laser profiles of a 25.4 mm sphere at robot poses, for `calibrate hand-eye`.
+    Sphere,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default, PartialEq, Eq)]
@@ -113,8 +123,8 @@ pub enum NuggetCameraArg {
 pub struct SimulateArgs {
     /// What to simulate.
     pub kind: SimKind,
-    /// Number of captures.
-    #[arg(long, default_value_t = 100)]
+    /// Number of captures (at least 1).
+    #[arg(long, default_value_t = 100, value_parser = at_least_one)]
     pub count: usize,
     /// Seed of every random choice.
     #[arg(long, default_value_t = 0)]
@@ -126,7 +136,7 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..=1))]
     pub shift: u8,
     /// Frames of a stream (narrow-butt, multipass); overrides --count.
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     pub frames: Option<usize>,
     /// Camera of nugget captures.
     #[arg(long, value_enum, default_value_t)]
@@ -153,6 +163,9 @@ pub struct StripeArgs {
     /// Output format.
     #[arg(long, value_enum, default_value_t)]
     pub format: OutputFormat,
+    /// Directory to write one PNG per capture into (`<stem>.png`), the detections drawn on it.
+    #[arg(long, value_name = "DIR")]
+    pub overlay: Option<PathBuf>,
     /// Captures or directories of captures.
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
@@ -242,6 +255,9 @@ pub struct StreamArgs {
     /// Method: robust (weldsight's default) or paper (the paper's chain as written).
     #[arg(long, value_enum, default_value_t)]
     pub method: Method,
+    /// Directory to write one PNG per frame (set) into (`<stem>.png`), the detections drawn on it.
+    #[arg(long, value_name = "DIR")]
+    pub overlay: Option<PathBuf>,
     /// Directory of frames with sidecars (`light`, `sequence`; `truth` to evaluate).
     pub frames_dir: PathBuf,
 }
@@ -260,7 +276,7 @@ pub struct NarrowButtArgs {
 pub enum EvaluateCommand {
     /// Measure a simulated or labelled directory and compare with its truth.
     #[command(
-        after_help = "Examples:\n  weldsight evaluate measure beads\n  weldsight evaluate measure profiles --method derivative --format json"
+        after_help = "Examples:\n  weldsight evaluate measure beads\n  weldsight evaluate measure beads --report beads.html\n  weldsight evaluate measure profiles --method derivative --format json"
     )]
     Measure {
         /// The directory (captures with sidecars, profile CSVs with sidecars).
@@ -271,6 +287,9 @@ pub enum EvaluateCommand {
         /// Output format of the summary.
         #[arg(long, value_enum, default_value_t)]
         format: OutputFormat,
+        /// HTML report to write: per quantity, a histogram of the error and the error against the truth.
+        #[arg(long)]
+        report: Option<PathBuf>,
     },
     /// Track a simulated narrow-butt stream and compare with its truth.
     #[command(
@@ -410,8 +429,8 @@ pub enum InferCommand {
     Align {
         #[command(flatten)]
         ort: OrtArgs,
-        /// Captures per ONNX Runtime run.
-        #[arg(long, default_value_t = 64)]
+        /// Captures per ONNX Runtime run (at least 1).
+        #[arg(long, default_value_t = 64, value_parser = at_least_one)]
         batch: usize,
         /// Output format.
         #[arg(long, value_enum, default_value_t)]
@@ -441,6 +460,9 @@ pub enum InferCommand {
         /// Output format.
         #[arg(long, value_enum, default_value_t)]
         format: OutputFormat,
+        /// Directory to write one PNG per capture into (`<stem>.png`), the ellipses drawn on it.
+        #[arg(long, value_name = "DIR")]
+        overlay: Option<PathBuf>,
         /// Captures or directories of captures.
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
@@ -459,6 +481,35 @@ pub enum CalibrateCommand {
         after_help = "Example:\n  weldsight simulate target --laser --count 20 --seed 7 --out target\n  weldsight calibrate camera target --out camera.toml\n  weldsight calibrate laser --calib camera.toml target --out calib.toml --truth target/truth-calib.toml"
     )]
     Laser(LaserArgs),
+    /// `tool_from_camera` from sphere profiles or target frames taken at robot poses.
+    #[command(
+        after_help = "Examples:\n  weldsight simulate sphere --count 20 --seed 7 --out sphere\n  weldsight calibrate hand-eye sphere --out calib.toml --truth sphere/truth-calib.toml\n  weldsight simulate target --hand-eye --count 20 --seed 7 --out target\n  weldsight calibrate hand-eye --calib target/truth-calib.toml target --out calib.toml"
+    )]
+    HandEye(HandEyeArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct HandEyeArgs {
+    /// The sensor's calibration (camera; its light plane for sphere profiles); default: the sidecars' `calibration`.
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
+    /// Target description for target frames; default: the sidecars' `target`, else DIR/target.toml.
+    #[arg(long)]
+    pub target: Option<PathBuf>,
+    /// Calibration to write: the input's, with `[tool_from_camera]`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A true calibration with `tool_from_camera` to judge the result by.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// The sphere's diameter (mm); default: the sidecars' `sphere_diameter_mm`.
+    #[arg(long)]
+    pub sphere_diameter: Option<f64>,
+    /// Output: a table for people, or one JSON summary object.
+    #[arg(long, value_enum, default_value_t)]
+    pub format: OutputFormat,
+    /// Directory of sphere profiles, or of target frames with `robot_pose`.
+    pub dir: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -537,7 +588,7 @@ pub struct DemoArgs {
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
     /// Captures per simulated stripe set (default 40, or 100 with --full); the other sets scale with it.
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one)]
     pub count: Option<usize>,
     /// Seed of the demo's data sets.
     #[arg(long, default_value_t = 2026)]

@@ -1,8 +1,7 @@
 //! The `weldsight` command line: parses arguments ([`cli`]), calls into the
-//! crates ([`run`]) and draws progress bars on standard error ([`bar`]).
+//! crates ([`run`]).
 //! Exit status: 0 success, 1 some capture failed, 2 bad usage.
 
-mod bar;
 mod cli;
 mod run;
 

@@ -1,16 +1,15 @@
 //! Dispatch: each command maps its arguments to a library call and prints
 //! the result (JSON Lines or a table on stdout; errors of a table, progress
-//! and notes on stderr). The one input helper, [`expand_inputs`], turns
-//! files and directories into captures.
+//! and notes on stderr); the input helper and the record writers are
+//! [`infer::output`]'s.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
 #[cfg(feature = "training")]
 use anyhow::Context;
 use anyhow::Result;
-use data::capture::collect_captures;
 use data::sim::{Scene, SimRequest, simulate};
 use features::bead::{AcceptanceLimits, BeadMethod, BeadParams};
 use features::butt_joint::JointParams;
@@ -21,12 +20,13 @@ use infer::evaluate::align::{AlignEvalJob, AlignSummary, evaluate_align};
 use infer::evaluate::measure::{EvalMethod, evaluate_dir_with};
 use infer::measure::{PROFILE_COLUMNS, StripeStation, StripeTask, measure_profile};
 use infer::narrow_butt::StreamOptions;
-use infer::record::{Format, Record, write_json_line, write_records};
+use infer::output::{Input, expand_inputs};
+use infer::progress::terminal::Bar;
+use infer::record::{Format, Record, write_records};
 use serde::Serialize;
 #[cfg(not(feature = "training"))]
 use serde_json::Value;
 
-use crate::bar::Bar;
 use crate::cli::*;
 
 /// Exit status when some capture failed.
@@ -95,20 +95,14 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             let method = if method == Method::Robust { ProfileMethod::Robust } else { ProfileMethod::Paper };
             let params = ProfileParams { method, ds_mm: ds, ..ProfileParams::default() };
             params.validate().map_err(usage)?;
-            let bar = Bar::stage("measure", files.len());
-            let records: Vec<Record<_>> = files
-                .iter()
-                .map(|f| {
-                    bar.inc();
-                    measure_profile(f, &params)
-                })
-                .collect();
-            drop(bar);
-            print_records(&records, format.into(), PROFILE_COLUMNS)
+            emit(files.into_iter().map(Ok).collect(), format.into(), PROFILE_COLUMNS, |p| measure_profile(p, &params))
         }
-        Command::Evaluate(EvaluateCommand::Measure { dir, method, format }) => {
+        Command::Evaluate(EvaluateCommand::Measure { dir, method, format, report: html }) => {
             let m = if method == StripeMethod::Robust { EvalMethod::Robust } else { EvalMethod::Paper };
             let report = evaluate_dir_with(&dir, m, &Bar::new())?;
+            if let Some(path) = &html {
+                infer::report::measure::write(&report, path)?;
+            }
             summary(format, &report, || report.table())?;
             Ok(exit(report.failed() > 0))
         }
@@ -122,17 +116,21 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             Ok(exit(acc.failed > 0))
         }
         Command::Track(TrackCommand::NarrowButt(a)) => {
-            let records = Bar::new()
-                .spin("track", || infer::narrow_butt::track_stream(&a.stream.frames_dir, &stream_options(&a)))?;
-            print_records(&records, a.stream.format.into(), infer::narrow_butt::COLUMNS)
+            let (records, bad) = Bar::new()
+                .spin("track", || infer::narrow_butt::track_stream_with(&a.stream.frames_dir, &stream_options(&a)))?;
+            let code = print_records(&records, a.stream.format.into(), infer::narrow_butt::COLUMNS)?;
+            Ok(if overlay_warnings(bad) { exit(true) } else { code })
         }
         Command::Track(TrackCommand::Multipass(a)) => {
-            print_records(&track_multipass(&a)?, a.format.into(), infer::multipass::COLUMNS)
+            let (records, bad) = track_multipass(&a)?;
+            let code = print_records(&records, a.format.into(), infer::multipass::COLUMNS)?;
+            Ok(if bad { exit(true) } else { code })
         }
         Command::Evaluate(EvaluateCommand::Multipass(a)) => {
-            let score = infer::evaluate::multipass::BorderScore::of(&track_multipass(&a)?)?;
+            let (records, bad) = track_multipass(&a)?;
+            let score = infer::evaluate::multipass::BorderScore::of(&records)?;
             summary(a.format, &score, || format!("multipass in {}: {}\n", a.frames_dir.display(), score.line()))?;
-            Ok(exit(score.failed > 0))
+            Ok(exit(score.failed > 0 || bad))
         }
         Command::Evaluate(EvaluateCommand::Spot { model, data, train, report, seed, format }) => {
             let (r, text, failed) = evaluate_spot(&model, &data, train.as_deref(), report.as_deref(), seed)?;
@@ -181,9 +179,6 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Infer(InferCommand::Align { ort, batch, format, inputs }) => {
-            if batch == 0 {
-                return Err(usage("--batch must be at least 1"));
-            }
             let mut session = open_session(&ort)?;
             let (mut paths, mut records) = (Vec::new(), Vec::new());
             for item in expand_inputs(&inputs) {
@@ -199,30 +194,20 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Infer(InferCommand::Vessel { ort, format, inputs }) => {
             let mut session = open_session(&ort)?;
-            let mut records = Vec::new();
-            for input in &inputs {
-                match infer::vessel::vessel_frames(input) {
-                    Ok(vessels) => {
-                        let bar = Bar::stage("vessels", vessels.len());
-                        for (id, frames) in vessels {
-                            records.push(infer::vessel::inspect_vessel(
-                                &mut session,
-                                &id,
-                                &frames,
-                                ort.calib.as_deref(),
-                            )?);
-                            bar.inc();
-                        }
-                    }
-                    Err(e) => records.push(Record::failed(input.display().to_string(), e)),
-                }
-            }
+            let records = infer::vessel::inspect_inputs(&mut session, &inputs, ort.calib.as_deref(), &Bar::new())?;
             print_records(&records, format.into(), infer::vessel::VESSEL_COLUMNS)
         }
-        Command::Infer(InferCommand::Spot { model, format, inputs }) => {
+        Command::Infer(InferCommand::Spot { model, format, overlay, inputs }) => {
             let m = infer::spot::load_model(&model)?;
-            let mut station = infer::spot::SpotStation::new(m, features::nugget::NuggetParams::default())?;
-            emit(expand_inputs(&inputs), format.into(), infer::spot::SPOT_COLUMNS, |p| station.classify(p))
+            let mut station = infer::spot::SpotStation::new(m, features::nugget::NuggetParams::default())?
+                .with_overlay(overlay.as_deref());
+            let mut bad = false;
+            let code = emit(expand_inputs(&inputs), format.into(), infer::spot::SPOT_COLUMNS, |p| {
+                let r = station.classify(p);
+                bad |= overlay_warnings(station.take_overlay_errors());
+                r
+            })?;
+            Ok(if bad { exit(true) } else { code })
         }
         Command::Calibrate(CalibrateCommand::Camera(a)) => {
             let flags = features::calib::CalibFlags {
@@ -245,15 +230,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             match a.format {
                 CameraFormat::Table => summary(OutputFormat::Table, &r.json(), || r.table())?,
                 CameraFormat::Json => summary(OutputFormat::Json, &r.json(), || r.table())?,
-                CameraFormat::Opencv => {
-                    let cal = features::camera::Calibration {
-                        mm_per_px: None,
-                        camera: r.camera.clone(),
-                        laser_planes: vec![],
-                        tool_from_camera: None,
-                    };
-                    print!("{}", data::opencv::to_opencv(&cal, data::opencv::OpenCvSyntax::Yaml));
-                }
+                CameraFormat::Opencv => print!("{}", r.opencv_yaml()),
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -270,18 +247,32 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             summary(a.format, &r.json(), || r.table())?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Calibrate(CalibrateCommand::HandEye(a)) => {
+            let job = infer::calibrate_hand_eye::HandEyeJob {
+                dir: a.dir.clone(),
+                calib: a.calib.clone(),
+                target: a.target.clone(),
+                out: a.out.clone(),
+                truth: a.truth.clone(),
+                sphere_diameter_mm: a.sphere_diameter,
+                params: features::calib::hand_eye::HandEyeParams::default(),
+            };
+            let r =
+                Bar::new().spin("calibrate hand-eye", || infer::calibrate_hand_eye::calibrate_hand_eye_dir(&job))?;
+            summary(a.format, &r.json(), || r.table())?;
+            Ok(ExitCode::SUCCESS)
+        }
         #[cfg(feature = "training")]
         Command::Demo(a) => demo(&a),
     }
 }
 
 fn simulate_cmd(a: &SimulateArgs) -> Result<ExitCode> {
+    // Old captures beside new ones would not be in the new manifest.
+    data::sim::ensure_empty(&a.out).map_err(usage)?;
     let bar = Bar::new();
     let scene = match a.kind {
         SimKind::Target => {
-            if a.count == 0 {
-                return Err(usage("--count must be at least 1"));
-            }
             let req = data::sim::target::TargetRequest {
                 count: a.count,
                 seed: a.seed,
@@ -293,13 +284,15 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<ExitCode> {
             let frames = if a.laser { 2 * a.count } else { a.count };
             let sum = bar.watch_dir("simulate", &a.out, frames, || data::sim::target::simulate_targets(&req))?;
             drop(bar);
-            println!(
-                "wrote {} target poses ({} frames) to {}; the truth is in {}",
-                sum.ambient.len(),
-                sum.ambient.len() + sum.laser.len(),
-                a.out.display(),
-                a.out.join(data::sim::target::TRUTH_FILE).display()
-            );
+            println!("{}", sum.line(&a.out));
+            return Ok(ExitCode::SUCCESS);
+        }
+        SimKind::Sphere => {
+            let req =
+                data::sim::sphere::SphereRequest { count: a.count, seed: a.seed, shift: a.shift, out: a.out.clone() };
+            let sum = bar.spin("simulate", || data::sim::sphere::simulate_sphere(&req))?;
+            drop(bar);
+            println!("{}", sum.line(&a.out));
             return Ok(ExitCode::SUCCESS);
         }
         SimKind::ButtJoint => Scene::ButtJoint,
@@ -312,23 +305,7 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<ExitCode> {
             NuggetCameraArg::Vga => data::sim::nugget::NuggetCamera::Vga,
         }),
     };
-    let count = match a.frames {
-        Some(frames) => frames,
-        None if scene == Scene::Multipass => 30,
-        None => a.count,
-    };
-    if count == 0 {
-        return Err(usage("--count (or --frames) must be at least 1"));
-    }
-    // Old captures beside new ones would not be in the new manifest.
-    if let Ok(mut entries) = std::fs::read_dir(&a.out)
-        && entries.next().is_some()
-    {
-        return Err(usage(format!(
-            "{} is not empty; simulate into a new or empty directory, so that its manifest lists every capture in it",
-            a.out.display()
-        )));
-    }
+    let count = a.frames.unwrap_or(if scene == Scene::Multipass { 30 } else { a.count });
     let req = SimRequest { scene, count, seed: a.seed, shift: a.shift, out: a.out.clone(), without: a.without };
     let sum = bar.watch_dir("simulate", &a.out, count, || simulate(&req))?;
     drop(bar);
@@ -340,14 +317,28 @@ fn stream_options(a: &NarrowButtArgs) -> StreamOptions {
     StreamOptions {
         calib: a.stream.calib.clone(),
         stage: a.stage.clone(),
+        overlay: a.stream.overlay.clone(),
         ..infer::evaluate::narrow_butt::stream_options(a.stream.method == Method::Robust)
     }
 }
 
-fn track_multipass(a: &StreamArgs) -> Result<Vec<Record<infer::multipass::MultipassResult>>> {
+/// The records, and whether an overlay could not be written (reported on standard error).
+fn track_multipass(a: &StreamArgs) -> Result<(Vec<Record<infer::multipass::MultipassResult>>, bool)> {
     let method = if a.method == Method::Robust { MultipassMethod::Robust } else { MultipassMethod::Paper };
     let params = MultipassParams { method, ..Default::default() };
-    Ok(Bar::new().spin("track", || infer::multipass::track_dir(&a.frames_dir, a.calib.as_deref(), params))?)
+    let (dir, calib, overlay) = (&a.frames_dir, a.calib.as_deref(), a.overlay.as_deref());
+    let (records, bad) = Bar::new().spin("track", || infer::multipass::track_dir_with(dir, calib, params, overlay))?;
+    Ok((records, overlay_warnings(bad)))
+}
+
+/// Prints each overlay that could not be written as a warning on standard
+/// error (its measurement stands in the output); true when there was one,
+/// which makes the exit status 1.
+fn overlay_warnings(errors: Vec<String>) -> bool {
+    for e in &errors {
+        eprintln!("warning: {e}");
+    }
+    !errors.is_empty()
 }
 
 fn open_session(a: &OrtArgs) -> Result<AlignSession> {
@@ -363,7 +354,7 @@ fn evaluate_spot(
     train: Option<&Path>,
     report: Option<&Path>,
     seed: u64,
-) -> Result<(train::spot_report::SpotReport, String, bool)> {
+) -> Result<(infer::report::spot::SpotReport, String, bool)> {
     let r = train::spot::evaluate_spot(model, data, train, report, seed, &Bar::new())?;
     let (s, failed) = (train::spot::summary(&r), r.captures.1 > 0);
     Ok((r, s, failed))
@@ -378,59 +369,35 @@ fn evaluate_spot(_: &Path, _: &Path, _: Option<&Path>, _: Option<&Path>, _: u64)
 
 fn measure_stripes(task: StripeTask, a: &StripeArgs) -> Result<ExitCode> {
     let columns = task.columns();
-    let mut station = StripeStation::new(task, a.calib.as_deref());
+    let mut station = StripeStation::new(task, a.calib.as_deref()).with_overlay(a.overlay.as_deref());
     // A bad --calib is one error, not one per capture.
     station.check_calibration()?;
-    emit(expand_inputs(&a.inputs), a.format.into(), columns, |p| station.measure(p))
+    let mut bad = false;
+    let code = emit(expand_inputs(&a.inputs), a.format.into(), columns, |p| {
+        let r = station.measure(p);
+        bad |= overlay_warnings(station.take_overlay_errors());
+        r
+    })?;
+    Ok(if bad { exit(true) } else { code })
 }
 
-/// Files and directories to captures: a directory expands to its images; a
-/// path that cannot be read becomes an error line like any bad capture.
-fn expand_inputs<T>(inputs: &[PathBuf]) -> Vec<std::result::Result<PathBuf, Record<T>>> {
-    let mut items = Vec::new();
-    for input in inputs {
-        if input.is_dir() {
-            match collect_captures(std::slice::from_ref(input)) {
-                Ok(paths) => items.extend(paths.into_iter().map(Ok)),
-                Err(e) => items.push(Err(Record::failed(input.display().to_string(), e))),
-            }
-        } else {
-            items.push(Ok(input.clone()));
-        }
-    }
-    items
-}
-
-/// Runs `one` on each capture and prints the records: JSON Lines as they
-/// come (a station reads them live), a table at the end; errors of the
-/// table go to standard error. Exit 1 when any capture failed.
+/// [`infer::output::emit`] on standard output and error, with a bar.
 fn emit<T: Serialize>(
-    items: Vec<std::result::Result<PathBuf, Record<T>>>,
+    items: Vec<Input<T>>,
     format: Format,
     columns: &[&str],
-    mut one: impl FnMut(&Path) -> Record<T>,
+    one: impl FnMut(&Path) -> Record<T>,
 ) -> Result<ExitCode> {
-    let mut out = std::io::stdout().lock();
-    let mut failed = false;
-    let mut table = Vec::new();
-    let bar = Bar::stage("measure", items.len());
-    for item in items {
-        let r = match item {
-            Ok(p) => one(&p),
-            Err(r) => r,
-        };
-        bar.inc();
-        failed |= !r.is_ok();
-        if format == Format::Json {
-            write_json_line(&mut out, &r)?;
-        } else {
-            table.push(r);
-        }
-    }
-    drop(bar);
-    if format == Format::Table {
-        write_records(&mut out, &mut std::io::stderr().lock(), &table, format, columns)?;
-    }
+    let bar = Bar::new();
+    let failed = infer::output::emit(
+        items,
+        format,
+        columns,
+        &bar,
+        &mut std::io::stdout().lock(),
+        &mut std::io::stderr().lock(),
+        one,
+    )?;
     Ok(exit(failed))
 }
 
@@ -443,7 +410,6 @@ fn print_records<T: Serialize>(records: &[Record<T>], format: Format, columns: &
 #[cfg(feature = "training")]
 fn demo(a: &DemoArgs) -> Result<ExitCode> {
     let plan = match (a.full, a.count) {
-        (_, Some(0)) => return Err(usage("--count must be at least 1")),
         (false, c) => train::demo::DemoPlan::quick(c.unwrap_or(train::demo::QUICK_COUNT)),
         (true, c) => train::demo::DemoPlan::full(c.unwrap_or(train::demo::FULL_COUNT)),
     };

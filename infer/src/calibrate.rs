@@ -161,6 +161,17 @@ impl CameraReport {
         })
     }
 
+    /// The camera as an OpenCV FileStorage YAML (`--format opencv`; `cv::FileStorage` reads it).
+    pub fn opencv_yaml(&self) -> String {
+        let cal = features::camera::Calibration {
+            mm_per_px: None,
+            camera: self.camera.clone(),
+            laser_planes: vec![],
+            tool_from_camera: None,
+        };
+        data::opencv::to_opencv(&cal, data::opencv::OpenCvSyntax::Yaml)
+    }
+
     /// The table for people.
     pub fn table(&self) -> String {
         let mut s = format!("{:<32} {:>7} {:>8} {:>8}\n", "frame", "corners", "outliers", "rms_px");

@@ -13,6 +13,7 @@ pub mod measure;
 pub mod multipass;
 pub mod narrow_butt;
 pub mod ort_install;
+pub mod output;
 pub mod overlay;
 pub mod progress;
 pub mod record;

@@ -17,6 +17,7 @@ use features::butt_joint::JointLabel;
 use serde::Serialize;
 
 use crate::align::{AlignSession, classify};
+use crate::progress::{Progress, Ticker};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -152,4 +153,30 @@ pub fn inspect_vessel(
         p_misaligned: None,
     };
     Ok(Record::ok(id, result))
+}
+
+/// Inspects every vessel of the inputs (directories or manifests, see the
+/// module doc), in order: an input whose vessels cannot be listed becomes
+/// an error record and the batch goes on with the next. One `vessels` stage
+/// per input is reported to `progress`.
+pub fn inspect_inputs(
+    session: &mut AlignSession,
+    inputs: &[PathBuf],
+    calib: Option<&Path>,
+    progress: &dyn Progress,
+) -> Result<Vec<Record<VesselResult>>> {
+    let mut records = Vec::new();
+    for input in inputs {
+        match vessel_frames(input) {
+            Ok(vessels) => {
+                let tick = Ticker::new(progress, "vessels", vessels.len());
+                for (id, frames) in vessels {
+                    records.push(inspect_vessel(session, &id, &frames, calib)?);
+                    tick.tick();
+                }
+            }
+            Err(e) => records.push(Record::failed(input.display().to_string(), e)),
+        }
+    }
+    Ok(records)
 }

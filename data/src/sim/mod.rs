@@ -331,12 +331,38 @@ pub fn calibration_of(dir: &Path) -> PathBuf {
     dir.join(CALIBRATION_FILE)
 }
 
+/// Refuses an output directory that exists and holds anything: captures
+/// written beside old ones would be missing from the new manifest, and a
+/// set would silently mix two seeds. A missing directory is fine (the
+/// simulation creates it).
+pub fn ensure_empty(dir: &Path) -> Result<()> {
+    let has_entries = std::fs::read_dir(dir).is_ok_and(|mut entries| entries.next().is_some());
+    if has_entries {
+        return Err(DataError::dataset(
+            dir,
+            "is not empty; simulate into a new or empty directory, so that its manifest lists every capture in it",
+        ));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::capture::load_sidecar;
 
     type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+    #[test]
+    fn an_output_directory_with_anything_in_it_is_refused() -> TestResult {
+        let dir = tempfile::tempdir()?;
+        ensure_empty(&dir.path().join("new"))?;
+        ensure_empty(dir.path())?;
+        std::fs::write(dir.path().join("old.png"), b"x")?;
+        let e = ensure_empty(dir.path()).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("not empty") && e.contains(&dir.path().display().to_string()), "{e}");
+        Ok(())
+    }
 
     fn set(name: &str, scene: Scene, without: Nuisances) -> Result<(PathBuf, SimSummary)> {
         let out = std::env::temp_dir().join(format!("weldsight-nuisance-{name}-{}", std::process::id()));

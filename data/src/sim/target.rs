@@ -81,6 +81,19 @@ pub struct TargetSummary {
     pub truth: Calibration,
 }
 
+impl TargetSummary {
+    /// What was written, for people: poses, frames, and where the truth is.
+    pub fn line(&self, out: &Path) -> String {
+        format!(
+            "wrote {} target poses ({} frames) to {}; the truth is in {}",
+            self.ambient.len(),
+            self.ambient.len() + self.laser.len(),
+            out.display(),
+            out.join(TRUTH_FILE).display()
+        )
+    }
+}
+
 /// The set-wide draws: camera, light plane, hand-eye and target placement.
 #[derive(Debug, Clone)]
 struct Rig {
