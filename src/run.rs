@@ -227,6 +227,9 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 truth: a.truth.clone(),
             };
             let r = Bar::new().spin("calibrate", || infer::calibrate::calibrate_dir(&job))?;
+            if let Some(path) = &a.report {
+                infer::report::calibration::write_camera(&r, path)?;
+            }
             match a.format {
                 CameraFormat::Table => summary(OutputFormat::Table, &r.json(), || r.table())?,
                 CameraFormat::Json => summary(OutputFormat::Json, &r.json(), || r.table())?,
@@ -244,6 +247,9 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
                 params: features::calib::laser::LaserCalibParams::default(),
             };
             let r = Bar::new().spin("calibrate laser", || infer::calibrate_laser::calibrate_laser_dir(&job))?;
+            if let Some(path) = &a.report {
+                infer::report::calibration::write_laser(&r, path)?;
+            }
             summary(a.format, &r.json(), || r.table())?;
             Ok(ExitCode::SUCCESS)
         }
@@ -424,6 +430,9 @@ fn demo(a: &DemoArgs) -> Result<ExitCode> {
     }
     if let Some(c) = &o.calibration {
         writeln!(out, "Camera calibration: {}", c.display())?;
+    }
+    if let Some(d) = &o.overlays {
+        writeln!(out, "Overlays (the detections drawn on captures, PNG): {}", d.display())?;
     }
     writeln!(out, "Every set, model and report is under {}", a.out.display())?;
     Ok(ExitCode::SUCCESS)

@@ -27,11 +27,19 @@ use infer::evaluate::align::{AlignEvalJob, AlignSummary, evaluate_align};
 use infer::evaluate::measure::{EvalMethod, evaluate_dir_with};
 use infer::evaluate::multipass::BorderScore;
 use infer::evaluate::narrow_butt::{stream_accuracy, stream_options};
+use features::bead::{AcceptanceLimits, BeadParams};
+use features::butt_joint::JointParams;
+use features::nugget::NuggetParams;
+use infer::measure::{StripeStation, StripeTask};
+use infer::narrow_butt::{StreamOptions, track_stream_with};
 use infer::progress::Progress;
+use infer::spot::SpotStation;
 
 use crate::align::{AlignTrainParams, TrainSummary, train_align_with};
 use crate::{Result, TrainError};
 
+/// Captures of each set that get an overlay picture.
+pub const OVERLAY_CAPTURES: usize = 6;
 /// Captures per stripe set of the default run.
 pub const QUICK_COUNT: usize = 40;
 /// Captures per stripe set of the `--full` run.
@@ -98,6 +106,8 @@ pub struct DemoOutputs {
     pub reports: Vec<(String, PathBuf)>,
     /// The calibration file the camera part wrote.
     pub calibration: Option<PathBuf>,
+    /// The directory of the overlay pictures (one folder per set).
+    pub overlays: Option<PathBuf>,
 }
 
 fn sim(scene: Scene, count: usize, seed: u64, shift: u8, out: PathBuf) -> Result<PathBuf> {
@@ -133,6 +143,7 @@ pub fn run_demo(
         outputs.reports.push((format!("alignment CNN on {name}"), report));
     }
     outputs.calibration = Some(calibration(root, plan, seed, out)?);
+    outputs.overlays = Some(overlays(root, out)?);
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", root.join("bead-shift0").display())
         .map_err(&e)?;
     Ok(outputs)
@@ -244,6 +255,47 @@ fn spot(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write, progress: 
     write!(out, "{}", crate::spot::summary(&r1)).map_err(&e)?;
     writeln!(out, "report: {}", report.display()).map_err(&e)?;
     Ok(report)
+}
+
+/// Overlays (the detections drawn on the captures, `--overlay`) of the
+/// first [`OVERLAY_CAPTURES`] captures of each shift-0 set, one folder per
+/// set under `root/overlays`; returns that directory.
+fn overlays(root: &Path, out: &mut dyn Write) -> Result<PathBuf> {
+    let e = io(root);
+    let dir = root.join("overlays");
+    let first = |set: &str| -> Result<Vec<PathBuf>> {
+        let mut paths = data::capture::collect_captures(&[root.join(set)])?;
+        paths.truncate(OVERLAY_CAPTURES);
+        Ok(paths)
+    };
+    let mut failures = Vec::new();
+    for (set, task) in [
+        ("bead-shift0", StripeTask::Bead(BeadParams::default(), AcceptanceLimits::default())),
+        ("joint-shift0", StripeTask::Joint(JointParams::default())),
+    ] {
+        let mut station = StripeStation::new(task, None).with_overlay(Some(&dir.join(set)));
+        for p in first(set)? {
+            station.measure(&p);
+        }
+        failures.extend(station.take_overlay_errors());
+    }
+    let model = infer::spot::load_model(&root.join("spot-model.json"))?;
+    let mut spot = SpotStation::new(model, NuggetParams::default())?.with_overlay(Some(&dir.join("nugget-test-shift0")));
+    for p in first("nugget-test-shift0")? {
+        spot.classify(&p);
+    }
+    failures.extend(spot.take_overlay_errors());
+    let nb = StreamOptions { overlay: Some(dir.join("narrow-butt-shift0")), ..stream_options(true) };
+    failures.extend(track_stream_with(&root.join("narrow-butt-shift0"), &nb)?.1);
+    let mp = dir.join("multipass-shift0");
+    let params = MultipassParams::default();
+    failures.extend(infer::multipass::track_dir_with(&root.join("multipass-shift0"), None, params, Some(&mp))?.1);
+    if let Some(first) = failures.first() {
+        let problem = format!("{} overlays not written; the first: {first}", failures.len());
+        return Err(TrainError::Io { path: dir, source: std::io::Error::other(problem) });
+    }
+    writeln!(out, "== overlays (the detections drawn on the captures) in {}", dir.display()).map_err(&e)?;
+    Ok(dir)
 }
 
 /// The lines `train align` prints after training.
