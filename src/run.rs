@@ -113,11 +113,12 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             })?;
             drop(bar);
             summary(a.stream.format, &acc, || acc.table())?;
-            Ok(exit(acc.failed > 0))
+            let bad = overlay_warnings(acc.overlay_errors.clone());
+            Ok(exit(acc.failed > 0 || bad))
         }
         Command::Track(TrackCommand::NarrowButt(a)) => {
             let (records, bad) = Bar::new()
-                .spin("track", || infer::narrow_butt::track_stream_with(&a.stream.frames_dir, &stream_options(&a)))?;
+                .spin("track", || infer::narrow_butt::track_stream(&a.stream.frames_dir, &stream_options(&a)))?;
             let code = print_records(&records, a.stream.format.into(), infer::narrow_butt::COLUMNS)?;
             Ok(if overlay_warnings(bad) { exit(true) } else { code })
         }
@@ -266,6 +267,10 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             let r =
                 Bar::new().spin("calibrate hand-eye", || infer::calibrate_hand_eye::calibrate_hand_eye_dir(&job))?;
             summary(a.format, &r.json(), || r.table())?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Station(a) => {
+            station::service::serve(&a.config, a.db.as_deref())?;
             Ok(ExitCode::SUCCESS)
         }
         #[cfg(feature = "training")]

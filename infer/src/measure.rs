@@ -24,7 +24,7 @@ use features::profile::{ProfileParams, segment_profile};
 use features::section::StripeGeometry;
 use serde::Serialize;
 
-use crate::overlay::{self, BeadOverlay, JointOverlay, draw_bead, draw_joint, write_overlay_for};
+use crate::overlay::{BeadOverlay, JointOverlay, OverlaySink, draw_bead, draw_joint};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -64,8 +64,7 @@ pub struct StripeStation {
     geometries: HashMap<PathBuf, std::result::Result<StripeGeometry, String>>,
     bead: BeadScratch,
     joint: JointScratch,
-    overlay: Option<PathBuf>,
-    overlay_errors: Vec<String>,
+    overlay: OverlaySink,
 }
 
 impl StripeStation {
@@ -77,22 +76,21 @@ impl StripeStation {
             geometries: HashMap::new(),
             bead: BeadScratch::new(),
             joint: JointScratch::new(),
-            overlay: None,
-            overlay_errors: Vec::new(),
+            overlay: OverlaySink::default(),
         }
     }
 
     /// Draws each measured capture into `dir` (`<stem>.png`, [`crate::overlay`]);
     /// `None` draws nothing and allocates nothing for it.
     pub fn with_overlay(mut self, dir: Option<&Path>) -> Self {
-        self.overlay = dir.map(Path::to_path_buf);
+        self.overlay = OverlaySink::new(dir);
         self
     }
 
     /// The overlays that could not be written since the last call, one
     /// sentence each (their measurements are in the records as usual).
     pub fn take_overlay_errors(&mut self) -> Vec<String> {
-        std::mem::take(&mut self.overlay_errors)
+        self.overlay.take_errors()
     }
 
     /// Loads and checks the calibration given to [`StripeStation::new`]
@@ -158,14 +156,14 @@ impl StripeStation {
                 let elapsed_us = t.elapsed().as_micros() as u64;
                 let [x, y, z] = m.crest_camera_mm;
                 let (crest_camera_mm, crest_tool_mm) = point(geo, &Vec3::new(x, y, z));
-                if let Some(dir) = &self.overlay {
-                    let pts = self.bead.section_points();
+                self.overlay.draw(path, || {
                     let toes_s = [m.toes_mm[0][0], m.toes_mm[1][0]];
-                    let o = BeadOverlay::from_section(pts, toes_s, m.toes_px, m.crest_px, params.base_span_mm);
-                    if let Err(e) = write_overlay_for(dir, path, &draw_bead(&capture.image, &o)) {
-                        self.overlay_errors.push(overlay::failure(path, &e));
-                    }
-                }
+                    let pts = self.bead.section_points();
+                    draw_bead(
+                        &capture.image,
+                        &BeadOverlay::from_section(pts, toes_s, m.toes_px, m.crest_px, params.base_span_mm),
+                    )
+                });
                 Ok(StripeResult::Bead(BeadResult {
                     width_mm: m.width_mm,
                     height_mm: m.height_mm,
@@ -185,15 +183,12 @@ impl StripeStation {
                 let t = Instant::now();
                 let m = measure_joint(&capture.image, geo, params, &mut self.joint)?;
                 let elapsed_us = t.elapsed().as_micros() as u64;
-                if let Some(dir) = &self.overlay {
-                    let pts = self.joint.section_points();
+                self.overlay.draw(path, || {
                     let edges_s = [m.edges_mm[0][0], m.edges_mm[1][0]];
                     let (margin, span) = (params.edge_margin_mm, params.fit_span_mm);
-                    let o = JointOverlay::from_section(pts, edges_s, m.joint_px, margin, span);
-                    if let Err(e) = write_overlay_for(dir, path, &draw_joint(&capture.image, &o)) {
-                        self.overlay_errors.push(overlay::failure(path, &e));
-                    }
-                }
+                    let o = JointOverlay::from_section(self.joint.section_points(), edges_s, m.joint_px, margin, span);
+                    draw_joint(&capture.image, &o)
+                });
                 let p = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]);
                 let (joint_camera_mm, joint_tool_mm) = match p {
                     Some(p) => {

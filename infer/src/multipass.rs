@@ -24,7 +24,7 @@ use data::capture::{Capture, load_capture};
 use features::multipass::{Borders, Frame8, FrameSet8, MultipassDetector, MultipassParams};
 use serde::Serialize;
 
-use crate::overlay::{self, draw_borders, write_overlay_for};
+use crate::overlay::{OverlaySink, draw_borders};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -62,8 +62,7 @@ pub struct MultipassTracker {
     history: [Vec<(u64, PathBuf, Frame8Buf)>; 3],
     borders: Borders,
     sets_seen: usize,
-    overlay: Option<PathBuf>,
-    overlay_errors: Vec<String>,
+    overlay: OverlaySink,
 }
 
 impl MultipassTracker {
@@ -76,21 +75,20 @@ impl MultipassTracker {
             history: [Vec::new(), Vec::new(), Vec::new()],
             borders: Borders::default(),
             sets_seen: 0,
-            overlay: None,
-            overlay_errors: Vec::new(),
+            overlay: OverlaySink::default(),
         })
     }
 
     /// Draws each measured set's borders into `dir`, on its L3 frame
     /// (`<stem of the L3 frame>.png`, [`crate::overlay`]).
     pub fn with_overlay(mut self, dir: Option<&Path>) -> Self {
-        self.overlay = dir.map(Path::to_path_buf);
+        self.overlay = OverlaySink::new(dir);
         self
     }
 
     /// The overlays that could not be written since the last call, one sentence each.
     pub fn take_overlay_errors(&mut self) -> Vec<String> {
-        std::mem::take(&mut self.overlay_errors)
+        self.overlay.take_errors()
     }
 
     /// Feeds one frame file; returns a record when it closes a frame set (or fails).
@@ -168,12 +166,11 @@ impl MultipassTracker {
             Err(e) => Record::failed(name, format!("frame set ending at sequence {seq}: {}", InferError::from(e))),
             Ok(()) => {
                 let b = &self.borders;
-                if let (Some(dir), Some((_, l3, f))) = (&self.overlay, self.history[2].last()) {
-                    let pts: Vec<[f64; 2]> = b.u_px.iter().zip(&b.v_px).map(|(&u, &v)| [u, v]).collect();
-                    let img = draw_borders(f.width, f.height, &f.data, &pts);
-                    if let Err(e) = write_overlay_for(dir, l3, &img) {
-                        self.overlay_errors.push(overlay::failure(l3, &e));
-                    }
+                if let Some((_, l3, f)) = self.history[2].last() {
+                    self.overlay.draw(l3, || {
+                        let pts: Vec<[f64; 2]> = b.u_px.iter().zip(&b.v_px).map(|(&u, &v)| [u, v]).collect();
+                        draw_borders(f.width, f.height, &f.data, &pts)
+                    });
                 }
                 let result = MultipassResult {
                     sequence: seq,

@@ -22,7 +22,7 @@
 //! With [`StreamOptions::overlay`] each measured frame is drawn there, named
 //! after the frame: the groove's edges and centre on a USLS frame, the
 //! cross-laser lines on a laser frame ([`crate::overlay`]); a failed write
-//! keeps the record ([`track_stream_with`] returns the failures).
+//! keeps the record ([`track_stream`] returns the failures).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -283,21 +283,11 @@ fn arr(p: &Vec3) -> [f64; 3] {
     [p.x, p.y, p.z]
 }
 
-/// Runs a stream directory and returns one record per frame, in frame order.
-/// Only an unreadable directory is an error; every frame's problem is a record.
-/// Overlays that could not be written are reported on standard error here;
-/// [`track_stream_with`] returns them instead.
-pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<Vec<Record<FrameResult>>> {
-    let (records, overlay_errors) = track_stream_with(dir, opts)?;
-    for e in overlay_errors {
-        eprintln!("warning: {e}");
-    }
-    Ok(records)
-}
-
-/// [`track_stream`], returning with the records the overlays that could
-/// not be written (one sentence each).
-pub fn track_stream_with(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record<FrameResult>>, Vec<String>)> {
+/// Runs a stream directory and returns one record per frame, in frame
+/// order, and the overlays that could not be written (one sentence each;
+/// their frames' records stand). Only an unreadable directory is an error;
+/// every frame's problem is a record.
+pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record<FrameResult>>, Vec<String>)> {
     let mut overlay_errors = Vec::new();
     let mut draw = |path: &Path, img: &image::RgbImage| {
         if let Some(out) = &opts.overlay

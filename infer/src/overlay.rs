@@ -439,6 +439,39 @@ fn write_png(path: &Path, img: &RgbImage) -> Result<()> {
     Ok(())
 }
 
+/// Where a station draws its overlays (a directory, or nowhere) and the
+/// writes that failed: each station holds one, so the drawing is asked for,
+/// written and its failures kept in one place.
+#[derive(Debug, Clone, Default)]
+pub struct OverlaySink {
+    dir: Option<PathBuf>,
+    errors: Vec<String>,
+}
+
+impl OverlaySink {
+    /// Overlays into `dir`; `None` draws nothing and allocates nothing.
+    pub fn new(dir: Option<&Path>) -> Self {
+        Self { dir: dir.map(Path::to_path_buf), errors: Vec::new() }
+    }
+
+    /// Draws the overlay of `capture` with `render` (called only when there
+    /// is a directory) and writes it ([`write_overlay_for`]); a failure is
+    /// kept as a sentence ([`failure`]) for [`OverlaySink::take_errors`].
+    pub fn draw(&mut self, capture: &Path, render: impl FnOnce() -> RgbImage) {
+        if let Some(dir) = &self.dir
+            && let Err(e) = write_overlay_for(dir, capture, &render())
+        {
+            self.errors.push(failure(capture, &e));
+        }
+    }
+
+    /// The writes that failed since the last call, one sentence each (their
+    /// measurements are in the records as usual).
+    pub fn take_errors(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.errors)
+    }
+}
+
 /// The sentence a failed overlay write is reported with (the measurement stands).
 pub fn failure(capture: &Path, e: &InferError) -> String {
     format!("capture {}: overlay not written ({e}); the measurement stands", capture.display())

@@ -18,7 +18,7 @@ use features::nugget::{FEATURE_NAMES, NuggetMeasurement, NuggetParams, NuggetScr
 use models::fsvm::ensemble::{Prediction, SpotEnsemble};
 use serde::Serialize;
 
-use crate::overlay::{self, draw_nugget, write_overlay_for};
+use crate::overlay::{OverlaySink, draw_nugget};
 use crate::record::Record;
 use crate::{InferError, Result};
 
@@ -54,8 +54,7 @@ pub struct SpotStation {
     params: NuggetParams,
     scratch: NuggetScratch,
     z: Vec<f64>,
-    overlay: Option<PathBuf>,
-    overlay_errors: Vec<String>,
+    overlay: OverlaySink,
 }
 
 impl SpotStation {
@@ -68,25 +67,18 @@ impl SpotStation {
                 expected: FEATURE_NAMES.join(", "),
             });
         }
-        Ok(Self {
-            model,
-            params,
-            scratch: NuggetScratch::new(),
-            z: Vec::new(),
-            overlay: None,
-            overlay_errors: Vec::new(),
-        })
+        Ok(Self { model, params, scratch: NuggetScratch::new(), z: Vec::new(), overlay: OverlaySink::default() })
     }
 
     /// Draws each classified capture into `dir` (`<stem>.png`, [`crate::overlay`]).
     pub fn with_overlay(mut self, dir: Option<&Path>) -> Self {
-        self.overlay = dir.map(Path::to_path_buf);
+        self.overlay = OverlaySink::new(dir);
         self
     }
 
     /// The overlays that could not be written since the last call, one sentence each.
     pub fn take_overlay_errors(&mut self) -> Vec<String> {
-        std::mem::take(&mut self.overlay_errors)
+        self.overlay.take_errors()
     }
 
     /// Features and failure mode of one image. An image with at least
@@ -129,14 +121,11 @@ impl SpotStation {
         let t = Instant::now();
         let (m, p) = self.classify_image(&capture.image)?;
         let elapsed = t.elapsed().as_micros() as u64;
-        if let Some(dir) = &self.overlay {
+        self.overlay.draw(path, || {
             let mut edge = Vec::new();
             self.scratch.fusion_edge_points(&mut edge);
-            let img = draw_nugget(&capture.image, &m.outer, &m.inner, &edge);
-            if let Err(e) = write_overlay_for(dir, path, &img) {
-                self.overlay_errors.push(overlay::failure(path, &e));
-            }
-        }
+            draw_nugget(&capture.image, &m.outer, &m.inner, &edge)
+        });
         Ok(NuggetResult::new(&m, &p, elapsed))
     }
 }

@@ -20,18 +20,18 @@ use data::capture::load_sidecar;
 use data::sim::nugget::NuggetCamera;
 use data::sim::target::{TRUTH_FILE, TargetRequest, simulate_targets};
 use data::sim::{Scene, SimRequest, simulate};
+use features::bead::{AcceptanceLimits, BeadParams};
+use features::butt_joint::JointParams;
 use features::multipass::{MultipassMethod, MultipassParams};
+use features::nugget::NuggetParams;
 use infer::align::AlignSession;
 use infer::calibrate::{CameraJob, calibrate_dir};
 use infer::evaluate::align::{AlignEvalJob, AlignSummary, evaluate_align};
 use infer::evaluate::measure::{EvalMethod, evaluate_dir_with};
 use infer::evaluate::multipass::BorderScore;
 use infer::evaluate::narrow_butt::{stream_accuracy, stream_options};
-use features::bead::{AcceptanceLimits, BeadParams};
-use features::butt_joint::JointParams;
-use features::nugget::NuggetParams;
 use infer::measure::{StripeStation, StripeTask};
-use infer::narrow_butt::{StreamOptions, track_stream_with};
+use infer::narrow_butt::{StreamOptions, track_stream};
 use infer::progress::Progress;
 use infer::spot::SpotStation;
 
@@ -280,13 +280,14 @@ fn overlays(root: &Path, out: &mut dyn Write) -> Result<PathBuf> {
         failures.extend(station.take_overlay_errors());
     }
     let model = infer::spot::load_model(&root.join("spot-model.json"))?;
-    let mut spot = SpotStation::new(model, NuggetParams::default())?.with_overlay(Some(&dir.join("nugget-test-shift0")));
+    let mut spot =
+        SpotStation::new(model, NuggetParams::default())?.with_overlay(Some(&dir.join("nugget-test-shift0")));
     for p in first("nugget-test-shift0")? {
         spot.classify(&p);
     }
     failures.extend(spot.take_overlay_errors());
     let nb = StreamOptions { overlay: Some(dir.join("narrow-butt-shift0")), ..stream_options(true) };
-    failures.extend(track_stream_with(&root.join("narrow-butt-shift0"), &nb)?.1);
+    failures.extend(track_stream(&root.join("narrow-butt-shift0"), &nb)?.1);
     let mp = dir.join("multipass-shift0");
     let params = MultipassParams::default();
     failures.extend(infer::multipass::track_dir_with(&root.join("multipass-shift0"), None, params, Some(&mp))?.1);

@@ -34,6 +34,9 @@ pub struct StreamAccuracy {
     pub normal_err_deg: Option<[f64; 2]>,
     /// Median and largest groove-width error (mm).
     pub width_err_mm: Option<[f64; 2]>,
+    /// Overlays that could not be written (one sentence each; not in the JSON summary).
+    #[serde(skip)]
+    pub overlay_errors: Vec<String>,
 }
 
 fn truth_of(capture: &str) -> Result<Option<NarrowButtTruth>> {
@@ -69,8 +72,8 @@ pub fn stream_options(robust: bool) -> StreamOptions {
 /// The per-row centre errors are recomputed with a fresh tracker, as the
 /// stream ran.
 pub fn stream_accuracy(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record<FrameResult>>, StreamAccuracy)> {
-    let records = track_stream(dir, opts)?;
-    let mut acc = StreamAccuracy::default();
+    let (records, overlay_errors) = track_stream(dir, opts)?;
+    let mut acc = StreamAccuracy { overlay_errors, ..StreamAccuracy::default() };
     let (mut centre, mut point, mut normal, mut width) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut tracker = GrooveTracker::new(opts.groove)?;
     let mut groove = Groove::default();
