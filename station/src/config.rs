@@ -1,0 +1,404 @@
+//! `station.toml`: the station's sources, pipelines and limits in one file
+//! (docs/station.md). Unknown keys are refused and every value is checked on
+//! load, so that a typo stops the station at start with the key named, not
+//! hours later on the line.
+
+use std::collections::HashSet;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::{Result, StationError};
+
+/// The port a station listens on when `listen` is not given.
+pub const DEFAULT_PORT: u16 = 8470;
+/// Captures waiting for a worker before `submit` answers "queue full".
+pub const DEFAULT_QUEUE_CAPACITY: usize = 256;
+/// Per-capture time limit of the pipeline (ms).
+pub const DEFAULT_CAPTURE_TIME_LIMIT_MS: u64 = 1000;
+/// Largest upload, image and sidecar together (bytes).
+pub const DEFAULT_UPLOAD_LIMIT_BYTES: usize = 16 * 1024 * 1024;
+/// Frames per part (the LPG paper inspects 60 frames per vessel).
+pub const DEFAULT_FRAMES_PER_PART: u32 = 60;
+/// Seconds after a part's last frame before it is `incomplete`.
+pub const DEFAULT_PART_TIMEOUT_S: f64 = 120.0;
+
+/// The whole configuration file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StationConfig {
+    /// The `[station]` table.
+    pub station: StationSection,
+    /// The `[[source]]` tables, one per camera or input.
+    #[serde(rename = "source", default)]
+    pub sources: Vec<SourceConfig>,
+}
+
+/// `[station]`: the service itself.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StationSection {
+    /// The station's name (MQTT topics, `/v1/health`).
+    pub name: String,
+    /// Address and port of the HTTP listener.
+    #[serde(default = "default_listen")]
+    pub listen: String,
+    /// Bearer token for writes; required when `listen` is not a loopback address.
+    #[serde(default)]
+    pub token: Option<String>,
+    /// Results store: `sqlite:PATH` (relative to this file) or `postgres://…`.
+    #[serde(default = "default_db")]
+    pub db: String,
+    /// Captures that may wait for a worker.
+    #[serde(default = "default_queue")]
+    pub queue_capacity: usize,
+    /// Pipeline time allowed per capture (ms).
+    #[serde(default = "default_time_limit")]
+    pub capture_time_limit_ms: u64,
+    /// Largest accepted capture, image and sidecar together (bytes).
+    #[serde(default = "default_upload_limit")]
+    pub upload_limit_bytes: usize,
+    /// Worker threads; absent means one per core.
+    #[serde(default)]
+    pub workers: Option<usize>,
+}
+
+/// What a source's captures show, which decides its pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SourceKind {
+    /// Finished beads, after welding (the bead measurement and its limits).
+    Bead,
+    /// Butt joints before welding (the geometric misalignment measurement).
+    ButtJoint,
+    /// Resistance spot welds (the fuzzy-SVM failure-mode model).
+    Spot,
+}
+
+impl SourceKind {
+    /// The sidecar `kind` this source accepts.
+    pub fn capture_kind(self) -> data::capture::Kind {
+        match self {
+            Self::Bead => data::capture::Kind::Bead,
+            Self::ButtJoint => data::capture::Kind::ButtJoint,
+            Self::Spot => data::capture::Kind::Nugget,
+        }
+    }
+
+    /// The name used in the configuration and the store.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Bead => "bead",
+            Self::ButtJoint => "butt-joint",
+            Self::Spot => "spot",
+        }
+    }
+}
+
+/// A bead source's acceptance limits (mm); absent keys keep the defaults of
+/// `features::bead::AcceptanceLimits`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsConfig {
+    /// Lowest accepted height (mm).
+    pub min_height_mm: Option<f64>,
+    /// Highest accepted height (mm).
+    pub max_height_mm: Option<f64>,
+    /// Narrowest accepted width (mm).
+    pub min_width_mm: Option<f64>,
+    /// Widest accepted width (mm).
+    pub max_width_mm: Option<f64>,
+}
+
+impl LimitsConfig {
+    /// The limits, defaults filled in.
+    pub fn limits(&self) -> features::bead::AcceptanceLimits {
+        let d = features::bead::AcceptanceLimits::default();
+        features::bead::AcceptanceLimits {
+            height_mm: [self.min_height_mm.unwrap_or(d.height_mm[0]), self.max_height_mm.unwrap_or(d.height_mm[1])],
+            width_mm: [self.min_width_mm.unwrap_or(d.width_mm[0]), self.max_width_mm.unwrap_or(d.width_mm[1])],
+        }
+    }
+}
+
+/// `[[source]]`: one input of captures and its pipeline.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SourceConfig {
+    /// Unique name (`POST /v1/captures?source=NAME`, the store's `source`).
+    pub name: String,
+    /// The pipeline.
+    pub kind: SourceKind,
+    /// Calibration file (bead, butt-joint); relative paths are relative to
+    /// the configuration file. It overrides any the sidecars name.
+    #[serde(default)]
+    pub calibration: Option<PathBuf>,
+    /// The spot-weld model (spot).
+    #[serde(default)]
+    pub model: Option<PathBuf>,
+    /// Acceptance limits (bead only).
+    #[serde(default)]
+    pub limits: Option<LimitsConfig>,
+    /// Frames that complete a part.
+    #[serde(default = "default_frames")]
+    pub frames_per_part: u32,
+    /// Seconds after a part's last frame before it is `incomplete`.
+    #[serde(default = "default_part_timeout")]
+    pub part_timeout_s: f64,
+    /// A directory watched for new capture + sidecar pairs.
+    #[serde(default)]
+    pub watch: Option<PathBuf>,
+}
+
+fn default_listen() -> String {
+    format!("127.0.0.1:{DEFAULT_PORT}")
+}
+fn default_db() -> String {
+    "sqlite:station.db".into()
+}
+fn default_queue() -> usize {
+    DEFAULT_QUEUE_CAPACITY
+}
+fn default_time_limit() -> u64 {
+    DEFAULT_CAPTURE_TIME_LIMIT_MS
+}
+fn default_upload_limit() -> usize {
+    DEFAULT_UPLOAD_LIMIT_BYTES
+}
+fn default_frames() -> u32 {
+    DEFAULT_FRAMES_PER_PART
+}
+fn default_part_timeout() -> f64 {
+    DEFAULT_PART_TIMEOUT_S
+}
+
+impl StationConfig {
+    /// Reads, parses and checks a configuration file; relative paths in it
+    /// are resolved against its directory.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| StationError::Config {
+            file: path.to_path_buf(),
+            key: String::new(),
+            message: e.to_string(),
+        })?;
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Self::parse(&text, path, &base)
+    }
+
+    /// Parses and checks configuration text; `origin` names it in errors,
+    /// `base` is the directory relative paths start from.
+    pub fn parse(text: &str, origin: &Path, base: &Path) -> Result<Self> {
+        let mut c: StationConfig = toml::from_str(text).map_err(|e| StationError::Config {
+            file: origin.to_path_buf(),
+            key: String::new(),
+            message: e.to_string(),
+        })?;
+        c.resolve(base);
+        c.validate().map_err(|(key, message)| StationError::Config { file: origin.to_path_buf(), key, message })?;
+        Ok(c)
+    }
+
+    fn resolve(&mut self, base: &Path) {
+        let join = |p: &mut Option<PathBuf>| {
+            if let Some(q) = p
+                && q.is_relative()
+            {
+                *q = base.join(&*q);
+            }
+        };
+        for s in &mut self.sources {
+            join(&mut s.calibration);
+            join(&mut s.model);
+            join(&mut s.watch);
+        }
+        if let Some(rest) = self.station.db.strip_prefix("sqlite:")
+            && Path::new(rest).is_relative()
+        {
+            self.station.db = format!("sqlite:{}", base.join(rest).display());
+        }
+    }
+
+    /// The listen address, parsed.
+    pub fn listen_addr(&self) -> Result<SocketAddr> {
+        self.station.listen.parse().map_err(|e| StationError::Config {
+            file: PathBuf::new(),
+            key: "station.listen".into(),
+            message: format!("`{}` is not an address:port ({e})", self.station.listen),
+        })
+    }
+
+    /// The source named `name`.
+    pub fn source(&self, name: &str) -> Option<&SourceConfig> {
+        self.sources.iter().find(|s| s.name == name)
+    }
+
+    /// Checks every value; the error is `(key, what was expected)`.
+    pub fn validate(&self) -> std::result::Result<(), (String, String)> {
+        let st = &self.station;
+        let bad = |key: &str, msg: String| Err((key.to_string(), msg));
+        if st.name.trim().is_empty() || st.name.contains(['/', '#', '+']) {
+            return bad("station.name", format!("expected a non-empty name without / # +, got `{}`", st.name));
+        }
+        let addr: SocketAddr = match st.listen.parse() {
+            Ok(a) => a,
+            Err(e) => return bad("station.listen", format!("expected address:port, got `{}` ({e})", st.listen)),
+        };
+        match &st.token {
+            Some(t) if t.trim().is_empty() => return bad("station.token", "expected a non-empty token".into()),
+            None if !addr.ip().is_loopback() => {
+                return bad(
+                    "station.token",
+                    format!("a token is required to listen on {addr}, which is not a loopback address"),
+                );
+            }
+            _ => {}
+        }
+        if !(st.db.starts_with("sqlite:") || st.db.starts_with("postgres://") || st.db.starts_with("postgresql://")) {
+            return bad("station.db", format!("expected `sqlite:PATH` or `postgres://…`, got `{}`", st.db));
+        }
+        if st.queue_capacity == 0 {
+            return bad("station.queue_capacity", "expected at least 1".into());
+        }
+        if st.capture_time_limit_ms == 0 {
+            return bad("station.capture_time_limit_ms", "expected at least 1 ms".into());
+        }
+        if st.upload_limit_bytes == 0 {
+            return bad("station.upload_limit_bytes", "expected at least 1 byte".into());
+        }
+        if st.workers == Some(0) {
+            return bad("station.workers", "expected at least 1 (or leave it out for one per core)".into());
+        }
+        if self.sources.is_empty() {
+            return bad("source", "expected at least one [[source]]".into());
+        }
+        let mut names = HashSet::new();
+        for (i, s) in self.sources.iter().enumerate() {
+            let key = |k: &str| format!("source[{i}].{k}");
+            if s.name.trim().is_empty() || !names.insert(s.name.as_str()) {
+                return Err((key("name"), format!("expected a unique non-empty name, got `{}`", s.name)));
+            }
+            match s.kind {
+                SourceKind::Bead | SourceKind::ButtJoint => {
+                    if s.calibration.is_none() {
+                        return Err((key("calibration"), format!("a {} source needs a calibration", s.kind.as_str())));
+                    }
+                    if s.model.is_some() {
+                        return Err((key("model"), format!("a {} source takes no model", s.kind.as_str())));
+                    }
+                }
+                SourceKind::Spot => {
+                    if s.model.is_none() {
+                        return Err((key("model"), "a spot source needs a model file".into()));
+                    }
+                }
+            }
+            if let Some(p) = s.calibration.as_ref().or(s.model.as_ref())
+                && !p.is_file()
+            {
+                let k = if s.calibration.is_some() { "calibration" } else { "model" };
+                return Err((key(k), format!("{} is not a file", p.display())));
+            }
+            if let Some(l) = &s.limits {
+                if s.kind != SourceKind::Bead {
+                    return Err((key("limits"), "acceptance limits are for bead sources".into()));
+                }
+                if let Err(e) = l.limits().validate() {
+                    return Err((key("limits"), e.to_string()));
+                }
+            }
+            if s.frames_per_part == 0 {
+                return Err((key("frames_per_part"), "expected at least 1".into()));
+            }
+            if !(s.part_timeout_s > 0.0 && s.part_timeout_s.is_finite()) {
+                return Err((key("part_timeout_s"), format!("expected a positive number, got {}", s.part_timeout_s)));
+            }
+            if let Some(w) = &s.watch
+                && !w.is_dir()
+            {
+                return Err((key("watch"), format!("{} is not a directory", w.display())));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str, dir: &Path) -> std::result::Result<StationConfig, String> {
+        StationConfig::parse(text, Path::new("station.toml"), dir).map_err(|e| e.to_string())
+    }
+
+    fn dir_with_calib() -> std::result::Result<tempfile::TempDir, std::io::Error> {
+        let d = tempfile::tempdir()?;
+        std::fs::write(d.path().join("calib.toml"), "mm_per_px = 0.1\n")?;
+        Ok(d)
+    }
+
+    const GOOD: &str = r#"
+[station]
+name = "cell-3"
+
+[[source]]
+name = "cam-bead"
+kind = "bead"
+calibration = "calib.toml"
+limits = { max_height_mm = 3.0 }
+"#;
+
+    #[test]
+    fn defaults_and_relative_paths() -> std::result::Result<(), String> {
+        let d = dir_with_calib().map_err(|e| e.to_string())?;
+        let c = parse(GOOD, d.path())?;
+        assert_eq!(c.station.listen, format!("127.0.0.1:{DEFAULT_PORT}"));
+        assert_eq!(c.station.queue_capacity, DEFAULT_QUEUE_CAPACITY);
+        assert_eq!(c.station.db, format!("sqlite:{}", d.path().join("station.db").display()));
+        let s = c.source("cam-bead").ok_or("source missing")?;
+        assert_eq!(s.frames_per_part, 60);
+        assert_eq!(s.calibration.as_deref(), Some(d.path().join("calib.toml").as_path()));
+        let l = s.limits.as_ref().ok_or("limits missing")?.limits();
+        assert_eq!(l.height_mm[1], 3.0);
+        assert_eq!(l.width_mm, features::bead::AcceptanceLimits::default().width_mm);
+        Ok(())
+    }
+
+    #[test]
+    fn errors_name_the_key() -> std::result::Result<(), String> {
+        let d = dir_with_calib().map_err(|e| e.to_string())?;
+        let cases = [
+            (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nqueue = 3"), "queue"),
+            (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nqueue_capacity = 0"), "station.queue_capacity"),
+            (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nlisten = \"0.0.0.0:80\""), "station.token"),
+            (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nlisten = \"here\""), "station.listen"),
+            (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\ndb = \"mysql://x\""), "station.db"),
+            (GOOD.replace("calib.toml", "missing.toml"), "source[0].calibration"),
+            (GOOD.replace("kind = \"bead\"", "kind = \"weld\""), "weld"),
+            (GOOD.replace("kind = \"bead\"", "kind = \"butt-joint\""), "source[0].limits"),
+            (GOOD.replace("max_height_mm = 3.0", "max_height_mm = -1.0"), "source[0].limits"),
+            (format!("{GOOD}frames_per_part = 0\n"), "source[0].frames_per_part"),
+            (format!("{GOOD}part_timeout_s = -2.0\n"), "source[0].part_timeout_s"),
+            (format!("{GOOD}watch = \"nowhere\"\n"), "source[0].watch"),
+            (format!("{GOOD}colour = 1\n"), "colour"),
+            ("[station]\nname = \"a\"\n".to_string(), "source"),
+        ];
+        for (text, key) in cases {
+            match parse(&text, d.path()) {
+                Ok(_) => return Err(format!("accepted a config that should fail on `{key}`:\n{text}")),
+                Err(e) => assert!(e.contains(key), "error `{e}` does not name `{key}`"),
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_token_allows_a_public_bind() -> std::result::Result<(), String> {
+        let d = dir_with_calib().map_err(|e| e.to_string())?;
+        let text =
+            GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nlisten = \"0.0.0.0:8470\"\ntoken = \"s3cret\"");
+        let c = parse(&text, d.path())?;
+        assert!(!c.listen_addr().map_err(|e| e.to_string())?.ip().is_loopback());
+        Ok(())
+    }
+}

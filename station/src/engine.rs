@@ -1,0 +1,741 @@
+//! The station's engine: a bounded queue in front of worker threads (one
+//! per core by default), one typed pipeline per source and worker, the
+//! store, and the part verdicts.
+//!
+//! A capture is checked before it is queued (size, sidecar, source, kind,
+//! already stored), so that a bad one is answered at once with a reason and
+//! never takes a worker; a full queue answers [`Refusal::QueueFull`] (back
+//! pressure: the caller retries, HTTP says 429). A worker decodes the bytes
+//! with `data`'s capture decoding, runs the pipeline, and commits the result
+//! and its part's state in one transaction; only then is the caller
+//! answered. A pipeline over the per-capture time limit gives an error
+//! result instead of its late verdict. Shutdown stops taking captures and
+//! drains the queue.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use data::capture::{Kind, decode_image_bytes, parse_sidecar};
+use features::butt_joint::JointLabel;
+use infer::measure::{StripeResult, StripeStation, StripeTask};
+use infer::record::Record;
+use infer::spot::{NuggetResult, SpotStation};
+use serde_json::{Value, json};
+
+use crate::config::{SourceConfig, SourceKind, StationConfig};
+use crate::id::capture_id;
+use crate::metrics::Metrics;
+use crate::parts::{FrameVerdict, PartState, PartVerdict};
+use crate::store::{NewResult, PartRow, ResultRow, Store, now_us};
+use crate::{Result, StationError};
+
+/// How often open parts are checked against their timeout.
+const REAPER_PERIOD: Duration = Duration::from_millis(100);
+
+/// One capture as it arrives.
+#[derive(Debug, Clone)]
+pub struct CaptureIn {
+    /// The source it came from; `None` picks the first source of the
+    /// sidecar's kind.
+    pub source: Option<String>,
+    /// A name for people and the §4 `capture` field (the file name).
+    pub name: String,
+    /// The encoded image.
+    pub image: Vec<u8>,
+    /// The sidecar JSON.
+    pub sidecar: Vec<u8>,
+}
+
+/// Why a capture was not taken; each is counted under [`Refusal::reason`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    /// Larger than `station.upload_limit_bytes`.
+    Oversized {
+        /// Bytes received.
+        size: usize,
+        /// The limit.
+        limit: usize,
+    },
+    /// No source of that name, or none for the sidecar's kind.
+    UnknownSource(String),
+    /// The sidecar cannot be read: not JSON, no or an unknown `kind`, a key of the wrong type.
+    BadSidecar(String),
+    /// The sidecar's kind is not the source's (a mislabelled capture).
+    WrongKind(String),
+    /// The image cannot be decoded.
+    Corrupt(String),
+    /// The queue is full; try again later.
+    QueueFull,
+    /// The station is shutting down.
+    ShuttingDown,
+    /// The results store failed (the capture was not stored; send it again).
+    Store(String),
+    /// No result within the time allowed (the capture may still be committed;
+    /// sending it again is answered from the store).
+    TimedOut,
+}
+
+impl Refusal {
+    /// The reason's name, as counted in `/metrics`.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Self::Oversized { .. } => "oversized",
+            Self::UnknownSource(_) => "unknown-source",
+            Self::BadSidecar(_) => "bad-sidecar",
+            Self::WrongKind(_) => "wrong-kind",
+            Self::Corrupt(_) => "corrupt",
+            Self::QueueFull => "queue-full",
+            Self::ShuttingDown => "shutting-down",
+            Self::Store(_) => "store-error",
+            Self::TimedOut => "timed-out",
+        }
+    }
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Oversized { size, limit } => {
+                write!(f, "the capture is {size} bytes, over the limit of {limit} (station.upload_limit_bytes)")
+            }
+            Self::UnknownSource(m) | Self::BadSidecar(m) | Self::WrongKind(m) | Self::Corrupt(m) | Self::Store(m) => {
+                f.write_str(m)
+            }
+            Self::QueueFull => f.write_str("the station's queue is full; send the capture again shortly"),
+            Self::ShuttingDown => f.write_str("the station is shutting down"),
+            Self::TimedOut => {
+                f.write_str("no result in the time allowed; send the capture again for its stored result")
+            }
+        }
+    }
+}
+
+impl std::error::Error for Refusal {}
+
+/// A stored result, as the caller is answered.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Answer {
+    /// The stored row.
+    pub row: ResultRow,
+    /// Whether the capture was already stored (answered from the store).
+    pub duplicate: bool,
+    /// The part's verdict, when this capture decided its part.
+    pub part_verdict: Option<PartVerdict>,
+}
+
+impl Answer {
+    /// The §4 result object with `id` and, when decided, `part_verdict`.
+    pub fn json(&self) -> Value {
+        let mut v = serde_json::from_str::<Value>(&self.row.result).unwrap_or_else(|_| json!({}));
+        if let Value::Object(m) = &mut v {
+            m.insert("id".into(), json!(self.row.id));
+            if let Some(p) = self.part_verdict {
+                m.insert("part_verdict".into(), json!(p.as_str()));
+            }
+        }
+        v
+    }
+}
+
+/// What a submission eventually gives.
+pub type Outcome = std::result::Result<Answer, Refusal>;
+
+/// A submitted capture's pending answer.
+#[derive(Debug)]
+pub struct Ticket {
+    /// The capture's id.
+    pub id: String,
+    rx: Receiver<Outcome>,
+}
+
+impl Ticket {
+    /// Waits up to `timeout` for the answer.
+    pub fn wait(&self, timeout: Duration) -> Outcome {
+        match self.rx.recv_timeout(timeout) {
+            Ok(o) => o,
+            Err(RecvTimeoutError::Timeout) => Err(Refusal::TimedOut),
+            Err(RecvTimeoutError::Disconnected) => Err(Refusal::ShuttingDown),
+        }
+    }
+
+    /// The answer, when it has come.
+    pub fn try_answer(&self) -> Option<Outcome> {
+        match self.rx.try_recv() {
+            Ok(o) => Some(o),
+            Err(std::sync::mpsc::TryRecvError::Empty) => None,
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => Some(Err(Refusal::ShuttingDown)),
+        }
+    }
+
+    fn ready(id: String, outcome: Outcome) -> Self {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let _ = tx.send(outcome);
+        Self { id, rx }
+    }
+}
+
+struct Job {
+    id: String,
+    source: usize,
+    name: String,
+    image: Vec<u8>,
+    part: Option<String>,
+    submitted: Instant,
+    reply: Sender<Outcome>,
+}
+
+struct OpenPart {
+    source: usize,
+    state: PartState,
+}
+
+/// A stored result or part verdict, for listeners (MQTT, the page).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// A result was committed (the answer's JSON).
+    Result(Value),
+    /// A part was decided: `{part, verdict, captures}`.
+    Part(Value),
+}
+
+struct Shared {
+    config: StationConfig,
+    store: Store,
+    metrics: Metrics,
+    parts: Mutex<HashMap<String, OpenPart>>,
+    depth: AtomicUsize,
+    stopping: AtomicBool,
+    listeners: Mutex<Vec<Sender<Event>>>,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// The running station.
+pub struct Station {
+    shared: Arc<Shared>,
+    tx: Mutex<Option<SyncSender<Job>>>,
+    workers: Mutex<Vec<JoinHandle<()>>>,
+    reaper: Mutex<Option<JoinHandle<()>>>,
+}
+
+impl std::fmt::Debug for Station {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Station").field("name", &self.shared.config.station.name).finish()
+    }
+}
+
+/// A source's pipeline, one per worker (its buffers are reused frame to frame).
+enum Pipeline {
+    Stripe { station: StripeStation, file: PathBuf, _dir: tempfile::TempDir },
+    Spot(Box<SpotStation>),
+}
+
+impl Pipeline {
+    fn new(s: &SourceConfig) -> Result<Self> {
+        let fail = |message: String| StationError::Pipeline { source_name: s.name.clone(), message };
+        match s.kind {
+            SourceKind::Bead | SourceKind::ButtJoint => {
+                let task = match s.kind {
+                    SourceKind::Bead => StripeTask::Bead(
+                        features::bead::BeadParams::default(),
+                        s.limits.clone().unwrap_or_default().limits(),
+                    ),
+                    _ => StripeTask::Joint(features::butt_joint::JointParams::default()),
+                };
+                let mut station = StripeStation::new(task, s.calibration.as_deref());
+                station.check_calibration().map_err(|e| fail(e.to_string()))?;
+                // The stripe pipeline reads a file: each worker keeps one
+                // scratch file, overwritten per capture (the calibration is
+                // the source's, whatever the sidecar names).
+                let dir = tempfile::tempdir().map_err(|e| fail(format!("scratch directory: {e}")))?;
+                let file = dir.path().join("capture.img");
+                Ok(Self::Stripe { station, file, _dir: dir })
+            }
+            SourceKind::Spot => {
+                let path = s.model.as_deref().ok_or_else(|| fail("no model".into()))?;
+                let model = infer::spot::load_model(path).map_err(|e| fail(e.to_string()))?;
+                let station = SpotStation::new(model, features::nugget::NuggetParams::default())
+                    .map_err(|e| fail(e.to_string()))?;
+                Ok(Self::Spot(Box::new(station)))
+            }
+        }
+    }
+
+    /// Runs one decoded capture; the §4 JSON, the stored verdict and the part's frame verdict.
+    fn run(
+        &mut self,
+        name: &str,
+        bytes: &[u8],
+        image: &features::image::GrayImage,
+    ) -> (Value, Option<String>, FrameVerdict) {
+        match self {
+            Self::Stripe { station, file, .. } => {
+                let rec: Record<StripeResult> = match std::fs::write(&*file, bytes) {
+                    Ok(()) => station.measure(file),
+                    Err(e) => Record::failed(name, format!("scratch file {}: {e}", file.display())),
+                };
+                let (verdict, frame) = match rec.value() {
+                    Some(StripeResult::Bead(b)) => {
+                        let v = b.verdict;
+                        let name = serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string));
+                        let frame = match v {
+                            features::bead::Verdict::Accept => FrameVerdict::Accept,
+                            features::bead::Verdict::Warn => FrameVerdict::Warn,
+                            features::bead::Verdict::Reject => FrameVerdict::Reject,
+                        };
+                        (name, frame)
+                    }
+                    Some(StripeResult::Joint(j)) => {
+                        let name = serde_json::to_value(j.label).ok().and_then(|v| v.as_str().map(str::to_string));
+                        let frame = match (j.label, j.second_look) {
+                            (JointLabel::Misaligned, _) => FrameVerdict::Reject,
+                            (_, true) => FrameVerdict::Warn,
+                            _ => FrameVerdict::Accept,
+                        };
+                        (name, frame)
+                    }
+                    None => (None, FrameVerdict::Failed),
+                };
+                (named(rec.to_json(), name), verdict, frame)
+            }
+            Self::Spot(station) => {
+                let t = Instant::now();
+                let outcome = station
+                    .classify_image(image)
+                    .map(|(m, p)| NuggetResult::new(&m, &p, t.elapsed().as_micros() as u64));
+                let rec = Record::new(name, outcome);
+                let mode = rec.to_json().get("failure_mode").and_then(Value::as_str).map(str::to_string);
+                let frame = match mode.as_deref() {
+                    None => FrameVerdict::Failed,
+                    Some("normal") => FrameVerdict::Accept,
+                    Some(_) => FrameVerdict::Reject,
+                };
+                (rec.to_json(), mode, frame)
+            }
+        }
+    }
+}
+
+/// The record's `capture` is the capture's name, not the scratch file.
+fn named(mut v: Value, name: &str) -> Value {
+    if let Value::Object(m) = &mut v {
+        m.insert("capture".into(), json!(name));
+    }
+    v
+}
+
+impl Station {
+    /// Opens the store at `db` (the configuration's `station.db` when
+    /// `None`), checks every source's pipeline, resumes the open parts and
+    /// starts the workers.
+    pub fn start(config: StationConfig, db: Option<&str>) -> Result<Self> {
+        let store = Store::open(db.unwrap_or(&config.station.db))?;
+        Self::with_store(config, store)
+    }
+
+    /// Starts on an opened store.
+    pub fn with_store(config: StationConfig, store: Store) -> Result<Self> {
+        for s in &config.sources {
+            Pipeline::new(s)?;
+        }
+        let mut parts = HashMap::new();
+        for p in store.open_parts()? {
+            if let Some(source) = config.sources.iter().position(|s| s.name == p.source) {
+                let state = PartState {
+                    expected: u32::try_from(p.expected).unwrap_or(u32::MAX),
+                    inspected: u32::try_from(p.inspected).unwrap_or(0),
+                    warned: p.warned,
+                    verdict: PartVerdict::Open,
+                    deciding: None,
+                    last_frame_us: p.last_frame_us,
+                };
+                parts.insert(p.part, OpenPart { source, state });
+            }
+        }
+        let workers = config
+            .station
+            .workers
+            .unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Job>(config.station.queue_capacity);
+        let shared = Arc::new(Shared {
+            config,
+            store,
+            metrics: Metrics::default(),
+            parts: Mutex::new(parts),
+            depth: AtomicUsize::new(0),
+            stopping: AtomicBool::new(false),
+            listeners: Mutex::new(Vec::new()),
+        });
+        let rx = Arc::new(Mutex::new(rx));
+        let mut handles = Vec::new();
+        for i in 0..workers {
+            let (shared, rx) = (Arc::clone(&shared), Arc::clone(&rx));
+            let mut pipelines = HashMap::new();
+            for (k, s) in shared.config.sources.iter().enumerate() {
+                pipelines.insert(k, Pipeline::new(s)?);
+            }
+            let h = std::thread::Builder::new()
+                .name(format!("station-worker-{i}"))
+                .spawn(move || worker(&shared, &rx, pipelines))
+                .map_err(|e| StationError::Io { path: PathBuf::from("worker thread"), source: e })?;
+            handles.push(h);
+        }
+        let reaper_shared = Arc::clone(&shared);
+        let reaper = std::thread::Builder::new()
+            .name("station-parts".into())
+            .spawn(move || reaper(&reaper_shared))
+            .map_err(|e| StationError::Io { path: PathBuf::from("parts thread"), source: e })?;
+        Ok(Self { shared, tx: Mutex::new(Some(tx)), workers: Mutex::new(handles), reaper: Mutex::new(Some(reaper)) })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &StationConfig {
+        &self.shared.config
+    }
+
+    /// The store.
+    pub fn store(&self) -> &Store {
+        &self.shared.store
+    }
+
+    /// The counters.
+    pub fn metrics(&self) -> &Metrics {
+        &self.shared.metrics
+    }
+
+    /// Captures waiting for a worker.
+    pub fn queue_depth(&self) -> usize {
+        self.shared.depth.load(Ordering::Relaxed)
+    }
+
+    /// Whether shutdown has begun.
+    pub fn is_stopping(&self) -> bool {
+        self.shared.stopping.load(Ordering::Relaxed)
+    }
+
+    /// The Prometheus text of the counters.
+    pub fn metrics_text(&self) -> String {
+        self.shared.metrics.render(&self.shared.config.station.name, self.queue_depth())
+    }
+
+    /// Events (committed results, decided parts) from now on.
+    pub fn subscribe(&self) -> Receiver<Event> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        lock(&self.shared.listeners).push(tx);
+        rx
+    }
+
+    /// A part's verdict and its captures' ids; `None` when no capture named it.
+    pub fn part(&self, part: &str) -> Result<Option<Value>> {
+        let Some(row) = self.shared.store.part(part)? else { return Ok(None) };
+        let captures = self.shared.store.part_captures(part)?;
+        Ok(Some(part_json(&row, &captures)))
+    }
+
+    /// Checks a capture and queues it; a refusal is counted and returned at
+    /// once, a capture already stored is answered from the store.
+    pub fn submit(&self, cap: CaptureIn) -> std::result::Result<Ticket, Refusal> {
+        let r = self.prepare(cap);
+        if let Err(e) = &r {
+            self.shared.metrics.count(e.reason());
+        }
+        r
+    }
+
+    /// Submits and waits for the answer (queue wait plus the time limit).
+    pub fn process(&self, cap: CaptureIn) -> Outcome {
+        let ticket = self.submit(cap)?;
+        let out = ticket.wait(self.answer_timeout());
+        if let Err(e) = &out
+            && *e == Refusal::TimedOut
+        {
+            self.shared.metrics.count(e.reason());
+        }
+        out
+    }
+
+    /// How long a caller waits for a queued capture: the whole queue's
+    /// time limits spread over the workers, and one more.
+    pub fn answer_timeout(&self) -> Duration {
+        let st = &self.shared.config.station;
+        let workers = st.workers.unwrap_or(1).max(1) as u64;
+        Duration::from_millis(st.capture_time_limit_ms * (st.queue_capacity as u64 / workers + 2))
+    }
+
+    fn prepare(&self, cap: CaptureIn) -> std::result::Result<Ticket, Refusal> {
+        let sh = &self.shared;
+        if sh.stopping.load(Ordering::Relaxed) {
+            return Err(Refusal::ShuttingDown);
+        }
+        let size = cap.image.len() + cap.sidecar.len();
+        let limit = sh.config.station.upload_limit_bytes;
+        if size > limit {
+            return Err(Refusal::Oversized { size, limit });
+        }
+        let origin = PathBuf::from(format!("{} (sidecar)", cap.name));
+        let text = std::str::from_utf8(&cap.sidecar)
+            .map_err(|_| Refusal::BadSidecar(format!("{}: the sidecar is not UTF-8 text", origin.display())))?;
+        let sidecar = parse_sidecar(text, &origin).map_err(|e| Refusal::BadSidecar(e.to_string()))?;
+        let part = sidecar_part(text, &origin)?;
+        let source = self.resolve_source(cap.source.as_deref(), sidecar.kind)?;
+        let id = capture_id(&cap.image, &cap.sidecar);
+        match sh.store.result(&id) {
+            Ok(Some(row)) => {
+                sh.metrics.count("duplicate");
+                return Ok(Ticket::ready(id, Ok(Answer { row, duplicate: true, part_verdict: None })));
+            }
+            Ok(None) => {}
+            Err(e) => return Err(Refusal::Store(format!("the store could not be read: {e}"))),
+        }
+        let (reply, rx) = std::sync::mpsc::channel();
+        let job =
+            Job { id: id.clone(), source, name: cap.name, image: cap.image, part, submitted: Instant::now(), reply };
+        let guard = lock(&self.tx);
+        let Some(tx) = guard.as_ref() else { return Err(Refusal::ShuttingDown) };
+        sh.depth.fetch_add(1, Ordering::Relaxed);
+        match tx.try_send(job) {
+            Ok(()) => Ok(Ticket { id, rx }),
+            Err(e) => {
+                sh.depth.fetch_sub(1, Ordering::Relaxed);
+                Err(match e {
+                    TrySendError::Full(_) => Refusal::QueueFull,
+                    TrySendError::Disconnected(_) => Refusal::ShuttingDown,
+                })
+            }
+        }
+    }
+
+    fn resolve_source(&self, name: Option<&str>, kind: Kind) -> std::result::Result<usize, Refusal> {
+        let sources = &self.shared.config.sources;
+        let i = match name {
+            Some(n) => sources.iter().position(|s| s.name == n).ok_or_else(|| {
+                let known: Vec<&str> = sources.iter().map(|s| s.name.as_str()).collect();
+                Refusal::UnknownSource(format!("no source `{n}`; the station has {}", known.join(", ")))
+            })?,
+            None => sources.iter().position(|s| s.kind.capture_kind() == kind).ok_or_else(|| {
+                Refusal::UnknownSource(format!("no source takes captures of kind `{}`", kind.as_str()))
+            })?,
+        };
+        let s = sources.get(i).ok_or_else(|| Refusal::UnknownSource(String::from("no such source")))?;
+        if s.kind.capture_kind() != kind {
+            return Err(Refusal::WrongKind(format!(
+                "the sidecar says `{}` but source `{}` takes `{}` captures",
+                kind.as_str(),
+                s.name,
+                s.kind.capture_kind().as_str()
+            )));
+        }
+        Ok(i)
+    }
+
+    /// Stops taking captures, lets the workers finish every queued one, and
+    /// waits for them.
+    pub fn shutdown(&self) {
+        self.shared.stopping.store(true, Ordering::Relaxed);
+        drop(lock(&self.tx).take());
+        for h in lock(&self.workers).drain(..) {
+            let _ = h.join();
+        }
+        if let Some(h) = lock(&self.reaper).take() {
+            let _ = h.join();
+        }
+    }
+}
+
+impl Drop for Station {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+/// The sidecar's optional `part` (FORMATS.md §2): a non-empty string.
+fn sidecar_part(text: &str, origin: &Path) -> std::result::Result<Option<String>, Refusal> {
+    let v: Value = serde_json::from_str(text).map_err(|e| Refusal::BadSidecar(format!("{}: {e}", origin.display())))?;
+    match v.get("part") {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::String(s)) if !s.is_empty() => Ok(Some(s.clone())),
+        Some(other) => Err(Refusal::BadSidecar(format!(
+            "{}: key `part`: expected a non-empty string, got {other}",
+            origin.display()
+        ))),
+    }
+}
+
+fn part_json(row: &PartRow, captures: &[String]) -> Value {
+    json!({
+        "part": row.part,
+        "source": row.source,
+        "verdict": row.verdict,
+        "frames": row.expected,
+        "frames_inspected": row.inspected,
+        "deciding_capture": row.deciding,
+        "captures": captures,
+    })
+}
+
+fn part_row(part: &str, source: &SourceConfig, s: &PartState) -> PartRow {
+    PartRow {
+        part: part.to_string(),
+        source: source.name.clone(),
+        expected: i64::from(s.expected),
+        inspected: i64::from(s.inspected),
+        warned: s.warned,
+        verdict: s.verdict.as_str().to_string(),
+        deciding: s.deciding.clone(),
+        last_frame_us: s.last_frame_us,
+        updated_at_us: 0,
+    }
+}
+
+fn emit(sh: &Shared, e: &Event) {
+    lock(&sh.listeners).retain(|l| l.send(e.clone()).is_ok());
+}
+
+fn worker(sh: &Shared, rx: &Mutex<Receiver<Job>>, mut pipelines: HashMap<usize, Pipeline>) {
+    loop {
+        let job = match lock(rx).recv() {
+            Ok(j) => j,
+            Err(_) => return,
+        };
+        sh.depth.fetch_sub(1, Ordering::Relaxed);
+        let out = handle(sh, &job, &mut pipelines);
+        match &out {
+            Ok(a) => {
+                sh.metrics.count(if a.duplicate {
+                    "duplicate"
+                } else if a.row.ok {
+                    "ok"
+                } else {
+                    "failed"
+                });
+                sh.metrics.observe(job.submitted.elapsed());
+            }
+            Err(e) => sh.metrics.count(e.reason()),
+        }
+        let _ = job.reply.send(out);
+    }
+}
+
+fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> Outcome {
+    let source = sh.config.sources.get(job.source).ok_or_else(|| Refusal::UnknownSource("no such source".into()))?;
+    let image = decode_image_bytes(&job.image, Path::new(&job.name)).map_err(|e| Refusal::Corrupt(e.to_string()))?;
+    let pipeline = pipelines.get_mut(&job.source).ok_or_else(|| Refusal::UnknownSource(source.name.clone()))?;
+    let t = Instant::now();
+    let (mut result, mut verdict, mut frame) = pipeline.run(&job.name, &job.image, &image);
+    let spent = t.elapsed();
+    let limit = Duration::from_millis(sh.config.station.capture_time_limit_ms);
+    if spent > limit {
+        result = json!({
+            "capture": job.name,
+            "ok": false,
+            "error": format!(
+                "the pipeline took {} ms, over the station's limit of {} ms (station.capture_time_limit_ms); no verdict is given",
+                spent.as_millis(),
+                limit.as_millis()
+            ),
+        });
+        verdict = None;
+        frame = FrameVerdict::Failed;
+    }
+    let ok = result.get("ok").and_then(Value::as_bool).unwrap_or(false);
+    let new = NewResult {
+        id: job.id.clone(),
+        source: source.name.clone(),
+        part: job.part.clone(),
+        kind: source.kind.as_str().to_string(),
+        ok,
+        verdict,
+        result: result.to_string(),
+    };
+    let store_err = |e: StationError| Refusal::Store(format!("the result could not be stored: {e}"));
+    let (row, fresh, decided) = match &job.part {
+        None => {
+            let (row, fresh) = sh.store.commit(&new, None).map_err(store_err)?;
+            (row, fresh, None)
+        }
+        Some(part) => {
+            // The part's lock is held across the commit, so that the stored
+            // part and the one in memory move together.
+            let mut parts = lock(&sh.parts);
+            let known = parts.get(part).map(|p| p.state.clone());
+            let mut state = match known {
+                Some(s) => s,
+                None => match sh.store.part(part).map_err(store_err)? {
+                    // A part already decided keeps its verdict.
+                    Some(row) if row.verdict != "open" => {
+                        let (row, fresh) = sh.store.commit(&new, None).map_err(store_err)?;
+                        drop(parts);
+                        return finish(sh, row, fresh, None, None);
+                    }
+                    _ => PartState::new(source.frames_per_part, now_us()),
+                },
+            };
+            let decided = state.add(&job.id, frame, now_us());
+            let prow = part_row(part, source, &state);
+            let (row, fresh) = sh.store.commit(&new, Some(&prow)).map_err(store_err)?;
+            if fresh {
+                if state.verdict.is_decided() {
+                    parts.remove(part);
+                } else {
+                    parts.insert(part.clone(), OpenPart { source: job.source, state });
+                }
+            }
+            drop(parts);
+            let decided = if fresh { decided } else { None };
+            return finish(sh, row, fresh, decided, decided.map(|_| (part.as_str(), prow)));
+        }
+    };
+    finish(sh, row, fresh, decided, None)
+}
+
+fn finish(
+    sh: &Shared,
+    row: ResultRow,
+    fresh: bool,
+    part_verdict: Option<PartVerdict>,
+    decided: Option<(&str, PartRow)>,
+) -> Outcome {
+    let answer = Answer { row, duplicate: !fresh, part_verdict };
+    if fresh {
+        emit(sh, &Event::Result(answer.json()));
+        if let Some((part, prow)) = decided {
+            let captures = sh.store.part_captures(part).unwrap_or_default();
+            emit(sh, &Event::Part(part_json(&prow, &captures)));
+        }
+    }
+    Ok(answer)
+}
+
+fn reaper(sh: &Shared) {
+    while !sh.stopping.load(Ordering::Relaxed) {
+        std::thread::sleep(REAPER_PERIOD);
+        let now = now_us();
+        let mut expired = Vec::new();
+        {
+            let mut parts = lock(&sh.parts);
+            parts.retain(|part, p| {
+                let Some(source) = sh.config.sources.get(p.source) else { return false };
+                let timeout_us = (source.part_timeout_s * 1e6) as i64;
+                if p.state.expire(now, timeout_us) {
+                    expired.push(part_row(part, source, &p.state));
+                    false
+                } else {
+                    true
+                }
+            });
+            for row in &expired {
+                if sh.store.put_part(row).is_ok() {
+                    let captures = sh.store.part_captures(&row.part).unwrap_or_default();
+                    emit(sh, &Event::Part(part_json(row, &captures)));
+                }
+            }
+        }
+    }
+}

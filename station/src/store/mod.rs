@@ -1,0 +1,519 @@
+//! The results store: one schema, kept by numbered migrations (the
+//! `schema_version` table), with the same rows in SQLite (the default: one
+//! file, WAL, the bundled library) and in PostgreSQL (`postgres://…`).
+//!
+//! A result is committed once: its id is the capture's hash
+//! ([`crate::id`]), the insert does nothing when the id is already there and
+//! the stored row is answered instead, so a capture re-sent after a crash is
+//! never stored twice. A result and its part's new state are committed in
+//! one transaction, so a part never counts a frame the store lost.
+//!
+//! Both backends run the same SQL text (PostgreSQL's `$N` placeholders;
+//! SQLite reads them as `?N`). The connection sits behind a mutex: SQLite
+//! has one writer anyway, and the station's commits are short.
+
+use std::sync::Mutex;
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use crate::{Result, StationError};
+
+/// The migrations, in order; `schema_version` holds the last one applied.
+const MIGRATIONS: &[(i64, &str)] = &[(
+    1,
+    "CREATE TABLE results (
+        id TEXT PRIMARY KEY,
+        seq BIGINT NOT NULL UNIQUE,
+        source TEXT NOT NULL,
+        part TEXT,
+        kind TEXT NOT NULL,
+        ok BOOLEAN NOT NULL,
+        verdict TEXT,
+        result TEXT NOT NULL,
+        committed_at_us BIGINT NOT NULL
+    );
+    CREATE INDEX results_part ON results (part);
+    CREATE TABLE parts (
+        part TEXT PRIMARY KEY,
+        source TEXT NOT NULL,
+        expected BIGINT NOT NULL,
+        inspected BIGINT NOT NULL,
+        warned BOOLEAN NOT NULL,
+        verdict TEXT NOT NULL,
+        deciding TEXT,
+        last_frame_us BIGINT NOT NULL,
+        updated_at_us BIGINT NOT NULL
+    );",
+)];
+
+/// The schema version this build writes.
+pub const SCHEMA_VERSION: i64 = 1;
+
+const RESULT_COLUMNS: &str = "id, seq, source, part, kind, ok, verdict, result, committed_at_us";
+const PART_COLUMNS: &str = "part, source, expected, inspected, warned, verdict, deciding, last_frame_us, updated_at_us";
+
+const INSERT_RESULT: &str = "INSERT INTO results (id, seq, source, part, kind, ok, verdict, result, committed_at_us)
+    SELECT CAST($1 AS TEXT), COALESCE(MAX(seq), 0) + 1, CAST($2 AS TEXT), CAST($3 AS TEXT), CAST($4 AS TEXT),
+    CAST($5 AS BOOLEAN), CAST($6 AS TEXT), CAST($7 AS TEXT), CAST($8 AS BIGINT) FROM results WHERE true
+    ON CONFLICT (id) DO NOTHING";
+const UPSERT_PART: &str =
+    "INSERT INTO parts (part, source, expected, inspected, warned, verdict, deciding, last_frame_us, updated_at_us)
+    VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)
+    ON CONFLICT (part) DO UPDATE SET source = excluded.source, expected = excluded.expected,
+    inspected = excluded.inspected, warned = excluded.warned, verdict = excluded.verdict,
+    deciding = excluded.deciding, last_frame_us = excluded.last_frame_us, updated_at_us = excluded.updated_at_us";
+
+/// A result to commit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewResult {
+    /// The capture's id.
+    pub id: String,
+    /// The source it came from.
+    pub source: String,
+    /// Its part, when the sidecar named one.
+    pub part: Option<String>,
+    /// The source's kind (`bead`, `butt-joint`, `spot`).
+    pub kind: String,
+    /// Whether the capture was measured.
+    pub ok: bool,
+    /// The bead verdict, the joint label or the failure mode.
+    pub verdict: Option<String>,
+    /// The §4 result object, as JSON text.
+    pub result: String,
+}
+
+/// A stored result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResultRow {
+    /// The capture's id.
+    pub id: String,
+    /// Order of commit, from 1.
+    pub seq: i64,
+    /// The source.
+    pub source: String,
+    /// The part.
+    pub part: Option<String>,
+    /// The source's kind.
+    pub kind: String,
+    /// Whether the capture was measured.
+    pub ok: bool,
+    /// Verdict, label or failure mode.
+    pub verdict: Option<String>,
+    /// The §4 result object, as JSON text.
+    pub result: String,
+    /// When it was committed (µs since the Unix epoch).
+    pub committed_at_us: i64,
+}
+
+/// A stored part.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartRow {
+    /// The part's id (the sidecar's `part`).
+    pub part: String,
+    /// The source whose rules decide it.
+    pub source: String,
+    /// Frames that complete it.
+    pub expected: i64,
+    /// Frames inspected.
+    pub inspected: i64,
+    /// Whether a frame warned.
+    pub warned: bool,
+    /// `open`, `accept`, `warn`, `reject` or `incomplete`.
+    pub verdict: String,
+    /// The capture that rejected it.
+    pub deciding: Option<String>,
+    /// Time of its last frame (µs since the epoch).
+    pub last_frame_us: i64,
+    /// Time of this row (µs since the epoch).
+    pub updated_at_us: i64,
+}
+
+enum Conn {
+    Sqlite(rusqlite::Connection),
+    Postgres(Box<postgres::Client>),
+}
+
+/// The store: one connection, SQLite or PostgreSQL.
+pub struct Store {
+    conn: Mutex<Conn>,
+    url: String,
+}
+
+impl std::fmt::Debug for Store {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Store").field("url", &self.url).finish()
+    }
+}
+
+fn err(what: &str, e: impl std::fmt::Display) -> StationError {
+    StationError::Store { what: what.to_string(), message: e.to_string() }
+}
+
+/// Microseconds since the Unix epoch.
+pub fn now_us() -> i64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as i64).unwrap_or(0)
+}
+
+/// SQLite's spelling of the shared SQL: `$N` -> `?N`.
+fn sqlite_sql(sql: &str) -> String {
+    sql.replace('$', "?")
+}
+
+fn check_schema_name(schema: &str) -> Result<()> {
+    if schema.is_empty() || !schema.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+        return Err(err("schema", format!("`{schema}` is not a plain schema name (letters, digits, _)")));
+    }
+    Ok(())
+}
+
+impl Store {
+    /// Opens (creating and migrating) the store at `url`: `sqlite:PATH`, a
+    /// plain path (SQLite), or `postgres://…`.
+    pub fn open(url: &str) -> Result<Self> {
+        if url.starts_with("postgres://") || url.starts_with("postgresql://") {
+            Self::open_postgres(url, None)
+        } else {
+            Self::open_sqlite(url.strip_prefix("sqlite:").unwrap_or(url))
+        }
+    }
+
+    /// Opens a SQLite file in WAL mode.
+    pub fn open_sqlite(path: &str) -> Result<Self> {
+        let c = rusqlite::Connection::open(path).map_err(|e| err(&format!("open {path}"), e))?;
+        c.execute_batch("PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA busy_timeout = 5000;")
+            .map_err(|e| err("pragmas", e))?;
+        let s = Self { conn: Mutex::new(Conn::Sqlite(c)), url: format!("sqlite:{path}") };
+        s.migrate()?;
+        Ok(s)
+    }
+
+    /// Opens PostgreSQL; with `schema`, the tables live in that schema
+    /// (created when missing), which keeps tests apart.
+    pub fn open_postgres(url: &str, schema: Option<&str>) -> Result<Self> {
+        let mut c = postgres::Client::connect(url, postgres::NoTls).map_err(|e| err("connect to PostgreSQL", e))?;
+        if let Some(s) = schema {
+            check_schema_name(s)?;
+            c.batch_execute(&format!("CREATE SCHEMA IF NOT EXISTS \"{s}\"; SET search_path TO \"{s}\""))
+                .map_err(|e| err("schema", e))?;
+        }
+        let s = Self { conn: Mutex::new(Conn::Postgres(Box::new(c))), url: url.to_string() };
+        s.migrate()?;
+        Ok(s)
+    }
+
+    /// Drops a PostgreSQL schema and everything in it (tests' clean-up).
+    pub fn drop_postgres_schema(url: &str, schema: &str) -> Result<()> {
+        check_schema_name(schema)?;
+        let mut c = postgres::Client::connect(url, postgres::NoTls).map_err(|e| err("connect to PostgreSQL", e))?;
+        c.batch_execute(&format!("DROP SCHEMA IF EXISTS \"{schema}\" CASCADE")).map_err(|e| err("drop schema", e))
+    }
+
+    /// Whether this is the PostgreSQL backend.
+    pub fn is_postgres(&self) -> bool {
+        matches!(*self.lock(), Conn::Postgres(_))
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Conn> {
+        // A panic while holding the lock leaves a connection that is still usable.
+        self.conn.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// The schema version in the store.
+    pub fn schema_version(&self) -> Result<i64> {
+        let q = "SELECT COALESCE(MAX(version), 0) FROM schema_version";
+        match &mut *self.lock() {
+            Conn::Sqlite(c) => c.query_row(q, [], |r| r.get(0)).map_err(|e| err("schema version", e)),
+            Conn::Postgres(c) => c.query_one(q, &[]).and_then(|r| r.try_get(0)).map_err(|e| err("schema version", e)),
+        }
+    }
+
+    fn migrate(&self) -> Result<()> {
+        let create = "CREATE TABLE IF NOT EXISTS schema_version (version BIGINT NOT NULL)";
+        match &mut *self.lock() {
+            Conn::Sqlite(c) => c.execute_batch(create).map_err(|e| err("migrate", e))?,
+            Conn::Postgres(c) => c.batch_execute(create).map_err(|e| err("migrate", e))?,
+        }
+        let have = self.schema_version()?;
+        if have > SCHEMA_VERSION {
+            return Err(err(
+                "migrate",
+                format!("the store is at schema version {have}, newer than this build's {SCHEMA_VERSION}"),
+            ));
+        }
+        for &(v, sql) in MIGRATIONS.iter().filter(|(v, _)| *v > have) {
+            let record = format!("INSERT INTO schema_version (version) VALUES ({v})");
+            match &mut *self.lock() {
+                Conn::Sqlite(c) => {
+                    let tx = c.transaction().map_err(|e| err("migrate", e))?;
+                    tx.execute_batch(sql).map_err(|e| err(&format!("migration {v}"), e))?;
+                    tx.execute_batch(&record).map_err(|e| err("migrate", e))?;
+                    tx.commit().map_err(|e| err("migrate", e))?;
+                }
+                Conn::Postgres(c) => {
+                    let mut tx = c.transaction().map_err(|e| err("migrate", e))?;
+                    tx.batch_execute(sql).map_err(|e| err(&format!("migration {v}"), e))?;
+                    tx.batch_execute(&record).map_err(|e| err("migrate", e))?;
+                    tx.commit().map_err(|e| err("migrate", e))?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Commits a result and, when it is new, its part's state, in one
+    /// transaction. Returns the stored row and whether it was new; a result
+    /// already stored is returned as stored and `part` is not written.
+    pub fn commit(&self, r: &NewResult, part: Option<&PartRow>) -> Result<(ResultRow, bool)> {
+        let now = now_us();
+        let inserted = match &mut *self.lock() {
+            Conn::Sqlite(c) => {
+                let tx = c.transaction().map_err(|e| err("begin", e))?;
+                let n = tx
+                    .execute(
+                        &sqlite_sql(INSERT_RESULT),
+                        rusqlite::params![r.id, r.source, r.part, r.kind, r.ok, r.verdict, r.result, now],
+                    )
+                    .map_err(|e| err("insert result", e))?;
+                if n == 1
+                    && let Some(p) = part
+                {
+                    tx.execute(
+                        &sqlite_sql(UPSERT_PART),
+                        rusqlite::params![
+                            p.part,
+                            p.source,
+                            p.expected,
+                            p.inspected,
+                            p.warned,
+                            p.verdict,
+                            p.deciding,
+                            p.last_frame_us,
+                            now
+                        ],
+                    )
+                    .map_err(|e| err("write part", e))?;
+                }
+                tx.commit().map_err(|e| err("commit", e))?;
+                n == 1
+            }
+            Conn::Postgres(c) => {
+                let mut tx = c.transaction().map_err(|e| err("begin", e))?;
+                let n = tx
+                    .execute(INSERT_RESULT, &[&r.id, &r.source, &r.part, &r.kind, &r.ok, &r.verdict, &r.result, &now])
+                    .map_err(|e| err("insert result", e))?;
+                if n == 1
+                    && let Some(p) = part
+                {
+                    tx.execute(
+                        UPSERT_PART,
+                        &[
+                            &p.part,
+                            &p.source,
+                            &p.expected,
+                            &p.inspected,
+                            &p.warned,
+                            &p.verdict,
+                            &p.deciding,
+                            &p.last_frame_us,
+                            &now,
+                        ],
+                    )
+                    .map_err(|e| err("write part", e))?;
+                }
+                tx.commit().map_err(|e| err("commit", e))?;
+                n == 1
+            }
+        };
+        let row = self.result(&r.id)?.ok_or_else(|| err("read back", format!("result {} is missing", r.id)))?;
+        Ok((row, inserted))
+    }
+
+    /// Writes a part's state alone (a timeout's `incomplete`).
+    pub fn put_part(&self, p: &PartRow) -> Result<()> {
+        let now = now_us();
+        match &mut *self.lock() {
+            Conn::Sqlite(c) => c
+                .execute(
+                    &sqlite_sql(UPSERT_PART),
+                    rusqlite::params![
+                        p.part,
+                        p.source,
+                        p.expected,
+                        p.inspected,
+                        p.warned,
+                        p.verdict,
+                        p.deciding,
+                        p.last_frame_us,
+                        now
+                    ],
+                )
+                .map(|_| ())
+                .map_err(|e| err("write part", e)),
+            Conn::Postgres(c) => c
+                .execute(
+                    UPSERT_PART,
+                    &[
+                        &p.part,
+                        &p.source,
+                        &p.expected,
+                        &p.inspected,
+                        &p.warned,
+                        &p.verdict,
+                        &p.deciding,
+                        &p.last_frame_us,
+                        &now,
+                    ],
+                )
+                .map(|_| ())
+                .map_err(|e| err("write part", e)),
+        }
+    }
+
+    /// The result with this id.
+    pub fn result(&self, id: &str) -> Result<Option<ResultRow>> {
+        let q = format!("SELECT {RESULT_COLUMNS} FROM results WHERE id = $1");
+        Ok(self.results_where(&q, &[id.to_string()], None)?.into_iter().next())
+    }
+
+    /// Up to `limit` results in commit order after the one with id `after`
+    /// (from the first without it); `None` when `after` is not stored.
+    pub fn results_since(&self, after: Option<&str>, limit: i64) -> Result<Option<Vec<ResultRow>>> {
+        let from = match after {
+            None => 0,
+            Some(id) => match self.result(id)? {
+                Some(r) => r.seq,
+                None => return Ok(None),
+            },
+        };
+        let q = format!("SELECT {RESULT_COLUMNS} FROM results WHERE seq > $1 ORDER BY seq LIMIT $2");
+        self.results_where(&q, &[], Some((from, limit.max(0)))).map(Some)
+    }
+
+    /// The ids of a part's captures, in commit order.
+    pub fn part_captures(&self, part: &str) -> Result<Vec<String>> {
+        let q = format!("SELECT {RESULT_COLUMNS} FROM results WHERE part = $1 ORDER BY seq");
+        Ok(self.results_where(&q, &[part.to_string()], None)?.into_iter().map(|r| r.id).collect())
+    }
+
+    fn results_where(&self, q: &str, text: &[String], range: Option<(i64, i64)>) -> Result<Vec<ResultRow>> {
+        match &mut *self.lock() {
+            Conn::Sqlite(c) => {
+                let mut st = c.prepare(&sqlite_sql(q)).map_err(|e| err("query results", e))?;
+                let map = |r: &rusqlite::Row<'_>| {
+                    Ok(ResultRow {
+                        id: r.get(0)?,
+                        seq: r.get(1)?,
+                        source: r.get(2)?,
+                        part: r.get(3)?,
+                        kind: r.get(4)?,
+                        ok: r.get(5)?,
+                        verdict: r.get(6)?,
+                        result: r.get(7)?,
+                        committed_at_us: r.get(8)?,
+                    })
+                };
+                let rows = match (text.first(), range) {
+                    (Some(t), _) => st.query_map([t], map),
+                    (None, Some((a, b))) => st.query_map([a, b], map),
+                    (None, None) => st.query_map([], map),
+                }
+                .map_err(|e| err("query results", e))?;
+                rows.collect::<std::result::Result<Vec<_>, _>>().map_err(|e| err("read results", e))
+            }
+            Conn::Postgres(c) => {
+                let rows = match (text.first(), range) {
+                    (Some(t), _) => c.query(q, &[t]),
+                    (None, Some((a, b))) => c.query(q, &[&a, &b]),
+                    (None, None) => c.query(q, &[]),
+                }
+                .map_err(|e| err("query results", e))?;
+                rows.iter()
+                    .map(|r| {
+                        Ok(ResultRow {
+                            id: r.try_get(0)?,
+                            seq: r.try_get(1)?,
+                            source: r.try_get(2)?,
+                            part: r.try_get(3)?,
+                            kind: r.try_get(4)?,
+                            ok: r.try_get(5)?,
+                            verdict: r.try_get(6)?,
+                            result: r.try_get(7)?,
+                            committed_at_us: r.try_get(8)?,
+                        })
+                    })
+                    .collect::<std::result::Result<Vec<_>, postgres::Error>>()
+                    .map_err(|e| err("read results", e))
+            }
+        }
+    }
+
+    /// The part with this id.
+    pub fn part(&self, part: &str) -> Result<Option<PartRow>> {
+        let q = format!("SELECT {PART_COLUMNS} FROM parts WHERE part = $1");
+        Ok(self.parts_where(&q, Some(part))?.into_iter().next())
+    }
+
+    /// Every part whose verdict is still `open` (a restart resumes them).
+    pub fn open_parts(&self) -> Result<Vec<PartRow>> {
+        let q = format!("SELECT {PART_COLUMNS} FROM parts WHERE verdict = 'open' ORDER BY part");
+        self.parts_where(&q, None)
+    }
+
+    /// Every part, by id.
+    pub fn parts(&self) -> Result<Vec<PartRow>> {
+        let q = format!("SELECT {PART_COLUMNS} FROM parts ORDER BY part");
+        self.parts_where(&q, None)
+    }
+
+    fn parts_where(&self, q: &str, part: Option<&str>) -> Result<Vec<PartRow>> {
+        match &mut *self.lock() {
+            Conn::Sqlite(c) => {
+                let mut st = c.prepare(&sqlite_sql(q)).map_err(|e| err("query parts", e))?;
+                let map = |r: &rusqlite::Row<'_>| {
+                    Ok(PartRow {
+                        part: r.get(0)?,
+                        source: r.get(1)?,
+                        expected: r.get(2)?,
+                        inspected: r.get(3)?,
+                        warned: r.get(4)?,
+                        verdict: r.get(5)?,
+                        deciding: r.get(6)?,
+                        last_frame_us: r.get(7)?,
+                        updated_at_us: r.get(8)?,
+                    })
+                };
+                let rows = match part {
+                    Some(p) => st.query_map([p], map),
+                    None => st.query_map([], map),
+                }
+                .map_err(|e| err("query parts", e))?;
+                rows.collect::<std::result::Result<Vec<_>, _>>().map_err(|e| err("read parts", e))
+            }
+            Conn::Postgres(c) => {
+                let rows = match part {
+                    Some(p) => c.query(q, &[&p]),
+                    None => c.query(q, &[]),
+                }
+                .map_err(|e| err("query parts", e))?;
+                rows.iter()
+                    .map(|r| {
+                        Ok(PartRow {
+                            part: r.try_get(0)?,
+                            source: r.try_get(1)?,
+                            expected: r.try_get(2)?,
+                            inspected: r.try_get(3)?,
+                            warned: r.try_get(4)?,
+                            verdict: r.try_get(5)?,
+                            deciding: r.try_get(6)?,
+                            last_frame_us: r.try_get(7)?,
+                            updated_at_us: r.try_get(8)?,
+                        })
+                    })
+                    .collect::<std::result::Result<Vec<_>, postgres::Error>>()
+                    .map_err(|e| err("read parts", e))
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;
