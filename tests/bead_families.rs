@@ -241,3 +241,68 @@ fn the_reported_shallow_toes_are_no_longer_cut_off() -> TestResult {
     assert!(mh <= 0.04, "mean height error {:.2} % ({h:?})", 100.0 * mh);
     Ok(())
 }
+
+/// A diagnostic, not a floor: every capture of a `weldsight simulate bead`
+/// directory (`WELDSIGHT_BEAD_DUMP_DIR`, drawn with `WELDSIGHT_BEAD_DUMP_SEED`
+/// and `WELDSIGHT_BEAD_DUMP_SHIFT`) measured, one JSON line each with the
+/// scene the simulator drew for it (cap family, toe dropouts, replayed from
+/// the seed as `data::sim` draws them) and the truth, into
+/// `WELDSIGHT_BEAD_DUMP_OUT`; what grouping refusals and errors by family and
+/// toe gap is done on.
+#[test]
+#[ignore = "a diagnostic dump: set WELDSIGHT_BEAD_DUMP_DIR, _SEED, _SHIFT and _OUT"]
+fn dump_a_simulated_directory() -> TestResult {
+    let (Ok(dir), Ok(out)) = (std::env::var("WELDSIGHT_BEAD_DUMP_DIR"), std::env::var("WELDSIGHT_BEAD_DUMP_OUT"))
+    else {
+        return Err("set WELDSIGHT_BEAD_DUMP_DIR and WELDSIGHT_BEAD_DUMP_OUT".into());
+    };
+    let seed: u64 = env_or("WELDSIGHT_BEAD_DUMP_SEED", 0);
+    let shift: u8 = env_or("WELDSIGHT_BEAD_DUMP_SHIFT", 0);
+    let stream = |i: u64| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(i);
+        rng
+    };
+    let sensor = Sensor::draw(&mut stream(0), shift);
+    let (w, h) = (sensor.camera.width as usize, sensor.camera.height as usize);
+    let params = BeadParams {
+        max_toe_uncertainty_mm: env_or("WELDSIGHT_BEAD_DUMP_MAX_U", BeadParams::default().max_toe_uncertainty_mm),
+        ..BeadParams::default()
+    };
+    let mut station = StripeStation::new(StripeTask::Bead(params, AcceptanceLimits::default()), None);
+    let mut lines = String::new();
+    for i in 0.. {
+        let path = PathBuf::from(&dir).join(format!("bead_{i:05}.jpg"));
+        let path = if path.exists() { path } else { path.with_extension("png") };
+        if !path.exists() {
+            break;
+        }
+        let mut rng = stream(i + 1);
+        let pose = Pose::draw(&mut rng, &sensor, shift);
+        let _ = Conditions::draw(&mut rng, shift, w, h);
+        let bead = BeadScene::draw(&mut rng, shift);
+        let truth = load_sidecar(&path)?.and_then(|s| s.bead_truth()).ok_or("capture without truth")?;
+        let truth_px = load_sidecar(&path)?.and_then(|s| s.truth).unwrap_or_default();
+        let r = station.measure(&path);
+        let y0 = stripe_section_y(&bead, &sensor, &pose, bead.centre_x_mm);
+        let m = r.value().and_then(|v| v.bead());
+        let line = serde_json::json!({
+            "i": i,
+            "family": bead.family.as_str(),
+            "dropouts": bead.toe_dropouts,
+            "step": bead.plate_step_mm,
+            "y": y0,
+            "truth_w": truth.width_mm, "truth_h": truth.height_mm,
+            "truth_toes_px": truth_px.get("toes_px"),
+            "w": m.map(|b| b.width_mm), "h": m.map(|b| b.height_mm),
+            "toes_px": m.map(|b| b.toes_px),
+            "toe_gap_mm": m.map(|b| b.toe_gap_mm),
+            "toe_u": m.map(|b| b.toe_uncertainty_mm),
+            "error": r.error(),
+        });
+        lines.push_str(&line.to_string());
+        lines.push('\n');
+    }
+    std::fs::write(&out, lines)?;
+    Ok(())
+}
