@@ -74,6 +74,12 @@ pub struct CameraReport {
     pub expected: ErrorField,
     /// The error field against the truth, when one was given (px).
     pub judged: Option<ErrorField>,
+    /// The detected corners of each used frame (px), in [`Self::frames`]' order.
+    pub corners: Vec<Vec<[f64; 2]>>,
+    /// Each corner's residual `observed − projected` (px), per frame.
+    pub residuals: Vec<Vec<[f64; 2]>>,
+    /// Whether each corner was kept (false: rejected as an outlier), per frame.
+    pub inliers: Vec<Vec<bool>>,
     /// Seconds of corner detection.
     pub detect_s: f64,
     /// Seconds in all.
@@ -130,6 +136,9 @@ pub fn calibrate_dir(job: &CameraJob) -> Result<CameraReport> {
     Ok(CameraReport {
         out: job.out.clone(),
         frames,
+        corners: found.views.iter().map(|v| v.points.clone()).collect(),
+        residuals: cal.residuals,
+        inliers: cal.inliers,
         skipped: found.skipped,
         rms_px: cal.rms,
         sigma_px: cal.sigma,

@@ -81,6 +81,10 @@ pub struct LaserReport {
     pub fit: PlaneFit,
     /// Each placement used.
     pub placements: Vec<PlacementFit>,
+    /// The stripe points of every placement (mm, camera frame), placement
+    /// after placement in [`Self::placements`]' order; `fit.kept` says
+    /// which were kept.
+    pub points: Vec<Vec3>,
     /// Frames left out, with why.
     pub skipped: Vec<Skipped>,
     /// The expected triangulation error over the image in the working
@@ -247,6 +251,7 @@ pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
         out: job.out.clone(),
         fit,
         placements,
+        points,
         skipped,
         predicted_mm,
         z_range_mm,

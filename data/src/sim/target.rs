@@ -520,6 +520,35 @@ fn write_pose(req: &TargetRequest, rig: &Rig, i: usize) -> Result<(PathBuf, Opti
 /// Simulates a target set: `target.toml`, the frames with their sidecars,
 /// and the truth in [`TRUTH_FILE`].
 pub fn simulate_targets(req: &TargetRequest) -> Result<TargetSummary> {
+    let rig = draw_rig(&mut rng_for(req.seed, 0), req.shift);
+    simulate_with_rig(req, &rig)
+}
+
+/// [`simulate_targets`] seen by a given sensor: the camera and first light
+/// plane of `sensor` (the truth of another simulated set, such as a bead
+/// set's `calib.toml`) instead of drawn ones, the board placed at depths
+/// `depth_mm` (mm from the camera centre, `0 < min < max`). Everything
+/// else (light, poses, hand-eye) is drawn from the seed as usual. This is
+/// how a test calibrates a sensor from targets and then measures with it.
+pub fn simulate_targets_with(req: &TargetRequest, sensor: &Calibration, depth_mm: [f64; 2]) -> Result<TargetSummary> {
+    let origin = req.out.join(TRUTH_FILE);
+    let bad = |source| DataError::Calibration { path: origin.clone(), source };
+    sensor.camera.validate().map_err(bad)?;
+    let plane = sensor.main_plane().map_err(bad)?.clone();
+    if !(depth_mm[0] > 0.0 && depth_mm[1] > depth_mm[0] && depth_mm[1].is_finite()) {
+        return Err(DataError::dataset(
+            &req.out,
+            format!("depth_mm: expected 0 < min < max (mm), got [{}, {}]", depth_mm[0], depth_mm[1]),
+        ));
+    }
+    let mut rig = draw_rig(&mut rng_for(req.seed, 0), req.shift);
+    rig.camera = sensor.camera.clone();
+    rig.plane = plane;
+    rig.depth_mm = depth_mm;
+    simulate_with_rig(req, &rig)
+}
+
+fn simulate_with_rig(req: &TargetRequest, rig: &Rig) -> Result<TargetSummary> {
     if req.count == 0 {
         return Err(DataError::dataset(&req.out, "asked to simulate 0 target poses"));
     }
@@ -527,7 +556,6 @@ pub fn simulate_targets(req: &TargetRequest) -> Result<TargetSummary> {
         return Err(DataError::dataset(&req.out, format!("shift {} does not exist; expected 0 or 1", req.shift)));
     }
     std::fs::create_dir_all(&req.out).map_err(|e| DataError::io(&req.out, e))?;
-    let rig = draw_rig(&mut rng_for(req.seed, 0), req.shift);
     let spec = TargetSpec { kind: "checkerboard".into(), inner_corners: INNER_CORNERS, square_mm: SQUARE_MM };
     save_target(&spec, &req.out.join(TARGET_FILE))?;
     let truth = Calibration {
@@ -537,7 +565,7 @@ pub fn simulate_targets(req: &TargetRequest) -> Result<TargetSummary> {
         tool_from_camera: req.hand_eye.then(|| rig.tool_from_camera.to_rigid()),
     };
     save_calibration(&truth, &req.out.join(TRUTH_FILE))?;
-    let all = crate::pool::map_indexed(req.count, || (), |_, i| write_pose(req, &rig, i))
+    let all = crate::pool::map_indexed(req.count, || (), |_, i| write_pose(req, rig, i))
         .ok_or_else(|| DataError::dataset(&req.out, "a simulation thread failed"))?;
     let (mut ambient, mut laser) = (Vec::with_capacity(all.len()), Vec::new());
     for r in all {

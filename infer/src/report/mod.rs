@@ -1,11 +1,13 @@
 //! The HTML reports people read: self-contained pages (inline SVG, images
 //! as data URIs, no scripts, no external files) of the alignment CNN's
-//! evaluation ([`align`]), the spot-weld evaluation ([`spot`]) and the
-//! measurement evaluation against truth ([`measure`]). They live in `infer`
+//! evaluation ([`align`]), the spot-weld evaluation ([`spot`]), the
+//! measurement evaluation against truth ([`measure`]) and the camera and
+//! laser calibrations ([`calibration`]). They live in `infer`
 //! so that a build of the binary without the training stack still writes
 //! them; `train` only adds what needs its training data.
 
 pub mod align;
+pub mod calibration;
 pub mod measure;
 pub mod plot;
 pub mod spot;
