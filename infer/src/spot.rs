@@ -8,7 +8,7 @@
 //! [`crate::overlay`]); a failed write keeps the record.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use data::capture::{Kind, load_capture};
