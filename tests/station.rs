@@ -284,8 +284,11 @@ fn a_watched_pair_is_moved_only_after_its_result_is_committed() -> R {
     Ok(())
 }
 
+/// A stored row as compared across backends: id, seq, source, part, ok, verdict, result.
+type Comparable = (String, i64, String, Option<String>, bool, Option<String>, Value);
+
 /// The rows as compared across backends: the result without its timings.
-fn comparable(rows: Vec<ResultRow>) -> Res<Vec<(String, i64, String, Option<String>, bool, Option<String>, Value)>> {
+fn comparable(rows: Vec<ResultRow>) -> Res<Vec<Comparable>> {
     rows.into_iter()
         .map(|r| {
             let mut v: Value = serde_json::from_str(&r.result)?;

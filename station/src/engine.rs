@@ -233,7 +233,7 @@ impl std::fmt::Debug for Station {
 
 /// A source's pipeline, one per worker (its buffers are reused frame to frame).
 enum Pipeline {
-    Stripe { station: StripeStation, file: PathBuf, _dir: tempfile::TempDir },
+    Stripe { station: Box<StripeStation>, file: PathBuf, _dir: tempfile::TempDir },
     Spot(Box<SpotStation>),
 }
 
@@ -256,7 +256,7 @@ impl Pipeline {
                 // the source's, whatever the sidecar names).
                 let dir = tempfile::tempdir().map_err(|e| fail(format!("scratch directory: {e}")))?;
                 let file = dir.path().join("capture.img");
-                Ok(Self::Stripe { station, file, _dir: dir })
+                Ok(Self::Stripe { station: Box::new(station), file, _dir: dir })
             }
             SourceKind::Spot => {
                 let path = s.model.as_deref().ok_or_else(|| fail("no model".into()))?;
