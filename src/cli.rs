@@ -44,12 +44,28 @@ pub enum Command {
     /// Calibrate from checkerboard captures (FORMATS.md §5).
     #[command(subcommand)]
     Calibrate(CalibrateCommand),
+    /// Run the inspection station: captures in (HTTP, watched directories), results stored, verdicts served (docs/station.md).
+    #[command(
+        after_help = "Examples:\n  weldsight station --config station.toml\n  weldsight station --config station.toml --db postgres://postgres@127.0.0.1:5432/test"
+    )]
+    Station(StationArgs),
     /// Simulate, measure, train and evaluate every pipeline end to end.
     #[cfg(feature = "training")]
     #[command(
         after_help = "Examples:\n  weldsight demo\n  weldsight demo --count 3 --out /tmp/demo\n  weldsight demo --full"
     )]
     Demo(DemoArgs),
+}
+
+/// `weldsight station`.
+#[derive(Debug, Args)]
+pub struct StationArgs {
+    /// The station's configuration (docs/station.md).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Results store, overriding `station.db`: `sqlite:PATH` or `postgres://…`.
+    #[arg(long)]
+    pub db: Option<String>,
 }
 
 /// A count of one or more.
@@ -526,6 +542,9 @@ pub struct LaserArgs {
     /// A true calibration (camera and plane) to judge the plane by (FORMATS.md §5).
     #[arg(long)]
     pub truth: Option<PathBuf>,
+    /// Also write an HTML report (points on the plane, residual histogram, per-placement RMS), atomically.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
     /// Output: a table for people, or one JSON summary object.
     #[arg(long, value_enum, default_value_t)]
     pub format: OutputFormat,
@@ -577,6 +596,9 @@ pub struct CameraArgs {
     /// Output: a table, one JSON summary object, or the calibration as OpenCV YAML.
     #[arg(long, value_enum, default_value_t)]
     pub format: CameraFormat,
+    /// Also write an HTML report (corner coverage, residuals, per-frame RMS, expected-error map), atomically.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
     /// Directory of target captures with their sidecars.
     pub dir: PathBuf,
 }
