@@ -504,52 +504,51 @@ pub enum CalibrateCommand {
     HandEye(HandEyeArgs),
 }
 
+/// The inputs of `calibrate laser` and `calibrate hand-eye`.
 #[derive(Debug, Args)]
-pub struct HandEyeArgs {
-    /// The sensor's calibration (camera; its light plane for sphere profiles); default: the sidecars' `calibration`.
+pub struct CalibInputs {
+    /// The calibration to start from (any format; the camera, and for sphere profiles its light plane);
+    /// default: the sidecars' `calibration`.
     #[arg(long)]
     pub calib: Option<PathBuf>,
-    /// Target description for target frames; default: the sidecars' `target`, else DIR/target.toml.
+    /// Target description (`target.toml`) of target frames; default: the sidecars' `target`, else DIR/target.toml.
     #[arg(long)]
     pub target: Option<PathBuf>,
+    /// A true calibration to judge the result by (FORMATS.md §5).
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Directory of the captures with their sidecars: target frames (ambient and laser), or sphere profiles.
+    pub dir: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct HandEyeArgs {
+    #[command(flatten)]
+    pub inputs: CalibInputs,
     /// Calibration to write: the input's, with `[tool_from_camera]`.
     #[arg(long)]
     pub out: PathBuf,
-    /// A true calibration with `tool_from_camera` to judge the result by.
-    #[arg(long)]
-    pub truth: Option<PathBuf>,
     /// The sphere's diameter (mm); default: the sidecars' `sphere_diameter_mm`.
     #[arg(long)]
     pub sphere_diameter: Option<f64>,
     /// Output: a table for people, or one JSON summary object.
     #[arg(long, value_enum, default_value_t)]
     pub format: OutputFormat,
-    /// Directory of sphere profiles, or of target frames with `robot_pose`.
-    pub dir: PathBuf,
 }
 
 #[derive(Debug, Args)]
 pub struct LaserArgs {
-    /// The camera's calibration (any format); default: the sidecars' `calibration`.
-    #[arg(long)]
-    pub calib: Option<PathBuf>,
-    /// Target description (`target.toml`); default: the sidecars' `target`, else DIR/target.toml.
-    #[arg(long)]
-    pub target: Option<PathBuf>,
+    #[command(flatten)]
+    pub inputs: CalibInputs,
     /// Calibration to write: the input's, with the fitted plane as `laser_planes`.
     #[arg(long)]
     pub out: PathBuf,
-    /// A true calibration (camera and plane) to judge the plane by (FORMATS.md §5).
-    #[arg(long)]
-    pub truth: Option<PathBuf>,
     /// Also write an HTML report (points on the plane, residual histogram, per-placement RMS), atomically.
     #[arg(long)]
     pub report: Option<PathBuf>,
     /// Output: a table for people, or one JSON summary object.
     #[arg(long, value_enum, default_value_t)]
     pub format: OutputFormat,
-    /// Directory of target captures (ambient and laser frames) with their sidecars.
-    pub dir: PathBuf,
 }
 
 /// What `calibrate camera` prints.

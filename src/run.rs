@@ -240,11 +240,11 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Calibrate(CalibrateCommand::Laser(a)) => {
             let job = infer::calibrate_laser::LaserJob {
-                dir: a.dir.clone(),
-                calib: a.calib.clone(),
-                target: a.target.clone(),
+                dir: a.inputs.dir.clone(),
+                calib: a.inputs.calib.clone(),
+                target: a.inputs.target.clone(),
                 out: a.out.clone(),
-                truth: a.truth.clone(),
+                truth: a.inputs.truth.clone(),
                 params: features::calib::laser::LaserCalibParams::default(),
             };
             let r = Bar::new().spin("calibrate laser", || infer::calibrate_laser::calibrate_laser_dir(&job))?;
@@ -256,11 +256,11 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Calibrate(CalibrateCommand::HandEye(a)) => {
             let job = infer::calibrate_hand_eye::HandEyeJob {
-                dir: a.dir.clone(),
-                calib: a.calib.clone(),
-                target: a.target.clone(),
+                dir: a.inputs.dir.clone(),
+                calib: a.inputs.calib.clone(),
+                target: a.inputs.target.clone(),
                 out: a.out.clone(),
-                truth: a.truth.clone(),
+                truth: a.inputs.truth.clone(),
                 sphere_diameter_mm: a.sphere_diameter,
                 params: features::calib::hand_eye::HandEyeParams::default(),
             };
