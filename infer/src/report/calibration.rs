@@ -191,13 +191,7 @@ fn camera_summary(r: &CameraReport) -> String {
     }
     row(&mut t, "time", format!("{:.2} s ({:.2} s corner detection)", r.total_s, r.detect_s));
     t.push_str("</table>");
-    if !r.skipped.is_empty() {
-        t.push_str("<p>Frames skipped:</p><ul>");
-        for s in &r.skipped {
-            let _ = write!(t, "<li><code>{}</code>: {}</li>", esc(&s.frame), esc(&s.why));
-        }
-        t.push_str("</ul>");
-    }
+    skipped_list(&mut t, &r.skipped);
     t
 }
 
@@ -474,13 +468,7 @@ pub fn render_laser(r: &LaserReport) -> String {
     }
     row(&mut t, "time", format!("{:.2} s", r.total_s));
     t.push_str("</table>");
-    if !r.skipped.is_empty() {
-        t.push_str("<p>Frames skipped:</p><ul>");
-        for s in &r.skipped {
-            let _ = write!(t, "<li><code>{}</code>: {}</li>", esc(&s.frame), esc(&s.why));
-        }
-        t.push_str("</ul>");
-    }
+    skipped_list(&mut t, &r.skipped);
     let _ = write!(h, "<h2>{summary}</h2>{t}");
     let names: Vec<String> = r.placements.iter().map(|p| p.pose.to_string()).collect();
     let values = r.placements.iter().map(|p| Some(p.rms_mm)).collect();
@@ -514,6 +502,18 @@ pub fn render_laser(r: &LaserReport) -> String {
     );
     h.push_str("</body></html>\n");
     h
+}
+
+/// The frames a calibration skipped and why, as a list (nothing when none were).
+fn skipped_list(t: &mut String, skipped: &[data::target::Skipped]) {
+    if skipped.is_empty() {
+        return;
+    }
+    t.push_str("<p>Frames skipped:</p><ul>");
+    for s in skipped {
+        let _ = write!(t, "<li><code>{}</code>: {}</li>", esc(&s.frame), esc(&s.why));
+    }
+    t.push_str("</ul>");
 }
 
 /// Writes [`render_camera`]'s page to `path` atomically.

@@ -81,6 +81,42 @@ pub struct NewResult {
     pub result: String,
 }
 
+/// A [`ResultRow`] from a row of [`RESULT_COLUMNS`] in their order, with the
+/// driver's getter (`get` for rusqlite, `try_get` for postgres): the one
+/// list of the columns' fields for both stores.
+macro_rules! result_row {
+    ($r:ident, $get:ident) => {
+        ResultRow {
+            id: $r.$get(0)?,
+            seq: $r.$get(1)?,
+            source: $r.$get(2)?,
+            part: $r.$get(3)?,
+            kind: $r.$get(4)?,
+            ok: $r.$get(5)?,
+            verdict: $r.$get(6)?,
+            result: $r.$get(7)?,
+            committed_at_us: $r.$get(8)?,
+        }
+    };
+}
+
+/// A [`PartRow`] from a row of [`PART_COLUMNS`], as [`result_row!`].
+macro_rules! part_row {
+    ($r:ident, $get:ident) => {
+        PartRow {
+            part: $r.$get(0)?,
+            source: $r.$get(1)?,
+            expected: $r.$get(2)?,
+            inspected: $r.$get(3)?,
+            warned: $r.$get(4)?,
+            verdict: $r.$get(5)?,
+            deciding: $r.$get(6)?,
+            last_frame_us: $r.$get(7)?,
+            updated_at_us: $r.$get(8)?,
+        }
+    };
+}
+
 /// A stored result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResultRow {
@@ -398,19 +434,7 @@ impl Store {
         match &mut *self.lock() {
             Conn::Sqlite(c) => {
                 let mut st = c.prepare(&sqlite_sql(q)).map_err(|e| err("query results", e))?;
-                let map = |r: &rusqlite::Row<'_>| {
-                    Ok(ResultRow {
-                        id: r.get(0)?,
-                        seq: r.get(1)?,
-                        source: r.get(2)?,
-                        part: r.get(3)?,
-                        kind: r.get(4)?,
-                        ok: r.get(5)?,
-                        verdict: r.get(6)?,
-                        result: r.get(7)?,
-                        committed_at_us: r.get(8)?,
-                    })
-                };
+                let map = |r: &rusqlite::Row<'_>| Ok(result_row!(r, get));
                 let rows = match (text.first(), range) {
                     (Some(t), _) => st.query_map([t], map),
                     (None, Some((a, b))) => st.query_map([a, b], map),
@@ -427,19 +451,7 @@ impl Store {
                 }
                 .map_err(|e| err("query results", e))?;
                 rows.iter()
-                    .map(|r| {
-                        Ok(ResultRow {
-                            id: r.try_get(0)?,
-                            seq: r.try_get(1)?,
-                            source: r.try_get(2)?,
-                            part: r.try_get(3)?,
-                            kind: r.try_get(4)?,
-                            ok: r.try_get(5)?,
-                            verdict: r.try_get(6)?,
-                            result: r.try_get(7)?,
-                            committed_at_us: r.try_get(8)?,
-                        })
-                    })
+                    .map(|r| Ok(result_row!(r, try_get)))
                     .collect::<std::result::Result<Vec<_>, postgres::Error>>()
                     .map_err(|e| err("read results", e))
             }
@@ -468,19 +480,7 @@ impl Store {
         match &mut *self.lock() {
             Conn::Sqlite(c) => {
                 let mut st = c.prepare(&sqlite_sql(q)).map_err(|e| err("query parts", e))?;
-                let map = |r: &rusqlite::Row<'_>| {
-                    Ok(PartRow {
-                        part: r.get(0)?,
-                        source: r.get(1)?,
-                        expected: r.get(2)?,
-                        inspected: r.get(3)?,
-                        warned: r.get(4)?,
-                        verdict: r.get(5)?,
-                        deciding: r.get(6)?,
-                        last_frame_us: r.get(7)?,
-                        updated_at_us: r.get(8)?,
-                    })
-                };
+                let map = |r: &rusqlite::Row<'_>| Ok(part_row!(r, get));
                 let rows = match part {
                     Some(p) => st.query_map([p], map),
                     None => st.query_map([], map),
@@ -495,19 +495,7 @@ impl Store {
                 }
                 .map_err(|e| err("query parts", e))?;
                 rows.iter()
-                    .map(|r| {
-                        Ok(PartRow {
-                            part: r.try_get(0)?,
-                            source: r.try_get(1)?,
-                            expected: r.try_get(2)?,
-                            inspected: r.try_get(3)?,
-                            warned: r.try_get(4)?,
-                            verdict: r.try_get(5)?,
-                            deciding: r.try_get(6)?,
-                            last_frame_us: r.try_get(7)?,
-                            updated_at_us: r.try_get(8)?,
-                        })
-                    })
+                    .map(|r| Ok(part_row!(r, try_get)))
                     .collect::<std::result::Result<Vec<_>, postgres::Error>>()
                     .map_err(|e| err("read parts", e))
             }
