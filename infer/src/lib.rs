@@ -10,6 +10,7 @@ mod error;
 pub mod evaluate;
 pub mod finite;
 pub mod measure;
+pub mod motion;
 pub mod multipass;
 pub mod narrow_butt;
 pub mod ort_install;

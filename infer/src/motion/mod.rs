@@ -1,0 +1,3 @@
+//! The motion commands' files and requests: D-H tables and poses read, point
+//! clouds, per-station CSVs, robot paths and tracking reports written. The
+//! algorithms are the `motion` crate's.
