@@ -15,13 +15,15 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use data::calib::load_calibration;
-use data::capture::{Kind, calibration_path, load_capture};
+use data::capture::{Kind, Sidecar, calibration_path, load_capture};
 use data::profile_csv::read_profile_csv;
 use features::bead::{AcceptanceLimits, BeadParams, BeadScratch, Verdict, measure_bead, verdict};
 use features::butt_joint::{JointLabel, JointParams, JointScratch, measure_joint};
 use features::camera::Vec3;
+use features::image::GrayImage;
 use features::profile::{ProfileParams, segment_profile};
 use features::section::StripeGeometry;
+use image::RgbImage;
 use serde::Serialize;
 
 use crate::overlay::{BeadOverlay, JointOverlay, OverlaySink, draw_bead, draw_joint};
@@ -124,8 +126,43 @@ impl StripeStation {
 
     fn try_measure(&mut self, path: &Path) -> Result<StripeResult> {
         let capture = load_capture(path)?;
+        self.measure_decoded(path, &capture.image, capture.sidecar.as_ref(), Draw::Sink).map(|(r, _)| r)
+    }
+
+    /// Measures a capture already in memory (decoded, with its parsed
+    /// sidecar): no file is read or written. `name` names it in the record
+    /// and errors; a calibration its sidecar names is relative to `name`'s
+    /// directory (the station's own calibration, when given to
+    /// [`StripeStation::new`], overrides it). Never fails: a problem becomes
+    /// an error record.
+    pub fn measure_image(&mut self, name: &str, image: &GrayImage, sidecar: Option<&Sidecar>) -> Record<StripeResult> {
+        let r = self.measure_decoded(Path::new(name), image, sidecar, Draw::Nothing).map(|(r, _)| r);
+        Record::new(name, r)
+    }
+
+    /// [`StripeStation::measure_image`], and the detections drawn over the
+    /// capture ([`crate::overlay`]) when it was measured.
+    pub fn measure_image_drawn(
+        &mut self,
+        name: &str,
+        image: &GrayImage,
+        sidecar: Option<&Sidecar>,
+    ) -> (Record<StripeResult>, Option<RgbImage>) {
+        match self.measure_decoded(Path::new(name), image, sidecar, Draw::Return) {
+            Ok((r, drawn)) => (Record::new(name, Ok::<_, InferError>(r)), drawn),
+            Err(e) => (Record::failed(name, e), None),
+        }
+    }
+
+    fn measure_decoded(
+        &mut self,
+        path: &Path,
+        image: &GrayImage,
+        sidecar: Option<&Sidecar>,
+        draw: Draw,
+    ) -> Result<(StripeResult, Option<RgbImage>)> {
         let expected = self.task.kind();
-        if let Some(sc) = &capture.sidecar
+        if let Some(sc) = sidecar
             && sc.kind != expected
         {
             return Err(InferError::WrongKind {
@@ -134,7 +171,7 @@ impl StripeStation {
                 found: sc.kind.as_str(),
             });
         }
-        let calib = match (&self.calib, &capture.sidecar) {
+        let calib = match (&self.calib, sidecar) {
             (Some(c), _) => c.clone(),
             (None, Some(sc)) => {
                 calibration_path(path, sc).ok_or_else(|| InferError::NoCalibration { path: path.to_path_buf() })?
@@ -148,47 +185,61 @@ impl StripeStation {
             .get(&calib)
             .and_then(|g| g.as_ref().ok())
             .ok_or_else(|| InferError::NoCalibration { path: path.to_path_buf() })?;
+        let mut drawn = None;
         match &self.task {
             StripeTask::Bead(params, limits) => {
                 let t = Instant::now();
-                let m = measure_bead(&capture.image, geo, params, &mut self.bead)?;
+                let m = measure_bead(image, geo, params, &mut self.bead)?;
                 let (verdict, reasons) = verdict(m.width_mm, m.height_mm, limits);
                 let elapsed_us = t.elapsed().as_micros() as u64;
                 let [x, y, z] = m.crest_camera_mm;
                 let (crest_camera_mm, crest_tool_mm) = point(geo, &Vec3::new(x, y, z));
-                self.overlay.draw(path, || {
+                let render = || {
                     let toes_s = [m.toes_mm[0][0], m.toes_mm[1][0]];
                     let pts = self.bead.section_points();
                     draw_bead(
-                        &capture.image,
+                        image,
                         &BeadOverlay::from_section(pts, toes_s, m.toes_px, m.crest_px, params.base_span_mm),
                     )
-                });
-                Ok(StripeResult::Bead(BeadResult {
-                    width_mm: m.width_mm,
-                    height_mm: m.height_mm,
-                    toes_px: m.toes_px,
-                    crest_px: m.crest_px,
-                    verdict,
-                    reasons,
-                    stripe_gaps: m.gaps,
-                    toe_gap_mm: m.toe_gap_mm,
-                    toe_uncertainty_mm: m.toe_uncertainty_mm,
-                    crest_camera_mm,
-                    crest_tool_mm,
-                    elapsed_us,
-                }))
+                };
+                match draw {
+                    Draw::Sink => self.overlay.draw(path, render),
+                    Draw::Return => drawn = Some(render()),
+                    Draw::Nothing => {}
+                }
+                Ok((
+                    StripeResult::Bead(BeadResult {
+                        width_mm: m.width_mm,
+                        height_mm: m.height_mm,
+                        toes_px: m.toes_px,
+                        crest_px: m.crest_px,
+                        verdict,
+                        reasons,
+                        stripe_gaps: m.gaps,
+                        toe_gap_mm: m.toe_gap_mm,
+                        toe_uncertainty_mm: m.toe_uncertainty_mm,
+                        crest_camera_mm,
+                        crest_tool_mm,
+                        elapsed_us,
+                    }),
+                    drawn,
+                ))
             }
             StripeTask::Joint(params) => {
                 let t = Instant::now();
-                let m = measure_joint(&capture.image, geo, params, &mut self.joint)?;
+                let m = measure_joint(image, geo, params, &mut self.joint)?;
                 let elapsed_us = t.elapsed().as_micros() as u64;
-                self.overlay.draw(path, || {
+                let render = || {
                     let edges_s = [m.edges_mm[0][0], m.edges_mm[1][0]];
                     let (margin, span) = (params.edge_margin_mm, params.fit_span_mm);
                     let o = JointOverlay::from_section(self.joint.section_points(), edges_s, m.joint_px, margin, span);
-                    draw_joint(&capture.image, &o)
-                });
+                    draw_joint(image, &o)
+                };
+                match draw {
+                    Draw::Sink => self.overlay.draw(path, render),
+                    Draw::Return => drawn = Some(render()),
+                    Draw::Nothing => {}
+                }
                 let p = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]);
                 let (joint_camera_mm, joint_tool_mm) = match p {
                     Some(p) => {
@@ -197,22 +248,36 @@ impl StripeStation {
                     }
                     None => (None, None),
                 };
-                Ok(StripeResult::Joint(JointResult {
-                    misalignment_mm: m.misalignment_mm,
-                    misalignment_uncertainty_mm: m.misalignment_uncertainty_mm,
-                    second_look: (m.misalignment_mm.abs() - params.threshold_mm).abs()
-                        < SECOND_LOOK_SIGMAS * m.misalignment_uncertainty_mm,
-                    gap_mm: m.gap_mm,
-                    label: m.label,
-                    joint_px: m.joint_px,
-                    stripe_gaps: m.gaps,
-                    joint_camera_mm,
-                    joint_tool_mm,
-                    elapsed_us,
-                }))
+                Ok((
+                    StripeResult::Joint(JointResult {
+                        misalignment_mm: m.misalignment_mm,
+                        misalignment_uncertainty_mm: m.misalignment_uncertainty_mm,
+                        second_look: (m.misalignment_mm.abs() - params.threshold_mm).abs()
+                            < SECOND_LOOK_SIGMAS * m.misalignment_uncertainty_mm,
+                        gap_mm: m.gap_mm,
+                        label: m.label,
+                        joint_px: m.joint_px,
+                        stripe_gaps: m.gaps,
+                        joint_camera_mm,
+                        joint_tool_mm,
+                        elapsed_us,
+                    }),
+                    drawn,
+                ))
             }
         }
     }
+}
+
+/// Where [`StripeStation::measure_decoded`]'s overlay goes.
+#[derive(Debug, Clone, Copy)]
+enum Draw {
+    /// To the station's overlay directory, when it has one.
+    Sink,
+    /// Rendered and returned (in-memory callers).
+    Return,
+    /// Not drawn.
+    Nothing,
 }
 
 /// A point in the camera frame and, with a hand-eye calibration, in the tool frame.
@@ -364,4 +429,55 @@ pub fn measure_profile(path: &Path, params: &ProfileParams) -> Record<ProfileRes
         })
     };
     Record::new(path.display().to_string(), run())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use data::capture::{decode_image_bytes, load_sidecar};
+    use data::sim::{Scene, SimRequest, simulate};
+
+    type TestResult = std::result::Result<(), Box<dyn std::error::Error>>;
+
+    /// In memory and from the file: the same record (timings aside), and an
+    /// overlay of the capture's size when asked for.
+    #[test]
+    fn in_memory_measurement_matches_the_file_path() -> TestResult {
+        let dir = tempfile::tempdir()?;
+        for (scene, sub, task) in [
+            (Scene::Bead, "bead", StripeTask::Bead(BeadParams::default(), AcceptanceLimits::default())),
+            (Scene::ButtJoint, "joint", StripeTask::Joint(JointParams::default())),
+        ] {
+            let out = dir.path().join(sub);
+            let sim =
+                simulate(&SimRequest { scene, count: 2, seed: 4401, shift: 0, out, without: Default::default() })?;
+            for path in &sim.captures {
+                let calib = calibration_path(path, &load_sidecar(path)?.ok_or("no sidecar")?).ok_or("no calib")?;
+                let mut from_file = StripeStation::new(task.clone(), Some(&calib));
+                let mut in_memory = StripeStation::new(task.clone(), Some(&calib));
+                let image = decode_image_bytes(&std::fs::read(path)?, path)?;
+                let sidecar = load_sidecar(path)?;
+                let name = path.display().to_string();
+                let mut a = from_file.measure(path).to_json();
+                let mut b = in_memory.measure_image(&name, &image, sidecar.as_ref()).to_json();
+                let (drawn_rec, drawn) = in_memory.measure_image_drawn(&name, &image, sidecar.as_ref());
+                let mut c = drawn_rec.to_json();
+                for v in [&mut a, &mut b, &mut c] {
+                    if let Some(m) = v.as_object_mut() {
+                        m.remove("elapsed_us");
+                    }
+                }
+                assert_eq!(a, b, "{name}");
+                assert_eq!(a, c, "{name}");
+                assert_eq!(a["ok"], true, "{name}: {a}");
+                let drawn = drawn.ok_or("no overlay")?;
+                assert_eq!((drawn.width() as usize, drawn.height() as usize), (image.width(), image.height()));
+                // A sidecar of the other kind is refused, as from a file.
+                let mut wrong = sidecar.clone().ok_or("no sidecar")?;
+                wrong.kind = if scene == Scene::Bead { Kind::ButtJoint } else { Kind::Bead };
+                assert!(in_memory.measure_image(&name, &image, Some(&wrong)).value().is_none());
+            }
+        }
+        Ok(())
+    }
 }
