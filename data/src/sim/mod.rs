@@ -12,12 +12,14 @@ pub mod narrow_butt;
 pub mod noise;
 pub mod nugget;
 pub mod profile;
+pub mod seam;
 pub mod sphere;
 pub mod target;
 
 use std::path::{Path, PathBuf};
 
 use features::bead::{AcceptanceLimits, verdict};
+use features::camera::Calibration;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
@@ -152,6 +154,9 @@ pub struct SimSummary {
     pub captures: Vec<PathBuf>,
 }
 
+/// Mixed into the seed of the recorded robot poses' noise.
+const ROBOT_POSE_SEED: u64 = 0x9E37_79B9_7F4A_7C15;
+
 pub(crate) fn rng_for(seed: u64, stream: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(stream);
@@ -186,7 +191,9 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
     if let Scene::Nugget(camera) = req.scene {
         save_calibration(&nugget::calibration(camera), &req.out.join(CALIBRATION_FILE))?;
     } else if req.scene != Scene::Profile {
-        save_calibration(&sensor.calibration(), &req.out.join(CALIBRATION_FILE))?;
+        // Bead and joint captures record the mount's pose: the hand-eye is known.
+        let calibration = Calibration { tool_from_camera: Some(laser::sensor_tool_from_camera()), ..sensor.calibration() };
+        save_calibration(&calibration, &req.out.join(CALIBRATION_FILE))?;
     }
     let all = crate::pool::map_indexed(req.count, || (), |_, i| write_one(req, &sensor, i))
         .ok_or_else(|| DataError::Dataset { path: req.out.clone(), problem: "a simulation thread failed".into() })?;
@@ -230,6 +237,7 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
             light: None,
             sequence: Some(i as u64),
             timestamp_us: None,
+            robot_pose: None,
             truth: Some(json!({
                 "width_mm": t.width_mm, "height_mm": t.height_mm,
                 "start_mm": t.start_mm, "end_mm": t.end_mm,
@@ -314,12 +322,15 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
             p
         }
     };
+    // A stream of its own, so that the images are the same with and without it.
+    let robot_pose = pose.recorded_robot_pose(&mut rng_for(req.seed ^ ROBOT_POSE_SEED, i as u64 + 1));
     let sidecar = Sidecar {
         kind,
         calibration: Some(CALIBRATION_FILE.into()),
         light: Some("laser".into()),
         sequence: Some(i as u64),
         timestamp_us: None,
+        robot_pose: Some(robot_pose),
         truth: Some(truth),
     };
     save_sidecar(&path, &sidecar)?;
