@@ -117,4 +117,7 @@ pub enum InferError {
         /// The shapes found and expected.
         problem: String,
     },
+    /// A motion computation failed (reconstruction, grinding path, kinematics).
+    #[error(transparent)]
+    Motion(#[from] motion::MotionError),
 }
