@@ -7,5 +7,14 @@
 //! written by `infer::motion`.
 
 pub mod error;
+pub mod bspline;
+pub mod grind;
+pub mod reconstruct;
+pub mod seam_frame;
+pub mod dh;
+pub mod ik;
+pub mod standoff;
+pub mod pid;
+pub mod tracking;
 
 pub use error::{MotionError, Result};
