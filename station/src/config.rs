@@ -23,6 +23,18 @@ pub const DEFAULT_UPLOAD_LIMIT_BYTES: usize = 16 * 1024 * 1024;
 pub const DEFAULT_FRAMES_PER_PART: u32 = 60;
 /// Seconds after a part's last frame before it is `incomplete`.
 pub const DEFAULT_PART_TIMEOUT_S: f64 = 120.0;
+/// The MQTT broker when `[mqtt]` names none (the line's Mosquitto).
+pub const DEFAULT_MQTT_BROKER: &str = "127.0.0.1:1883";
+/// The first level of every MQTT topic.
+pub const DEFAULT_MQTT_TOPIC_PREFIX: &str = "weldsight";
+/// MQTT keep-alive (s): a dead broker is noticed within about 1.5 times it.
+pub const DEFAULT_MQTT_KEEP_ALIVE_S: u64 = 5;
+/// Messages waiting for the broker (while it is away) before new ones are dropped and counted.
+pub const DEFAULT_MQTT_QUEUE: usize = 10_000;
+/// The longest client id accepted (bytes; Mosquitto takes any length, the MQTT 3.1.1 floor is 23).
+pub const MAX_MQTT_CLIENT_ID: usize = 256;
+/// Pause between two connection attempts to a broker that is away (ms).
+pub const DEFAULT_MQTT_RECONNECT_MS: u64 = 500;
 
 /// The whole configuration file.
 #[derive(Debug, Clone, Deserialize)]
@@ -33,6 +45,46 @@ pub struct StationConfig {
     /// The `[[source]]` tables, one per camera or input.
     #[serde(rename = "source", default)]
     pub sources: Vec<SourceConfig>,
+    /// The `[mqtt]` table: verdicts published to a broker; absent, nothing is published.
+    #[serde(default)]
+    pub mqtt: Option<MqttConfig>,
+}
+
+/// `[mqtt]`: where verdicts and part verdicts are published (FORMATS.md §6).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MqttConfig {
+    /// The broker, `host:port`.
+    #[serde(default = "default_broker")]
+    pub broker: String,
+    /// The client id; `weldsight-<station name>` when absent.
+    #[serde(default)]
+    pub client_id: Option<String>,
+    /// The topics' first level (`<prefix>/<station>/result/<source>`).
+    #[serde(default = "default_topic_prefix")]
+    pub topic_prefix: String,
+    /// Quality of service of every message: 0 (at most once) or 1 (the default: at least once).
+    #[serde(default = "default_qos")]
+    pub qos: u8,
+    /// Keep-alive interval (s).
+    #[serde(default = "default_keep_alive")]
+    pub keep_alive_s: u64,
+    /// Messages held while the broker is away; beyond, new ones are dropped and counted.
+    #[serde(default = "default_mqtt_queue")]
+    pub queue_capacity: usize,
+    /// Pause between connection attempts (ms).
+    #[serde(default = "default_reconnect")]
+    pub reconnect_ms: u64,
+}
+
+impl MqttConfig {
+    /// The broker's host and port.
+    pub fn host_port(&self) -> Option<(String, u16)> {
+        let (h, p) = self.broker.rsplit_once(':')?;
+        let p: u16 = p.parse().ok()?;
+        let h = h.trim_start_matches('[').trim_end_matches(']');
+        (!h.is_empty() && p != 0).then(|| (h.to_string(), p))
+    }
 }
 
 /// `[station]`: the service itself.
@@ -151,6 +203,24 @@ pub struct SourceConfig {
     pub watch: Option<PathBuf>,
 }
 
+fn default_broker() -> String {
+    DEFAULT_MQTT_BROKER.into()
+}
+fn default_topic_prefix() -> String {
+    DEFAULT_MQTT_TOPIC_PREFIX.into()
+}
+fn default_qos() -> u8 {
+    1
+}
+fn default_keep_alive() -> u64 {
+    DEFAULT_MQTT_KEEP_ALIVE_S
+}
+fn default_mqtt_queue() -> usize {
+    DEFAULT_MQTT_QUEUE
+}
+fn default_reconnect() -> u64 {
+    DEFAULT_MQTT_RECONNECT_MS
+}
 fn default_listen() -> String {
     format!("127.0.0.1:{DEFAULT_PORT}")
 }
@@ -269,6 +339,33 @@ impl StationConfig {
         if st.workers == Some(0) {
             return bad("station.workers", "expected at least 1 (or leave it out for one per core)".into());
         }
+        if let Some(m) = &self.mqtt {
+            if m.host_port().is_none() {
+                return bad("mqtt.broker", format!("expected host:port, got `{}`", m.broker));
+            }
+            if m.client_id.as_ref().is_some_and(|c| c.trim().is_empty() || c.len() > MAX_MQTT_CLIENT_ID) {
+                return bad("mqtt.client_id", format!("expected a non-empty id of at most {MAX_MQTT_CLIENT_ID} bytes"));
+            }
+            let p = &m.topic_prefix;
+            if p.is_empty() || p.contains(['#', '+', '\0']) || p.starts_with('/') || p.ends_with('/') {
+                return bad(
+                    "mqtt.topic_prefix",
+                    format!("expected topic levels without # + and no leading or trailing /, got `{p}`"),
+                );
+            }
+            if m.qos > 1 {
+                return bad("mqtt.qos", format!("expected 0 or 1, got {}", m.qos));
+            }
+            if !(1..=65_535).contains(&m.keep_alive_s) {
+                return bad("mqtt.keep_alive_s", format!("expected 1 to 65535 s, got {}", m.keep_alive_s));
+            }
+            if m.queue_capacity == 0 {
+                return bad("mqtt.queue_capacity", "expected at least 1".into());
+            }
+            if m.reconnect_ms == 0 {
+                return bad("mqtt.reconnect_ms", "expected at least 1 ms".into());
+            }
+        }
         if self.sources.is_empty() {
             return bad("source", "expected at least one [[source]]".into());
         }
@@ -382,6 +479,15 @@ limits = { max_height_mm = 3.0 }
             (format!("{GOOD}watch = \"nowhere\"\n"), "source[0].watch"),
             (format!("{GOOD}colour = 1\n"), "colour"),
             ("[station]\nname = \"a\"\n".to_string(), "source"),
+            (format!("{GOOD}\n[mqtt]\nbroker = \"localhost\"\n"), "mqtt.broker"),
+            (format!("{GOOD}\n[mqtt]\nbroker = \"h:0\"\n"), "mqtt.broker"),
+            (format!("{GOOD}\n[mqtt]\nqos = 3\n"), "mqtt.qos"),
+            (format!("{GOOD}\n[mqtt]\ntopic_prefix = \"a/#\"\n"), "mqtt.topic_prefix"),
+            (format!("{GOOD}\n[mqtt]\ntopic_prefix = \"a/\"\n"), "mqtt.topic_prefix"),
+            (format!("{GOOD}\n[mqtt]\nkeep_alive_s = 0\n"), "mqtt.keep_alive_s"),
+            (format!("{GOOD}\n[mqtt]\nqueue_capacity = 0\n"), "mqtt.queue_capacity"),
+            (format!("{GOOD}\n[mqtt]\nclient_id = \" \"\n"), "mqtt.client_id"),
+            (format!("{GOOD}\n[mqtt]\nport = 1883\n"), "port"),
         ];
         for (text, key) in cases {
             match parse(&text, d.path()) {
@@ -389,6 +495,19 @@ limits = { max_height_mm = 3.0 }
                 Err(e) => assert!(e.contains(key), "error `{e}` does not name `{key}`"),
             }
         }
+        Ok(())
+    }
+
+    #[test]
+    fn mqtt_defaults() -> std::result::Result<(), String> {
+        let d = dir_with_calib().map_err(|e| e.to_string())?;
+        assert!(parse(GOOD, d.path())?.mqtt.is_none(), "no [mqtt], nothing published");
+        let c = parse(&format!("{GOOD}\n[mqtt]\n"), d.path())?;
+        let m = c.mqtt.ok_or("no mqtt")?;
+        assert_eq!(m.host_port(), Some(("127.0.0.1".to_string(), 1883)));
+        assert_eq!((m.qos, m.topic_prefix.as_str(), m.keep_alive_s), (1, "weldsight", DEFAULT_MQTT_KEEP_ALIVE_S));
+        let c = parse(&format!("{GOOD}\n[mqtt]\nbroker = \"[::1]:1884\"\n"), d.path())?;
+        assert_eq!(c.mqtt.ok_or("no mqtt")?.host_port(), Some(("::1".to_string(), 1884)));
         Ok(())
     }
 

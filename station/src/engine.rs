@@ -6,9 +6,10 @@
 //! already stored), so that a bad one is answered at once with a reason and
 //! never takes a worker; a full queue answers [`Refusal::QueueFull`] (back
 //! pressure: the caller retries, HTTP says 429). A worker decodes the bytes
-//! with `data`'s capture decoding, runs the pipeline, and commits the result
-//! and its part's state in one transaction; only then is the caller
-//! answered. A pipeline over the per-capture time limit gives an error
+//! with `data`'s capture decoding, runs the pipeline on the decoded image
+//! in memory (no scratch file), and commits the result and its part's state
+//! in one transaction; only then is the caller answered and the event sent
+//! to the listeners (MQTT, the page). A pipeline over the per-capture time limit gives an error
 //! result instead of its late verdict. Shutdown stops taking captures and
 //! drains the queue.
 
@@ -20,7 +21,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use data::capture::{Kind, decode_image_bytes, parse_sidecar};
+use data::capture::{Kind, Sidecar, decode_image_bytes, parse_sidecar};
 use features::butt_joint::JointLabel;
 use infer::measure::{StripeResult, StripeStation, StripeTask};
 use infer::record::Record;
@@ -36,6 +37,19 @@ use crate::{Result, StationError};
 
 /// How often open parts are checked against their timeout.
 const REAPER_PERIOD: Duration = Duration::from_millis(100);
+/// Captures kept in memory for the page's overlays (the last ones committed).
+pub const RECENT_CAPTURES: usize = 16;
+/// Events kept in memory for a page that opens ([`Station::recent_events`]).
+pub const RECENT_EVENTS: usize = 200;
+
+/// A committed capture kept for its overlay.
+struct Recent {
+    id: String,
+    source: usize,
+    name: String,
+    image: Vec<u8>,
+    sidecar: Sidecar,
+}
 
 /// One capture as it arrives.
 #[derive(Debug, Clone)]
@@ -184,6 +198,7 @@ struct Job {
     source: usize,
     name: String,
     image: Vec<u8>,
+    sidecar: Sidecar,
     part: Option<String>,
     submitted: Instant,
     reply: Sender<Outcome>,
@@ -194,13 +209,48 @@ struct OpenPart {
     state: PartState,
 }
 
-/// A stored result or part verdict, for listeners (MQTT, the page).
+/// A stored result or part verdict, for listeners (MQTT, the page); sent
+/// only once it is committed.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    /// A result was committed (the answer's JSON).
-    Result(Value),
-    /// A part was decided: `{part, verdict, captures}`.
+    /// A result was committed.
+    Result(Box<ResultEvent>),
+    /// A part was decided: `{part, source, verdict, frames, frames_inspected, deciding_capture, captures}`.
     Part(Value),
+}
+
+/// A committed result as its listeners see it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResultEvent {
+    /// The stored row.
+    pub row: ResultRow,
+    /// The part's verdict, when this capture decided its part.
+    pub part_verdict: Option<PartVerdict>,
+    /// Submission to commit (µs).
+    pub latency_us: u64,
+}
+
+impl ResultEvent {
+    /// The message (MQTT payload, the page's event): the stored row's
+    /// columns and the §4 result object as stored, under `result`.
+    pub fn message(&self, station: &str) -> Value {
+        let r = &self.row;
+        let result = serde_json::from_str::<Value>(&r.result).unwrap_or(Value::Null);
+        json!({
+            "station": station,
+            "id": r.id,
+            "seq": r.seq,
+            "source": r.source,
+            "kind": r.kind,
+            "part": r.part,
+            "ok": r.ok,
+            "verdict": r.verdict,
+            "part_verdict": self.part_verdict.map(PartVerdict::as_str),
+            "committed_at_us": r.committed_at_us,
+            "latency_us": self.latency_us,
+            "result": result,
+        })
+    }
 }
 
 struct Shared {
@@ -211,6 +261,9 @@ struct Shared {
     depth: AtomicUsize,
     stopping: AtomicBool,
     listeners: Mutex<Vec<Sender<Event>>>,
+    recent: Mutex<std::collections::VecDeque<Recent>>,
+    events: Mutex<std::collections::VecDeque<Value>>,
+    drawers: Mutex<HashMap<usize, StripeStation>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -233,7 +286,7 @@ impl std::fmt::Debug for Station {
 
 /// A source's pipeline, one per worker (its buffers are reused frame to frame).
 enum Pipeline {
-    Stripe { station: Box<StripeStation>, file: PathBuf, _dir: tempfile::TempDir },
+    Stripe(Box<StripeStation>),
     Spot(Box<SpotStation>),
 }
 
@@ -249,14 +302,10 @@ impl Pipeline {
                     ),
                     _ => StripeTask::Joint(features::butt_joint::JointParams::default()),
                 };
+                // The calibration is the source's, whatever the sidecar names.
                 let mut station = StripeStation::new(task, s.calibration.as_deref());
                 station.check_calibration().map_err(|e| fail(e.to_string()))?;
-                // The stripe pipeline reads a file: each worker keeps one
-                // scratch file, overwritten per capture (the calibration is
-                // the source's, whatever the sidecar names).
-                let dir = tempfile::tempdir().map_err(|e| fail(format!("scratch directory: {e}")))?;
-                let file = dir.path().join("capture.img");
-                Ok(Self::Stripe { station: Box::new(station), file, _dir: dir })
+                Ok(Self::Stripe(Box::new(station)))
             }
             SourceKind::Spot => {
                 let path = s.model.as_deref().ok_or_else(|| fail("no model".into()))?;
@@ -272,15 +321,12 @@ impl Pipeline {
     fn run(
         &mut self,
         name: &str,
-        bytes: &[u8],
+        sidecar: &Sidecar,
         image: &features::image::GrayImage,
     ) -> (Value, Option<String>, FrameVerdict) {
         match self {
-            Self::Stripe { station, file, .. } => {
-                let rec: Record<StripeResult> = match std::fs::write(&*file, bytes) {
-                    Ok(()) => station.measure(file),
-                    Err(e) => Record::failed(name, format!("scratch file {}: {e}", file.display())),
-                };
+            Self::Stripe(station) => {
+                let rec: Record<StripeResult> = station.measure_image(name, image, Some(sidecar));
                 let (verdict, frame) = match rec.value() {
                     Some(StripeResult::Bead(b)) => {
                         let v = b.verdict;
@@ -303,7 +349,7 @@ impl Pipeline {
                     }
                     None => (None, FrameVerdict::Failed),
                 };
-                (named(rec.to_json(), name), verdict, frame)
+                (rec.to_json(), verdict, frame)
             }
             Self::Spot(station) => {
                 let t = Instant::now();
@@ -321,14 +367,6 @@ impl Pipeline {
             }
         }
     }
-}
-
-/// The record's `capture` is the capture's name, not the scratch file.
-fn named(mut v: Value, name: &str) -> Value {
-    if let Value::Object(m) = &mut v {
-        m.insert("capture".into(), json!(name));
-    }
-    v
 }
 
 impl Station {
@@ -372,6 +410,9 @@ impl Station {
             depth: AtomicUsize::new(0),
             stopping: AtomicBool::new(false),
             listeners: Mutex::new(Vec::new()),
+            recent: Mutex::new(std::collections::VecDeque::with_capacity(RECENT_CAPTURES + 1)),
+            events: Mutex::new(std::collections::VecDeque::with_capacity(RECENT_EVENTS + 1)),
+            drawers: Mutex::new(HashMap::new()),
         });
         let rx = Arc::new(Mutex::new(rx));
         let mut handles = Vec::new();
@@ -430,6 +471,58 @@ impl Station {
         let (tx, rx) = std::sync::mpsc::channel();
         lock(&self.shared.listeners).push(tx);
         rx
+    }
+
+    /// The PNG of one of the last [`RECENT_CAPTURES`] committed captures
+    /// with its detections drawn over it (`infer::overlay`; a spot capture
+    /// in grey); `None` when the capture is not among them. The capture is
+    /// measured again for the drawing, off the workers' path.
+    pub fn overlay_png(&self, id: &str) -> Option<std::result::Result<Vec<u8>, String>> {
+        let sh = &self.shared;
+        let (source, name, bytes, sidecar) = {
+            let recent = lock(&sh.recent);
+            let r = recent.iter().find(|r| r.id == id)?;
+            (r.source, r.name.clone(), r.image.clone(), r.sidecar.clone())
+        };
+        Some(self.draw(source, &name, &bytes, &sidecar))
+    }
+
+    /// The last [`RECENT_EVENTS`] events as the page reads them, oldest
+    /// first: `{"type": "result", ...}` ([`ResultEvent::message`]) or
+    /// `{"type": "part", ...}`.
+    pub fn recent_events(&self) -> Vec<Value> {
+        lock(&self.shared.events).iter().cloned().collect()
+    }
+
+    /// The ids of the last committed captures kept for overlays, newest last.
+    pub fn recent_ids(&self) -> Vec<String> {
+        lock(&self.shared.recent).iter().map(|r| r.id.clone()).collect()
+    }
+
+    fn draw(&self, source: usize, name: &str, bytes: &[u8], sidecar: &Sidecar) -> std::result::Result<Vec<u8>, String> {
+        let sh = &self.shared;
+        let cfg = sh.config.sources.get(source).ok_or("no such source")?;
+        let image = decode_image_bytes(bytes, Path::new(name)).map_err(|e| e.to_string())?;
+        let drawn = match cfg.kind {
+            SourceKind::Bead | SourceKind::ButtJoint => {
+                let mut drawers = lock(&sh.drawers);
+                let st = match drawers.entry(source) {
+                    std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                    std::collections::hash_map::Entry::Vacant(v) => {
+                        let Pipeline::Stripe(st) = Pipeline::new(cfg).map_err(|e| e.to_string())? else {
+                            return Err("not a stripe source".into());
+                        };
+                        v.insert(*st)
+                    }
+                };
+                let (_, drawn) = st.measure_image_drawn(name, &image, Some(sidecar));
+                drawn.unwrap_or_else(|| infer::overlay::grey_rgb(&image))
+            }
+            SourceKind::Spot => infer::overlay::grey_rgb(&image),
+        };
+        let mut out = std::io::Cursor::new(Vec::new());
+        drawn.write_to(&mut out, image::ImageFormat::Png).map_err(|e| e.to_string())?;
+        Ok(out.into_inner())
     }
 
     /// A part's verdict and its captures' ids; `None` when no capture named it.
@@ -495,8 +588,16 @@ impl Station {
             Err(e) => return Err(Refusal::Store(format!("the store could not be read: {e}"))),
         }
         let (reply, rx) = std::sync::mpsc::channel();
-        let job =
-            Job { id: id.clone(), source, name: cap.name, image: cap.image, part, submitted: Instant::now(), reply };
+        let job = Job {
+            id: id.clone(),
+            source,
+            name: cap.name,
+            image: cap.image,
+            sidecar,
+            part,
+            submitted: Instant::now(),
+            reply,
+        };
         let guard = lock(&self.tx);
         let Some(tx) = guard.as_ref() else { return Err(Refusal::ShuttingDown) };
         sh.depth.fetch_add(1, Ordering::Relaxed);
@@ -595,7 +696,26 @@ fn part_row(part: &str, source: &SourceConfig, s: &PartState) -> PartRow {
 }
 
 fn emit(sh: &Shared, e: &Event) {
+    {
+        let mut events = lock(&sh.events);
+        events.push_back(page_event(&sh.config.station.name, e));
+        while events.len() > RECENT_EVENTS {
+            events.pop_front();
+        }
+    }
     lock(&sh.listeners).retain(|l| l.send(e.clone()).is_ok());
+}
+
+/// An event as the page reads it: the message with its `type`.
+pub fn page_event(station: &str, e: &Event) -> Value {
+    let (kind, mut v) = match e {
+        Event::Result(r) => ("result", r.message(station)),
+        Event::Part(p) => ("part", p.clone()),
+    };
+    if let Value::Object(m) = &mut v {
+        m.insert("type".into(), json!(kind));
+    }
+    v
 }
 
 fn worker(sh: &Shared, rx: &Mutex<Receiver<Job>>, mut pipelines: HashMap<usize, Pipeline>) {
@@ -628,7 +748,7 @@ fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> O
     let image = decode_image_bytes(&job.image, Path::new(&job.name)).map_err(|e| Refusal::Corrupt(e.to_string()))?;
     let pipeline = pipelines.get_mut(&job.source).ok_or_else(|| Refusal::UnknownSource(source.name.clone()))?;
     let t = Instant::now();
-    let (mut result, mut verdict, mut frame) = pipeline.run(&job.name, &job.image, &image);
+    let (mut result, mut verdict, mut frame) = pipeline.run(&job.name, &job.sidecar, &image);
     let spent = t.elapsed();
     let limit = Duration::from_millis(sh.config.station.capture_time_limit_ms);
     if spent > limit {
@@ -672,7 +792,7 @@ fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> O
                     Some(row) if row.verdict != "open" => {
                         let (row, fresh) = sh.store.commit(&new, None).map_err(store_err)?;
                         drop(parts);
-                        return finish(sh, row, fresh, None, None);
+                        return finish(sh, job, row, fresh, None, None);
                     }
                     _ => PartState::new(source.frames_per_part, now_us()),
                 },
@@ -689,14 +809,15 @@ fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> O
             }
             drop(parts);
             let decided = if fresh { decided } else { None };
-            return finish(sh, row, fresh, decided, decided.map(|_| (part.as_str(), prow)));
+            return finish(sh, job, row, fresh, decided, decided.map(|_| (part.as_str(), prow)));
         }
     };
-    finish(sh, row, fresh, decided, None)
+    finish(sh, job, row, fresh, decided, None)
 }
 
 fn finish(
     sh: &Shared,
+    job: &Job,
     row: ResultRow,
     fresh: bool,
     part_verdict: Option<PartVerdict>,
@@ -704,7 +825,21 @@ fn finish(
 ) -> Outcome {
     let answer = Answer { row, duplicate: !fresh, part_verdict };
     if fresh {
-        emit(sh, &Event::Result(answer.json()));
+        let latency_us = job.submitted.elapsed().as_micros() as u64;
+        {
+            let mut recent = lock(&sh.recent);
+            recent.push_back(Recent {
+                id: job.id.clone(),
+                source: job.source,
+                name: job.name.clone(),
+                image: job.image.clone(),
+                sidecar: job.sidecar.clone(),
+            });
+            while recent.len() > RECENT_CAPTURES {
+                recent.pop_front();
+            }
+        }
+        emit(sh, &Event::Result(Box::new(ResultEvent { row: answer.row.clone(), part_verdict, latency_us })));
         if let Some((part, prow)) = decided {
             let captures = sh.store.part_captures(part).unwrap_or_default();
             emit(sh, &Event::Part(part_json(&prow, &captures)));

@@ -1,5 +1,11 @@
 //! The HTTP interface (FORMATS.md §6): `POST /v1/captures`, `GET
-//! /v1/results`, `GET /v1/parts/{part}`, `GET /v1/health`, `GET /metrics`.
+//! /v1/results`, `GET /v1/parts/{part}`, `GET /v1/health`, `GET /metrics`,
+//! and the station's page: `GET /` (plain HTML and JS compiled into the
+//! binary), `GET /v1/events` (server-sent events: each committed result
+//! and decided part as it happens), `GET /v1/recent` (the last events, for
+//! a page that opens) and `GET /v1/overlay/{id}` (one of the last captures
+//! as a PNG with its detections drawn over it). The event streams end when
+//! the listener stops, so that a shutdown does not wait for the browsers.
 //!
 //! axum on a small tokio runtime of its own thread; the engine and the
 //! store are synchronous (the `postgres` client blocks on a runtime of its
@@ -7,19 +13,22 @@
 //! With a token configured, every write needs `Authorization: Bearer
 //! TOKEN`; the configuration refuses a non-loopback listener without one.
 
+use std::convert::Infallible;
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::thread::JoinHandle;
 
 use axum::Router;
-use axum::extract::{DefaultBodyLimit, Multipart, Path as UrlPath, Query, State};
+use axum::extract::{DefaultBodyLimit, FromRef, Multipart, Path as UrlPath, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
-use axum::response::{IntoResponse, Response};
+use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
+use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use crate::engine::{CaptureIn, Refusal, Station};
+use crate::engine::{CaptureIn, Refusal, Station, page_event};
 use crate::{Result, StationError};
 
 /// Results per `GET /v1/results` page when `limit` is not given.
@@ -28,6 +37,22 @@ pub const DEFAULT_PAGE: i64 = 1000;
 pub const MAX_PAGE: i64 = 10_000;
 /// Room for the multipart framing beyond the upload limit (bytes).
 const MULTIPART_SLACK: usize = 64 * 1024;
+/// The station's page (`GET /`).
+const PAGE: &str = include_str!("page.html");
+
+/// The routes' state: the station, and the signal that ends the event streams.
+#[derive(Clone)]
+struct App {
+    station: Arc<Station>,
+    stop: Arc<tokio::sync::watch::Sender<bool>>,
+    page_clients: Arc<AtomicUsize>,
+}
+
+impl FromRef<App> for Arc<Station> {
+    fn from_ref(app: &App) -> Arc<Station> {
+        Arc::clone(&app.station)
+    }
+}
 
 /// A running HTTP listener.
 #[derive(Debug)]
@@ -53,7 +78,8 @@ impl HttpServer {
             .build()
             .map_err(io)?;
         let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-        let app = router(station);
+        let stop_streams = Arc::new(tokio::sync::watch::Sender::new(false));
+        let app = routes(station, Arc::clone(&stop_streams));
         let thread = std::thread::Builder::new()
             .name("station-http-main".into())
             .spawn(move || {
@@ -68,6 +94,7 @@ impl HttpServer {
                         } else {
                             let _ = rx.await;
                         }
+                        stop_streams.send_replace(true);
                     };
                     axum::serve(listener, app).with_graceful_shutdown(stop).await
                 })
@@ -127,17 +154,98 @@ async fn terminated() {
     }
 }
 
-/// The routes over a station.
+/// The routes over a station (its event streams end only when the
+/// connection does).
 pub fn router(station: Arc<Station>) -> Router {
+    routes(station, Arc::new(tokio::sync::watch::Sender::new(false)))
+}
+
+fn routes(station: Arc<Station>, stop: Arc<tokio::sync::watch::Sender<bool>>) -> Router {
     let limit = station.config().station.upload_limit_bytes + MULTIPART_SLACK;
+    let app = App { station, stop, page_clients: Arc::new(AtomicUsize::new(0)) };
     Router::new()
+        .route("/", get(page))
+        .route("/v1/events", get(events))
+        .route("/v1/recent", get(recent))
+        .route("/v1/overlay/{id}", get(overlay))
         .route("/v1/captures", post(post_capture))
         .route("/v1/results", get(get_results))
         .route("/v1/parts/{part}", get(get_part))
         .route("/v1/health", get(health))
         .route("/metrics", get(metrics))
         .layer(DefaultBodyLimit::max(limit))
-        .with_state(station)
+        .with_state(app)
+}
+
+async fn page() -> Response {
+    Html(PAGE).into_response()
+}
+
+/// Counts an open event stream while it lives.
+struct ClientGuard(Arc<AtomicUsize>);
+
+impl Drop for ClientGuard {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
+async fn events(State(app): State<App>) -> Response {
+    let rx = app.station.subscribe();
+    let name = app.station.config().station.name.clone();
+    let (tx, events) = tokio::sync::mpsc::unbounded_channel::<Value>();
+    // The engine's listeners are std channels: a thread per stream forwards
+    // them, and ends at the first event after the stream is gone.
+    let spawned = std::thread::Builder::new().name("station-sse".into()).spawn(move || {
+        while let Ok(e) = rx.recv() {
+            if tx.send(page_event(&name, &e)).is_err() {
+                return;
+            }
+        }
+    });
+    if let Err(e) = spawned {
+        return error(StatusCode::SERVICE_UNAVAILABLE, "internal", e);
+    }
+    app.page_clients.fetch_add(1, Ordering::Relaxed);
+    let guard = ClientGuard(Arc::clone(&app.page_clients));
+    let stop = app.stop.subscribe();
+    let stream = futures_util::stream::unfold((events, stop, guard), |(mut events, mut stop, guard)| async move {
+        if *stop.borrow() {
+            return None;
+        }
+        let next = tokio::select! {
+            v = events.recv() => v,
+            _ = stop.wait_for(|s| *s) => None,
+        };
+        let v = next?;
+        let kind = v.get("type").and_then(Value::as_str).unwrap_or("result").to_string();
+        let e = SseEvent::default().event(kind).data(v.to_string());
+        Some((Ok::<_, Infallible>(e), (events, stop, guard)))
+    });
+    Sse::new(stream).keep_alive(KeepAlive::default()).into_response()
+}
+
+async fn recent(State(app): State<App>) -> Response {
+    axum::Json(json!({
+        "station": app.station.config().station.name,
+        "events": app.station.recent_events(),
+        "overlays": app.station.recent_ids(),
+    }))
+    .into_response()
+}
+
+async fn overlay(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Response {
+    let id = id.trim_end_matches(".png").to_string();
+    let st = Arc::clone(&app.station);
+    let shown = id.clone();
+    match tokio::task::spawn_blocking(move || st.overlay_png(&id)).await {
+        Ok(Some(Ok(png))) => {
+            ([(header::CONTENT_TYPE, "image/png"), (header::CACHE_CONTROL, "max-age=3600")], png).into_response()
+        }
+        Ok(Some(Err(e))) => error(StatusCode::INTERNAL_SERVER_ERROR, "overlay", e),
+        Ok(None) => error(StatusCode::NOT_FOUND, "not-found", format!("capture `{shown}` is not among the last kept")),
+        Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, "internal", e),
+    }
 }
 
 fn error(status: StatusCode, reason: &str, message: impl std::fmt::Display) -> Response {
@@ -275,8 +383,11 @@ async fn get_part(State(station): State<Arc<Station>>, UrlPath(part): UrlPath<St
     }
 }
 
-async fn health(State(station): State<Arc<Station>>) -> Response {
+async fn health(State(app): State<App>) -> Response {
+    let station = &app.station;
     axum::Json(json!({
+        "page_clients": app.page_clients.load(Ordering::Relaxed),
+        "mqtt": station.config().mqtt.is_some(),
         "ok": !station.is_stopping(),
         "station": station.config().station.name,
         "queue_depth": station.queue_depth(),

@@ -1,14 +1,16 @@
 //! weldsight's inspection station: captures come in (HTTP uploads, watched
 //! directories), each runs through its source's typed pipeline (`infer`),
 //! its result is stored once (SQLite or PostgreSQL) and folded into its
-//! part's verdict (the LPG paper's rules). This is the only crate with a
-//! database, a network listener or an async runtime.
+//! part's verdict (the LPG paper's rules), and published over MQTT. This
+//! is the only crate with a database, a network listener or an async runtime.
 
 pub mod config;
 pub mod engine;
 pub mod http;
 pub mod id;
+pub mod load;
 pub mod metrics;
+pub mod mqtt;
 pub mod parts;
 pub mod service;
 pub mod store;

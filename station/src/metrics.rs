@@ -1,12 +1,13 @@
 //! The station's counters and latency histogram, written in Prometheus'
 //! text format for `GET /metrics`: captures by outcome (stored ok, stored
 //! failed, duplicates, and each refusal reason), the queue depth, and the
-//! end-to-end latency from submission to commit.
+//! end-to-end latency from submission to commit, and the MQTT publisher's
+//! counters (published, dropped, reconnections, connection errors).
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 /// Upper bounds of the latency histogram's buckets (seconds).
 pub const LATENCY_BUCKETS_S: [f64; 12] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.1, 0.2, 0.5, 1.0, 5.0];
@@ -18,6 +19,7 @@ pub struct Metrics {
     buckets: [AtomicU64; LATENCY_BUCKETS_S.len()],
     count: AtomicU64,
     sum_us: AtomicU64,
+    mqtt: Arc<crate::mqtt::MqttCounters>,
 }
 
 impl Metrics {
@@ -31,6 +33,11 @@ impl Metrics {
     pub fn outcome(&self, outcome: &str) -> u64 {
         let m = self.outcomes.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         m.get(outcome).copied().unwrap_or(0)
+    }
+
+    /// The MQTT publisher's counters (shared with it).
+    pub fn mqtt(&self) -> Arc<crate::mqtt::MqttCounters> {
+        Arc::clone(&self.mqtt)
     }
 
     /// Records one end-to-end latency.
@@ -69,6 +76,20 @@ impl Metrics {
         let sum = self.sum_us.load(Ordering::Relaxed) as f64 / 1e6;
         let _ = writeln!(out, "weldsight_latency_seconds_sum{{station=\"{label}\"}} {sum}");
         let _ = writeln!(out, "weldsight_latency_seconds_count{{station=\"{label}\"}} {count}");
+        let m = &self.mqtt;
+        for (name, kind, help, v) in [
+            ("mqtt_published_total", "counter", "MQTT messages the broker acknowledged.", &m.published),
+            ("mqtt_dropped_total", "counter", "MQTT messages dropped, the outbox full.", &m.dropped),
+            ("mqtt_reconnects_total", "counter", "MQTT connections after the first.", &m.reconnects),
+            ("mqtt_connection_errors_total", "counter", "MQTT connections failed or lost.", &m.connection_errors),
+            ("mqtt_resent_total", "counter", "MQTT messages sent again after a reconnection.", &m.resent),
+            ("mqtt_connected", "gauge", "1 while connected to the MQTT broker.", &m.connected),
+            ("mqtt_queued", "gauge", "MQTT messages waiting for the broker.", &m.queued),
+        ] {
+            let _ = writeln!(out, "# HELP weldsight_{name} {help}");
+            let _ = writeln!(out, "# TYPE weldsight_{name} {kind}");
+            let _ = writeln!(out, "weldsight_{name}{{station=\"{label}\"}} {}", v.load(Ordering::Relaxed));
+        }
         out
     }
 }
@@ -97,5 +118,9 @@ mod tests {
         assert!(t.contains("le=\"5\"} 2"));
         assert!(t.contains("le=\"+Inf\"} 3"));
         assert!(t.contains("weldsight_latency_seconds_count{station=\"cell\"} 3"));
+        m.mqtt().reconnects.fetch_add(2, Ordering::Relaxed);
+        let t = m.render("cell", 0);
+        assert!(t.contains("weldsight_mqtt_reconnects_total{station=\"cell\"} 2"), "{t}");
+        assert!(t.contains("weldsight_mqtt_connected{station=\"cell\"} 0"), "{t}");
     }
 }

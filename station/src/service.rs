@@ -2,7 +2,8 @@
 //! the HTTP listener and the watched directories started, and on SIGINT or
 //! SIGTERM a shutdown in the order that loses nothing: the listener stops
 //! taking requests and finishes those in flight, the watchers settle their
-//! pairs, and the engine drains its queue.
+//! pairs, the engine drains its queue, and the MQTT publisher delivers what
+//! is queued (within its drain timeout).
 
 use std::path::Path;
 use std::sync::Arc;
@@ -11,6 +12,7 @@ use crate::Result;
 use crate::config::StationConfig;
 use crate::engine::Station;
 use crate::http::HttpServer;
+use crate::mqtt::MqttPublisher;
 use crate::watch::Watcher;
 
 /// Runs the station of the configuration file `config` until a signal;
@@ -19,6 +21,7 @@ pub fn serve(config: &Path, db: Option<&str>) -> Result<()> {
     let config = StationConfig::load(config)?;
     let addr = config.listen_addr()?;
     let station = Arc::new(Station::start(config, db)?);
+    let mut mqtt = MqttPublisher::start(&station)?;
     let server = HttpServer::start(Arc::clone(&station), addr, true)?;
     let mut watchers = Vec::new();
     for s in &station.config().sources {
@@ -38,6 +41,9 @@ pub fn serve(config: &Path, db: Option<&str>) -> Result<()> {
         w.stop();
     }
     station.shutdown();
+    if let Some(m) = &mut mqtt {
+        m.stop();
+    }
     eprintln!("station `{}` stopped", station.config().station.name);
     served
 }
