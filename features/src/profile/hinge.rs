@@ -7,9 +7,9 @@
 //! in mm; `None` when the window is too short or the fits are singular.
 
 use super::robust::MEDIAN_HALF;
+use super::scratch::{Pool, minimize_sorted, running_median_in};
 use super::walk::Line;
-use crate::fit::{minimize_scan_golden, solve_leading};
-use crate::signal::noise::running_median;
+use crate::fit::solve_leading;
 
 /// Robust: fewest plate samples before the first knot.
 pub const MIN_PLATE_FIT_POINTS: usize = 5;
@@ -62,27 +62,55 @@ struct Hinge {
     t2: f64,
 }
 
+/// Entries of one suffix-sum row of [`Weights::suf`]: `Σw·Yʲ` (j ≤ 2·[`WELD_DEGREE`]),
+/// `Σw·Yʲ·z` (j ≤ [`WELD_DEGREE`]) and the count of weighted points.
+pub(super) const SUF: usize = 2 * WELD_DEGREE + 1 + WELD_DEGREE + 1 + 1;
+/// Index of the first `Σw·Yʲ·z` entry in a suffix row.
+const SUF_Z: usize = 2 * WELD_DEGREE + 1;
+/// Index of the count in a suffix row.
+const SUF_N: usize = SUF - 1;
+
 /// Weights of a window's points and their running sums
-/// `[Σw, Σwx, Σwx², Σwz, Σwxz, Σwz², n]` (scaled x, centred z) before each point.
+/// `[Σw, Σwx, Σwx², Σwz, Σwxz, Σwz², n]` (scaled x, centred z) before each point,
+/// and the suffix sums of the fast fit ([`Window::fit_masked`]).
 struct Weights {
     w: Vec<f64>,
     cum: Vec<[f64; 7]>,
+    /// Row `k`: the sums over the weighted points `k..` of the powers of
+    /// `Y = X − X_last` (scaled x about the window's last point) and of `Y·z`
+    /// (layout [`SUF`]); empty when the window is not sorted.
+    suf: Vec<[f64; SUF]>,
+    /// Scaled x of the window's last point.
+    x_last: f64,
     /// Whether x never decreases (the running sums may then be used).
     sorted: bool,
+}
+
+impl Weights {
+    /// Gives the buffers back to `pool`.
+    fn give_back(self, pool: &mut Pool) {
+        pool.put_f64s(self.w);
+        pool.put_cum(self.cum);
+        pool.put_suf(self.suf);
+    }
 }
 
 /// Normalisation of one side's window.
 struct Window<'a> {
     pts: &'a [[f64; 2]],
     deg: usize,
-    xs: Vec<f64>,
+    xs: &'a [f64],
     xr: f64,
     zr: f64,
     scale: f64,
 }
 
 impl<'a> Window<'a> {
-    fn new(pts: &'a [[f64; 2]], deg: usize) -> Option<Self> {
+    /// The window of `pts`, their x copied into `xs`.
+    fn new(pts: &'a [[f64; 2]], deg: usize, xs: &'a mut Vec<f64>) -> Option<Self> {
+        xs.clear();
+        xs.extend(pts.iter().map(|q| q[0]));
+        let xs: &'a [f64] = xs;
         let n = pts.len() as f64;
         if pts.is_empty() {
             return None;
@@ -91,14 +119,7 @@ impl<'a> Window<'a> {
         let zr = pts.iter().map(|q| q[1]).sum::<f64>() / n;
         let (lo, hi) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| (a.min(q[0]), b.max(q[0])));
         let scale = hi - lo;
-        (scale > 1e-9).then(|| Self {
-            pts,
-            deg: deg.clamp(1, WELD_DEGREE),
-            xs: pts.iter().map(|q| q[0]).collect(),
-            xr,
-            zr,
-            scale,
-        })
+        (scale > 1e-9).then(|| Self { pts, deg: deg.clamp(1, WELD_DEGREE), xs, xr, zr, scale })
     }
 
     fn basis(&self, x: f64, t1: Option<f64>, t2: f64, out: &mut [f64; MAX_BASIS]) -> usize {
@@ -158,9 +179,10 @@ impl<'a> Window<'a> {
         Some(h)
     }
 
-    /// Weights for this window's points, with running sums for [`Window::fit`].
-    fn weights(&self, w: Vec<f64>) -> Weights {
-        let mut cum = Vec::with_capacity(self.pts.len() + 1);
+    /// Weights for this window's points, with running sums for [`Window::fit`]
+    /// (in buffers of `pool`, given back by [`Weights::give_back`]).
+    fn weights(&self, w: Vec<f64>, pool: &mut Pool) -> Weights {
+        let mut cum = pool.cum();
         let mut acc = [0.0; 7];
         cum.push(acc);
         for (q, &wi) in self.pts.iter().zip(&w) {
@@ -173,13 +195,185 @@ impl<'a> Window<'a> {
             cum.push(acc);
         }
         let sorted = self.xs.windows(2).all(|p| p.first() <= p.get(1));
-        Weights { w, cum, sorted }
+        let x_last = self.xs.last().map_or(0.0, |&x| (x - self.xr) / self.scale);
+        let mut suf = pool.suf();
+        if sorted {
+            suf.resize(self.pts.len() + 1, [0.0; SUF]);
+            let mut acc = [0.0; SUF];
+            for (k, (q, &wi)) in self.pts.iter().zip(&w).enumerate().rev() {
+                if wi > 0.0 {
+                    let (y, z) = ((q[0] - self.xr) / self.scale - x_last, q[1] - self.zr);
+                    let mut yp = wi;
+                    for j in 0..SUF_Z {
+                        if j <= WELD_DEGREE
+                            && let Some(a) = acc.get_mut(SUF_Z + j)
+                        {
+                            *a += yp * z;
+                        }
+                        if let Some(a) = acc.get_mut(j) {
+                            *a += yp;
+                        }
+                        yp *= y;
+                    }
+                    acc[SUF_N] += 1.0;
+                }
+                if let Some(row) = suf.get_mut(k) {
+                    *row = acc;
+                }
+            }
+        }
+        Weights { w, cum, suf, x_last, sorted }
     }
 
-    /// Weighted least squares with the basis columns flagged in `keep`. The
-    /// points before the first knot only see the plate line: their sums come
-    /// from the running sums, the rest are accumulated one by one.
+    /// Weighted least squares with the basis columns flagged in `keep`: the
+    /// fast fit ([`Window::fit_sums`]) on a sorted window with `t1 < t2`, else
+    /// the plain one ([`Window::fit_masked_plain`]).
     fn fit_masked(&self, wt: &Weights, t1: Option<f64>, t2: f64, keep: &[bool; MAX_BASIS]) -> Option<Hinge> {
+        if wt.sorted && t1.is_none_or(|t| t < t2) && !wt.suf.is_empty() {
+            self.fit_sums(wt, t1, t2, keep)
+        } else {
+            self.fit_masked_plain(wt, t1, t2, keep)
+        }
+    }
+
+    /// The normal equations of the hinge model in O(1) from the suffix sums
+    /// (the same solution as [`Window::fit_masked_plain`] up to rounding).
+    ///
+    /// With `X` the scaled x, the hinge columns `(X − T)ᵖ` are zero before their
+    /// knot, so every entry is a sum over the suffix of points at or after a
+    /// knot of a polynomial in `X − T`: the moments `Σw(X − T)ᵖ` and
+    /// `Σw(X − T)ᵖz` follow from the suffix sums of `Y = X − X_last` by the
+    /// binomial shift `(X − T)ᵖ = Σⱼ C(p, j) Yʲ (X_last − T)ᵖ⁻ʲ`. The suffix ends
+    /// at the last point, so `|Y| ≤ X_last − T` on it: the shift adds terms no
+    /// larger than `2ᵖ` times the moment itself (no cancellation to speak of).
+    fn fit_sums(&self, wt: &Weights, t1: Option<f64>, t2: f64, keep: &[bool; MAX_BASIS]) -> Option<Hinge> {
+        let first = t1.map_or(t2, |t| t.min(t2));
+        let k0 = self.xs.partition_point(|&x| x < first);
+        let tot = wt.cum.last().copied().unwrap_or([0.0; 7]);
+        let used = tot[6] as usize;
+        if wt.suf.get(k0).is_none_or(|r| !(r[SUF_N] > 0.0)) {
+            return None;
+        }
+        let deg = self.deg.min(WELD_DEGREE);
+        // Moments of the suffix from the knot `t`, about it: Σw(X − T)ᵖ (p ≤ np)
+        // and Σw(X − T)ᵖz (p ≤ nz).
+        let moments = |t: f64, np: usize, nz: usize| -> ([f64; SUF_Z], [f64; WELD_DEGREE + 1]) {
+            let k = self.xs.partition_point(|&x| x < t);
+            let row = wt.suf.get(k).copied().unwrap_or([0.0; SUF]);
+            let u = wt.x_last - (t - self.xr) / self.scale;
+            // (X − T)ᵖ = (Y + u)ᵖ = Σⱼ C(p, j) Yʲ uᵖ⁻ʲ.
+            let mut up = [1.0; SUF_Z];
+            for j in 1..SUF_Z {
+                up[j] = up[j - 1] * u;
+            }
+            let (mut m, mut mz) = ([0.0; SUF_Z], [0.0; WELD_DEGREE + 1]);
+            for p in 0..=np.min(SUF_Z - 1) {
+                let mut c = 1.0;
+                let (mut s, mut sz) = (0.0, 0.0);
+                for j in (0..=p).rev() {
+                    // c = C(p, j), running from j = p down.
+                    s += c * row[j] * up[p - j];
+                    if p <= nz && j <= WELD_DEGREE {
+                        sz += c * row[SUF_Z + j] * up[p - j];
+                    }
+                    c = c * j as f64 / (p - j + 1) as f64;
+                }
+                m[p] = s;
+                if p <= nz && p <= WELD_DEGREE {
+                    mz[p] = sz;
+                }
+            }
+            (m, mz)
+        };
+        let t2s = (t2 - self.xr) / self.scale;
+        let (m2, n2) = moments(t2, 2 * deg, deg);
+        // Full Gram matrix and right side over the columns 1, X, [(X − T1)], (X − T2)ᵖ.
+        let mut g = [[0.0; MAX_BASIS]; MAX_BASIS];
+        let mut r = [0.0; MAX_BASIS];
+        g[0][0] = tot[0];
+        g[0][1] = tot[1];
+        g[1][1] = tot[2];
+        r[0] = tot[3];
+        r[1] = tot[4];
+        let mut c = 2;
+        if let Some(t1) = t1 {
+            let t1s = (t1 - self.xr) / self.scale;
+            let (m1, n1) = moments(t1, 2, 1);
+            g[0][2] = m1[1];
+            g[1][2] = m1[2] + t1s * m1[1];
+            g[2][2] = m1[2];
+            r[2] = n1[1];
+            // Σw(X − T1)(X − T2)ᵖ = M₂(p+1) + (T2 − T1)·M₂(p) over the points after t2.
+            for p in 1..=deg {
+                g[2][2 + p] = m2[p + 1] + (t2s - t1s) * m2[p];
+            }
+            c = 3;
+        }
+        for p in 1..=deg {
+            let i = c + p - 1;
+            g[0][i] = m2[p];
+            g[1][i] = m2[p + 1] + t2s * m2[p];
+            for q in p..=deg {
+                g[i][c + q - 1] = m2[p + q];
+            }
+            r[i] = n2[p];
+        }
+        let mf = c + deg;
+        let mut cols = [0usize; MAX_BASIS];
+        let mut m = 0;
+        for k in 0..mf {
+            if keep[k] {
+                cols[m] = k;
+                m += 1;
+            }
+        }
+        if m <= 2 || used < m + 1 {
+            return None;
+        }
+        let mut ata = [[0.0; MAX_BASIS]; MAX_BASIS];
+        let mut atb = [0.0; MAX_BASIS];
+        for a in 0..m {
+            atb[a] = r[cols[a]];
+            for b in 0..m {
+                let (i, j) = (cols[a].min(cols[b]), cols[a].max(cols[b]));
+                ata[a][b] = g[i][j];
+            }
+        }
+        self.solved(wt, ata, atb, m, &cols, t1, t2)
+    }
+
+    /// The hinge of the normal equations `ata · x = atb` on the columns `cols`.
+    #[allow(clippy::too_many_arguments)]
+    fn solved(
+        &self,
+        wt: &Weights,
+        mut ata: [[f64; MAX_BASIS]; MAX_BASIS],
+        mut atb: [f64; MAX_BASIS],
+        m: usize,
+        cols: &[usize; MAX_BASIS],
+        t1: Option<f64>,
+        t2: f64,
+    ) -> Option<Hinge> {
+        let atb0 = atb;
+        let sol = solve_leading(&mut ata, &mut atb, m)?;
+        let mut coef = [0.0; MAX_BASIS];
+        for (v, &k) in sol.iter().zip(cols.iter()).take(m) {
+            if let Some(cf) = coef.get_mut(k) {
+                *cf = *v;
+            }
+        }
+        // The residual sum of squares of the least-squares solution: Σwz² − solᵀ·Aᵀz.
+        let zz = wt.cum.last().map_or(0.0, |t| t[5]);
+        let fitted: f64 = sol.iter().zip(atb0.iter()).take(m).map(|(a, b)| a * b).sum();
+        let h = Hinge { coef, sse: (zz - fitted).max(0.0), t1, t2 };
+        h.sse.is_finite().then_some(h)
+    }
+
+    /// The plain weighted least squares with the basis columns flagged in
+    /// `keep`, the reference of [`Window::fit_sums`]. The points before the
+    /// first knot only see the plate line: their sums come from the running
+    /// sums, the rest are accumulated one by one.
+    fn fit_masked_plain(&self, wt: &Weights, t1: Option<f64>, t2: f64, keep: &[bool; MAX_BASIS]) -> Option<Hinge> {
         let first = t1.map_or(t2, |t| t.min(t2));
         let k0 = if wt.sorted { self.xs.partition_point(|&x| x < first) } else { 0 };
         let c = wt.cum.get(k0).copied().unwrap_or([0.0; 7]);
@@ -227,19 +421,7 @@ impl<'a> Window<'a> {
         if m <= 2 || used < m + 1 {
             return None;
         }
-        let atb0 = atb;
-        let sol = solve_leading(&mut ata, &mut atb, m)?;
-        let mut coef = [0.0; MAX_BASIS];
-        for (v, &k) in sol.iter().zip(cols.iter()).take(m) {
-            if let Some(cf) = coef.get_mut(k) {
-                *cf = *v;
-            }
-        }
-        // The residual sum of squares of the least-squares solution: Σwz² − solᵀ·Aᵀz.
-        let zz = wt.cum.last().map_or(0.0, |t| t[5]);
-        let fitted: f64 = sol.iter().zip(atb0.iter()).take(m).map(|(a, b)| a * b).sum();
-        let h = Hinge { coef, sse: (zz - fitted).max(0.0), t1, t2 };
-        h.sse.is_finite().then_some(h)
+        self.solved(wt, ata, atb, m, &cols, t1, t2)
     }
 
     /// Slope dz/dx of the plate line and the slope changes at t1 (if any) and t2.
@@ -252,10 +434,10 @@ impl<'a> Window<'a> {
     }
 }
 
-/// [`minimize_scan_golden`] with the hinge search's [`SCAN_CANDIDATES`] and
+/// [`crate::fit::minimize_scan_golden`] (without its allocation) with the hinge search's [`SCAN_CANDIDATES`] and
 /// [`GOLDEN_ITERS`].
 pub(super) fn minimize(cands: &[f64], lo: f64, hi: f64, f: &dyn Fn(f64) -> Option<f64>) -> Option<(f64, f64)> {
-    minimize_scan_golden(cands, lo, hi, SCAN_CANDIDATES, GOLDEN_ITERS, f)
+    minimize_sorted(cands, lo, hi, SCAN_CANDIDATES, GOLDEN_ITERS, f)
 }
 
 /// The refined fit of one side.
@@ -277,20 +459,37 @@ struct Chosen {
 /// One hinge fit of a side window with weights `w`: the best single knot, the
 /// best pair of knots (coarse grid on a subsample, then coordinate descent),
 /// and the bevel decision between them.
-fn fit_window(win: &Window, w: &Weights) -> Option<Chosen> {
+fn fit_window(win: &Window, w: &Weights, pool: &mut Pool) -> Option<Chosen> {
+    let (mut sub_pts, mut sub_xs, mut knots) = (pool.pts(), pool.f64s(), pool.f64s());
+    let r = fit_window_in(win, w, (&mut sub_pts, &mut sub_xs, &mut knots), pool);
+    pool.put_pts(sub_pts);
+    pool.put_f64s(sub_xs);
+    pool.put_f64s(knots);
+    r
+}
+
+/// [`fit_window`] with its buffers: the subsample's points and x, the knot grid.
+fn fit_window_in(
+    win: &Window,
+    w: &Weights,
+    (sub_pts, sub_xs, knots): (&mut Vec<[f64; 2]>, &mut Vec<f64>, &mut Vec<f64>),
+    pool: &mut Pool,
+) -> Option<Chosen> {
     let m = win.pts.len();
     let (lo, hi) = win.knot_range()?;
     let f0 = |t: f64| win.fit(w, None, t).map(|h| h.sse);
-    let (t0, _) = minimize(&win.xs, lo, hi, &f0)?;
+    let (t0, _) = minimize(win.xs, lo, hi, &f0)?;
     let h0 = win.fit(w, None, t0)?;
     let single = Chosen { h: h0, bevel: false };
     // Coarse grid of knot pairs on a subsample.
     let step = m.div_ceil(GRID_POINTS).max(1);
-    let sub_pts: Vec<[f64; 2]> = win.pts.iter().step_by(step).copied().collect();
-    let Some(sub) = Window::new(&sub_pts, win.deg) else { return Some(single) };
-    let sub_w = sub.weights(w.w.iter().step_by(step).copied().collect());
+    sub_pts.extend(win.pts.iter().step_by(step).copied());
+    let Some(sub) = Window::new(sub_pts, win.deg, sub_xs) else { return Some(single) };
+    let mut sub_w = pool.f64s();
+    sub_w.extend(w.w.iter().step_by(step).copied());
+    let sub_w = sub.weights(sub_w, pool);
     let kstep = m.div_ceil(GRID_KNOTS).max(1);
-    let knots: Vec<f64> = win.xs.iter().copied().filter(|&t| t > lo && t < hi).step_by(kstep).collect();
+    knots.extend(win.xs.iter().copied().filter(|&t| t > lo && t < hi).step_by(kstep));
     let mut best: Option<(usize, usize, f64)> = None;
     for (i, &t1) in knots.iter().enumerate() {
         for (j, &t2) in knots.iter().enumerate().skip(i + 1) {
@@ -304,6 +503,7 @@ fn fit_window(win: &Window, w: &Weights) -> Option<Chosen> {
             }
         }
     }
+    sub_w.give_back(pool);
     let Some((i, j, _)) = best else { return Some(single) };
     let near = |k: usize, off: isize| knots.get(k.saturating_add_signed(off)).copied();
     let (mut t1, mut t2) = (knots.get(i).copied()?, knots.get(j).copied()?);
@@ -315,13 +515,13 @@ fn fit_window(win: &Window, w: &Weights) -> Option<Chosen> {
     for _ in 0..MAX_DESCENT_ROUNDS {
         let before = cur;
         let f1 = |t: f64| win.fit(w, Some(t), t2).map(|h| h.sse);
-        if let Some((t, v)) = minimize(&win.xs, b1.0.max(lo), b1.1.min(t2 - MIN_KNOT_GAP_MM), &f1)
+        if let Some((t, v)) = minimize(win.xs, b1.0.max(lo), b1.1.min(t2 - MIN_KNOT_GAP_MM), &f1)
             && v < cur
         {
             (t1, cur) = (t, v);
         }
         let f2 = |t: f64| win.fit(w, Some(t1), t).map(|h| h.sse);
-        if let Some((t, v)) = minimize(&win.xs, b2.0.max(t1 + MIN_KNOT_GAP_MM), b2.1.min(hi), &f2)
+        if let Some((t, v)) = minimize(win.xs, b2.0.max(t1 + MIN_KNOT_GAP_MM), b2.1.min(hi), &f2)
             && v < cur
         {
             (t2, cur) = (t, v);
@@ -353,10 +553,14 @@ fn fit_window(win: &Window, w: &Weights) -> Option<Chosen> {
 
 /// Weights that drop isolated spikes: points farther than `thr` from the
 /// running median of their neighbours.
-fn despike(pts: &[[f64; 2]], thr: f64) -> Vec<f64> {
-    let zs: Vec<f64> = pts.iter().map(|q| q[1]).collect();
-    let zm = running_median(&zs, MEDIAN_HALF);
-    zs.iter().zip(&zm).map(|(z, m)| if (z - m).abs() > thr { 0.0 } else { 1.0 }).collect()
+fn despike(pts: &[[f64; 2]], thr: f64, pool: &mut Pool) -> Vec<f64> {
+    let (mut zs, mut zm, mut w) = (pool.f64s(), pool.f64s(), pool.f64s());
+    zs.extend(pts.iter().map(|q| q[1]));
+    running_median_in(&zs, MEDIAN_HALF, &mut zm);
+    w.extend(zs.iter().zip(&zm).map(|(z, m)| if (z - m).abs() > thr { 0.0 } else { 1.0 }));
+    pool.put_f64s(zs);
+    pool.put_f64s(zm);
+    w
 }
 
 /// Refines the knots of a model near `t1`/`t2`, each within `r`.
@@ -364,7 +568,7 @@ fn refine(win: &Window, w: &Weights, t1: Option<f64>, t2: f64, r: f64) -> Option
     let (lo, hi) = win.knot_range()?;
     let Some(mut t1) = t1 else {
         let f = |t: f64| win.fit(w, None, t).map(|h| h.sse);
-        let (t, _) = minimize(&win.xs, (t2 - r).max(lo), (t2 + r).min(hi), &f)?;
+        let (t, _) = minimize(win.xs, (t2 - r).max(lo), (t2 + r).min(hi), &f)?;
         return win.fit(w, None, t);
     };
     let mut t2 = t2;
@@ -373,13 +577,13 @@ fn refine(win: &Window, w: &Weights, t1: Option<f64>, t2: f64, r: f64) -> Option
     for _ in 0..MAX_DESCENT_ROUNDS {
         let before = cur;
         let f1 = |t: f64| win.fit(w, Some(t), t2).map(|h| h.sse);
-        if let Some((t, v)) = minimize(&win.xs, (c1 - r).max(lo), (c1 + r).min(t2 - MIN_KNOT_GAP_MM), &f1)
+        if let Some((t, v)) = minimize(win.xs, (c1 - r).max(lo), (c1 + r).min(t2 - MIN_KNOT_GAP_MM), &f1)
             && v < cur
         {
             (t1, cur) = (t, v);
         }
         let f2 = |t: f64| win.fit(w, Some(t1), t).map(|h| h.sse);
-        if let Some((t, v)) = minimize(&win.xs, (c2 - r).max(t1 + MIN_KNOT_GAP_MM), (c2 + r).min(hi), &f2)
+        if let Some((t, v)) = minimize(win.xs, (c2 - r).max(t1 + MIN_KNOT_GAP_MM), (c2 + r).min(hi), &f2)
             && v < cur
         {
             (t2, cur) = (t, v);
@@ -395,23 +599,36 @@ fn refine(win: &Window, w: &Weights, t1: Option<f64>, t2: f64, r: f64) -> Option
 /// last point), x increasing; `bumps` zero-weights spatter. Pass 1 decides
 /// whether there is a bevel and locates the knots; pass 2 trims the outliers of
 /// that model and refines the knots near the first ones.
-pub(super) fn fit_side(pts: &[[f64; 2]], bumps: &[f64], sigma: f64) -> Option<Side> {
-    let win = Window::new(pts, WELD_DEGREE)?;
-    let mut w = despike(pts, (DESPIKE_SIGMA_K * sigma).max(DESPIKE_FLOOR_MM));
+pub(super) fn fit_side(pts: &[[f64; 2]], bumps: &[f64], sigma: f64, pool: &mut Pool) -> Option<Side> {
+    let mut xs = pool.f64s();
+    let r = fit_side_in(pts, bumps, sigma, &mut xs, pool);
+    pool.put_f64s(xs);
+    r
+}
+
+/// [`fit_side`] with the buffer of the window's x.
+fn fit_side_in(pts: &[[f64; 2]], bumps: &[f64], sigma: f64, xs: &mut Vec<f64>, pool: &mut Pool) -> Option<Side> {
+    let win = Window::new(pts, WELD_DEGREE, xs)?;
+    let mut w = despike(pts, (DESPIKE_SIGMA_K * sigma).max(DESPIKE_FLOOR_MM), pool);
     for (wi, b) in w.iter_mut().zip(bumps) {
         *wi *= b;
     }
-    let w = win.weights(w);
-    let pass1 = fit_window(&win, &w)?;
+    let w = win.weights(w, pool);
+    let Some(pass1) = fit_window(&win, &w, pool) else {
+        w.give_back(pool);
+        return None;
+    };
     let toe1 = pass1.h.t2;
     let thr = (TRIM_K * sigma).max(TRIM_FLOOR_MM);
-    let w2: Vec<f64> = pts
-        .iter()
-        .zip(&w.w)
-        .map(|(q, wi)| if (q[1] - win.eval(&pass1.h, q[0])).abs() > thr { 0.0 } else { *wi })
-        .collect();
+    let mut w2 = pool.f64s();
+    w2.extend(
+        pts.iter().zip(&w.w).map(|(q, wi)| if (q[1] - win.eval(&pass1.h, q[0])).abs() > thr { 0.0 } else { *wi }),
+    );
+    w.give_back(pool);
     let t1 = if pass1.bevel { pass1.h.t1 } else { None };
-    let refined = refine(&win, &win.weights(w2), t1, toe1, REFINE_RADIUS_MM).map(|h| side_of(&win, &h));
+    let w2 = win.weights(w2, pool);
+    let refined = refine(&win, &w2, t1, toe1, REFINE_RADIUS_MM).map(|h| side_of(&win, &h));
+    w2.give_back(pool);
     refined.or_else(|| Some(side_of(&win, &pass1.h)))
 }
 
@@ -427,4 +644,97 @@ fn side_of(win: &Window, h: &Hinge) -> Side {
         (t1, Line::straight(sc, z1 - sc * t1))
     });
     Side { toe, plate, bevel }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A sorted window: `n` points with pitches in [0.5, 1.5]·`pitch`, a
+    /// plate line, a cubic flank after `toe` (as a fraction of the span) and
+    /// noise from the `jitter` values; weights 0 where `drop` says so.
+    fn window(n: usize, pitch: f64, toe: f64, jitter: &[f64], drop: &[bool]) -> (Vec<[f64; 2]>, Vec<f64>) {
+        let mut x = 3.0;
+        let mut pts = Vec::with_capacity(n);
+        for k in 0..n {
+            let j = jitter.get(k % jitter.len().max(1)).copied().unwrap_or(0.0);
+            x += pitch * (1.0 + j);
+            pts.push([x, 0.0]);
+        }
+        let (x0, x1) = (pts.first().map_or(0.0, |q| q[0]), pts.last().map_or(1.0, |q| q[0]));
+        let xt = x0 + toe * (x1 - x0);
+        for (k, q) in pts.iter_mut().enumerate() {
+            let j = jitter.get((k * 7 + 3) % jitter.len().max(1)).copied().unwrap_or(0.0);
+            let h = (q[0] - xt).max(0.0);
+            q[1] = 200.0 + 0.05 * q[0] - 0.4 * h + 0.08 * h * h - 0.01 * h * h * h + 0.01 * j;
+        }
+        let w =
+            (0..n).map(|k| if drop.get(k % drop.len().max(1)).copied().unwrap_or(false) { 0.0 } else { 1.0 }).collect();
+        (pts, w)
+    }
+
+    proptest! {
+        #[test]
+        fn suffix_sum_fit_equals_the_plain_fit(
+            n in 20usize..400,
+            pitch in 0.02f64..0.3,
+            toe in 0.2f64..0.7,
+            jitter in proptest::collection::vec(-0.5f64..0.5, 1..50),
+            drop in proptest::collection::vec(proptest::bool::weighted(0.1), 1..30),
+            f1 in 0.0f64..1.0,
+            f2 in 0.0f64..1.0,
+            bevel in proptest::bool::ANY,
+            mask in 0usize..4,
+        ) {
+            let (pts, w) = window(n, pitch, toe, &jitter, &drop);
+            let mut xs = Vec::new();
+            let mut pool = Pool::default();
+            let win = Window::new(&pts, WELD_DEGREE, &mut xs).ok_or_else(|| TestCaseError::fail("window"))?;
+            let wt = win.weights(w, &mut pool);
+            let (lo, hi) = win.knot_range().ok_or_else(|| TestCaseError::fail("range"))?;
+            let t2 = lo + (hi - lo) * (0.05 + 0.9 * f2);
+            let t1 = bevel.then(|| lo + (t2 - lo) * f1 * 0.95);
+            let mut keep = [true; MAX_BASIS];
+            let quad = if t1.is_some() { 4 } else { 3 };
+            if mask & 1 == 1 { keep[quad] = false; }
+            if mask & 2 == 2 { keep[quad + 1] = false; }
+            let fast = win.fit_masked(&wt, t1, t2, &keep);
+            let plain = win.fit_masked_plain(&wt, t1, t2, &keep);
+            match (fast, plain) {
+                (Some(a), Some(b)) => {
+                    let zz = wt.cum.last().map_or(1.0, |t| t[5]);
+                    prop_assert!((a.sse - b.sse).abs() <= 1e-9 * (1.0 + zz) + 1e-9 * b.sse, "sse {} vs {}", a.sse, b.sse);
+                    for q in &pts {
+                        let (za, zb) = (win.eval(&a, q[0]), win.eval(&b, q[0]));
+                        prop_assert!((za - zb).abs() < 1e-7, "z {za} vs {zb} at {}", q[0]);
+                    }
+                    // And the constrained fit (negative curvature terms dropped) agrees.
+                    let (ca, cb) = (win.fit(&wt, t1, t2), win.fit(&wt, t1, t2).map(|_| ()).and(plain_fit(&win, &wt, t1, t2)));
+                    prop_assert_eq!(ca.is_some(), cb.is_some());
+                    if let (Some(ca), Some(cb)) = (ca, cb) {
+                        prop_assert!((ca.sse - cb.sse).abs() <= 1e-9 * (1.0 + zz) + 1e-9 * cb.sse);
+                    }
+                }
+                (None, None) => {}
+                (a, b) => prop_assert!(false, "fast {:?} plain {:?}", a.map(|h| h.sse), b.map(|h| h.sse)),
+            }
+        }
+    }
+
+    /// [`Window::fit`] on the plain fit.
+    fn plain_fit(win: &Window, w: &Weights, t1: Option<f64>, t2: f64) -> Option<Hinge> {
+        let quad = if t1.is_some() { 4 } else { 3 };
+        let mut keep = [true; MAX_BASIS];
+        let mut h = win.fit_masked_plain(w, t1, t2, &keep)?;
+        for k in quad..(quad + win.deg - 1).min(MAX_BASIS) {
+            if h.coef.get(k).is_some_and(|&c| c < 0.0) {
+                keep[k] = false;
+                h = win.fit_masked_plain(w, t1, t2, &keep)?;
+            } else {
+                break;
+            }
+        }
+        Some(h)
+    }
 }

@@ -78,15 +78,19 @@
 //! LMedS line, golden section) and `signal` (noise σ, running median).
 
 mod hinge;
+mod lmeds;
 mod paper;
 mod robust;
+mod scratch;
 mod walk;
 
 pub use hinge::*;
 pub use robust::*;
+pub use scratch::ProfileSegmenter;
 pub use walk::*;
 
 use crate::{FeatureError, Result};
+use scratch::Pool;
 use walk::Line;
 
 /// Default `d_s`, mm: the paper's best threshold (§3.2, Fig. 8).
@@ -211,10 +215,30 @@ pub struct ProfileSegmentation {
 /// Errors: parameters out of range ([`FeatureError::Param`]); fewer than
 /// [`ProfileParams::min_points`] valid points, a profile without a region break
 /// (flat) or without a weld bulge ([`FeatureError::NotFound`]).
+///
+/// Allocates its scratch buffers on each call; a stream of profiles keeps a
+/// [`ProfileSegmenter`] instead (the same results, no allocation once warm).
 pub fn segment_profile(points: &[Option<[f64; 2]>], p: &ProfileParams) -> Result<ProfileSegmentation> {
+    ProfileSegmenter::new().segment(points, p)
+}
+
+/// [`segment_profile`] with the buffers of `pool`.
+fn segment_with(points: &[Option<[f64; 2]>], p: &ProfileParams, pool: &mut Pool) -> Result<ProfileSegmentation> {
     p.validate()?;
-    let mut index = Vec::with_capacity(points.len());
-    let mut pts = Vec::with_capacity(points.len());
+    let (mut index, mut pts) = (pool.idx(), pool.pts());
+    let r = segment_valid(points, p, pool, &mut index, &mut pts);
+    pool.put_idx(index);
+    pool.put_pts(pts);
+    r
+}
+
+fn segment_valid(
+    points: &[Option<[f64; 2]>],
+    p: &ProfileParams,
+    pool: &mut Pool,
+    index: &mut Vec<usize>,
+    pts: &mut Vec<[f64; 2]>,
+) -> Result<ProfileSegmentation> {
     for (i, q) in points.iter().enumerate() {
         if let Some(q) = q
             && q[0].is_finite()
@@ -239,8 +263,8 @@ pub fn segment_profile(points: &[Option<[f64; 2]>], p: &ProfileParams) -> Result
         q[0] *= dir;
     }
     let seg = match p.method {
-        ProfileMethod::Paper => paper::paper(&pts, &index, p)?,
-        ProfileMethod::Robust => robust::robust(&pts, &index, p)?,
+        ProfileMethod::Paper => paper::paper(pts, index, p, pool)?,
+        ProfileMethod::Robust => robust::robust(pts, index, p, pool)?,
     };
     Ok(seg.flip(dir))
 }

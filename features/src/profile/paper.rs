@@ -3,19 +3,39 @@
 //! to the first of D, its height is the largest distance of a weld sample from
 //! the start–end line. Sample-precise; both bevels are assumed.
 
+use super::scratch::Pool;
 use super::walk::walk;
 use super::{MIN_WELD_POINTS, ProfileParams, ProfileSegmentation, chord_frame, dot, no_weld, region, sub};
 use crate::Result;
 
 /// The paper's procedure (§3.2–3.3).
-pub(super) fn paper(pts: &[[f64; 2]], index: &[usize], p: &ProfileParams) -> Result<ProfileSegmentation> {
+pub(super) fn paper(
+    pts: &[[f64; 2]],
+    index: &[usize],
+    p: &ProfileParams,
+    pool: &mut Pool,
+) -> Result<ProfileSegmentation> {
+    let mut rev = pool.pts();
+    rev.extend(pts.iter().rev().copied());
+    let r = paper_on(pts, &rev, index, p, pool);
+    pool.put_pts(rev);
+    r
+}
+
+/// [`paper`] with the reversed profile `rev`.
+fn paper_on(
+    pts: &[[f64; 2]],
+    rev: &[[f64; 2]],
+    index: &[usize],
+    p: &ProfileParams,
+    pool: &mut Pool,
+) -> Result<ProfileSegmentation> {
     let n = pts.len();
-    let rev: Vec<[f64; 2]> = pts.iter().rev().copied().collect();
     let flat = || no_weld("plane A/B covers the whole profile (no region break)");
-    let a = walk(pts, 0, p, p.ds_mm, false, false)?;
-    let c = walk(pts, a.brk.ok_or_else(flat)?, p, p.ds_mm, false, false)?;
-    let b = walk(&rev, 0, p, p.ds_mm, false, false)?;
-    let d = walk(&rev, b.brk.ok_or_else(flat)?, p, p.ds_mm, false, false)?;
+    let a = walk(pts, 0, p, p.ds_mm, false, false, pool)?;
+    let c = walk(pts, a.brk.ok_or_else(flat)?, p, p.ds_mm, false, false, pool)?;
+    let b = walk(rev, 0, p, p.ds_mm, false, false, pool)?;
+    let d = walk(rev, b.brk.ok_or_else(flat)?, p, p.ds_mm, false, false, pool)?;
     if c.brk.is_none() || d.brk.is_none() {
         return Err(no_weld("bevel C/D covers the rest of the profile (no weld break)"));
     }

@@ -6,13 +6,14 @@
 //! Contract: as `segment_profile`; results in the frame of the input points.
 
 use super::hinge::{MAX_BASIS, MIN_PLATE_FIT_POINTS, SIGMA_FLOOR_MM, TRIM_FLOOR_MM, TRIM_K, fit_side, minimize};
+use super::scratch::{Pool, noise_sigma_in, running_median_in};
 use super::walk::{
-    BUMP_CONFIRM_MM, BUMP_MAX_MM, CURVE_MIN_POINTS, CURVE_MIN_SPAN_MM, Line, MAX_WALL_CURV, Walk, lmeds, walk,
+    BUMP_CONFIRM_MM, BUMP_MAX_MM, CURVE_MIN_POINTS, CURVE_MIN_SPAN_MM, Line, MAX_WALL_CURV, Seed, Walk, lmeds,
+    robust_seed, seeded_walk,
 };
 use super::{MIN_WELD_POINTS, ProfileParams, ProfileSegmentation, chord_frame, dot, no_weld, region, sub};
 use crate::Result;
 use crate::fit::{fit_polynomial, solve_leading};
-use crate::signal::noise::{noise_sigma, running_median};
 
 /// Robust: the walk threshold is this many noise σ (at most `d_s`).
 pub const COARSE_SIGMA_K: f64 = 5.0;
@@ -74,16 +75,24 @@ fn trim_weights(res: &[f64], thr: f64, w: &mut [f64]) -> bool {
 
 /// Zero weights for bumps (spatter) on a walked plate `pts[..=last]`: short runs
 /// toward the sensor from `line` that come back to it (module doc).
-fn mark_bumps(pts: &[[f64; 2]], walk_line: &Line, last: usize, sigma: f64, w: &mut [f64]) {
+fn mark_bumps(pts: &[[f64; 2]], walk_line: &Line, last: usize, sigma: f64, w: &mut [f64], pool: &mut Pool) {
+    let mut d = pool.f64s();
+    mark_bumps_in(pts, walk_line, last, sigma, w, &mut d);
+    pool.put_f64s(d);
+}
+
+/// [`mark_bumps`] with the buffer `d` (LMedS residuals, then distances from the line).
+fn mark_bumps_in(pts: &[[f64; 2]], walk_line: &Line, last: usize, sigma: f64, w: &mut [f64], d: &mut Vec<f64>) {
     // The walk's line leans toward the weld it overshot: refit robustly on the
     // plate short of the walk's end.
     let x_end = pts.get(last).map_or(0.0, |q| q[0]) - BUMP_GUARD_MM;
     let k_end = pts.iter().take(last + 1).take_while(|q| q[0] <= x_end).count();
-    let robust = pts.get(..k_end).filter(|p| p.len() >= MIN_PLATE_FIT_POINTS).and_then(lmeds).map(|r| r.1);
+    let robust = pts.get(..k_end).filter(|p| p.len() >= MIN_PLATE_FIT_POINTS).and_then(|p| lmeds(p, d)).map(|r| r.1);
     let line = &robust.unwrap_or(*walk_line);
     let hi_thr = (BUMP_SIGMA_K * sigma).max(BUMP_FLOOR_MM);
     let lo_thr = BUMP_EDGE_SIGMA_K * sigma;
-    let d: Vec<f64> = pts.iter().take(last + 1).map(|q| line.at(q[0]) - q[1]).collect();
+    d.clear();
+    d.extend(pts.iter().take(last + 1).map(|q| line.at(q[0]) - q[1]));
     let x = |k: usize| pts.get(k).map_or(0.0, |q| q[0]);
     let mut k = 0;
     while k < d.len() {
@@ -101,14 +110,13 @@ fn mark_bumps(pts: &[[f64; 2]], walk_line: &Line, last: usize, sigma: f64, w: &m
             b += 1;
         }
         let xb = x(b);
-        let back: Vec<f64> = d
+        let (back, off) = d
             .iter()
             .enumerate()
             .skip(b)
             .take_while(|(j, _)| *j < b + BUMP_RETURN_POINTS || x(*j) - xb <= BUMP_CONFIRM_MM)
-            .map(|(_, v)| *v)
-            .collect();
-        let returns = if back.iter().filter(|v| v.abs() > hi_thr).count() <= 1 { back.len() } else { 0 };
+            .fold((0usize, 0usize), |(n, off), (_, v)| (n + 1, off + usize::from(v.abs() > hi_thr)));
+        let returns = if off <= 1 { back } else { 0 };
         let core = d.get(a..b).map_or(0, |r| r.iter().filter(|&&v| v > hi_thr).count());
         let clear = x(last) - x(b.saturating_sub(1)) >= BUMP_GUARD_MM;
         if core >= BUMP_MIN_POINTS
@@ -144,38 +152,63 @@ fn window_start(pts: &[[f64; 2]], walk: &Walk, brk: usize) -> usize {
 
 /// The weld height as the maximum of a local polynomial around the crest, in the
 /// frame of the start–end line; returns the height and the crest point.
-fn crest_fit(pts: &[[f64; 2]], p1: [f64; 2], p2: [f64; 2]) -> Option<(f64, [f64; 2])> {
+fn crest_fit(pts: &[[f64; 2]], p1: [f64; 2], p2: [f64; 2], pool: &mut Pool) -> Option<(f64, [f64; 2])> {
+    let (mut sv, mut local) = (pool.pts(), pool.pts());
+    let (mut vs, mut smooth, mut w, mut res) = (pool.f64s(), pool.f64s(), pool.f64s(), pool.f64s());
+    let r = crest_fit_in(pts, p1, p2, (&mut sv, &mut local), (&mut vs, &mut smooth, &mut w, &mut res));
+    pool.put_pts(sv);
+    pool.put_pts(local);
+    for v in [vs, smooth, w, res] {
+        pool.put_f64s(v);
+    }
+    r
+}
+
+/// Point buffers of [`crest_fit_in`].
+type PtsBufs<'a> = (&'a mut Vec<[f64; 2]>, &'a mut Vec<[f64; 2]>);
+/// Value buffers of [`crest_fit_in`].
+type F64Bufs<'a> = (&'a mut Vec<f64>, &'a mut Vec<f64>, &'a mut Vec<f64>, &'a mut Vec<f64>);
+
+/// [`crest_fit`] with its buffers.
+fn crest_fit_in(
+    pts: &[[f64; 2]],
+    p1: [f64; 2],
+    p2: [f64; 2],
+    (sv, local): PtsBufs,
+    (vs, smooth, w, res): F64Bufs,
+) -> Option<(f64, [f64; 2])> {
     let (u, nrm, width) = chord_frame(p1, p2)?;
-    let sv: Vec<[f64; 2]> = pts
-        .iter()
-        .filter(|q| q[0] > p1[0] && q[0] < p2[0])
-        .map(|q| {
-            let r = sub(*q, p1);
-            [dot(r, u), dot(r, nrm)]
-        })
-        .collect();
-    let vs: Vec<f64> = sv.iter().map(|q| q[1]).collect();
-    let smooth = running_median(&vs, MEDIAN_HALF);
+    sv.extend(pts.iter().filter(|q| q[0] > p1[0] && q[0] < p2[0]).map(|q| {
+        let r = sub(*q, p1);
+        [dot(r, u), dot(r, nrm)]
+    }));
+    vs.extend(sv.iter().map(|q| q[1]));
+    running_median_in(vs, MEDIAN_HALF, smooth);
     let (k, v_med) = smooth.iter().copied().enumerate().max_by(|a, b| a.1.total_cmp(&b.1))?;
     let mut sc = sv.get(k)?[0];
     let mut best = (v_med, sc);
     let hw = (CREST_WINDOW_FRAC * width).max(CREST_WINDOW_MIN_MM);
     for _ in 0..2 {
-        let local: Vec<[f64; 2]> = sv.iter().copied().filter(|q| (q[0] - sc).abs() <= hw).collect();
+        local.clear();
+        local.extend(sv.iter().copied().filter(|q| (q[0] - sc).abs() <= hw));
         if local.len() < CREST_DEGREE + 3 {
             break;
         }
-        let mut w = vec![1.0; local.len()];
-        let mut poly = fit_polynomial(&local, None, CREST_DEGREE)?;
+        w.clear();
+        w.resize(local.len(), 1.0);
+        let mut poly = fit_polynomial(local, None, CREST_DEGREE)?;
         for _ in 0..2 {
-            let res: Vec<f64> = local.iter().map(|q| q[1] - poly.at(q[0])).collect();
-            let mut abs: Vec<f64> = res.iter().map(|r| r.abs()).collect();
-            let thr = (TRIM_K * crate::stats::MAD_TO_SIGMA * crate::stats::median(&mut abs).unwrap_or(0.0))
-                .max(TRIM_FLOOR_MM);
-            if !trim_weights(&res, thr, &mut w) {
+            res.clear();
+            res.extend(local.iter().map(|q| q[1] - poly.at(q[0])));
+            // `vs` is free again: the absolute residuals for their median.
+            vs.clear();
+            vs.extend(res.iter().map(|r| r.abs()));
+            let thr =
+                (TRIM_K * crate::stats::MAD_TO_SIGMA * crate::stats::median(vs).unwrap_or(0.0)).max(TRIM_FLOOR_MM);
+            if !trim_weights(res, thr, w) {
                 break;
             }
-            poly = fit_polynomial(&local, Some(&w), CREST_DEGREE)?;
+            poly = fit_polynomial(local, Some(w), CREST_DEGREE)?;
         }
         let (a, b) = local.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| (a.min(q[0]), b.max(q[0])));
         let steps = 64;
@@ -203,8 +236,8 @@ fn crest_fit(pts: &[[f64; 2]], p1: [f64; 2], p2: [f64; 2]) -> Option<(f64, [f64;
 
 /// The hull of `pts` (sorted by x) on the far side from the sensor (largest z):
 /// the surface below the weld cap, in order of x.
-fn far_hull(pts: &[[f64; 2]]) -> Vec<[f64; 2]> {
-    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(pts.len());
+fn far_hull(pts: &[[f64; 2]], hull: &mut Vec<[f64; 2]>) {
+    hull.clear();
     for &q in pts {
         while let [.., o, a] = hull[..] {
             let cross = (a[0] - o[0]) * (q[1] - o[1]) - (a[1] - o[1]) * (q[0] - o[0]);
@@ -216,7 +249,6 @@ fn far_hull(pts: &[[f64; 2]]) -> Vec<[f64; 2]> {
         }
         hull.push(q);
     }
-    hull
 }
 
 /// z of the hull polyline at `x`; `None` outside it.
@@ -235,12 +267,42 @@ fn hull_at(hull: &[[f64; 2]], x: f64) -> Option<f64> {
 /// coarse walk whose regions may curve, a least-squares fit of one line per plate
 /// plus a curvature term shared by both (trimmed of outliers); `None` when the
 /// walk fails or the curvature is not significant ([`CURVE_T_MIN`]).
-fn wall_curvature(pts: &[[f64; 2]], p: &ProfileParams, tau: f64, sigma: f64) -> Option<(f64, f64)> {
+/// `mir` is `pts` mirrored (reversed, x negated), `seeds` the robust seeds of
+/// both.
+fn wall_curvature(
+    (pts, mir): (&[[f64; 2]], &[[f64; 2]]),
+    seeds: (Option<Seed>, Option<Seed>),
+    p: &ProfileParams,
+    (tau, sigma): (f64, f64),
+    pool: &mut Pool,
+) -> Option<(f64, f64)> {
     let n = pts.len();
-    let mir: Vec<[f64; 2]> = pts.iter().rev().map(|q| [-q[0], q[1]]).collect();
-    let wa = walk(pts, 0, p, tau, true, true).ok()?;
-    let wb = walk(&mir, 0, p, tau, true, true).ok()?;
-    let (la, lb) = (wa.last, n.checked_sub(1 + wb.last)?);
+    let wa = seeded_walk(pts, seeds.0, p, tau, true, pool).ok()?;
+    let la = wa.last;
+    wa.give_back(pool);
+    let wb = seeded_walk(mir, seeds.1, p, tau, true, pool).ok()?;
+    let lb = n.checked_sub(1 + wb.last);
+    wb.give_back(pool);
+    let lb = lb?;
+    let (mut rows, mut side, mut w, mut res) = (pool.pts(), pool.f64s(), pool.f64s(), pool.f64s());
+    let r = wall_fit(pts, (la, lb), sigma, (&mut rows, &mut side), (&mut w, &mut res));
+    pool.put_pts(rows);
+    for v in [side, w, res] {
+        pool.put_f64s(v);
+    }
+    r
+}
+
+/// The trimmed wall fit of [`wall_curvature`] on the plates outside the
+/// walked breaks `la`, `lb`, with its buffers (rows as scaled x and z, the
+/// plate of each row, weights, residuals).
+fn wall_fit(
+    pts: &[[f64; 2]],
+    (la, lb): (usize, usize),
+    sigma: f64,
+    (rows, sides): (&mut Vec<[f64; 2]>, &mut Vec<f64>),
+    (w, res): (&mut Vec<f64>, &mut Vec<f64>),
+) -> Option<(f64, f64)> {
     if lb <= la + 1 {
         return None;
     }
@@ -253,46 +315,55 @@ fn wall_curvature(pts: &[[f64; 2]], p: &ProfileParams, tau: f64, sigma: f64) -> 
     }
     let xc = 0.5 * (x_first + x_last);
     let scale = (0.5 * (x_last - x_first)).max(1e-6);
-    // Columns: [A, A·x, B, B·x, x²], the unused plate's left out.
-    let rows: Vec<([f64; 5], f64)> = pts
-        .iter()
-        .filter_map(|q| {
-            let x = (q[0] - xc) / scale;
-            let side = if use_a && q[0] <= xa && q[0] >= x_first {
-                0
-            } else if use_b && q[0] >= xb {
-                1
-            } else {
-                return None;
-            };
-            let mut r = [0.0; 5];
-            let (c0, c1) = if side == 0 { (0, 1) } else { (2, 3) };
-            if let Some(v) = r.get_mut(c0) {
-                *v = 1.0;
-            }
-            if let Some(v) = r.get_mut(c1) {
-                *v = x;
-            }
-            r[4] = x * x;
-            Some((r, q[1] - pts.get(la).map_or(0.0, |a| a[1])))
-        })
-        .collect();
-    let cols: Vec<usize> = [(0, use_a), (1, use_a), (2, use_b), (3, use_b), (4, true)]
-        .iter()
-        .filter_map(|&(c, u)| u.then_some(c))
-        .collect();
-    let m = cols.len();
-    let mut w = vec![1.0; rows.len()];
+    // Columns: [A, A·x, B, B·x, x²], the unused plate's left out; a row is
+    // its scaled x, its z and its plate (0 or 1).
+    let z_ref = pts.get(la).map_or(0.0, |a| a[1]);
+    for q in pts {
+        let side = if use_a && q[0] <= xa && q[0] >= x_first {
+            0.0
+        } else if use_b && q[0] >= xb {
+            1.0
+        } else {
+            continue;
+        };
+        rows.push([(q[0] - xc) / scale, q[1] - z_ref]);
+        sides.push(side);
+    }
+    let row = |k: usize| -> ([f64; 5], f64) {
+        let (Some(&[x, z]), Some(&side)) = (rows.get(k), sides.get(k)) else { return ([0.0; 5], 0.0) };
+        let mut r = [0.0; 5];
+        let (c0, c1) = if side == 0.0 { (0, 1) } else { (2, 3) };
+        if let Some(v) = r.get_mut(c0) {
+            *v = 1.0;
+        }
+        if let Some(v) = r.get_mut(c1) {
+            *v = x;
+        }
+        r[4] = x * x;
+        (r, z)
+    };
+    let mut cols = [0usize; 5];
+    let mut m = 0;
+    for (c, u) in [(0, use_a), (1, use_a), (2, use_b), (3, use_b), (4, true)] {
+        if u && let Some(v) = cols.get_mut(m) {
+            *v = c;
+            m += 1;
+        }
+    }
+    let cols = cols.get(..m).unwrap_or(&[]);
+    w.clear();
+    w.resize(rows.len(), 1.0);
     let thr = CURVE_TRIM_K * sigma.max(SIGMA_FLOOR_MM);
     let mut result = None;
     for _ in 0..=CURVE_TRIM_ROUNDS {
         let mut ata = [[0.0; MAX_BASIS]; MAX_BASIS];
         let mut atb = [0.0; MAX_BASIS];
         let mut used = 0usize;
-        for ((r, z), &wi) in rows.iter().zip(&w) {
+        for (k, &wi) in w.iter().enumerate() {
             if !(wi > 0.0) {
                 continue;
             }
+            let (r, z) = &row(k);
             used += 1;
             for (i, &ci) in cols.iter().enumerate() {
                 let ri = r.get(ci).copied().unwrap_or(0.0);
@@ -322,13 +393,17 @@ fn wall_curvature(pts: &[[f64; 2]], p: &ProfileParams, tau: f64, sigma: f64) -> 
                 .map(|(i, &c)| sol.get(i).copied().unwrap_or(0.0) * r.get(c).copied().unwrap_or(0.0))
                 .sum::<f64>()
         };
-        let res: Vec<f64> = rows.iter().map(|(r, z)| z - at(r)).collect();
-        let sse: f64 = res.iter().zip(&w).map(|(e, wi)| wi * e * e).sum();
+        res.clear();
+        res.extend((0..rows.len()).map(|k| {
+            let (r, z) = row(k);
+            z - at(&r)
+        }));
+        let sse: f64 = res.iter().zip(w.iter()).map(|(e, wi)| wi * e * e).sum();
         let var = (sse / (used - m) as f64).max(SIGMA_FLOOR_MM * SIGMA_FLOOR_MM);
         let c = sol.get(m - 1).copied().unwrap_or(0.0);
         let se = (var * inv.get(m - 1).copied().unwrap_or(0.0).max(0.0)).sqrt();
         result = Some((c / (scale * scale), c.abs() >= CURVE_T_MIN * se));
-        if !trim_weights(&res, thr, &mut w) {
+        if !trim_weights(res, thr, w) {
             break;
         }
     }
@@ -338,37 +413,102 @@ fn wall_curvature(pts: &[[f64; 2]], p: &ProfileParams, tau: f64, sigma: f64) -> 
 
 /// The robust method (module doc): the wall curvature, if any, is taken out of
 /// the profile before the segmentation and put back into the results.
-pub(super) fn robust(pts: &[[f64; 2]], index: &[usize], p: &ProfileParams) -> Result<ProfileSegmentation> {
-    let sigma = noise_sigma(pts);
-    let tau = (COARSE_SIGMA_K * sigma).max(COARSE_TAU_FLOOR_MM).min(p.ds_mm);
-    match wall_curvature(pts, p, tau, sigma) {
-        Some((curv, xc)) => {
-            let flat: Vec<[f64; 2]> = pts.iter().map(|q| [q[0], q[1] - curv * (q[0] - xc).powi(2)]).collect();
-            robust_flat(pts, &flat, index, p, sigma, tau, (curv, xc))
-        }
-        None => robust_flat(pts, pts, index, p, sigma, tau, (0.0, 0.0)),
-    }
-}
-
-/// The robust segmentation of `pts` = `orig` less the wall term
-/// `wall.0 · (x − wall.1)²`; results in the frame of `orig`.
-fn robust_flat(
-    orig: &[[f64; 2]],
+///
+/// The robust seeds of the profile's two ends serve both the wall's walks
+/// and, when the wall is flat, the segmentation's: they are found once.
+pub(super) fn robust(
     pts: &[[f64; 2]],
     index: &[usize],
     p: &ProfileParams,
-    sigma: f64,
-    tau: f64,
+    pool: &mut Pool,
+) -> Result<ProfileSegmentation> {
+    let mut buf = pool.f64s();
+    let sigma = noise_sigma_in(pts, &mut buf);
+    pool.put_f64s(buf);
+    let tau = (COARSE_SIGMA_K * sigma).max(COARSE_TAU_FLOOR_MM).min(p.ds_mm);
+    // Each end in its own frame: reversed order, x mirrored, so x grows toward the weld.
+    let mut mir = pool.pts();
+    mir.extend(pts.iter().rev().map(|q| [-q[0], q[1]]));
+    let seeds = (robust_seed(pts, 0, p.seed_points, pool), robust_seed(&mir, 0, p.seed_points, pool));
+    let r = match wall_curvature((pts, &mir), seeds, p, (tau, sigma), pool) {
+        Some((curv, xc)) => {
+            let (mut flat, mut flat_mir) = (pool.pts(), pool.pts());
+            flat.extend(pts.iter().map(|q| [q[0], q[1] - curv * (q[0] - xc).powi(2)]));
+            flat_mir.extend(flat.iter().rev().map(|q| [-q[0], q[1]]));
+            let seeds = (robust_seed(&flat, 0, p.seed_points, pool), robust_seed(&flat_mir, 0, p.seed_points, pool));
+            let r = robust_flat(pts, (&flat, &flat_mir), seeds, index, p, (sigma, tau), (curv, xc), pool);
+            pool.put_pts(flat);
+            pool.put_pts(flat_mir);
+            r
+        }
+        None => robust_flat(pts, (pts, &mir), seeds, index, p, (sigma, tau), (0.0, 0.0), pool),
+    };
+    pool.put_pts(mir);
+    r
+}
+
+/// The robust segmentation of `pts` = `orig` less the wall term
+/// `wall.0 · (x − wall.1)²`, `mir` mirrored, `seeds` their robust seeds;
+/// results in the frame of `orig`.
+#[allow(clippy::too_many_arguments)]
+fn robust_flat(
+    orig: &[[f64; 2]],
+    (pts, mir): (&[[f64; 2]], &[[f64; 2]]),
+    seeds: (Option<Seed>, Option<Seed>),
+    index: &[usize],
+    p: &ProfileParams,
+    (sigma, tau): (f64, f64),
     wall: (f64, f64),
+    pool: &mut Pool,
+) -> Result<ProfileSegmentation> {
+    let wa = seeded_walk(pts, seeds.0, p, tau, false, pool)?;
+    let wb = match seeded_walk(mir, seeds.1, p, tau, false, pool) {
+        Ok(wb) => wb,
+        Err(e) => {
+            wa.give_back(pool);
+            return Err(e);
+        }
+    };
+    let (mut zs, mut zm, mut wf, mut wm) = (pool.f64s(), pool.f64s(), pool.f64s(), pool.f64s());
+    let (mut between, mut hull) = (pool.pts(), pool.pts());
+    let r = robust_walked(
+        orig,
+        (pts, mir),
+        (&wa, &wb),
+        index,
+        (sigma, wall),
+        (&mut zs, &mut zm, &mut wf, &mut wm),
+        (&mut between, &mut hull),
+        pool,
+    );
+    wa.give_back(pool);
+    wb.give_back(pool);
+    for v in [zs, zm, wf, wm] {
+        pool.put_f64s(v);
+    }
+    pool.put_pts(between);
+    pool.put_pts(hull);
+    r
+}
+
+/// [`robust_flat`] once the plates are walked, with its buffers: z and its
+/// running median, the bump weights of both sides, the points between the
+/// plates and their hull.
+#[allow(clippy::too_many_arguments)]
+fn robust_walked(
+    orig: &[[f64; 2]],
+    (pts, mir): (&[[f64; 2]], &[[f64; 2]]),
+    (wa, wb): (&Walk, &Walk),
+    index: &[usize],
+    (sigma, wall): (f64, (f64, f64)),
+    (zs, zm, wf, wm): F64Bufs,
+    (between, hull): PtsBufs,
+    pool: &mut Pool,
 ) -> Result<ProfileSegmentation> {
     let n = pts.len();
     let (curv, xc) = wall;
     let bend = |q: [f64; 2]| [q[0], q[1] + curv * (q[0] - xc).powi(2)];
-    // Right side in its own frame: reversed order, x mirrored, so x grows toward the weld.
-    let mir: Vec<[f64; 2]> = pts.iter().rev().map(|q| [-q[0], q[1]]).collect();
     let flat = || no_weld("plane A/B covers the whole profile (no region break)");
-    let wa = walk(pts, 0, p, tau, true, false)?;
-    let wb = walk(&mir, 0, p, tau, true, false)?;
     let (ba, bb) = (wa.brk.ok_or_else(flat)?, wb.brk.ok_or_else(flat)?);
     let (la, lb) = (wa.last, n - 1 - wb.last);
     if lb <= la + 1 {
@@ -376,14 +516,14 @@ fn robust_flat(
     }
     // Coarse crest: the (median-smoothed) point highest above the far-side hull of
     // the points between the plates (the hull runs along the bevels and under the cap).
-    let zs: Vec<f64> = pts.iter().map(|q| q[1]).collect();
-    let zm = running_median(&zs, MEDIAN_HALF);
-    let between: Vec<[f64; 2]> = (la..=lb).filter_map(|k| Some([pts.get(k)?[0], *zm.get(k)?])).collect();
-    let hull = far_hull(&between);
+    zs.extend(pts.iter().map(|q| q[1]));
+    running_median_in(zs, MEDIAN_HALF, zm);
+    between.extend((la..=lb).filter_map(|k| Some([pts.get(k)?[0], *zm.get(k)?])));
+    far_hull(between, hull);
     let crest = between
         .iter()
         .enumerate()
-        .filter_map(|(k, q)| Some((la + k, hull_at(&hull, q[0])? - q[1])))
+        .filter_map(|(k, q)| Some((la + k, hull_at(hull, q[0])? - q[1])))
         .max_by(|a, b| a.1.total_cmp(&b.1))
         .filter(|c| c.1 > 0.0)
         .ok_or_else(|| no_weld("nothing between the plates rises above them"))?
@@ -391,19 +531,19 @@ fn robust_flat(
     if crest <= la || crest >= lb {
         return Err(no_weld("no bulge between the plates"));
     }
-    let mut wf = vec![1.0; n];
-    let mut wm = vec![1.0; n];
-    mark_bumps(pts, &wa.line, wa.last, sigma, &mut wf);
-    mark_bumps(&mir, &wb.line, wb.last, sigma, &mut wm);
-    let sa = window_start(pts, &wa, ba);
-    let sb = window_start(&mir, &wb, bb);
+    wf.resize(n, 1.0);
+    wm.resize(n, 1.0);
+    mark_bumps(pts, &wa.line, wa.last, sigma, wf, pool);
+    mark_bumps(mir, &wb.line, wb.last, sigma, wm, pool);
+    let sa = window_start(pts, wa, ba);
+    let sb = window_start(mir, wb, bb);
     let left = pts
         .get(sa..=crest)
-        .and_then(|w| fit_side(w, wf.get(sa..=crest)?, sigma))
+        .and_then(|w| fit_side(w, wf.get(sa..=crest)?, sigma, pool))
         .ok_or_else(|| no_weld("the hinge fit of the start side failed"))?;
     let right = mir
         .get(sb..=n - 1 - crest)
-        .and_then(|w| fit_side(w, wm.get(sb..=n - 1 - crest)?, sigma))
+        .and_then(|w| fit_side(w, wm.get(sb..=n - 1 - crest)?, sigma, pool))
         .ok_or_else(|| no_weld("the hinge fit of the end side failed"))?;
     let start = bend(left.toe);
     let end = bend([-right.toe[0], right.toe[1]]);
@@ -414,7 +554,7 @@ fn robust_flat(
     if inside < MIN_WELD_POINTS {
         return Err(no_weld(format!("{inside} points between the toes, need {MIN_WELD_POINTS}")));
     }
-    let (height, crest_mm) = crest_fit(orig, start, end).ok_or_else(|| no_weld("the crest fit failed"))?;
+    let (height, crest_mm) = crest_fit(orig, start, end, pool).ok_or_else(|| no_weld("the crest fit failed"))?;
     if !(height > 0.0) {
         return Err(no_weld("the weld does not rise above the start–end line"));
     }

@@ -9,7 +9,9 @@
 //! (`None` when the region runs to the end of the profile).
 
 use super::ProfileParams;
-use crate::fit::{fit_line, fit_line_lmeds, solve_leading};
+use super::lmeds::lmeds_line;
+use super::scratch::Pool;
+use crate::fit::{fit_line, solve_leading};
 use crate::{FeatureError, Result};
 
 /// Robust: a region seed spans at least this length, mm (and `seed_points` points).
@@ -156,7 +158,18 @@ impl Running {
 /// their LMedS line, so that spatter at the very end of the view does not
 /// tilt the plate line.
 /// Returns the window's first and one-past-last index and its line.
-fn robust_seed(pts: &[[f64; 2]], start: usize, seed_points: usize) -> Option<(usize, usize, Line)> {
+pub(super) fn robust_seed(pts: &[[f64; 2]], start: usize, seed_points: usize, pool: &mut Pool) -> Option<Seed> {
+    let mut res = pool.f64s();
+    let r = robust_seed_in(pts, start, seed_points, &mut res);
+    pool.put_f64s(res);
+    r
+}
+
+/// A region seed: its first and one-past-last index and its line.
+pub(super) type Seed = (usize, usize, Line);
+
+/// [`robust_seed`] with the LMedS residual buffer `res`.
+fn robust_seed_in(pts: &[[f64; 2]], start: usize, seed_points: usize, res: &mut Vec<f64>) -> Option<Seed> {
     let x0 = pts.get(start)?[0];
     let mut best: Option<(f64, usize, usize, Line)> = None;
     let mut offset = 0.0;
@@ -166,7 +179,7 @@ fn robust_seed(pts: &[[f64; 2]], start: usize, seed_points: usize) -> Option<(us
         let span = pts.iter().skip(a).take_while(|q| q[0] - xa < ROBUST_SEED_MM).count();
         let b = a + span.max(seed_points);
         if let Some(win) = pts.get(a..b)
-            && let Some((_, line)) = lmeds(win)
+            && let Some((_, line)) = lmeds(win, res)
         {
             // Rank by the plain rms about the line: spatter in a window shows there.
             let score = win.iter().map(|q| (q[1] - line.at(q[0])).powi(2)).sum::<f64>() / win.len() as f64;
@@ -182,8 +195,8 @@ fn robust_seed(pts: &[[f64; 2]], start: usize, seed_points: usize) -> Option<(us
 /// Least-median-of-squares line of `pts` with the robust seed's constants
 /// ([`LMEDS_PAIRS`], [`LMEDS_EVAL_POINTS`], [`LMEDS_INLIER_K`]): the median
 /// squared residual and the line.
-pub(super) fn lmeds(pts: &[[f64; 2]]) -> Option<(f64, Line)> {
-    fit_line_lmeds(pts, LMEDS_PAIRS, LMEDS_EVAL_POINTS, LMEDS_INLIER_K)
+pub(super) fn lmeds(pts: &[[f64; 2]], res: &mut Vec<f64>) -> Option<(f64, Line)> {
+    lmeds_line(pts, LMEDS_PAIRS, LMEDS_EVAL_POINTS, LMEDS_INLIER_K, res)
         .map(|l| (l.median_sq, Line::straight(l.slope, l.intercept)))
 }
 
@@ -195,8 +208,16 @@ pub(super) struct Walk {
     pub(super) brk: Option<usize>,
     /// The region's line at its end.
     pub(super) line: Line,
-    /// First points of the bumps skipped (robust only), in order.
+    /// First points of the bumps skipped (robust only), in order: a buffer of
+    /// the pool the caller gives back ([`Walk::give_back`]).
     pub(super) skips: Vec<usize>,
+}
+
+impl Walk {
+    /// Gives the walk's buffer back to `pool`.
+    pub(super) fn give_back(self, pool: &mut Pool) {
+        pool.put_idx(self.skips);
+    }
 }
 
 /// Grows a region from `start`: seed line on `seed_points` points, then on while
@@ -211,21 +232,40 @@ pub(super) fn walk(
     tau: f64,
     robust: bool,
     curved: bool,
+    pool: &mut Pool,
 ) -> Result<Walk> {
-    let too_few = || FeatureError::not_found("weld", "too few points left for a region seed");
     if !robust {
         let seed = pts.get(start..start + p.seed_points).ok_or_else(too_few)?;
         let line = fit_line(seed)
             .map(|l| Line::straight(l.slope, l.intercept))
             .ok_or_else(|| FeatureError::not_found("weld", "seed points of a region are degenerate"))?;
-        return Ok(grow(pts, (start, start + p.seed_points), line, p, tau, false, false));
+        return Ok(grow(pts, (start, start + p.seed_points), line, p, tau, false, false, Vec::new()));
     }
-    let (seed_start, seed_end, line0) = robust_seed(pts, start, p.seed_points).ok_or_else(too_few)?;
-    Ok(grow(pts, (seed_start, seed_end), line0, p, tau, true, curved))
+    let seed = robust_seed(pts, start, p.seed_points, pool);
+    seeded_walk(pts, seed, p, tau, curved, pool)
+}
+
+fn too_few() -> FeatureError {
+    FeatureError::not_found("weld", "too few points left for a region seed")
+}
+
+/// The robust walk from a seed found before ([`robust_seed`]; `None`: none found).
+pub(super) fn seeded_walk(
+    pts: &[[f64; 2]],
+    seed: Option<Seed>,
+    p: &ProfileParams,
+    tau: f64,
+    curved: bool,
+    pool: &mut Pool,
+) -> Result<Walk> {
+    let (seed_start, seed_end, line0) = seed.ok_or_else(too_few)?;
+    Ok(grow(pts, (seed_start, seed_end), line0, p, tau, true, curved, pool.idx()))
 }
 
 /// One region growth: the seed `pts[seed_start..seed_end]` (robust: its inliers
-/// of `line0`), then the walk from `seed_end`.
+/// of `line0`), then the walk from `seed_end`; `skips` is the (empty) buffer
+/// of the skipped bumps.
+#[allow(clippy::too_many_arguments)]
 fn grow(
     pts: &[[f64; 2]],
     (seed_start, seed_end): (usize, usize),
@@ -234,6 +274,7 @@ fn grow(
     tau: f64,
     robust: bool,
     curved: bool,
+    mut skips: Vec<usize>,
 ) -> Walk {
     let seed = pts.get(seed_start..seed_end).unwrap_or(&[]);
     let mut run = Running::new(seed.first().copied().unwrap_or([0.0, 0.0]), curved);
@@ -245,7 +286,6 @@ fn grow(
         }
     }
     let mut line = run.line().unwrap_or(line0);
-    let mut skips = Vec::new();
     let (mut i, mut outliers, mut run_start) = (seed_end, 0usize, seed_end);
     while let Some(q) = pts.get(i) {
         if (q[1] - line.at(q[0])).abs() < tau {

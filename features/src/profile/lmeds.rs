@@ -1,0 +1,119 @@
+//! The least-median-of-squares line of the robust seeds and bump tests, as
+//! [`crate::fit::fit_line_lmeds`] computes it (the reference: same pairs, same
+//! residuals, same median, same refit, so the same line bit for bit), with two
+//! changes for speed: the residual buffer is the caller's (no allocation per
+//! call), and a pair's median is only computed when it can beat the best one
+//! so far. Whether it can is decided by counting the squared residuals below
+//! the best median: with `L` residuals and `h = L/2`, at least `h + 1` below
+//! means the median is below (for even `L` the mean of two values below is
+//! below), at most `h − 1` means it is not, and exactly `h` (even `L` only)
+//! is settled by computing it. Counting is one vectorisable pass; the
+//! selection it replaces is several.
+//!
+//! Contract: as [`crate::fit::fit_line_lmeds`] on finite points; a pair whose
+//! residuals contain a NaN has its median computed as there.
+
+use crate::fit::LmedsLine;
+use crate::stats::{MAD_TO_SIGMA, median};
+
+/// [`crate::fit::fit_line_lmeds`] with a caller-kept residual buffer and the
+/// counting test (module doc).
+pub(super) fn lmeds_line(
+    pts: &[[f64; 2]],
+    max_pairs: usize,
+    eval_points: usize,
+    inlier_k: f64,
+    res: &mut Vec<f64>,
+) -> Option<LmedsLine> {
+    let n = pts.len();
+    let stride = (n * n / 2).div_ceil(max_pairs.max(1)).max(1);
+    let eval_step = n.div_ceil(eval_points.max(1)).max(1);
+    let mut best: Option<(f64, f64, f64)> = None;
+    let mut k = 0usize;
+    for (i, a) in pts.iter().enumerate() {
+        for b in pts.iter().skip(i + 1) {
+            k += 1;
+            let dx = b[0] - a[0];
+            if !k.is_multiple_of(stride) || !(dx.abs() > 1e-12) {
+                continue;
+            }
+            let slope = (b[1] - a[1]) / dx;
+            let intercept = a[1] - slope * a[0];
+            res.clear();
+            res.extend(pts.iter().step_by(eval_step).map(|q| (q[1] - (slope * q[0] + intercept)).powi(2)));
+            if let Some((bm, _, _)) = best {
+                let (below, nan) = res
+                    .iter()
+                    .fold((0usize, 0usize), |(c, nan), &r| (c + usize::from(r < bm), nan + usize::from(r.is_nan())));
+                let h = res.len() / 2;
+                if nan == 0 && (below < h || (below == h && res.len() % 2 == 1)) {
+                    // The median is not below the best one.
+                    continue;
+                }
+            }
+            if let Some(m) = median(res)
+                && best.is_none_or(|b| m < b.0)
+            {
+                best = Some((m, slope, intercept));
+            }
+        }
+    }
+    let (med, slope, intercept) = best?;
+    let thr = inlier_k * MAD_TO_SIGMA * med.sqrt();
+    let [x0, z0] = *pts.first()?;
+    let (mut cn, mut sx, mut sz, mut sxx, mut sxz) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for q in pts {
+        if (q[1] - (slope * q[0] + intercept)).abs() <= thr {
+            let (x, z) = (q[0] - x0, q[1] - z0);
+            cn += 1.0;
+            sx += x;
+            sz += z;
+            sxx += x * x;
+            sxz += x * z;
+        }
+    }
+    let den = cn * sxx - sx * sx;
+    let refit = (cn >= 2.0 && den > 1e-300)
+        .then(|| {
+            let s = (cn * sxz - sx * sz) / den;
+            let a = (sz - s * sx) / cn;
+            (s, z0 + a - s * x0)
+        })
+        .filter(|(s, c)| s.is_finite() && c.is_finite());
+    let (slope, intercept) = refit.unwrap_or((slope, intercept));
+    Some(LmedsLine { slope, intercept, median_sq: med })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::fit_line_lmeds;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn equals_the_reference_bit_for_bit(
+            zs in proptest::collection::vec(prop_oneof![4 => -0.05f64..0.05, 1 => -3.0f64..3.0], 0..300),
+            slope in -2.0f64..2.0,
+            pitch in 0.01f64..0.3,
+            repeat_x in proptest::bool::weighted(0.1),
+            pairs in prop_oneof![Just(400usize), 1usize..50],
+            eval in prop_oneof![Just(100usize), 1usize..30],
+        ) {
+            // Lines with noise and outliers, some with repeated x (equal
+            // medians and skipped pairs), some of exactly collinear points.
+            let pts: Vec<[f64; 2]> = zs
+                .iter()
+                .enumerate()
+                .map(|(k, z)| {
+                    let x = if repeat_x { (k / 3) as f64 * pitch } else { k as f64 * pitch };
+                    [x, 200.0 + slope * x + if k % 5 == 0 { 0.0 } else { *z }]
+                })
+                .collect();
+            let mut res = Vec::new();
+            let fast = lmeds_line(&pts, pairs, eval, 2.5, &mut res);
+            let slow = fit_line_lmeds(&pts, pairs, eval, 2.5);
+            prop_assert_eq!(fast, slow);
+        }
+    }
+}

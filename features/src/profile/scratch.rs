@@ -1,0 +1,256 @@
+//! Scratch buffers of the profile segmentation, kept by the caller across
+//! profiles ([`ProfileSegmenter`]), and the allocation-free versions of the
+//! generic kernels it uses: noise σ, running median and the candidate scan
+//! with golden section. Each equals its reference in `signal::noise` and
+//! `fit::minimize` bit for bit (proptests below).
+//!
+//! Contract: a warm [`ProfileSegmenter`] (one that has segmented a profile
+//! taking the same path before) does not allocate on a profile it segments;
+//! an error message may.
+
+use super::hinge::SUF;
+use super::{ProfileParams, ProfileSegmentation};
+use crate::Result;
+use crate::fit::minimize_scan_golden;
+use crate::stats::{MAD_TO_SIGMA, median};
+
+/// Buffers lent to the segmentation's steps: a step takes what it needs and
+/// gives it back, emptied but with its capacity, once done (on errors too).
+#[derive(Debug, Default, Clone)]
+pub(super) struct Pool {
+    f64s: Vec<Vec<f64>>,
+    pts: Vec<Vec<[f64; 2]>>,
+    idx: Vec<Vec<usize>>,
+    cum: Vec<Vec<[f64; 7]>>,
+    suf: Vec<Vec<[f64; SUF]>>,
+}
+
+impl Pool {
+    /// An empty `f64` buffer.
+    pub(super) fn f64s(&mut self) -> Vec<f64> {
+        self.f64s.pop().unwrap_or_default()
+    }
+
+    /// Gives an `f64` buffer back.
+    pub(super) fn put_f64s(&mut self, mut v: Vec<f64>) {
+        v.clear();
+        self.f64s.push(v);
+    }
+
+    /// An empty point buffer.
+    pub(super) fn pts(&mut self) -> Vec<[f64; 2]> {
+        self.pts.pop().unwrap_or_default()
+    }
+
+    /// Gives a point buffer back.
+    pub(super) fn put_pts(&mut self, mut v: Vec<[f64; 2]>) {
+        v.clear();
+        self.pts.push(v);
+    }
+
+    /// An empty index buffer.
+    pub(super) fn idx(&mut self) -> Vec<usize> {
+        self.idx.pop().unwrap_or_default()
+    }
+
+    /// Gives an index buffer back.
+    pub(super) fn put_idx(&mut self, mut v: Vec<usize>) {
+        v.clear();
+        self.idx.push(v);
+    }
+
+    /// An empty buffer of hinge running sums.
+    pub(super) fn cum(&mut self) -> Vec<[f64; 7]> {
+        self.cum.pop().unwrap_or_default()
+    }
+
+    /// Gives a buffer of hinge running sums back.
+    pub(super) fn put_cum(&mut self, mut v: Vec<[f64; 7]>) {
+        v.clear();
+        self.cum.push(v);
+    }
+
+    /// An empty buffer of hinge suffix sums.
+    pub(super) fn suf(&mut self) -> Vec<[f64; SUF]> {
+        self.suf.pop().unwrap_or_default()
+    }
+
+    /// Gives a buffer of hinge suffix sums back.
+    pub(super) fn put_suf(&mut self, mut v: Vec<[f64; SUF]>) {
+        v.clear();
+        self.suf.push(v);
+    }
+}
+
+/// A profile segmenter that keeps its scratch buffers between profiles, for a
+/// profiler's stream (a seam of 500–2,000 profiles per second): once warm it
+/// segments without allocating. Gives the same results as
+/// [`super::segment_profile`], which makes a fresh one per call.
+#[derive(Debug, Default, Clone)]
+pub struct ProfileSegmenter {
+    pool: Pool,
+}
+
+impl ProfileSegmenter {
+    /// A segmenter with empty buffers (they grow on the first profiles).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Segments an ordered laser profile into A, C, E, D, B and measures the
+    /// weld, as [`super::segment_profile`] (its errors too).
+    pub fn segment(&mut self, points: &[Option<[f64; 2]>], p: &ProfileParams) -> Result<ProfileSegmentation> {
+        super::segment_with(points, p, &mut self.pool)
+    }
+}
+
+/// [`crate::signal::noise::noise_sigma`] with a caller-kept buffer.
+pub(super) fn noise_sigma_in(pts: &[[f64; 2]], r: &mut Vec<f64>) -> f64 {
+    r.clear();
+    r.extend(pts.windows(3).filter_map(|w| {
+        let (a, b, c) = (w.first()?, w.get(1)?, w.get(2)?);
+        let span = c[0] - a[0];
+        if !(span.abs() > 1e-12) {
+            return None;
+        }
+        let wc = (b[0] - a[0]) / span;
+        let wa = 1.0 - wc;
+        let res = b[1] - (wa * a[1] + wc * c[1]);
+        Some(res.abs() / (1.0 + wa * wa + wc * wc).sqrt())
+    }));
+    median(r).map_or(0.0, |m| MAD_TO_SIGMA * m)
+}
+
+/// Longest running-median window [`running_median_in`] takes on the stack.
+const MAX_MEDIAN_WINDOW: usize = 15;
+
+/// [`crate::signal::noise::running_median`] of `v` over `2·half + 1` samples
+/// into `out` (`half` at most 7).
+pub(super) fn running_median_in(v: &[f64], half: usize, out: &mut Vec<f64>) {
+    out.clear();
+    let mut buf = [0.0; MAX_MEDIAN_WINDOW];
+    let half = half.min(MAX_MEDIAN_WINDOW / 2);
+    out.extend((0..v.len()).map(|i| {
+        let lo = i.saturating_sub(half);
+        let hi = (i + half + 1).min(v.len());
+        let src = v.get(lo..hi).unwrap_or(&[]);
+        let win = buf.get_mut(..src.len()).unwrap_or(&mut []);
+        win.copy_from_slice(src);
+        median(win).unwrap_or(0.0)
+    }));
+}
+
+/// [`minimize_scan_golden`] without its allocation when the candidates are
+/// sorted (those inside `(lo, hi)` are then a sub-slice); unsorted candidates
+/// go to it.
+pub(super) fn minimize_sorted(
+    cands: &[f64],
+    lo: f64,
+    hi: f64,
+    max_scan: usize,
+    golden_iters: usize,
+    f: &dyn Fn(f64) -> Option<f64>,
+) -> Option<(f64, f64)> {
+    if !cands.windows(2).all(|w| w.first() <= w.get(1)) {
+        return minimize_scan_golden(cands, lo, hi, max_scan, golden_iters, f);
+    }
+    let a = cands.partition_point(|&t| !(t > lo));
+    let b = cands.partition_point(|&t| t < hi).max(a);
+    let inside = cands.get(a..b).unwrap_or(&[]);
+    // From here on the reference's body over `inside`.
+    let stride = inside.len().div_ceil(max_scan.max(1)).max(1);
+    let mut best: Option<(usize, f64, f64)> = None;
+    let try_at = |k: usize, best: &mut Option<(usize, f64, f64)>| {
+        if let Some(&t) = inside.get(k)
+            && let Some(v) = f(t)
+            && best.is_none_or(|b| v < b.2)
+        {
+            *best = Some((k, t, v));
+        }
+    };
+    for k in (0..inside.len()).step_by(stride) {
+        try_at(k, &mut best);
+    }
+    if stride > 1
+        && let Some((kb, _, _)) = best
+    {
+        for k in kb.saturating_sub(stride - 1)..(kb + stride).min(inside.len()) {
+            try_at(k, &mut best);
+        }
+    }
+    let (mut a, mut b, t_best, v_best) = match best {
+        Some((k, t, v)) => (
+            if k == 0 { lo } else { inside.get(k - 1).copied().unwrap_or(lo) },
+            inside.get(k + 1).copied().unwrap_or(hi),
+            t,
+            v,
+        ),
+        None if hi > lo && inside.is_empty() => (lo, hi, 0.5 * (lo + hi), f(0.5 * (lo + hi))?),
+        None => return None,
+    };
+    let g = |t: f64| f(t).unwrap_or(f64::INFINITY);
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
+    let (mut fc, mut fd) = (g(c), g(d));
+    for _ in 0..golden_iters {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - phi * (b - a);
+            fc = g(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + phi * (b - a);
+            fd = g(d);
+        }
+    }
+    let (t, v) = if fc < fd { (c, fc) } else { (d, fd) };
+    Some(if v < v_best { (t, v) } else { (t_best, v_best) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::signal::noise::{noise_sigma, running_median};
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn noise_and_running_median_equal_the_reference(
+            zs in proptest::collection::vec(-1.0f64..1.0, 0..200),
+            repeat_x in proptest::bool::ANY,
+            half in 0usize..5,
+        ) {
+            let pts: Vec<[f64; 2]> =
+                zs.iter().enumerate().map(|(k, z)| [if repeat_x { (k / 2) as f64 } else { k as f64 * 0.1 }, *z]).collect();
+            let mut buf = vec![7.0];
+            prop_assert_eq!(noise_sigma_in(&pts, &mut buf).to_bits(), noise_sigma(&pts).to_bits());
+            running_median_in(&zs, half, &mut buf);
+            prop_assert_eq!(&buf, &running_median(&zs, half));
+        }
+
+        #[test]
+        fn minimize_equals_the_reference(
+            mut cands in proptest::collection::vec(-2.0f64..2.0, 0..150),
+            sorted in proptest::bool::weighted(0.8),
+            lo in -2.5f64..1.0,
+            len in 0.0f64..4.0,
+            centre in -2.0f64..2.0,
+            max_scan in 1usize..80,
+            iters in 0usize..25,
+            fail_above in -1.0f64..3.0,
+        ) {
+            if sorted {
+                cands.sort_by(f64::total_cmp);
+            }
+            // A bumpy cost that fails (None) on part of the interval.
+            let f = |t: f64| (t < fail_above).then(|| (t - centre).powi(2) + 0.1 * (7.0 * t).sin());
+            let got = minimize_sorted(&cands, lo, lo + len, max_scan, iters, &f);
+            let want = minimize_scan_golden(&cands, lo, lo + len, max_scan, iters, &f);
+            prop_assert_eq!(got.map(|(t, v)| (t.to_bits(), v.to_bits())), want.map(|(t, v)| (t.to_bits(), v.to_bits())));
+        }
+    }
+}
