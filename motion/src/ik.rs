@@ -387,9 +387,12 @@ mod tests {
         a.iter().zip(b).map(|(x, y)| wrap(x - y).abs()).fold(0.0, f64::max)
     }
 
-    /// Checks every branch of `q`'s pose and returns (max mm, max rad, the
-    /// branch nearest `q` in joint space, whether that one is singular).
-    fn check(arm: &Arm, q: &[f64; 6]) -> std::result::Result<(f64, f64, f64, bool, usize), Box<dyn std::error::Error>> {
+    /// (max mm, max rad, joint distance of the branch nearest `q`, whether
+    /// that one is singular, branches).
+    type Check = (f64, f64, f64, bool, usize);
+
+    /// Checks every branch of `q`'s pose.
+    fn check(arm: &Arm, q: &[f64; 6]) -> std::result::Result<Check, Box<dyn std::error::Error>> {
         let target = arm.fk(q);
         let sols = solve(arm, &target)?;
         let (mut mm, mut rad) = (0.0f64, 0.0f64);
@@ -427,6 +430,10 @@ mod tests {
                 joint = joint.max(e_joint);
             }
         }
+        eprintln!(
+            "10000 poses: round trip max {mm:.2e} mm, {rad:.2e} rad; original joints within {joint:.2e} rad \
+             ({singular} in a singular neighbourhood); {eight} with all 8 branches"
+        );
         assert!(mm < 1e-9, "position round trip {mm:e} mm");
         assert!(rad < 1e-9, "rotation round trip {rad:e} rad");
         assert!(joint < 1e-9, "the original joints are one of the branches, within {joint:e} rad");

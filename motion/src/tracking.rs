@@ -605,6 +605,7 @@ mod tests {
         // Noise does not move it much.
         let noisy = simulate(&TrackingParams::default(), &Seam::paper_step(), Mode::Teach, 3)?;
         let tn = noisy.summary.settling_time_s.unwrap_or(f64::NAN);
+        eprintln!("step 5 mm: settling {ts:.4} s without noise, {tn:.4} s with 1 px noise (seed 3)");
         assert!((tn - 0.333).abs() <= 0.02, "noisy settling {tn} s");
         Ok(())
     }
@@ -649,6 +650,7 @@ mod tests {
                 assert!(s.max_deviation_mm >= 0.8 * lag, "{}: {} vs lag {lag}", s.seam, s.max_deviation_mm);
                 worst = worst.max(s.max_deviation_mm);
             }
+            eprintln!("teach {}: max deviation over seeds 1-5 {worst:.4} mm (paper {paper_mm} mm)", seam.name());
             assert!(worst <= paper_mm, "{}: {worst} mm > the paper's {paper_mm} mm", seam.name());
         }
         // A steep S-curve lags by 0.15 s × its lateral speed, far beyond.
@@ -668,6 +670,7 @@ mod tests {
             assert!((s.uncorrected_max_mm.unwrap_or(0.0) - 0.41).abs() < 1e-3);
             assert!(s.max_deviation_mm < 0.33, "{}: {} mm", s.seam, s.max_deviation_mm);
             assert!(s.max_deviation_mm < 0.5 * 0.41, "the correction removes most of it: {}", s.max_deviation_mm);
+            eprintln!("weld {}: max deviation {:.4} mm (uncorrected 0.41, paper 0.33)", s.seam, s.max_deviation_mm);
         }
         // Without noise the residual is the loop's lag on the deformation's
         // slow growth (0.15 s × < 0.01 mm/s): the FIFO puts each correction

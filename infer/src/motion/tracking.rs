@@ -323,6 +323,7 @@ mod tests {
         assert_eq!(html.matches("<svg").count(), 1 + 2 * 4, "one step plot, two per seam run");
         assert!(!html.contains("could not be drawn"));
         let text = String::from_utf8(out)?;
+        eprintln!("{text}");
         assert_eq!(text.lines().count(), 5);
         Ok(())
     }
