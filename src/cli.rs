@@ -49,6 +49,18 @@ pub enum Command {
         after_help = "Examples:\n  weldsight station --config station.toml\n  weldsight station --config station.toml --db postgres://postgres@127.0.0.1:5432/test"
     )]
     Station(StationArgs),
+    /// Robot kinematics: forward, inverse (every branch), camera standoff pose (docs/motion.md).
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  weldsight robot fk --dh docs/robot.toml --joints 0,0,0,0,0,0 --deg\n  weldsight robot ik --dh docs/robot.toml --pose 450,0,100,0,180,0\n  weldsight robot standoff --dh docs/robot.toml --point 450,0,-200 --normal 0,0,1 --standoff 150"
+    )]
+    Robot(infer::motion::robot::RobotCommand),
+    /// Reconstruct a weld in 3-D from laser profiles and robot poses (docs/motion.md).
+    #[command(subcommand)]
+    Reconstruct(ReconstructCommand),
+    /// Plan robot paths over a reconstructed weld (docs/motion.md).
+    #[command(subcommand)]
+    Plan(PlanCommand),
     /// Simulate, measure, train and evaluate every pipeline end to end.
     #[cfg(feature = "training")]
     #[command(
@@ -66,6 +78,28 @@ pub struct StationArgs {
     /// Results store, overriding `station.db`: `sqlite:PATH` or `postgres://…`.
     #[arg(long)]
     pub db: Option<String>,
+}
+
+/// The weld's direction in the robot's base frame.
+#[derive(Debug, Args)]
+pub struct SeamAxisArg {
+    /// The weld's direction `X,Y,Z` in the robot's base frame: captures with a `robot_pose`, measured with a
+    /// calibration that has `tool_from_camera`, are measured in the weld's true cross-section (FORMATS.md §2).
+    #[arg(long, value_name = "X,Y,Z", value_parser = direction)]
+    pub seam_axis: Option<[f64; 3]>,
+}
+
+/// A direction `X,Y,Z`: three finite numbers, not all zero.
+fn direction(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e}; expected three numbers X,Y,Z"))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) && v.iter().any(|c| *c != 0.0) => Ok([*x, *y, *z]),
+        _ => Err(format!("`{s}` is not a direction; expected three finite numbers X,Y,Z, not all zero")),
+    }
 }
 
 /// A count of one or more.
@@ -106,6 +140,22 @@ pub enum StripeMethod {
     Derivative,
 }
 
+#[derive(Debug, Subcommand)]
+pub enum ReconstructCommand {
+    /// Toe and crest lines, width, height and seam frame along the seam (weld.ply, stations.csv, weld.json).
+    #[command(
+        after_help = "Example:\n  weldsight simulate seam --count 60 --seed 1 --out seam\n  weldsight reconstruct weld --profiles seam --calib seam/calib.toml --out weld"
+    )]
+    Weld(infer::motion::reconstruct::ReconstructRequest),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum PlanCommand {
+    /// The grinding paper's B-spline path (U step 15 mm, V step = wheel width) as robot poses (CSV).
+    #[command(after_help = "Example:\n  weldsight plan grind --weld weld --wheel-width 10 --out path.csv")]
+    Grind(infer::motion::grind::GrindRequest),
+}
+
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum SimKind {
     /// Laser stripe over a butt joint before welding.
@@ -124,6 +174,10 @@ pub enum SimKind {
     Target,
     /// Laser profiles of a 25.4 mm sphere at robot poses, for `calibrate hand-eye`.
     Sphere,
+    /// Laser profiles along a weld seam (plate or cylinder) with robot poses and truth, for `reconstruct weld`.
+    Seam,
+    /// The narrow-butt seam-tracking loop (step response, straight and S-curved seams; CSVs and report.html).
+    Tracking,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum, Default, PartialEq, Eq)]
@@ -168,6 +222,14 @@ pub struct SimulateArgs {
     /// Target sets: the robot's pose (`robot_pose`) in each sidecar, for hand-eye calibration.
     #[arg(long)]
     pub hand_eye: bool,
+    /// Seam sets: a circumferential weld on a cylinder instead of a straight weld on a plate.
+    #[arg(long)]
+    pub curved: bool,
+    /// Seam sets: record the robot poses with noise (0.05 mm and 0.05° per axis, 1 σ; FORMATS.md §5 "Seam profiles").
+    #[arg(long)]
+    pub pose_noise: bool,
+    #[command(flatten)]
+    pub tracking: infer::motion::tracking::TrackingArgs,
 }
 
 /// Captures to measure (the place for `--overlay DIR` too).
@@ -182,6 +244,8 @@ pub struct StripeArgs {
     /// Directory to write one PNG per capture into (`<stem>.png`), the detections drawn on it.
     #[arg(long, value_name = "DIR")]
     pub overlay: Option<PathBuf>,
+    #[command(flatten)]
+    pub seam: SeamAxisArg,
     /// Captures or directories of captures.
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
@@ -306,6 +370,8 @@ pub enum EvaluateCommand {
         /// HTML report to write: per quantity, a histogram of the error and the error against the truth.
         #[arg(long)]
         report: Option<PathBuf>,
+        #[command(flatten)]
+        seam: SeamAxisArg,
     },
     /// Track a simulated narrow-butt stream and compare with its truth.
     #[command(

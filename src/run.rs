@@ -17,7 +17,7 @@ use features::multipass::{MultipassMethod, MultipassParams};
 use features::profile::{ProfileMethod, ProfileParams};
 use infer::align::{ALIGN_COLUMNS, AlignSession, find_ort_library};
 use infer::evaluate::align::{AlignEvalJob, AlignSummary, evaluate_align};
-use infer::evaluate::measure::{EvalMethod, evaluate_dir_with};
+use infer::evaluate::measure::{EvalMethod, evaluate_dir_across};
 use infer::measure::{PROFILE_COLUMNS, StripeStation, StripeTask, measure_profile};
 use infer::narrow_butt::StreamOptions;
 use infer::output::{Input, expand_inputs};
@@ -97,9 +97,9 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             params.validate().map_err(usage)?;
             emit(files.into_iter().map(Ok).collect(), format.into(), PROFILE_COLUMNS, |p| measure_profile(p, &params))
         }
-        Command::Evaluate(EvaluateCommand::Measure { dir, method, format, report: html }) => {
+        Command::Evaluate(EvaluateCommand::Measure { dir, method, format, report: html, seam }) => {
             let m = if method == StripeMethod::Robust { EvalMethod::Robust } else { EvalMethod::Paper };
-            let report = evaluate_dir_with(&dir, m, &Bar::new())?;
+            let report = evaluate_dir_across(&dir, m, seam.seam_axis, &Bar::new())?;
             if let Some(path) = &html {
                 infer::report::measure::write(&report, path)?;
             }
@@ -269,6 +269,21 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             summary(a.format, &r.json(), || r.table())?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Robot(cmd) => {
+            infer::motion::robot::run(&cmd, &mut std::io::stdout().lock(), &mut std::io::stderr().lock())?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Reconstruct(ReconstructCommand::Weld(r)) => {
+            let (report, _) =
+                Bar::new().spin("reconstruct weld", || infer::motion::reconstruct::reconstruct_weld(&r))?;
+            println!("{}", report.line());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Plan(PlanCommand::Grind(r)) => {
+            let (report, _) = Bar::new().spin("plan grind", || infer::motion::grind::plan_grind(&r))?;
+            println!("{}", report.line());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Station(a) => {
             station::service::serve(&a.config, a.db.as_deref())?;
             Ok(ExitCode::SUCCESS)
@@ -304,6 +319,27 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<ExitCode> {
             let sum = bar.spin("simulate", || data::sim::sphere::simulate_sphere(&req))?;
             drop(bar);
             println!("{}", sum.line(&a.out));
+            return Ok(ExitCode::SUCCESS);
+        }
+        SimKind::Seam => {
+            let req = data::sim::seam::SeamRequest {
+                count: a.count,
+                seed: a.seed,
+                shift: a.shift,
+                curved: a.curved,
+                pose_noise: a.pose_noise,
+                out: a.out.clone(),
+            };
+            let sum = bar.spin("simulate", || data::sim::seam::simulate_seam(&req))?;
+            drop(bar);
+            println!("{}", sum.line(&a.out));
+            return Ok(ExitCode::SUCCESS);
+        }
+        SimKind::Tracking => {
+            drop(bar);
+            let req =
+                infer::motion::tracking::TrackingRequest { out: a.out.clone(), seed: a.seed, args: a.tracking.clone() };
+            infer::motion::tracking::run(&req, infer::record::Format::Table, &mut std::io::stdout().lock())?;
             return Ok(ExitCode::SUCCESS);
         }
         SimKind::ButtJoint => Scene::ButtJoint,
@@ -380,7 +416,9 @@ fn evaluate_spot(_: &Path, _: &Path, _: Option<&Path>, _: Option<&Path>, _: u64)
 
 fn measure_stripes(task: StripeTask, a: &StripeArgs) -> Result<ExitCode> {
     let columns = task.columns();
-    let mut station = StripeStation::new(task, a.calib.as_deref()).with_overlay(a.overlay.as_deref());
+    let mut station = StripeStation::new(task, a.calib.as_deref())
+        .with_overlay(a.overlay.as_deref())
+        .with_seam_axis(a.seam.seam_axis);
     // A bad --calib is one error, not one per capture.
     station.check_calibration()?;
     let mut bad = false;

@@ -114,6 +114,7 @@ fn frame(dir: &Path, name: &str, light: &str, seq: u64, f: impl Fn(usize, usize)
         light: Some(light.into()),
         sequence: Some(seq),
         timestamp_us: None,
+        robot_pose: None,
         truth: None,
     };
     save_sidecar(&path, &s)?;

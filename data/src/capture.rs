@@ -11,7 +11,7 @@
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
-use features::camera::{MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE_PX};
+use features::camera::{MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE_PX, RigidTransform};
 use features::image::GrayImage;
 use image::{DynamicImage, ImageDecoder, ImageFormat, ImageReader};
 use serde::{Deserialize, Serialize};
@@ -111,6 +111,11 @@ pub struct Sidecar {
     /// Frame time in microseconds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timestamp_us: Option<u64>,
+    /// The robot's (or the sensor mount's) `base_from_tool` when the frame
+    /// was taken (FORMATS.md §2, §5); with the calibration's
+    /// `tool_from_camera` it places the camera in the base frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot_pose: Option<RigidTransform>,
     /// Ground truth when known; keys by kind (FORMATS.md §2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<serde_json::Value>,
@@ -123,7 +128,7 @@ pub use crate::truth::{
 impl Sidecar {
     /// A sidecar with only the kind set.
     pub fn new(kind: Kind) -> Self {
-        Self { kind, calibration: None, light: None, sequence: None, timestamp_us: None, truth: None }
+        Self { kind, calibration: None, light: None, sequence: None, timestamp_us: None, robot_pose: None, truth: None }
     }
 
     /// The bead ground truth; `None` if absent or malformed. Prefer
@@ -202,6 +207,10 @@ pub fn parse_sidecar(text: &str, origin: &Path) -> Result<Sidecar> {
             Some(v) => T::deserialize(v).map(Some).map_err(|e| DataError::sidecar(origin, format!("key `{key}`: {e}"))),
         }
     }
+    let robot_pose: Option<RigidTransform> = field(&map, "robot_pose", origin)?;
+    if let Some(pose) = &robot_pose {
+        pose.validate("robot_pose").map_err(|e| DataError::sidecar(origin, e.to_string()))?;
+    }
     let truth = map.get("truth").filter(|v| !v.is_null()).cloned();
     if let Some(t) = &truth {
         crate::truth::check(kind, t).map_err(|e| DataError::sidecar(origin, e))?;
@@ -212,6 +221,7 @@ pub fn parse_sidecar(text: &str, origin: &Path) -> Result<Sidecar> {
         light: field(&map, "light", origin)?,
         sequence: field(&map, "sequence", origin)?,
         timestamp_us: field(&map, "timestamp_us", origin)?,
+        robot_pose,
         truth,
     })
 }

@@ -7,6 +7,16 @@
 //! column), `z` along the optical axis (mm, larger = farther). A tilted laser
 //! plane cuts the bead obliquely; dropping the coordinate along the weld axis
 //! maps the in-plane distances into the cross-section.
+//!
+//! That frame assumes the sensor looks along the workpiece normal. A camera
+//! rolled about the stripe (about the axis across the weld) turns the laser
+//! sheet about the stripe itself: one stripe looks the same and cannot tell.
+//! When the weld's axis is known in the camera frame (a robot pose and the
+//! hand-eye transform, with the seam direction: [`StripeGeometry::weld_axis`]),
+//! the section is instead the plane perpendicular to that axis
+//! ([`SectionFrame::across_weld`]): `s` along the stripe's direction with its
+//! along-weld part removed, `z` perpendicular to both, pointing away from the
+//! camera.
 
 use crate::camera::{Calibration, LaserPlane, RayTable, RigidTransform, Vec3};
 use crate::fit::{fit_line, fit_line_total};
@@ -21,13 +31,28 @@ pub struct StripeGeometry {
     pub plane: LaserPlane,
     /// Hand-eye transform to the tool frame, when calibrated.
     pub tool_from_camera: Option<RigidTransform>,
+    /// The weld's axis in the camera frame (unit), when known for the capture
+    /// at hand (a robot pose, the hand-eye transform and the seam direction);
+    /// `None`: the sensor is taken to look along the workpiece normal.
+    pub weld_axis: Option<Vec3>,
 }
 
 impl StripeGeometry {
     /// Builds the ray table; needs a validated calibration with a laser plane.
     pub fn new(cal: &Calibration) -> Result<Self> {
         let plane = cal.main_plane()?.clone();
-        Ok(Self { table: RayTable::new(&cal.camera)?, plane, tool_from_camera: cal.tool_from_camera.clone() })
+        Ok(Self {
+            table: RayTable::new(&cal.camera)?,
+            plane,
+            tool_from_camera: cal.tool_from_camera.clone(),
+            weld_axis: None,
+        })
+    }
+
+    /// Sets the weld's axis in the camera frame for the next captures
+    /// (normalised; `None`, or a zero or non-finite vector: unknown).
+    pub fn set_weld_axis(&mut self, axis: Option<Vec3>) {
+        self.weld_axis = axis.filter(|a| a.iter().all(|x| x.is_finite())).and_then(|a| a.try_normalize(1e-12));
     }
 
     /// Checks that an image has the calibrated size.
@@ -89,19 +114,76 @@ pub fn stripe_direction(points: &[SectionPoint], scratch: &mut Vec<[f64; 2]>) ->
     Some(dir)
 }
 
-/// Fills `s` and `z` of every point for the cross-section along `dir`.
-pub fn project_to_section(points: &mut [SectionPoint], dir: &Vec3) {
-    for q in points.iter_mut() {
-        q.s = q.p.dot(dir);
-        q.z = q.p.z;
+/// The cross-section's axes in the camera frame: `s = p · along`,
+/// `z = p · depth`; the weld's `axis` is perpendicular to both.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SectionFrame {
+    /// Along the stripe, toward larger columns (unit).
+    pub along: Vec3,
+    /// Depth, away from the camera (unit).
+    pub depth: Vec3,
+    /// The weld's axis (unit).
+    pub axis: Vec3,
+}
+
+impl SectionFrame {
+    /// The section of a sensor looking along the workpiece normal: `along`
+    /// the stripe direction (perpendicular to the optical axis), `depth` the
+    /// optical axis.
+    pub fn of_stripe(dir: &Vec3) -> Self {
+        let depth = Vec3::new(0.0, 0.0, 1.0);
+        Self { along: *dir, depth, axis: depth.cross(dir) }
+    }
+
+    /// The plane perpendicular to the weld's `axis` (camera frame, unit):
+    /// `along` the stripe direction `dir` with its along-weld part removed,
+    /// `depth` perpendicular to both and away from the camera. `None` when
+    /// the stripe runs along the weld (within about 6°).
+    pub fn across_weld(dir: &Vec3, axis: &Vec3) -> Option<Self> {
+        let along = (dir - axis * dir.dot(axis)).try_normalize(0.1)?;
+        let mut depth = axis.cross(&along);
+        if depth.z < 0.0 {
+            depth = -depth;
+        }
+        Some(Self { along, depth, axis: *axis })
+    }
+
+    /// The section coordinates `[s, z]` of a camera-frame point.
+    pub fn coords(&self, p: &Vec3) -> [f64; 2] {
+        [p.dot(&self.along), p.dot(&self.depth)]
+    }
+
+    /// A section point `(s, z)` back to the camera frame, on the laser plane
+    /// (moved along the weld's axis); `None` when the plane contains the axis.
+    pub fn to_camera(&self, s: f64, z: f64, plane: &LaserPlane) -> Option<Vec3> {
+        let n = plane.normal();
+        let base = self.along * s + self.depth * z;
+        let denom = n.dot(&self.axis);
+        if denom.abs() < 1e-12 {
+            return None;
+        }
+        Some(base + self.axis * ((plane.d_mm - n.dot(&base)) / denom))
     }
 }
 
-/// The cross-section axis of triangulated stripe points: refuses fewer than
+/// Fills `s` and `z` of every point for the cross-section `frame`.
+pub fn project_to_section(points: &mut [SectionPoint], frame: &SectionFrame) {
+    for q in points.iter_mut() {
+        [q.s, q.z] = frame.coords(&q.p);
+    }
+}
+
+/// The cross-section of triangulated stripe points: refuses fewer than
 /// `min_points` (naming how many there were), finds the stripe direction
-/// ([`stripe_direction`]) and fills every point's `s` and `z`
-/// ([`project_to_section`]). `xy` is scratch.
-pub fn section_axis(points: &mut [SectionPoint], min_points: usize, xy: &mut Vec<[f64; 2]>) -> Result<Vec3> {
+/// ([`stripe_direction`]), the section frame ([`SectionFrame::of_stripe`], or
+/// [`SectionFrame::across_weld`] when `weld_axis` is known) and fills every
+/// point's `s` and `z` ([`project_to_section`]). `xy` is scratch.
+pub fn section_axis(
+    points: &mut [SectionPoint],
+    min_points: usize,
+    weld_axis: Option<&Vec3>,
+    xy: &mut Vec<[f64; 2]>,
+) -> Result<SectionFrame> {
     if points.len() < min_points {
         return Err(FeatureError::not_found(
             "laser stripe",
@@ -110,8 +192,14 @@ pub fn section_axis(points: &mut [SectionPoint], min_points: usize, xy: &mut Vec
     }
     let dir = stripe_direction(points, xy)
         .ok_or_else(|| FeatureError::not_found("laser stripe", "the stripe points are degenerate"))?;
-    project_to_section(points, &dir);
-    Ok(dir)
+    let frame = match weld_axis {
+        Some(axis) => SectionFrame::across_weld(&dir, axis).ok_or_else(|| {
+            FeatureError::not_found("laser stripe", "the stripe runs along the weld's axis (from the robot pose)")
+        })?,
+        None => SectionFrame::of_stripe(&dir),
+    };
+    project_to_section(points, &frame);
+    Ok(frame)
 }
 
 /// The stripe → triangulation → section front end every single-stripe
@@ -119,8 +207,10 @@ pub fn section_axis(points: &mut [SectionPoint], min_points: usize, xy: &mut Vec
 /// the stripe centres (one row per column) triangulated on the laser plane
 /// ([`triangulate`]), the cross-section axis ([`section_axis`], at least
 /// `min_points` points), then the outliers dropped ([`drop_outliers`]).
-/// Returns the stripe direction; the points, ordered by column, are in
-/// `points`. Allocation-free once the buffers are warm.
+/// The section is across the weld's axis when `geo` knows it
+/// ([`StripeGeometry::weld_axis`]). Returns the section frame; the points,
+/// ordered by column, are in `points`. Allocation-free once the buffers are
+/// warm.
 pub fn stripe_section(
     centres: &[Option<f64>],
     geo: &StripeGeometry,
@@ -128,11 +218,11 @@ pub fn stripe_section(
     points: &mut Vec<SectionPoint>,
     xy: &mut Vec<[f64; 2]>,
     stray: &mut StrayScratch,
-) -> Result<Vec3> {
+) -> Result<SectionFrame> {
     triangulate(centres, geo, points);
-    let dir = section_axis(points, min_points, xy)?;
+    let frame = section_axis(points, min_points, geo.weld_axis.as_ref(), xy)?;
     drop_outliers(points, stray);
-    Ok(dir)
+    Ok(frame)
 }
 
 /// Half-window (points) of the running median that finds spikes.
@@ -314,20 +404,6 @@ pub fn drop_stray_runs(points: &mut Vec<SectionPoint>, s: &mut StrayScratch) -> 
     before - points.len()
 }
 
-/// A cross-section point `(s, z)` back to the camera frame, on the laser plane.
-pub fn section_to_camera(s: f64, z: f64, dir: &Vec3, plane: &LaserPlane) -> Option<Vec3> {
-    // p = s·dir + z·ẑ + w·axis, with the axis ⊥ dir, ẑ; choose w on the plane.
-    let zhat = Vec3::new(0.0, 0.0, 1.0);
-    let axis = zhat.cross(dir);
-    let n = plane.normal();
-    let base = dir * s + zhat * z;
-    let denom = n.dot(&axis);
-    if denom.abs() < 1e-12 {
-        return Some(base);
-    }
-    Some(base + axis * ((plane.d_mm - n.dot(&base)) / denom))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -445,13 +521,13 @@ mod tests {
         let mut pts = Vec::new();
         triangulate(&centres, &geo, &mut pts);
         let dir = stripe_direction(&pts, &mut Vec::new()).ok_or_else(|| FeatureError::param("dir", "none"))?;
-        project_to_section(&mut pts, &dir);
+        let frame = SectionFrame::of_stripe(&dir);
+        project_to_section(&mut pts, &frame);
         assert!((dir.x - 1.0).abs() < 1e-9);
         for q in &pts {
             assert!((q.z - 72.0).abs() < 1e-9, "{}", q.z);
         }
-        let back = section_to_camera(pts[10].s, pts[10].z, &dir, &geo.plane)
-            .ok_or_else(|| FeatureError::param("p", "none"))?;
+        let back = frame.to_camera(pts[10].s, pts[10].z, &geo.plane).ok_or_else(|| FeatureError::param("p", "none"))?;
         assert!((back - pts[10].p).norm() < 1e-9);
         Ok(())
     }

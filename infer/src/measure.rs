@@ -19,7 +19,8 @@ use data::capture::{Kind, Sidecar, calibration_path, load_capture};
 use data::profile_csv::read_profile_csv;
 use features::bead::{AcceptanceLimits, BeadParams, BeadScratch, Verdict, measure_bead, verdict};
 use features::butt_joint::{JointLabel, JointParams, JointScratch, measure_joint};
-use features::camera::Vec3;
+use features::calib::Pose;
+use features::camera::{RigidTransform, Vec3};
 use features::image::GrayImage;
 use features::profile::{ProfileParams, segment_profile};
 use features::section::StripeGeometry;
@@ -67,6 +68,7 @@ pub struct StripeStation {
     bead: BeadScratch,
     joint: JointScratch,
     overlay: OverlaySink,
+    seam_axis: Option<Vec3>,
 }
 
 impl StripeStation {
@@ -79,7 +81,23 @@ impl StripeStation {
             bead: BeadScratch::new(),
             joint: JointScratch::new(),
             overlay: OverlaySink::default(),
+            seam_axis: None,
         }
+    }
+
+    /// The weld's direction in the robot's base frame (the station's
+    /// configuration, or a reconstruction's seam frame). A capture whose
+    /// sidecar has a `robot_pose`, measured with a calibration that has
+    /// `tool_from_camera`, is then measured in the weld's true cross-section
+    /// (the plane perpendicular to this axis), which one stripe cannot see
+    /// when the camera rolls about it; other captures as before. `None`, or
+    /// a zero or non-finite vector: no axis.
+    pub fn with_seam_axis(mut self, axis: Option<[f64; 3]>) -> Self {
+        self.seam_axis = axis
+            .map(|[x, y, z]| Vec3::new(x, y, z))
+            .filter(|a| a.iter().all(|v| v.is_finite()))
+            .and_then(|a| a.try_normalize(1e-12));
+        self
     }
 
     /// Draws each measured capture into `dir` (`<stem>.png`, [`crate::overlay`]);
@@ -182,9 +200,13 @@ impl StripeStation {
         self.geometry(calib.clone())?;
         let geo = self
             .geometries
-            .get(&calib)
-            .and_then(|g| g.as_ref().ok())
+            .get_mut(&calib)
+            .and_then(|g| g.as_mut().ok())
             .ok_or_else(|| InferError::NoCalibration { path: path.to_path_buf() })?;
+        let base_from_tool = sidecar.and_then(|s| s.robot_pose.as_ref()).map(Pose::from_rigid);
+        let frame = Frames::new(geo.tool_from_camera.as_ref(), base_from_tool, self.seam_axis.as_ref());
+        geo.set_weld_axis(frame.weld_axis_camera);
+        let geo = &*geo;
         let mut drawn = None;
         match &self.task {
             StripeTask::Bead(params, limits) => {
@@ -193,7 +215,7 @@ impl StripeStation {
                 let (verdict, reasons) = verdict(m.width_mm, m.height_mm, limits);
                 let elapsed_us = t.elapsed().as_micros() as u64;
                 let [x, y, z] = m.crest_camera_mm;
-                let (crest_camera_mm, crest_tool_mm) = point(geo, &Vec3::new(x, y, z));
+                let [crest_camera_mm, crest_tool_mm, crest_base_mm] = frame.point(&Vec3::new(x, y, z));
                 let render = || {
                     let toes_s = [m.toes_mm[0][0], m.toes_mm[1][0]];
                     let pts = self.bead.section_points();
@@ -218,8 +240,10 @@ impl StripeStation {
                         stripe_gaps: m.gaps,
                         toe_gap_mm: m.toe_gap_mm,
                         toe_uncertainty_mm: m.toe_uncertainty_mm,
-                        crest_camera_mm,
+                        crest_camera_mm: crest_camera_mm.unwrap_or([x, y, z]),
                         crest_tool_mm,
+                        crest_base_mm,
+                        weld_axis_camera: frame.weld_axis_array(),
                         elapsed_us,
                     }),
                     drawn,
@@ -241,12 +265,9 @@ impl StripeStation {
                     Draw::Nothing => {}
                 }
                 let p = geo.table.triangulate(&geo.plane, m.joint_px[0], m.joint_px[1]);
-                let (joint_camera_mm, joint_tool_mm) = match p {
-                    Some(p) => {
-                        let (c, t) = point(geo, &p);
-                        (Some(c), t)
-                    }
-                    None => (None, None),
+                let [joint_camera_mm, joint_tool_mm, joint_base_mm] = match p {
+                    Some(p) => frame.point(&p),
+                    None => [None; 3],
                 };
                 Ok((
                     StripeResult::Joint(JointResult {
@@ -260,6 +281,8 @@ impl StripeStation {
                         stripe_gaps: m.gaps,
                         joint_camera_mm,
                         joint_tool_mm,
+                        joint_base_mm,
+                        weld_axis_camera: frame.weld_axis_array(),
                         elapsed_us,
                     }),
                     drawn,
@@ -281,12 +304,33 @@ enum Draw {
 }
 
 /// A point in the camera frame and, with a hand-eye calibration, in the tool frame.
-fn point(geo: &StripeGeometry, p: &Vec3) -> ([f64; 3], Option<[f64; 3]>) {
-    let tool = geo.tool_from_camera.as_ref().map(|t| {
-        let q = t.apply(p);
-        [q.x, q.y, q.z]
-    });
-    ([p.x, p.y, p.z], tool)
+/// The frames a capture's points are reported in: the camera's always, the
+/// tool's with the calibration's `tool_from_camera`, the robot base's with the
+/// capture's `robot_pose` too; and the weld's axis in the camera frame when a
+/// seam axis is configured as well.
+struct Frames {
+    tool_from_camera: Option<Pose>,
+    base_from_camera: Option<Pose>,
+    weld_axis_camera: Option<Vec3>,
+}
+
+impl Frames {
+    fn new(tool_from_camera: Option<&RigidTransform>, base_from_tool: Option<Pose>, seam_axis: Option<&Vec3>) -> Self {
+        let tool_from_camera = tool_from_camera.map(Pose::from_rigid);
+        let base_from_camera = tool_from_camera.zip(base_from_tool).map(|(tc, bt)| bt.compose(&tc));
+        let weld_axis_camera = base_from_camera.zip(seam_axis).map(|(bc, a)| bc.rotation.inverse() * a);
+        Self { tool_from_camera, base_from_camera, weld_axis_camera }
+    }
+
+    /// A camera-frame point in the camera, tool and base frames.
+    fn point(&self, p: &Vec3) -> [Option<[f64; 3]>; 3] {
+        let arr = |q: Vec3| [q.x, q.y, q.z];
+        [Some(arr(*p)), self.tool_from_camera.map(|t| arr(t.apply(p))), self.base_from_camera.map(|t| arr(t.apply(p)))]
+    }
+
+    fn weld_axis_array(&self) -> Option<[f64; 3]> {
+        self.weld_axis_camera.map(|a| [a.x, a.y, a.z])
+    }
 }
 
 /// A bead's measurement and the acceptance rules' verdict.
@@ -317,6 +361,14 @@ pub struct BeadResult {
     /// Crest in the tool frame (mm), with a hand-eye calibration.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub crest_tool_mm: Option<[f64; 3]>,
+    /// The crest in the robot's base frame (with `robot_pose` and `tool_from_camera`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crest_base_mm: Option<[f64; 3]>,
+    /// The weld's axis in the camera frame the section was taken across
+    /// (with a seam axis, `robot_pose` and `tool_from_camera`); absent: the
+    /// section of a sensor looking along the workpiece normal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub weld_axis_camera: Option<[f64; 3]>,
     /// Time of the method alone (µs).
     pub elapsed_us: u64,
 }
@@ -345,6 +397,12 @@ pub struct JointResult {
     /// The joint in the tool frame (mm), with a hand-eye calibration.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub joint_tool_mm: Option<[f64; 3]>,
+    /// The joint centre in the robot's base frame (with `robot_pose` and `tool_from_camera`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub joint_base_mm: Option<[f64; 3]>,
+    /// As [`BeadResult::weld_axis_camera`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub weld_axis_camera: Option<[f64; 3]>,
     /// Time of the method alone (µs).
     pub elapsed_us: u64,
 }

@@ -24,7 +24,8 @@
 //! the origin. Truth is computed from the noise-free model in the weld's
 //! cross-section (the plane Y = const through the stripe at the crest).
 
-use features::camera::{Calibration, Camera, LaserPlane, Vec3};
+use features::calib::Pose as RigidPose;
+use features::camera::{Calibration, Camera, LaserPlane, RigidTransform, Vec3};
 use nalgebra::{Rotation3, Vector3};
 use rand::Rng;
 
@@ -478,6 +479,22 @@ impl Surface for BeadScene {
     }
 }
 
+/// Noise of a recorded robot pose: σ of the rotation about each axis (degrees).
+pub const ROBOT_POSE_NOISE_DEG: f64 = 0.05;
+/// Noise of a recorded robot pose: σ of the translation along each axis (mm).
+pub const ROBOT_POSE_NOISE_MM: f64 = 0.05;
+
+/// The hand-eye transform of the simulated stripe sensors, written as the
+/// calibration's `tool_from_camera`: the camera 180 mm below the flange and
+/// 40 mm off its axis, turned a quarter about it (a plausible mount; any
+/// rigid transform would do).
+pub fn sensor_tool_from_camera() -> RigidTransform {
+    RigidTransform {
+        rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+        translation_mm: [0.0, 40.0, 180.0],
+    }
+}
+
 /// Per-capture pose of the camera relative to the wall.
 #[derive(Debug, Clone)]
 pub struct Pose {
@@ -504,6 +521,27 @@ impl Pose {
     /// Camera-frame point of a world point `(x, y, h)`.
     pub fn to_camera(&self, x: f64, y: f64, h: f64) -> Vec3 {
         self.tilt * Vec3::new(x, -y, self.standoff_mm - h)
+    }
+
+    /// The camera in the wall's frame (`x` across the weld, `y` along it, `h`
+    /// up): `X_wall = R · X_cam + t`, the inverse of [`Pose::to_camera`].
+    pub fn wall_from_camera(&self) -> RigidPose {
+        let flip = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0)));
+        RigidPose { rotation: flip * self.tilt.inverse(), translation: Vector3::new(0.0, 0.0, self.standoff_mm) }
+    }
+
+    /// The `robot_pose` a capture records: the mount's `base_from_tool`, the
+    /// base being the wall's frame (the weld along +y) and the camera on the
+    /// tool by [`SENSOR_TOOL_FROM_CAMERA`], as the robot reports it: the true
+    /// pose turned by a random rotation of [`ROBOT_POSE_NOISE_DEG`] (σ, about
+    /// each axis) and moved by [`ROBOT_POSE_NOISE_MM`] (σ, each axis).
+    pub fn recorded_robot_pose<R: Rng>(&self, rng: &mut R) -> RigidTransform {
+        let camera_from_tool = RigidPose::from_rigid(&sensor_tool_from_camera()).inverse();
+        let truth = self.wall_from_camera().compose(&camera_from_tool);
+        let sd = ROBOT_POSE_NOISE_DEG.to_radians();
+        let turn = Rotation3::from_scaled_axis(Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * sd);
+        let shift = Vector3::new(gauss(rng), gauss(rng), gauss(rng)) * ROBOT_POSE_NOISE_MM;
+        RigidPose { rotation: turn * truth.rotation, translation: truth.translation + shift }.to_rigid()
     }
 
     /// World `(x, y, h)` of the camera-frame point `s · ray`.

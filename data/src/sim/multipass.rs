@@ -666,6 +666,7 @@ pub fn simulate_stream(req: &super::SimRequest) -> crate::Result<super::SimSumma
             light: LIGHTS.get(j % 3).map(|l| l.to_string()),
             sequence: Some(j as u64),
             timestamp_us: Some(j as u64 * FRAME_US),
+            robot_pose: None,
             truth: Some(stream.truth(j)),
         };
         save_sidecar(&path, &sidecar)?;

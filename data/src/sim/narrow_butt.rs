@@ -734,6 +734,7 @@ fn write_frame(
         light: Some(light_of(i).into()),
         sequence: Some(i as u64),
         timestamp_us: Some(i as u64 * FRAME_US),
+        robot_pose: None,
         truth: Some(truth_of(sensor, wp, i)),
     };
     save_sidecar(&path, &sidecar)?;

@@ -438,6 +438,7 @@ pub(super) fn write_nugget(
         light: Some("ring".into()),
         sequence: Some(i as u64),
         timestamp_us: None,
+        robot_pose: None,
         truth: Some(n.truth()),
     };
     save_sidecar(&path, &sidecar)?;

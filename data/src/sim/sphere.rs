@@ -418,7 +418,9 @@ mod tests {
         let first = centres.first().copied().ok_or("no profile")?;
         assert!(centres.iter().all(|c| (c - first).norm() < 1e-6), "the chain moves the sphere");
         let rotations: Vec<_> = files.iter().map(|f| Pose::from_rigid(&f.sidecar.robot_pose).rotation).collect();
-        assert!(rotations.iter().take(5).all(|r| r.angle_to(&rotations[0]) < 1e-9));
+        // The same rotation up to rounding (an angle near zero from `angle_to`'s acos
+        // would read rounding of 1e-16 as 1e-8 rad).
+        assert!(rotations.iter().take(5).all(|r| (r.matrix() - rotations[0].matrix()).norm() < 1e-12));
         assert!(rotations.iter().skip(5).all(|r| r.angle_to(&rotations[0]) > 5f64.to_radians()));
         let again = out.join("again");
         simulate_sphere(&SphereRequest { count: 10, seed: 77, shift: 0, out: again.clone() })?;

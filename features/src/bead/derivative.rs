@@ -40,7 +40,7 @@ pub(super) fn derivative(
     s.centres.clear();
     s.centres.extend(s.rows.iter().map(|r| r.map(|v| v as f64)));
     triangulate(&s.centres, geo, &mut s.points);
-    let dir = section_axis(&mut s.points, MIN_STRIPE_POINTS, &mut s.xy)?;
+    let frame = section_axis(&mut s.points, MIN_STRIPE_POINTS, geo.weld_axis.as_ref(), &mut s.xy)?;
     let at = |u: usize| -> Result<[f64; 2]> {
         let v = s
             .rows
@@ -52,13 +52,14 @@ pub(super) fn derivative(
             .table
             .triangulate(&geo.plane, u as f64, v as f64)
             .ok_or_else(|| FeatureError::not_found("weld bead", "feature point does not triangulate"))?;
-        Ok([pnt.dot(&dir), -pnt.z])
+        let [sv, z] = frame.coords(&pnt);
+        Ok([sv, -z])
     };
     let (tl, c, tr) = (at(il)?, at(ic)?, at(ir)?);
     let (dx, dy) = (tr[0] - tl[0], tr[1] - tl[1]);
     let width = (dx * dx + dy * dy).sqrt();
     let height = if width > 0.0 { (dx * (c[1] - tl[1]) - dy * (c[0] - tl[0])) / width } else { 0.0 };
-    let mut m = finish(s, &dir, &geo.plane, [tl, tr], c, width, height, Vec::new())?;
+    let mut m = finish(s, &frame, &geo.plane, [tl, tr], c, width, height, Vec::new())?;
     let row = |u: usize| s.rows.get(u).copied().flatten().map_or(0.0, |v| v as f64);
     m.toes_px = [[il as f64, row(il)], [ir as f64, row(ir)]];
     m.crest_px = [ic as f64, row(ic)];

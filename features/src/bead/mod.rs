@@ -44,7 +44,7 @@ mod toe;
 
 use crate::camera::{LaserPlane, Vec3};
 use crate::image::{BradleyRoth, GrayImage};
-use crate::section::{SectionPoint, StrayScratch, StripeGeometry, stripe_section};
+use crate::section::{SectionFrame, SectionPoint, StrayScratch, StripeGeometry, stripe_section};
 use crate::stripe::one_pixel::OnePixelScratch;
 use crate::stripe::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
@@ -293,10 +293,10 @@ pub fn measure_bead(
     match p.method {
         BeadMethod::Robust => {
             extract_stripe(img, &p.ridge, &mut s.stripe_scratch, &mut s.stripe)?;
-            let dir =
+            let frame =
                 stripe_section(&s.stripe.centres, geo, MIN_STRIPE_POINTS, &mut s.points, &mut s.xy, &mut s.stray)?;
             let gaps = s.stripe.gaps.clone();
-            robust::robust(s, &dir, &geo.plane, p, gaps)
+            robust::robust(s, &frame, &geo.plane, p, gaps)
         }
         BeadMethod::Derivative => derivative::derivative(img, geo, p, s),
     }
@@ -311,7 +311,7 @@ pub(super) fn fill_section(points: &[SectionPoint], out: &mut Vec<[f64; 2]>) {
 #[allow(clippy::too_many_arguments)]
 pub(super) fn finish(
     s: &BeadScratch,
-    dir: &Vec3,
+    frame: &SectionFrame,
     plane: &LaserPlane,
     toes: [[f64; 2]; 2],
     crest: [f64; 2],
@@ -332,7 +332,7 @@ pub(super) fn finish(
             _ => [0.0, 0.0],
         }
     };
-    let crest_cam = section_to_camera_point(crest, dir, plane);
+    let crest_cam = section_to_camera_point(crest, frame, plane);
     if !(width.is_finite() && height.is_finite()) {
         return Err(FeatureError::not_found("weld bead", "the fit did not converge"));
     }
@@ -350,8 +350,8 @@ pub(super) fn finish(
     })
 }
 
-fn section_to_camera_point(q: [f64; 2], dir: &Vec3, plane: &LaserPlane) -> Vec3 {
-    crate::section::section_to_camera(q[0], -q[1], dir, plane).unwrap_or_else(|| Vec3::new(q[0], 0.0, -q[1]))
+fn section_to_camera_point(q: [f64; 2], frame: &SectionFrame, plane: &LaserPlane) -> Vec3 {
+    frame.to_camera(q[0], -q[1], plane).unwrap_or_else(|| frame.along * q[0] - frame.depth * q[1])
 }
 
 #[cfg(test)]

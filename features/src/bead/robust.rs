@@ -6,8 +6,9 @@
 use super::crest::crest_height;
 use super::toe::hinge_toe;
 use super::{BeadMeasurement, BeadParams, BeadScratch, MIN_BEAD_HEIGHT_MM, fill_section, finish};
-use crate::camera::{LaserPlane, Vec3};
+use crate::camera::LaserPlane;
 use crate::fit::{Polynomial, fit_polynomial_robust, fit_quadratic_step_robust, fit_side_robust};
+use crate::section::SectionFrame;
 use crate::{FeatureError, Result};
 
 /// The wall that locates the bead is fitted on about this many points.
@@ -43,7 +44,7 @@ const TOE_GUESS_MOVE_MM: f64 = 0.1;
 
 pub(super) fn robust(
     s: &mut BeadScratch,
-    dir: &Vec3,
+    frame: &SectionFrame,
     plane: &LaserPlane,
     p: &BeadParams,
     gaps: Vec<[usize; 2]>,
@@ -159,7 +160,7 @@ pub(super) fn robust(
         [&mut s.above, &mut s.smooth, &mut s.weights],
     )?;
     let width = ((toe_r[0] - toe_l[0]).powi(2) + (toe_r[1] - toe_l[1]).powi(2)).sqrt();
-    let mut m = finish(s, dir, plane, [toe_l, toe_r], crest, width, height, gaps)?;
+    let mut m = finish(s, frame, plane, [toe_l, toe_r], crest, width, height, gaps)?;
     m.toe_gap_mm = [tl.gap_mm, tr.gap_mm];
     m.toe_uncertainty_mm = [tl.uncertainty_mm, tr.uncertainty_mm];
     Ok(m)

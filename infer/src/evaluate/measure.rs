@@ -195,6 +195,18 @@ pub fn evaluate_dir(dir: &Path, method: EvalMethod) -> Result<Report> {
 
 /// [`evaluate_dir`], reporting one step per capture or profile measured.
 pub fn evaluate_dir_with(dir: &Path, method: EvalMethod, progress: &dyn Progress) -> Result<Report> {
+    evaluate_dir_across(dir, method, None, progress)
+}
+
+/// [`evaluate_dir_with`], the stripe captures measured across the weld's
+/// axis `seam_axis` (robot base frame) where they carry a `robot_pose`
+/// ([`StripeStation::with_seam_axis`]).
+pub fn evaluate_dir_across(
+    dir: &Path,
+    method: EvalMethod,
+    seam_axis: Option<[f64; 3]>,
+    progress: &dyn Progress,
+) -> Result<Report> {
     let all = files(dir)?;
     let images: Vec<&PathBuf> = all.iter().filter(|p| is_image_path(p)).collect();
     let profiles: Vec<&PathBuf> = all
@@ -209,8 +221,8 @@ pub fn evaluate_dir_with(dir: &Path, method: EvalMethod, progress: &dyn Progress
     // The kind of the stripe captures, from the first sidecar.
     let kind = images.iter().find_map(|p| load_sidecar(p).ok().flatten().map(|s| s.kind));
     match kind {
-        Some(Kind::Bead) => sections.push(eval_beads(&images, method, &tick)),
-        Some(Kind::ButtJoint) => sections.push(eval_joints(&images, &tick)),
+        Some(Kind::Bead) => sections.push(eval_beads(&images, method, seam_axis, &tick)),
+        Some(Kind::ButtJoint) => sections.push(eval_joints(&images, seam_axis, &tick)),
         Some(other) => {
             return Err(InferError::Evaluate(format!(
                 "{}: captures of kind `{other}` are evaluated by another command (evaluate {other})",
@@ -231,14 +243,15 @@ pub fn evaluate_dir_with(dir: &Path, method: EvalMethod, progress: &dyn Progress
     Ok(Report { dir: dir.to_path_buf(), sections })
 }
 
-fn eval_beads(images: &[&PathBuf], method: EvalMethod, tick: &Ticker) -> Section {
+fn eval_beads(images: &[&PathBuf], method: EvalMethod, seam_axis: Option<[f64; 3]>, tick: &Ticker) -> Section {
     let (m, name) = match method {
         EvalMethod::Robust => (BeadMethod::Robust, "robust"),
         EvalMethod::Paper => (BeadMethod::Derivative, "derivative (paper)"),
     };
     let limits = AcceptanceLimits::default();
     let mut station =
-        StripeStation::new(StripeTask::Bead(BeadParams { method: m, ..BeadParams::default() }, limits), None);
+        StripeStation::new(StripeTask::Bead(BeadParams { method: m, ..BeadParams::default() }, limits), None)
+            .with_seam_axis(seam_axis);
     let (mut w, mut h, mut v) = (Vec::new(), Vec::new(), Vec::new());
     let mut records = Vec::with_capacity(images.len());
     for p in images {
@@ -255,8 +268,8 @@ fn eval_beads(images: &[&PathBuf], method: EvalMethod, tick: &Ticker) -> Section
     section("bead", name, &records, |r| r.elapsed_us(), &[("width_mm", &w), ("height_mm", &h)], labels)
 }
 
-fn eval_joints(images: &[&PathBuf], tick: &Ticker) -> Section {
-    let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None);
+fn eval_joints(images: &[&PathBuf], seam_axis: Option<[f64; 3]>, tick: &Ticker) -> Section {
+    let mut station = StripeStation::new(StripeTask::Joint(JointParams::default()), None).with_seam_axis(seam_axis);
     let (mut m, mut g, mut l) = (Vec::new(), Vec::new(), Vec::new());
     let mut records = Vec::with_capacity(images.len());
     for p in images {
