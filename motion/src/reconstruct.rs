@@ -19,7 +19,9 @@
 //!    spacing) and `s` is the arc length of the smoothed midpoints.
 //! 2. Toe, crest and midpoint lines and the per-profile width and height are
 //!    smoothed over `s` by local quadratic regression within ±`smoothing_mm`
-//!    (at least [`MIN_WINDOW`] profiles). Robustly: a profile whose toe,
+//!    (at least [`MIN_WINDOW`] profiles; near the ends of the seam the window
+//!    reaches inward to hold as many profiles as an inner one; the crest line
+//!    across the seam over [`CREST_WIDEN`] times the window). Robustly: a profile whose toe,
 //!    crest, width or height lies more than `outlier_k` median residuals (and
 //!    at least `outlier_floor_mm`) from the smoothed lines is dropped and
 //!    reported, and the lines are fitted again ([`ROBUST_PASSES`] passes).
@@ -64,6 +66,12 @@ pub const MIN_WINDOW: usize = 8;
 pub const ROBUST_PASSES: usize = 3;
 /// Default largest difference between a profile's and its pose's timestamps, µs.
 pub const DEFAULT_TIME_TOL_US: i64 = 1000;
+/// The crest line's place across the seam is smoothed over this many times
+/// the window (its height over the window): across a
+/// flat cap top the crest is the least defined point of a section (the
+/// segmentation's crest wanders across the seam by tenths of a mm from one
+/// section to the next), and the grinding path follows it.
+pub const CREST_WIDEN: f64 = 2.0;
 /// Growth of a smoothing window that holds too few profiles.
 const WIDEN: f64 = 1.5;
 /// Channels smoothed together: first toe, second toe, crest, midpoint (3 each), width, height.
@@ -350,8 +358,17 @@ fn cross_section(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>, r: &Vecto
 
 /// Weighted local quadratic regression at `t0` over the `active` samples
 /// (sorted by `t`), tricube weights within `±h`, widened to hold
-/// [`MIN_WINDOW`] samples. Falls back to a local line, then a mean.
-fn local_fit(t: &[f64], values: &[[f64; CHANNELS]], active: &[usize], t0: f64, h: f64) -> Option<Fit> {
+/// `min_count` samples (at least [`MIN_WINDOW`]): near the ends of the seam
+/// the window reaches further inward, so that an end station is fitted on as
+/// many profiles as an inner one. Falls back to a local line, then a mean.
+fn local_fit(
+    t: &[f64],
+    values: &[[f64; CHANNELS]],
+    active: &[usize],
+    t0: f64,
+    h: f64,
+    min_count: usize,
+) -> Option<Fit> {
     let at = |k: usize| active.get(k).and_then(|&i| t.get(i)).copied().unwrap_or(f64::NAN);
     let mut h = h;
     let (mut lo, mut hi);
@@ -359,7 +376,7 @@ fn local_fit(t: &[f64], values: &[[f64; CHANNELS]], active: &[usize], t0: f64, h
         lo = active.partition_point(|&i| t.get(i).is_some_and(|x| *x < t0 - h));
         hi = active.partition_point(|&i| t.get(i).is_some_and(|x| *x <= t0 + h));
         let all = lo == 0 && hi == active.len();
-        if hi - lo >= MIN_WINDOW || all {
+        if hi - lo >= min_count.max(MIN_WINDOW) || all {
             break;
         }
         h *= WIDEN;
@@ -423,12 +440,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// The arc length of the midpoint line smoothed over the profile index
 /// (`t`, fitted on the `active` profiles, evaluated at every profile).
-fn arc_length(t: &[f64], values: &[[f64; CHANNELS]], active: &[usize], h: f64) -> Result<Vec<f64>> {
+fn arc_length(t: &[f64], values: &[[f64; CHANNELS]], active: &[usize], h: f64, count: usize) -> Result<Vec<f64>> {
     let mut s = Vec::with_capacity(t.len());
     let mut prev: Option<Vector3<f64>> = None;
     let mut acc = 0.0;
     for &t0 in t {
-        let (v, _) = local_fit(t, values, active, t0, h)
+        let (v, _) = local_fit(t, values, active, t0, h, count)
             .ok_or_else(|| MotionError::input("profiles", "the midpoint line cannot be fitted"))?;
         let mid = v3(&v, MID);
         if let Some(p) = prev {
@@ -483,7 +500,9 @@ pub fn reconstruct(
             .collect(),
     );
     let h_index = if spacing > 0.0 { params.smoothing_mm / spacing } else { MIN_WINDOW as f64 };
-    let mut s = arc_length(&index, &raw, &all, h_index)?;
+    // Profiles in a full window: what an end station's window is widened to hold.
+    let count = ((2.0 * h_index).floor() as usize + 1).max(MIN_WINDOW);
+    let mut s = arc_length(&index, &raw, &all, h_index, count)?;
     // 2. Robust smoothing over s.
     let h = params.smoothing_mm;
     let mut active = all.clone();
@@ -492,12 +511,12 @@ pub fn reconstruct(
     let mut threshold = f64::INFINITY;
     for pass in 0..ROBUST_PASSES {
         if pass > 0 {
-            s = arc_length(&index, &values, &active, h_index)?;
+            s = arc_length(&index, &values, &active, h_index, count)?;
         }
         // The cross-section channels need the direction: refresh them from the current fit.
         let mut fits = Vec::with_capacity(n);
         for &s0 in &s {
-            fits.push(local_fit(&s, &values, &active, s0, h));
+            fits.push(local_fit(&s, &values, &active, s0, h, count));
         }
         for (k, m) in measures.iter().enumerate() {
             if let Some(Some((_, d))) = fits.get(k) {
@@ -532,13 +551,13 @@ pub fn reconstruct(
         }
         active = next;
     }
-    s = arc_length(&index, &values, &active, h_index)?;
+    s = arc_length(&index, &values, &active, h_index, count)?;
     // 3. Stations.
     let mut stations = Vec::with_capacity(active.len());
     let s0 = active.first().and_then(|&k| s.get(k)).copied().unwrap_or(0.0);
     for &k in &active {
         let (Some(m), Some(&sk), Some(v)) = (measures.get(k), s.get(k), values.get(k)) else { continue };
-        let (fit, d) = local_fit(&s, &values, &active, sk, h).ok_or_else(|| {
+        let (fit, d) = local_fit(&s, &values, &active, sk, h, count).ok_or_else(|| {
             MotionError::input(format!("profile {}", m.index), "the seam lines cannot be fitted here")
         })?;
         let mid = v3(&fit, MID);
@@ -551,7 +570,18 @@ pub fn reconstruct(
             let along = dp.dot(&r);
             if along.abs() > 1e-9 { p - dp * ((p - mid).dot(&r) / along) } else { p - r * (p - mid).dot(&r) }
         };
-        let (a, b, c) = (to_plane(FIRST), to_plane(SECOND), to_plane(CREST));
+        // The crest over a wider window (module doc).
+        let wide = local_fit(&s, &values, &active, sk, CREST_WIDEN * h, CREST_WIDEN as usize * count);
+        let (cf, cd) = wide.map_or((v3(&fit, CREST), v3(&d, CREST)), |(f, dd)| (v3(&f, CREST), v3(&dd, CREST)));
+        let along = cd.dot(&r);
+        let wide_c =
+            if along.abs() > 1e-9 { cf - cd * ((cf - mid).dot(&r) / along) } else { cf - r * (cf - mid).dot(&r) };
+        let (a, b) = (to_plane(FIRST), to_plane(SECOND));
+        // Only the crest's place across the seam comes from the wide window; its height from the window's.
+        let narrow_c = to_plane(CREST);
+        let across = (b - a) - r * (b - a).dot(&r);
+        let across = across.try_normalize(1e-12).unwrap_or_else(Vector3::zeros);
+        let c = narrow_c + across * (wide_c - narrow_c).dot(&across);
         let (width, height) = cross_section(&a, &b, &c, &r);
         let frame = SeamFrame::new(mid, r, b - a, vec3(m.toward_sensor))
             .map_err(|e| MotionError::input(format!("profile {}", m.index), e.to_string()))?;
@@ -712,7 +742,7 @@ mod tests {
         let values: Vec<[f64; CHANNELS]> = t.iter().map(|x| [1.0 + 2.0 * x - 0.3 * x * x; CHANNELS]).collect();
         let active: Vec<usize> = (0..30).collect();
         for t0 in [0.0, 5.3, 20.3] {
-            let fit = local_fit(&t, &values, &active, t0, 3.0);
+            let fit = local_fit(&t, &values, &active, t0, 3.0, MIN_WINDOW);
             let (v, d) = fit.unwrap_or(([f64::NAN; CHANNELS], [f64::NAN; CHANNELS]));
             assert!((v[0] - (1.0 + 2.0 * t0 - 0.3 * t0 * t0)).abs() < 1e-8, "{t0}: {}", v[0]);
             assert!((d[5] - (2.0 - 0.6 * t0)).abs() < 1e-8);
