@@ -95,6 +95,32 @@ impl Weights {
     }
 }
 
+/// Binomial coefficients `C(p, j)`, p ≤ 2·[`WELD_DEGREE`].
+const BINOM: [[f64; SUF_Z]; SUF_Z] = {
+    let mut t = [[0.0; SUF_Z]; SUF_Z];
+    let mut p = 0;
+    while p < SUF_Z {
+        t[p][0] = 1.0;
+        let mut j = 1;
+        while j <= p {
+            t[p][j] = t[p - 1][j - 1] + if j < p { t[p - 1][j] } else { 0.0 };
+            j += 1;
+        }
+        p += 1;
+    }
+    t
+};
+
+/// The normal equations of one knot placement over all columns (upper
+/// triangle of `g`), the right side `r`, the number of columns and of
+/// weighted points.
+struct Gram {
+    g: [[f64; MAX_BASIS]; MAX_BASIS],
+    r: [f64; MAX_BASIS],
+    cols: usize,
+    used: usize,
+}
+
 /// Normalisation of one side's window.
 struct Window<'a> {
     pts: &'a [[f64; 2]],
@@ -163,20 +189,31 @@ impl<'a> Window<'a> {
     /// the weld bending away from the sensor at the toe (a meniscus, z'' ≥ 0):
     /// a negative quadratic (then cubic) weld coefficient is fixed at zero.
     fn fit(&self, w: &Weights, t1: Option<f64>, t2: f64) -> Option<Hinge> {
+        // The fast path builds the normal equations once for all the masks.
+        let gram = if self.fast(w, t1, t2) { Some(self.gram(w, t1, t2)?) } else { None };
+        let fit_masked = |keep: &[bool; MAX_BASIS]| match &gram {
+            Some(g) => self.solve_gram(w, g, t1, t2, keep),
+            None => self.fit_masked_plain(w, t1, t2, keep),
+        };
         let quad = if t1.is_some() { 4 } else { 3 };
         let mut keep = [true; MAX_BASIS];
-        let mut h = self.fit_masked(w, t1, t2, &keep)?;
+        let mut h = fit_masked(&keep)?;
         for k in quad..(quad + self.deg - 1).min(MAX_BASIS) {
             if h.coef.get(k).is_some_and(|&c| c < 0.0) {
                 if let Some(v) = keep.get_mut(k) {
                     *v = false;
                 }
-                h = self.fit_masked(w, t1, t2, &keep)?;
+                h = fit_masked(&keep)?;
             } else {
                 break;
             }
         }
         Some(h)
+    }
+
+    /// Whether [`Window::gram`] applies: a sorted window and `t1 < t2`.
+    fn fast(&self, wt: &Weights, t1: Option<f64>, t2: f64) -> bool {
+        wt.sorted && t1.is_none_or(|t| t < t2) && !wt.suf.is_empty()
     }
 
     /// Weights for this window's points, with running sums for [`Window::fit`]
@@ -228,9 +265,10 @@ impl<'a> Window<'a> {
     /// Weighted least squares with the basis columns flagged in `keep`: the
     /// fast fit ([`Window::fit_sums`]) on a sorted window with `t1 < t2`, else
     /// the plain one ([`Window::fit_masked_plain`]).
+    #[cfg(test)]
     fn fit_masked(&self, wt: &Weights, t1: Option<f64>, t2: f64, keep: &[bool; MAX_BASIS]) -> Option<Hinge> {
-        if wt.sorted && t1.is_none_or(|t| t < t2) && !wt.suf.is_empty() {
-            self.fit_sums(wt, t1, t2, keep)
+        if self.fast(wt, t1, t2) {
+            self.solve_gram(wt, &self.gram(wt, t1, t2)?, t1, t2, keep)
         } else {
             self.fit_masked_plain(wt, t1, t2, keep)
         }
@@ -246,11 +284,13 @@ impl<'a> Window<'a> {
     /// binomial shift `(X − T)ᵖ = Σⱼ C(p, j) Yʲ (X_last − T)ᵖ⁻ʲ`. The suffix ends
     /// at the last point, so `|Y| ≤ X_last − T` on it: the shift adds terms no
     /// larger than `2ᵖ` times the moment itself (no cancellation to speak of).
-    fn fit_sums(&self, wt: &Weights, t1: Option<f64>, t2: f64, keep: &[bool; MAX_BASIS]) -> Option<Hinge> {
+    ///
+    /// Returns the full normal equations (upper triangle), or `None` when no
+    /// weighted point lies at or after the first knot (no hinge column).
+    fn gram(&self, wt: &Weights, t1: Option<f64>, t2: f64) -> Option<Gram> {
         let first = t1.map_or(t2, |t| t.min(t2));
         let k0 = self.xs.partition_point(|&x| x < first);
         let tot = wt.cum.last().copied().unwrap_or([0.0; 7]);
-        let used = tot[6] as usize;
         if wt.suf.get(k0).is_none_or(|r| !(r[SUF_N] > 0.0)) {
             return None;
         }
@@ -268,20 +308,12 @@ impl<'a> Window<'a> {
             }
             let (mut m, mut mz) = ([0.0; SUF_Z], [0.0; WELD_DEGREE + 1]);
             for p in 0..=np.min(SUF_Z - 1) {
-                let mut c = 1.0;
-                let (mut s, mut sz) = (0.0, 0.0);
-                for j in (0..=p).rev() {
-                    // c = C(p, j), running from j = p down.
-                    s += c * row[j] * up[p - j];
-                    if p <= nz && j <= WELD_DEGREE {
-                        sz += c * row[SUF_Z + j] * up[p - j];
-                    }
-                    c = c * j as f64 / (p - j + 1) as f64;
-                }
-                m[p] = s;
-                if p <= nz && p <= WELD_DEGREE {
-                    mz[p] = sz;
-                }
+                let c = &BINOM[p];
+                m[p] = (0..=p).map(|j| c[j] * row[j] * up[p - j]).sum();
+            }
+            for p in 0..=nz.min(WELD_DEGREE) {
+                let c = &BINOM[p];
+                mz[p] = (0..=p).map(|j| c[j] * row[SUF_Z + j] * up[p - j]).sum();
             }
             (m, mz)
         };
@@ -318,28 +350,90 @@ impl<'a> Window<'a> {
             }
             r[i] = n2[p];
         }
-        let mf = c + deg;
+        Some(Gram { g, r, cols: c + deg, used: tot[6] as usize })
+    }
+
+    /// The fit of the columns of `gram` flagged in `keep`, solved by an LDLᵀ
+    /// factorisation (the matrix is symmetric positive definite unless
+    /// singular; a pivot not above `1e-13` times the largest diagonal entry is
+    /// singular, as in [`solve_leading`]).
+    fn solve_gram(
+        &self,
+        wt: &Weights,
+        gram: &Gram,
+        t1: Option<f64>,
+        t2: f64,
+        keep: &[bool; MAX_BASIS],
+    ) -> Option<Hinge> {
         let mut cols = [0usize; MAX_BASIS];
         let mut m = 0;
-        for k in 0..mf {
+        for k in 0..gram.cols.min(MAX_BASIS) {
             if keep[k] {
                 cols[m] = k;
                 m += 1;
             }
         }
-        if m <= 2 || used < m + 1 {
+        if m <= 2 || gram.used < m + 1 {
             return None;
         }
-        let mut ata = [[0.0; MAX_BASIS]; MAX_BASIS];
-        let mut atb = [0.0; MAX_BASIS];
-        for a in 0..m {
-            atb[a] = r[cols[a]];
-            for b in 0..m {
-                let (i, j) = (cols[a].min(cols[b]), cols[a].max(cols[b]));
-                ata[a][b] = g[i][j];
+        let g = |a: usize, b: usize| {
+            let (i, j) = (cols[a].min(cols[b]), cols[a].max(cols[b]));
+            gram.g[i][j]
+        };
+        let big = (0..m).map(|a| g(a, a).abs()).fold(0.0, f64::max);
+        if !(big > 0.0) {
+            return None;
+        }
+        let mut l = [[0.0; MAX_BASIS]; MAX_BASIS];
+        let mut d = [0.0; MAX_BASIS];
+        for j in 0..m {
+            let mut dj = g(j, j);
+            for k in 0..j {
+                dj -= l[j][k] * l[j][k] * d[k];
+            }
+            if !(dj > big * 1e-13) {
+                return None;
+            }
+            d[j] = dj;
+            for i in j + 1..m {
+                let mut v = g(i, j);
+                for k in 0..j {
+                    v -= l[i][k] * l[j][k] * d[k];
+                }
+                l[i][j] = v / dj;
             }
         }
-        self.solved(wt, ata, atb, m, &cols, t1, t2)
+        let mut atb = [0.0; MAX_BASIS];
+        let mut y = [0.0; MAX_BASIS];
+        for i in 0..m {
+            atb[i] = gram.r[cols[i]];
+            let mut v = atb[i];
+            for k in 0..i {
+                v -= l[i][k] * y[k];
+            }
+            y[i] = v;
+        }
+        let mut x = [0.0; MAX_BASIS];
+        for i in (0..m).rev() {
+            let mut v = y[i] / d[i];
+            for k in i + 1..m {
+                v -= l[k][i] * x[k];
+            }
+            x[i] = v;
+        }
+        if !x.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let mut coef = [0.0; MAX_BASIS];
+        for (v, &k) in x.iter().zip(cols.iter()).take(m) {
+            if let Some(cf) = coef.get_mut(k) {
+                *cf = *v;
+            }
+        }
+        let zz = wt.cum.last().map_or(0.0, |t| t[5]);
+        let fitted: f64 = x.iter().zip(atb.iter()).take(m).map(|(a, b)| a * b).sum();
+        let h = Hinge { coef, sse: (zz - fitted).max(0.0), t1, t2 };
+        h.sse.is_finite().then_some(h)
     }
 
     /// The hinge of the normal equations `ata · x = atb` on the columns `cols`.

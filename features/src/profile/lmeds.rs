@@ -14,6 +14,9 @@
 //! residuals contain a NaN has its median computed as there.
 
 use crate::fit::LmedsLine;
+
+/// Residuals counted between two checks of the early stop.
+const LMEDS_BLOCK: usize = 16;
 use crate::stats::{MAD_TO_SIGMA, median};
 
 /// [`crate::fit::fit_line_lmeds`] with a caller-kept residual buffer and the
@@ -24,10 +27,19 @@ pub(super) fn lmeds_line(
     eval_points: usize,
     inlier_k: f64,
     res: &mut Vec<f64>,
+    eval: &mut Vec<[f64; 2]>,
 ) -> Option<LmedsLine> {
     let n = pts.len();
     let stride = (n * n / 2).div_ceil(max_pairs.max(1)).max(1);
     let eval_step = n.div_ceil(eval_points.max(1)).max(1);
+    // The evaluated points, contiguous.
+    eval.clear();
+    eval.extend(pts.iter().step_by(eval_step).copied());
+    let len = eval.len();
+    let h = len / 2;
+    // Fewest residuals below the best median for the median to be below it
+    // (odd `len`), or for it possibly to be (even `len`, settled by computing it).
+    let need = if len % 2 == 1 { h + 1 } else { h };
     let mut best: Option<(f64, f64, f64)> = None;
     let mut k = 0usize;
     for (i, a) in pts.iter().enumerate() {
@@ -39,18 +51,27 @@ pub(super) fn lmeds_line(
             }
             let slope = (b[1] - a[1]) / dx;
             let intercept = a[1] - slope * a[0];
-            res.clear();
-            res.extend(pts.iter().step_by(eval_step).map(|q| (q[1] - (slope * q[0] + intercept)).powi(2)));
+            let r = |q: &[f64; 2]| (q[1] - (slope * q[0] + intercept)).powi(2);
             if let Some((bm, _, _)) = best {
-                let (below, nan) = res
-                    .iter()
-                    .fold((0usize, 0usize), |(c, nan), &r| (c + usize::from(r < bm), nan + usize::from(r.is_nan())));
-                let h = res.len() / 2;
-                if nan == 0 && (below < h || (below == h && res.len() % 2 == 1)) {
-                    // The median is not below the best one.
+                // Count in blocks, stopping once too many lie at or above the best.
+                let (mut below, mut seen, mut nan) = (0usize, 0usize, false);
+                for chunk in eval.chunks(LMEDS_BLOCK) {
+                    for q in chunk {
+                        let v = r(q);
+                        below += usize::from(v < bm);
+                        nan |= v.is_nan();
+                    }
+                    seen += chunk.len();
+                    if nan || seen - below > len - need {
+                        break;
+                    }
+                }
+                if !nan && below < need {
                     continue;
                 }
             }
+            res.clear();
+            res.extend(eval.iter().map(r));
             if let Some(m) = median(res)
                 && best.is_none_or(|b| m < b.0)
             {
@@ -110,8 +131,8 @@ mod tests {
                     [x, 200.0 + slope * x + if k % 5 == 0 { 0.0 } else { *z }]
                 })
                 .collect();
-            let mut res = Vec::new();
-            let fast = lmeds_line(&pts, pairs, eval, 2.5, &mut res);
+            let (mut res, mut buf) = (Vec::new(), Vec::new());
+            let fast = lmeds_line(&pts, pairs, eval, 2.5, &mut res, &mut buf);
             let slow = fit_line_lmeds(&pts, pairs, eval, 2.5);
             prop_assert_eq!(fast, slow);
         }

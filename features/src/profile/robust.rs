@@ -76,18 +76,28 @@ fn trim_weights(res: &[f64], thr: f64, w: &mut [f64]) -> bool {
 /// Zero weights for bumps (spatter) on a walked plate `pts[..=last]`: short runs
 /// toward the sensor from `line` that come back to it (module doc).
 fn mark_bumps(pts: &[[f64; 2]], walk_line: &Line, last: usize, sigma: f64, w: &mut [f64], pool: &mut Pool) {
-    let mut d = pool.f64s();
-    mark_bumps_in(pts, walk_line, last, sigma, w, &mut d);
+    let (mut d, mut eval) = (pool.f64s(), pool.pts());
+    mark_bumps_in(pts, walk_line, last, sigma, w, (&mut d, &mut eval));
     pool.put_f64s(d);
+    pool.put_pts(eval);
 }
 
-/// [`mark_bumps`] with the buffer `d` (LMedS residuals, then distances from the line).
-fn mark_bumps_in(pts: &[[f64; 2]], walk_line: &Line, last: usize, sigma: f64, w: &mut [f64], d: &mut Vec<f64>) {
+/// [`mark_bumps`] with the buffers `d` (LMedS residuals, then distances from
+/// the line) and `eval` (the LMedS points).
+fn mark_bumps_in(
+    pts: &[[f64; 2]],
+    walk_line: &Line,
+    last: usize,
+    sigma: f64,
+    w: &mut [f64],
+    (d, eval): (&mut Vec<f64>, &mut Vec<[f64; 2]>),
+) {
     // The walk's line leans toward the weld it overshot: refit robustly on the
     // plate short of the walk's end.
     let x_end = pts.get(last).map_or(0.0, |q| q[0]) - BUMP_GUARD_MM;
     let k_end = pts.iter().take(last + 1).take_while(|q| q[0] <= x_end).count();
-    let robust = pts.get(..k_end).filter(|p| p.len() >= MIN_PLATE_FIT_POINTS).and_then(|p| lmeds(p, d)).map(|r| r.1);
+    let robust =
+        pts.get(..k_end).filter(|p| p.len() >= MIN_PLATE_FIT_POINTS).and_then(|p| lmeds(p, d, eval)).map(|r| r.1);
     let line = &robust.unwrap_or(*walk_line);
     let hi_thr = (BUMP_SIGMA_K * sigma).max(BUMP_FLOOR_MM);
     let lo_thr = BUMP_EDGE_SIGMA_K * sigma;

@@ -159,17 +159,24 @@ impl Running {
 /// tilt the plate line.
 /// Returns the window's first and one-past-last index and its line.
 pub(super) fn robust_seed(pts: &[[f64; 2]], start: usize, seed_points: usize, pool: &mut Pool) -> Option<Seed> {
-    let mut res = pool.f64s();
-    let r = robust_seed_in(pts, start, seed_points, &mut res);
+    let (mut res, mut eval) = (pool.f64s(), pool.pts());
+    let r = robust_seed_in(pts, start, seed_points, &mut res, &mut eval);
     pool.put_f64s(res);
+    pool.put_pts(eval);
     r
 }
 
 /// A region seed: its first and one-past-last index and its line.
 pub(super) type Seed = (usize, usize, Line);
 
-/// [`robust_seed`] with the LMedS residual buffer `res`.
-fn robust_seed_in(pts: &[[f64; 2]], start: usize, seed_points: usize, res: &mut Vec<f64>) -> Option<Seed> {
+/// [`robust_seed`] with the LMedS buffers ([`lmeds`]).
+fn robust_seed_in(
+    pts: &[[f64; 2]],
+    start: usize,
+    seed_points: usize,
+    res: &mut Vec<f64>,
+    eval: &mut Vec<[f64; 2]>,
+) -> Option<Seed> {
     let x0 = pts.get(start)?[0];
     let mut best: Option<(f64, usize, usize, Line)> = None;
     let mut offset = 0.0;
@@ -179,7 +186,7 @@ fn robust_seed_in(pts: &[[f64; 2]], start: usize, seed_points: usize, res: &mut 
         let span = pts.iter().skip(a).take_while(|q| q[0] - xa < ROBUST_SEED_MM).count();
         let b = a + span.max(seed_points);
         if let Some(win) = pts.get(a..b)
-            && let Some((_, line)) = lmeds(win, res)
+            && let Some((_, line)) = lmeds(win, res, eval)
         {
             // Rank by the plain rms about the line: spatter in a window shows there.
             let score = win.iter().map(|q| (q[1] - line.at(q[0])).powi(2)).sum::<f64>() / win.len() as f64;
@@ -194,9 +201,9 @@ fn robust_seed_in(pts: &[[f64; 2]], start: usize, seed_points: usize, res: &mut 
 
 /// Least-median-of-squares line of `pts` with the robust seed's constants
 /// ([`LMEDS_PAIRS`], [`LMEDS_EVAL_POINTS`], [`LMEDS_INLIER_K`]): the median
-/// squared residual and the line.
-pub(super) fn lmeds(pts: &[[f64; 2]], res: &mut Vec<f64>) -> Option<(f64, Line)> {
-    lmeds_line(pts, LMEDS_PAIRS, LMEDS_EVAL_POINTS, LMEDS_INLIER_K, res)
+/// squared residual and the line. `res` and `eval` are buffers.
+pub(super) fn lmeds(pts: &[[f64; 2]], res: &mut Vec<f64>, eval: &mut Vec<[f64; 2]>) -> Option<(f64, Line)> {
+    lmeds_line(pts, LMEDS_PAIRS, LMEDS_EVAL_POINTS, LMEDS_INLIER_K, res, eval)
         .map(|l| (l.median_sq, Line::straight(l.slope, l.intercept)))
 }
 
