@@ -418,6 +418,54 @@ pub(crate) mod tests {
         Ok(())
     }
 
+    proptest::proptest! {
+        /// FK against the plain product of Eq. 2's 4×4 matrices, any table
+        /// and joints.
+        #[test]
+        fn fk_is_the_product_of_eq_2(
+            a in proptest::array::uniform6(-500.0f64..500.0),
+            d in proptest::array::uniform6(-500.0f64..500.0),
+            alpha in proptest::array::uniform6(-180.0f64..180.0),
+            offset in proptest::array::uniform6(-180.0f64..180.0),
+            q in proptest::array::uniform6(-6.0f64..6.0),
+        ) {
+            let joint = (0..6)
+                .map(|i| DhJoint {
+                    a_mm: a[i],
+                    alpha_deg: alpha[i],
+                    d_mm: d[i],
+                    theta_offset_deg: offset[i],
+                    min_deg: -360.0,
+                    max_deg: 360.0,
+                })
+                .collect();
+            let table = DhTable { name: String::new(), convention: Convention::Standard, joint, flange_from_tool: None };
+            let arm = Arm::new(&table).map_err(|e| proptest::test_runner::TestCaseError::fail(e.to_string()))?;
+            let mut total: nalgebra::Matrix4<f64> = nalgebra::Matrix4::identity();
+            for i in 0..6 {
+                let th = q[i] + offset[i].to_radians();
+                let al = alpha[i].to_radians();
+                let (ct, st, ca, sa) = (th.cos(), th.sin(), al.cos(), al.sin());
+                #[rustfmt::skip]
+                let t = nalgebra::Matrix4::new(
+                    ct, -st * ca, st * sa, a[i] * ct,
+                    st, ct * ca, -ct * sa, a[i] * st,
+                    0.0, sa, ca, d[i],
+                    0.0, 0.0, 0.0, 1.0,
+                );
+                total *= t;
+            }
+            let p = arm.fk(&q);
+            let r = p.rotation.matrix();
+            for i in 0..3 {
+                proptest::prop_assert!((total[(i, 3)] - p.translation[i]).abs() < 1e-9);
+                for j in 0..3 {
+                    proptest::prop_assert!((total[(i, j)] - r[(i, j)]).abs() < 1e-12);
+                }
+            }
+        }
+    }
+
     #[test]
     fn a_bad_field_is_named() {
         let mut t = paper_table();

@@ -267,7 +267,7 @@ pub fn solve_into(arm: &Arm, g: &Geometry, target: &Pose, out: &mut Vec<IkSoluti
     let phi = wc.y.atan2(wc.x);
     let asn = (k / r.max(f64::MIN_POSITIVE)).clamp(-1.0, 1.0).asin();
     let asn = if r == 0.0 { 0.0 } else { asn };
-    let mut reach_reason = String::new();
+    let mut unreached_rho = f64::NAN;
     for (shoulder, q1) in [(Shoulder::Front, phi - asn), (Shoulder::Back, phi - std::f64::consts::PI + asn)] {
         let (r1, o1) = l[0].transform(q1);
         let p1 = r1.transpose() * (wc - o1);
@@ -275,12 +275,7 @@ pub fn solve_into(arm: &Arm, g: &Geometry, target: &Pose, out: &mut Vec<IkSoluti
         let rho2 = p1.x * p1.x + p1.y * p1.y;
         let c = (rho2 - g.a2 * g.a2 - g.l3 * g.l3) / (2.0 * g.a2 * g.l3);
         if c.abs() > 1.0 + REACH_SLACK * 4.0 {
-            let rho = rho2.sqrt();
-            reach_reason = format!(
-                "the wrist centre is {rho:.3} mm from joint 2, outside the arm's {:.3}–{:.3} mm",
-                (g.a2.abs() - g.l3).abs(),
-                g.a2.abs() + g.l3
-            );
+            unreached_rho = rho2.sqrt();
             continue;
         }
         let beta0 = c.clamp(-1.0, 1.0).acos();
@@ -326,7 +321,13 @@ pub fn solve_into(arm: &Arm, g: &Geometry, target: &Pose, out: &mut Vec<IkSoluti
         }
     }
     if out.is_empty() {
-        return Err(MotionError::Unreachable { reason: reach_reason });
+        return Err(MotionError::Unreachable {
+            reason: format!(
+                "the wrist centre is {unreached_rho:.3} mm from joint 2, outside the arm's {:.3}–{:.3} mm",
+                (g.a2.abs() - g.l3).abs(),
+                g.a2.abs() + g.l3
+            ),
+        });
     }
     Ok(())
 }
