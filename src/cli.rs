@@ -570,33 +570,10 @@ pub enum CalibrateCommand {
     HandEye(HandEyeArgs),
 }
 
-/// The inputs of `calibrate laser` and `calibrate hand-eye`.
-#[derive(Debug, Args)]
-pub struct CalibInputs {
-    /// The calibration to start from (any format; the camera, and for sphere profiles its light plane);
-    /// default: the sidecars' `calibration`.
-    #[arg(long)]
-    pub calib: Option<PathBuf>,
-    /// Target description (`target.toml`) of target frames; default: the sidecars' `target`, else DIR/target.toml.
-    #[arg(long)]
-    pub target: Option<PathBuf>,
-    /// A true calibration to judge the result by (FORMATS.md §5).
-    #[arg(long)]
-    pub truth: Option<PathBuf>,
-    /// Directory of the captures with their sidecars: target frames (ambient and laser), or sphere profiles.
-    pub dir: PathBuf,
-}
-
 #[derive(Debug, Args)]
 pub struct HandEyeArgs {
     #[command(flatten)]
-    pub inputs: CalibInputs,
-    /// Calibration to write: the input's, with `[tool_from_camera]`.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// The sphere's diameter (mm); default: the sidecars' `sphere_diameter_mm`.
-    #[arg(long)]
-    pub sphere_diameter: Option<f64>,
+    pub job: infer::calibrate_hand_eye::HandEyeJob,
     /// Output: a table for people, or one JSON summary object.
     #[arg(long, value_enum, default_value_t)]
     pub format: OutputFormat,
@@ -605,10 +582,7 @@ pub struct HandEyeArgs {
 #[derive(Debug, Args)]
 pub struct LaserArgs {
     #[command(flatten)]
-    pub inputs: CalibInputs,
-    /// Calibration to write: the input's, with the fitted plane as `laser_planes`.
-    #[arg(long)]
-    pub out: PathBuf,
+    pub job: infer::calibrate_laser::LaserJob,
     /// Also write an HTML report (points on the plane, residual histogram, per-placement RMS), atomically.
     #[arg(long)]
     pub report: Option<PathBuf>,
@@ -631,41 +605,14 @@ pub enum CameraFormat {
 
 #[derive(Debug, Args)]
 pub struct CameraArgs {
-    /// Target description (`target.toml`); default: the sidecars' `target`, else DIR/target.toml.
-    #[arg(long)]
-    pub target: Option<PathBuf>,
-    /// Calibration file to write (`.toml`, `.json`, or OpenCV's `.yml`/`.xml`), atomically.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// Hold k1 at 0 (OpenCV's CALIB_FIX_K1).
-    #[arg(long)]
-    pub fix_k1: bool,
-    /// Hold k2 at 0 (CALIB_FIX_K2).
-    #[arg(long)]
-    pub fix_k2: bool,
-    /// Hold k3 at 0 (CALIB_FIX_K3).
-    #[arg(long)]
-    pub fix_k3: bool,
-    /// Hold p1 = p2 = 0 (CALIB_ZERO_TANGENT_DIST).
-    #[arg(long)]
-    pub zero_tangent_dist: bool,
-    /// Hold the principal point at the image centre (CALIB_FIX_PRINCIPAL_POINT).
-    #[arg(long)]
-    pub fix_principal_point: bool,
-    /// Corners farther than K·σ from their reprojection are rejected and the fit redone (0: keep all).
-    #[arg(long, default_value_t = 4.0)]
-    pub outlier_k: f64,
-    /// A true calibration to judge the result by (the error field of FORMATS.md §5).
-    #[arg(long)]
-    pub truth: Option<PathBuf>,
+    #[command(flatten)]
+    pub job: infer::calibrate::CameraJob,
     /// Output: a table, one JSON summary object, or the calibration as OpenCV YAML.
     #[arg(long, value_enum, default_value_t)]
     pub format: CameraFormat,
     /// Also write an HTML report (corner coverage, residuals, per-frame RMS, expected-error map), atomically.
     #[arg(long)]
     pub report: Option<PathBuf>,
-    /// Directory of target captures with their sidecars.
-    pub dir: PathBuf,
 }
 
 #[cfg(feature = "training")]

@@ -211,23 +211,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             Ok(if bad { exit(true) } else { code })
         }
         Command::Calibrate(CalibrateCommand::Camera(a)) => {
-            let flags = features::calib::CalibFlags {
-                fix_focal_length: false,
-                fix_principal_point: a.fix_principal_point,
-                fix_k1: a.fix_k1,
-                fix_k2: a.fix_k2,
-                fix_k3: a.fix_k3,
-                zero_tangent_dist: a.zero_tangent_dist,
-            };
-            let job = infer::calibrate::CameraJob {
-                dir: a.dir.clone(),
-                target: a.target.clone(),
-                out: a.out.clone(),
-                flags,
-                outlier_k: if a.outlier_k > 0.0 { a.outlier_k } else { f64::INFINITY },
-                truth: a.truth.clone(),
-            };
-            let r = Bar::new().spin("calibrate", || infer::calibrate::calibrate_dir(&job))?;
+            let r = Bar::new().spin("calibrate", || infer::calibrate::calibrate_dir(&a.job))?;
             if let Some(path) = &a.report {
                 infer::report::calibration::write_camera(&r, path)?;
             }
@@ -239,15 +223,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Calibrate(CalibrateCommand::Laser(a)) => {
-            let job = infer::calibrate_laser::LaserJob {
-                dir: a.inputs.dir.clone(),
-                calib: a.inputs.calib.clone(),
-                target: a.inputs.target.clone(),
-                out: a.out.clone(),
-                truth: a.inputs.truth.clone(),
-                params: features::calib::laser::LaserCalibParams::default(),
-            };
-            let r = Bar::new().spin("calibrate laser", || infer::calibrate_laser::calibrate_laser_dir(&job))?;
+            let r = Bar::new().spin("calibrate laser", || infer::calibrate_laser::calibrate_laser_dir(&a.job))?;
             if let Some(path) = &a.report {
                 infer::report::calibration::write_laser(&r, path)?;
             }
@@ -255,17 +231,8 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Calibrate(CalibrateCommand::HandEye(a)) => {
-            let job = infer::calibrate_hand_eye::HandEyeJob {
-                dir: a.inputs.dir.clone(),
-                calib: a.inputs.calib.clone(),
-                target: a.inputs.target.clone(),
-                out: a.out.clone(),
-                truth: a.inputs.truth.clone(),
-                sphere_diameter_mm: a.sphere_diameter,
-                params: features::calib::hand_eye::HandEyeParams::default(),
-            };
             let r =
-                Bar::new().spin("calibrate hand-eye", || infer::calibrate_hand_eye::calibrate_hand_eye_dir(&job))?;
+                Bar::new().spin("calibrate hand-eye", || infer::calibrate_hand_eye::calibrate_hand_eye_dir(&a.job))?;
             summary(a.format, &r.json(), || r.table())?;
             Ok(ExitCode::SUCCESS)
         }

@@ -13,7 +13,6 @@ use std::path::Path;
 use data::calib::{load_calibration, save_calibration};
 use data::sim::target::{TargetRequest, simulate_targets_with};
 use data::sim::{CALIBRATION_FILE, Scene, SimRequest, simulate};
-use features::calib::CalibFlags;
 use features::calib::laser::LaserCalibParams;
 use infer::calibrate::{CameraJob, calibrate_dir};
 use infer::calibrate_laser::{LaserJob, calibrate_laser_dir};
@@ -79,7 +78,7 @@ fn beads_measured_with_the_own_calibration_are_as_accurate_as_with_the_true_one(
         dir: targets.clone(),
         target: None,
         out: camera_file.clone(),
-        flags: CalibFlags::default(),
+        flags: Default::default(),
         outlier_k: 4.0,
         truth: Some(targets.join(data::sim::target::TRUTH_FILE)),
     })?;

@@ -23,21 +23,63 @@ use serde_json::json;
 
 use crate::{InferError, Result};
 
-/// What `calibrate camera` is asked to do.
+/// What `calibrate camera` is asked to do (with the `cli` feature, its
+/// command-line arguments too).
 #[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct CameraJob {
     /// Directory of target captures with their sidecars.
     pub dir: PathBuf,
-    /// Target description; `None`: the sidecars' `target`, else `dir/target.toml`.
+    /// Target description (`target.toml`); default: the sidecars' `target`, else DIR/target.toml.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub target: Option<PathBuf>,
-    /// Calibration file to write (`.toml` or `.json`).
+    /// Calibration file to write (`.toml`, `.json`, or OpenCV's `.yml`/`.xml`), atomically.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub out: PathBuf,
     /// Which parameters are held (OpenCV's flags).
-    pub flags: CalibFlags,
-    /// Corners farther than this many σ from their reprojection are rejected (`f64::INFINITY`: keep all).
+    #[cfg_attr(feature = "cli", command(flatten))]
+    pub flags: CameraFlags,
+    /// Corners farther than K·σ from their reprojection are rejected and the fit redone (0 or less: keep all).
+    #[cfg_attr(feature = "cli", arg(long, value_name = "K", default_value_t = 4.0))]
     pub outlier_k: f64,
-    /// A true calibration to judge the result by.
+    /// A true calibration to judge the result by (the error field of FORMATS.md §5).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub truth: Option<PathBuf>,
+}
+
+/// The parameters `calibrate camera` may hold, as OpenCV's flags name them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
+pub struct CameraFlags {
+    /// Hold k1 at 0 (OpenCV's CALIB_FIX_K1).
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub fix_k1: bool,
+    /// Hold k2 at 0 (CALIB_FIX_K2).
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub fix_k2: bool,
+    /// Hold k3 at 0 (CALIB_FIX_K3).
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub fix_k3: bool,
+    /// Hold p1 = p2 = 0 (CALIB_ZERO_TANGENT_DIST).
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub zero_tangent_dist: bool,
+    /// Hold the principal point at the image centre (CALIB_FIX_PRINCIPAL_POINT).
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub fix_principal_point: bool,
+}
+
+impl CameraFlags {
+    /// The solver's flags (the focal length is always free).
+    pub fn to_calib(self) -> CalibFlags {
+        CalibFlags {
+            fix_focal_length: false,
+            fix_principal_point: self.fix_principal_point,
+            fix_k1: self.fix_k1,
+            fix_k2: self.fix_k2,
+            fix_k3: self.fix_k3,
+            zero_tangent_dist: self.zero_tangent_dist,
+        }
+    }
 }
 
 /// One frame used: corners kept, outliers, RMS reprojection error (px).
@@ -109,7 +151,8 @@ pub fn calibrate_dir(job: &CameraJob) -> Result<CameraReport> {
         });
     }
     let (w, h) = found.size;
-    let params = RefineParams { flags: job.flags, outlier_k: job.outlier_k, ..RefineParams::default() };
+    let outlier_k = if job.outlier_k > 0.0 { job.outlier_k } else { f64::INFINITY };
+    let params = RefineParams { flags: job.flags.to_calib(), outlier_k, ..RefineParams::default() };
     let cal = calibrate_camera(&board, &found.views, w, h, &params)
         .map_err(|source| InferError::Calibrate { dir: job.dir.clone(), source })?;
     let total_s = start.elapsed().as_secs_f64();
@@ -236,7 +279,7 @@ mod tests {
             dir: dir.to_path_buf(),
             target: None,
             out: out.to_path_buf(),
-            flags: CalibFlags::default(),
+            flags: CameraFlags::default(),
             outlier_k: 4.0,
             truth: Some(dir.join(TRUTH_FILE)),
         }

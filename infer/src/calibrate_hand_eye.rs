@@ -34,23 +34,30 @@ use serde_json::json;
 
 use crate::{InferError, Result};
 
-/// What to calibrate.
+/// What to calibrate (with the `cli` feature, `calibrate hand-eye`'s arguments too).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct HandEyeJob {
-    /// The directory of sphere profiles or target frames with robot poses.
+    /// Directory of sphere profiles or target frames with robot poses, with their sidecars.
     pub dir: PathBuf,
-    /// The sensor's calibration (camera, and the light plane for profiles);
-    /// `None`: the one the sidecars name.
+    /// The sensor's calibration (the camera, and for sphere profiles its light plane); default: the sidecars'
+    /// `calibration`.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub calib: Option<PathBuf>,
-    /// The target description (target frames); `None`: the sidecars', else `DIR/target.toml`.
+    /// Target description (`target.toml`) of target frames; default: the sidecars' `target`, else DIR/target.toml.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub target: Option<PathBuf>,
-    /// Where the calibration with `tool_from_camera` is written.
+    /// Calibration to write: the input's, with `[tool_from_camera]`.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub out: PathBuf,
-    /// A true calibration with `tool_from_camera` to judge the result by.
+    /// A true calibration with `tool_from_camera` to judge the result by (FORMATS.md §5).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub truth: Option<PathBuf>,
-    /// The sphere's diameter (mm); `None`: the sidecars' `sphere_diameter_mm`.
+    /// The sphere's diameter (mm); default: the sidecars' `sphere_diameter_mm`.
+    #[cfg_attr(feature = "cli", arg(long = "sphere-diameter"))]
     pub sphere_diameter_mm: Option<f64>,
     /// The methods' parameters.
+    #[cfg_attr(feature = "cli", arg(skip))]
     pub params: HandEyeParams,
 }
 

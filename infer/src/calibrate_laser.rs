@@ -27,20 +27,26 @@ use serde::Serialize;
 
 use crate::{InferError, Result};
 
-/// What to calibrate.
+/// What to calibrate (with the `cli` feature, `calibrate laser`'s arguments too).
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct LaserJob {
-    /// The directory of target captures (`ambient` and `laser` frames).
+    /// Directory of the target captures (`ambient` and `laser` frames) with their sidecars.
     pub dir: PathBuf,
-    /// The camera's calibration; `None`: the one the sidecars name.
+    /// The camera's calibration (any format); default: the sidecars' `calibration`.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub calib: Option<PathBuf>,
-    /// The target description; `None`: the one the sidecars name.
+    /// Target description (`target.toml`); default: the sidecars' `target`, else DIR/target.toml.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub target: Option<PathBuf>,
-    /// Where the calibration with the fitted plane is written.
+    /// Calibration to write: the input's, with the fitted plane as `laser_planes`.
+    #[cfg_attr(feature = "cli", arg(long))]
     pub out: PathBuf,
-    /// A true calibration (camera and plane) to judge the result by.
+    /// A true calibration (camera and plane) to judge the result by (FORMATS.md §5).
+    #[cfg_attr(feature = "cli", arg(long))]
     pub truth: Option<PathBuf>,
     /// The fit's parameters.
+    #[cfg_attr(feature = "cli", arg(skip))]
     pub params: LaserCalibParams,
 }
 
