@@ -48,6 +48,13 @@ use crate::pid::{DelayFifo, Pid};
 pub const SETTLE_BAND: f64 = 0.05;
 /// Most periods one run may take (a bound on the series' size).
 pub const MAX_PERIODS: usize = 1_000_000;
+/// Most points of one run's series (periods × substeps): 5 million, about
+/// 280 MB.
+pub const MAX_SAMPLES: usize = 5_000_000;
+/// Longest processing delay (s) a run may model.
+pub const MAX_DELAY_S: f64 = 10.0;
+/// Longest look-ahead (mm).
+pub const MAX_LOOKAHEAD_MM: f64 = 10_000.0;
 
 /// The loop's parameters; the defaults are the paper's (§5.2–5.4) where it
 /// gives them.
@@ -138,6 +145,12 @@ impl TrackingParams {
             return Err(MotionError::param("rows", format!("{} must be at least 2", self.rows)));
         }
         non_negative("processing_delay_s", self.processing_delay_s)?;
+        if self.processing_delay_s > MAX_DELAY_S {
+            return Err(MotionError::param(
+                "processing_delay_s",
+                format!("{} s is more than the {MAX_DELAY_S} s a run models", self.processing_delay_s),
+            ));
+        }
         non_negative("noise_px", self.noise_px)?;
         if !(1..=1000).contains(&self.substeps) {
             return Err(MotionError::param("substeps", format!("{} must be within 1–1000", self.substeps)));
@@ -145,6 +158,12 @@ impl TrackingParams {
         positive("teach_speed_mm_s", self.teach_speed_mm_s)?;
         positive("weld_speed_mm_s", self.weld_speed_mm_s)?;
         non_negative("lookahead_mm", self.lookahead_mm)?;
+        if self.lookahead_mm > MAX_LOOKAHEAD_MM {
+            return Err(MotionError::param(
+                "lookahead_mm",
+                format!("{} mm is more than {MAX_LOOKAHEAD_MM} mm", self.lookahead_mm),
+            ));
+        }
         if !self.thermal_max_mm.is_finite() {
             return Err(MotionError::param("thermal_max_mm", "must be a finite number"));
         }
@@ -474,6 +493,15 @@ fn run(
             format!("{periods} periods is more than the {MAX_PERIODS} a run may take"),
         ));
     }
+    if periods.saturating_mul(params.substeps) > MAX_SAMPLES {
+        return Err(MotionError::param(
+            "substeps",
+            format!(
+                "{periods} periods × {} substeps is more than the {MAX_SAMPLES} points a run may write",
+                params.substeps
+            ),
+        ));
+    }
     let length = seam.length();
     // Welding: the groove moved by thermal deformation, growing smoothly
     // along the seam to thermal_max_mm.
@@ -485,6 +513,12 @@ fn run(
         }
     };
     let fifo_len = if weld { (params.lookahead_mm / (speed * ts)).round() as usize } else { 0 };
+    if fifo_len > MAX_PERIODS {
+        return Err(MotionError::param(
+            "lookahead_mm",
+            format!("a FIFO of {fifo_len} periods is more than {MAX_PERIODS}"),
+        ));
+    }
     let lookahead = if weld { fifo_len as f64 * speed * ts } else { 0.0 };
     let mut fifo = DelayFifo::new(fifo_override.unwrap_or(fifo_len), 0.0);
     let step_mm = match *seam {
@@ -706,6 +740,14 @@ mod tests {
         assert!(d.validate().is_ok());
         assert!(Seam::Straight { angle_deg: 95.0, length_mm: 10.0 }.validate().is_err());
         assert!(simulate(&d, &Seam::Step { step_mm: 5.0, duration_s: 1e9 }, Mode::Teach, 1).is_err());
+        // Sizes that would exhaust memory are refused by name.
+        assert_eq!(bad(TrackingParams { processing_delay_s: 1e300, ..d }), "processing_delay_s");
+        assert_eq!(bad(TrackingParams { lookahead_mm: 1e300, ..d }), "lookahead_mm");
+        let big = TrackingParams { substeps: 1000, ..d };
+        let e = simulate(&big, &Seam::Step { step_mm: 5.0, duration_s: 60_000.0 }, Mode::Teach, 1);
+        assert!(matches!(e, Err(MotionError::Param { field, .. }) if field == "substeps"));
+        let slow = TrackingParams { weld_speed_mm_s: 1e-9, ..d };
+        assert!(simulate(&slow, &Seam::default_straight(), Mode::Weld, 1).is_err());
     }
 
     #[test]
