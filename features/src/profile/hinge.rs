@@ -10,6 +10,7 @@ use super::robust::MEDIAN_HALF;
 use super::scratch::{Pool, minimize_sorted, running_median_in};
 use super::walk::Line;
 use crate::fit::solve_leading;
+use std::cell::Cell;
 
 /// Robust: fewest plate samples before the first knot.
 pub const MIN_PLATE_FIT_POINTS: usize = 5;
@@ -84,7 +85,14 @@ struct Weights {
     x_last: f64,
     /// Whether x never decreases (the running sums may then be used).
     sorted: bool,
+    /// The last knot moments computed for the weld knot and for the bevel
+    /// knot (a knot search varies one knot with the other fixed).
+    memo: [Cell<Option<KnotMoments>>; 2],
 }
+
+/// Moments of the suffix from a knot `t` (by its bits), about it:
+/// `Σw(X − T)ᵖ` and `Σw(X − T)ᵖz`.
+type KnotMoments = (u64, [f64; SUF_Z], [f64; WELD_DEGREE + 1]);
 
 impl Weights {
     /// Gives the buffers back to `pool`.
@@ -259,7 +267,7 @@ impl<'a> Window<'a> {
                 }
             }
         }
-        Weights { w, cum, suf, x_last, sorted }
+        Weights { w, cum, suf, x_last, sorted, memo: [Cell::new(None), Cell::new(None)] }
     }
 
     /// Weighted least squares with the basis columns flagged in `keep`: the
@@ -317,8 +325,20 @@ impl<'a> Window<'a> {
             }
             (m, mz)
         };
+        // Memoised per knot role: the same inputs give the same moments.
+        let memo = |slot: usize, t: f64, np: usize, nz: usize| {
+            let cell = wt.memo.get(slot)?;
+            if let Some((bits, m, mz)) = cell.get()
+                && bits == t.to_bits()
+            {
+                return Some((m, mz));
+            }
+            let (m, mz) = moments(t, np, nz);
+            cell.set(Some((t.to_bits(), m, mz)));
+            Some((m, mz))
+        };
         let t2s = (t2 - self.xr) / self.scale;
-        let (m2, n2) = moments(t2, 2 * deg, deg);
+        let (m2, n2) = memo(0, t2, 2 * deg, deg)?;
         // Full Gram matrix and right side over the columns 1, X, [(X − T1)], (X − T2)ᵖ.
         let mut g = [[0.0; MAX_BASIS]; MAX_BASIS];
         let mut r = [0.0; MAX_BASIS];
@@ -330,7 +350,7 @@ impl<'a> Window<'a> {
         let mut c = 2;
         if let Some(t1) = t1 {
             let t1s = (t1 - self.xr) / self.scale;
-            let (m1, n1) = moments(t1, 2, 1);
+            let (m1, n1) = memo(1, t1, 2, 1)?;
             g[0][2] = m1[1];
             g[1][2] = m1[2] + t1s * m1[1];
             g[2][2] = m1[2];
@@ -376,30 +396,36 @@ impl<'a> Window<'a> {
         if m <= 2 || gram.used < m + 1 {
             return None;
         }
-        let g = |a: usize, b: usize| {
-            let (i, j) = (cols[a].min(cols[b]), cols[a].max(cols[b]));
-            gram.g[i][j]
-        };
-        let big = (0..m).map(|a| g(a, a).abs()).fold(0.0, f64::max);
+        // The kept block, lower triangle.
+        let mut a = [[0.0; MAX_BASIS]; MAX_BASIS];
+        for i in 0..m {
+            for j in 0..=i {
+                a[i][j] = gram.g[cols[j]][cols[i]];
+            }
+        }
+        let big = (0..m).map(|i| a[i][i].abs()).fold(0.0, f64::max);
         if !(big > 0.0) {
             return None;
         }
+        // LDLᵀ: `l` unit lower triangular, `ld[i][k] = l[i][k]·d[k]`.
         let mut l = [[0.0; MAX_BASIS]; MAX_BASIS];
+        let mut ld = [[0.0; MAX_BASIS]; MAX_BASIS];
         let mut d = [0.0; MAX_BASIS];
         for j in 0..m {
-            let mut dj = g(j, j);
+            let mut dj = a[j][j];
             for k in 0..j {
-                dj -= l[j][k] * l[j][k] * d[k];
+                dj -= l[j][k] * ld[j][k];
             }
             if !(dj > big * 1e-13) {
                 return None;
             }
             d[j] = dj;
             for i in j + 1..m {
-                let mut v = g(i, j);
+                let mut v = a[i][j];
                 for k in 0..j {
-                    v -= l[i][k] * l[j][k] * d[k];
+                    v -= ld[i][k] * l[j][k];
                 }
+                ld[i][j] = v;
                 l[i][j] = v / dj;
             }
         }
