@@ -21,7 +21,8 @@
 //!    smoothed over `s` by local quadratic regression within ±`smoothing_mm`
 //!    (at least [`MIN_WINDOW`] profiles; near the ends of the seam the window
 //!    reaches inward to hold as many profiles as an inner one; the crest line
-//!    across the seam over [`CREST_WIDEN`] times the window). Robustly: a profile whose toe,
+//!    written, which the grinding path follows, over [`CREST_WIDEN`] times the
+//!    window, while the height is read on the crest of the window). Robustly: a profile whose toe,
 //!    crest, width or height lies more than `outlier_k` median residuals (and
 //!    at least `outlier_floor_mm`) from the smoothed lines is dropped and
 //!    reported, and the lines are fitted again ([`ROBUST_PASSES`] passes).
@@ -66,11 +67,11 @@ pub const MIN_WINDOW: usize = 8;
 pub const ROBUST_PASSES: usize = 3;
 /// Default largest difference between a profile's and its pose's timestamps, µs.
 pub const DEFAULT_TIME_TOL_US: i64 = 1000;
-/// The crest line's place across the seam is smoothed over this many times
-/// the window (its height over the window): across a
-/// flat cap top the crest is the least defined point of a section (the
-/// segmentation's crest wanders across the seam by tenths of a mm from one
-/// section to the next), and the grinding path follows it.
+/// The crest line is smoothed over this many times the window: across a
+/// flat cap top the crest is the least defined point of a section (it
+/// wanders across the seam by tenths of a mm between sections), and the
+/// grinding path follows it. The height is read on the crest smoothed over
+/// the window itself (a wider one would bias it where the height varies).
 pub const CREST_WIDEN: f64 = 2.0;
 /// Growth of a smoothing window that holds too few profiles.
 const WIDEN: f64 = 1.5;
@@ -577,12 +578,11 @@ pub fn reconstruct(
         let wide_c =
             if along.abs() > 1e-9 { cf - cd * ((cf - mid).dot(&r) / along) } else { cf - r * (cf - mid).dot(&r) };
         let (a, b) = (to_plane(FIRST), to_plane(SECOND));
-        // Only the crest's place across the seam comes from the wide window; its height from the window's.
+        // The height is read on the crest of the window; the crest line written (the one the
+        // grinding path follows) is the wide window's.
         let narrow_c = to_plane(CREST);
-        let across = (b - a) - r * (b - a).dot(&r);
-        let across = across.try_normalize(1e-12).unwrap_or_else(Vector3::zeros);
-        let c = narrow_c + across * (wide_c - narrow_c).dot(&across);
-        let (width, height) = cross_section(&a, &b, &c, &r);
+        let c = wide_c;
+        let (width, height) = cross_section(&a, &b, &narrow_c, &r);
         let frame = SeamFrame::new(mid, r, b - a, vec3(m.toward_sensor))
             .map_err(|e| MotionError::input(format!("profile {}", m.index), e.to_string()))?;
         stations.push(Station {
