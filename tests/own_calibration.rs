@@ -14,7 +14,7 @@ use data::calib::{load_calibration, save_calibration};
 use data::sim::target::{TargetRequest, simulate_targets_with};
 use data::sim::{CALIBRATION_FILE, Scene, SimRequest, simulate};
 use features::calib::laser::LaserCalibParams;
-use infer::calibrate::{CameraJob, calibrate_dir};
+use infer::calibrate::{CalibInputs, CameraJob, calibrate_dir};
 use infer::calibrate_laser::{LaserJob, calibrate_laser_dir};
 use infer::evaluate::measure::{EvalMethod, evaluate_dir};
 
@@ -84,11 +84,12 @@ fn beads_measured_with_the_own_calibration_are_as_accurate_as_with_the_true_one(
     })?;
     let own_file = tmp.join("own.toml");
     let laser = calibrate_laser_dir(&LaserJob {
-        dir: targets.clone(),
-        calib: Some(camera_file),
-        target: None,
+        inputs: CalibInputs {
+            calib: Some(camera_file),
+            truth: Some(targets.join(data::sim::target::TRUTH_FILE)),
+            ..CalibInputs::new(&targets)
+        },
         out: own_file.clone(),
-        truth: Some(targets.join(data::sim::target::TRUTH_FILE)),
         params: LaserCalibParams::default(),
     })?;
     let field = camera.judged.as_ref().ok_or("no error field")?;

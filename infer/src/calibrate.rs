@@ -47,6 +47,32 @@ pub struct CameraJob {
     pub truth: Option<PathBuf>,
 }
 
+/// The inputs of `calibrate laser` and `calibrate hand-eye`.
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
+pub struct CalibInputs {
+    /// Directory of the captures with their sidecars: target frames (ambient and laser, with robot poses for
+    /// hand-eye), or sphere profiles.
+    pub dir: PathBuf,
+    /// The calibration to start from (any format; the camera, and for sphere profiles its light plane);
+    /// default: the sidecars' `calibration`.
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub calib: Option<PathBuf>,
+    /// Target description (`target.toml`) of target frames; default: the sidecars' `target`, else DIR/target.toml.
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub target: Option<PathBuf>,
+    /// A true calibration to judge the result by (FORMATS.md §5).
+    #[cfg_attr(feature = "cli", arg(long))]
+    pub truth: Option<PathBuf>,
+}
+
+impl CalibInputs {
+    /// The inputs in `dir`, the calibration and target from the sidecars, no truth.
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        Self { dir: dir.into(), calib: None, target: None, truth: None }
+    }
+}
+
 /// The parameters `calibrate camera` may hold, as OpenCV's flags name them.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 #[cfg_attr(feature = "cli", derive(clap::Args))]

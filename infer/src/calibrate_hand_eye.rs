@@ -32,27 +32,20 @@ use features::camera::{Calibration, Vec3};
 use serde::Serialize;
 use serde_json::json;
 
+use crate::calibrate::CalibInputs;
 use crate::{InferError, Result};
 
 /// What to calibrate (with the `cli` feature, `calibrate hand-eye`'s arguments too).
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct HandEyeJob {
-    /// Directory of sphere profiles or target frames with robot poses, with their sidecars.
-    pub dir: PathBuf,
-    /// The sensor's calibration (the camera, and for sphere profiles its light plane); default: the sidecars'
-    /// `calibration`.
-    #[cfg_attr(feature = "cli", arg(long))]
-    pub calib: Option<PathBuf>,
-    /// Target description (`target.toml`) of target frames; default: the sidecars' `target`, else DIR/target.toml.
-    #[cfg_attr(feature = "cli", arg(long))]
-    pub target: Option<PathBuf>,
+    /// Sphere profiles or target frames with robot poses, the sensor's calibration, the target, the truth
+    /// (with `tool_from_camera`).
+    #[cfg_attr(feature = "cli", command(flatten))]
+    pub inputs: CalibInputs,
     /// Calibration to write: the input's, with `[tool_from_camera]`.
     #[cfg_attr(feature = "cli", arg(long))]
     pub out: PathBuf,
-    /// A true calibration with `tool_from_camera` to judge the result by (FORMATS.md §5).
-    #[cfg_attr(feature = "cli", arg(long))]
-    pub truth: Option<PathBuf>,
     /// The sphere's diameter (mm); default: the sidecars' `sphere_diameter_mm`.
     #[cfg_attr(feature = "cli", arg(long = "sphere-diameter"))]
     pub sphere_diameter_mm: Option<f64>,
@@ -145,9 +138,9 @@ fn skipped_text(skipped: &[Skipped]) -> String {
 
 /// The sensor's calibration: `explicit`, else the one `named` by a sidecar.
 fn sensor_calibration(job: &HandEyeJob, named: Option<PathBuf>) -> Result<Calibration> {
-    let path = job.calib.clone().or(named).ok_or_else(|| {
+    let path = job.inputs.calib.clone().or(named).ok_or_else(|| {
         views_error(
-            &job.dir,
+            &job.inputs.dir,
             "no sensor calibration: pass --calib (the camera, and for sphere profiles its light plane) or name \
              one in the sidecars' `calibration`"
                 .into(),
@@ -168,15 +161,18 @@ fn sphere_method(job: &HandEyeJob, files: &[SphereFile], calibration: &Calibrati
     let diameter = match job.sphere_diameter_mm {
         Some(d) => d,
         None => files.iter().find_map(|f| f.sidecar.sphere_diameter_mm).ok_or_else(|| {
-            views_error(&job.dir, "the sphere's diameter is not known: pass --sphere-diameter MM".into())
+            views_error(&job.inputs.dir, "the sphere's diameter is not known: pass --sphere-diameter MM".into())
         })?,
     };
     if !(diameter > 0.0 && diameter.is_finite()) {
-        return Err(views_error(&job.dir, format!("--sphere-diameter is {diameter}; expected a diameter > 0 mm")));
+        return Err(views_error(
+            &job.inputs.dir,
+            format!("--sphere-diameter is {diameter}; expected a diameter > 0 mm"),
+        ));
     }
     let plane = calibration
         .main_plane()
-        .map_err(|e| views_error(&job.dir, format!("sphere profiles are read in the light plane: {e}")))?;
+        .map_err(|e| views_error(&job.inputs.dir, format!("sphere profiles are read in the light plane: {e}")))?;
     let frame = PlaneFrame::of(plane)?;
     let mut skipped = Vec::new();
     let mut profiles = Vec::new();
@@ -195,7 +191,7 @@ fn sphere_method(job: &HandEyeJob, files: &[SphereFile], calibration: &Calibrati
         });
     }
     let r = sphere_hand_eye(&profiles, &frame, 0.5 * diameter, &job.params)
-        .map_err(|e| views_error(&job.dir, format!("{e}{}", skipped_text(&skipped))))?;
+        .map_err(|e| views_error(&job.inputs.dir, format!("{e}{}", skipped_text(&skipped))))?;
     let poses = r
         .profiles
         .iter()
@@ -206,13 +202,13 @@ fn sphere_method(job: &HandEyeJob, files: &[SphereFile], calibration: &Calibrati
 }
 
 fn target_method(job: &HandEyeJob) -> Result<(Solved, Calibration)> {
-    let frames = load_target_frames(&job.dir).map_err(|e| {
+    let frames = load_target_frames(&job.inputs.dir).map_err(|e| {
         views_error(
-            &job.dir,
+            &job.inputs.dir,
             format!("neither sphere profiles (CSV with `kind = \"sphere\"` sidecars) nor target frames: {e}"),
         )
     })?;
-    let (_, board) = load_target(&target_path(&job.dir, &frames, job.target.as_deref()))?;
+    let (_, board) = load_target(&target_path(&job.inputs.dir, &frames, job.inputs.target.as_deref()))?;
     let calibration = sensor_calibration(job, named_by_sidecars(&frames, |s| s.calibration.as_deref()))?;
     let found = detect_views(&frames, &board, &CornerParams::default());
     let mut skipped = found.skipped.clone();
@@ -236,7 +232,7 @@ fn target_method(job: &HandEyeJob) -> Result<(Solved, Calibration)> {
         }
     }
     let result = target_hand_eye(&robot, &camera_from_target, &board.object_points(), &job.params)
-        .map_err(|e| views_error(&job.dir, format!("{e}{}", skipped_text(&skipped))))?;
+        .map_err(|e| views_error(&job.inputs.dir, format!("{e}{}", skipped_text(&skipped))))?;
     let poses = names
         .into_iter()
         .zip(&result.pose_rms_mm)
@@ -250,7 +246,7 @@ fn target_method(job: &HandEyeJob) -> Result<(Solved, Calibration)> {
 pub fn calibrate_hand_eye_dir(job: &HandEyeJob) -> Result<HandEyeReport> {
     let start = Instant::now();
     job.params.validate()?;
-    let files = load_sphere_profiles(&job.dir)?;
+    let files = load_sphere_profiles(&job.inputs.dir)?;
     let (solved, mut calibration) = if files.is_empty() {
         target_method(job)?
     } else {
@@ -261,7 +257,7 @@ pub fn calibrate_hand_eye_dir(job: &HandEyeJob) -> Result<HandEyeReport> {
         let calibration = sensor_calibration(job, named)?;
         (sphere_method(job, &files, &calibration)?, calibration)
     };
-    let judged = match &job.truth {
+    let judged = match &job.inputs.truth {
         Some(path) => {
             let truth = load_calibration(path)?;
             let t = truth.tool_from_camera.as_ref().ok_or_else(|| {
@@ -413,11 +409,8 @@ mod tests {
 
     fn job(dir: &Path) -> HandEyeJob {
         HandEyeJob {
-            dir: dir.to_path_buf(),
-            calib: None,
-            target: None,
+            inputs: CalibInputs { truth: Some(dir.join(TRUTH_FILE)), ..CalibInputs::new(dir) },
             out: dir.join("out.toml"),
-            truth: Some(dir.join(TRUTH_FILE)),
             sphere_diameter_mm: None,
             params: HandEyeParams::default(),
         }
@@ -453,7 +446,8 @@ mod tests {
         let e = calibrate_hand_eye_dir(&small).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("diameter"), "{e}");
         assert!(!dir.join("out.toml").exists(), "nothing is written on an error");
-        let no_truth = HandEyeJob { truth: Some(dir.join(SENSOR_CALIB_FILE)), ..job(&dir) };
+        let mut no_truth = job(&dir);
+        no_truth.inputs.truth = Some(dir.join(SENSOR_CALIB_FILE));
         let e = calibrate_hand_eye_dir(&no_truth).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("tool_from_camera"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);

@@ -25,26 +25,19 @@ use features::calib::refine::board_pose;
 use features::camera::{Calibration, Vec3};
 use serde::Serialize;
 
+use crate::calibrate::CalibInputs;
 use crate::{InferError, Result};
 
 /// What to calibrate (with the `cli` feature, `calibrate laser`'s arguments too).
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct LaserJob {
-    /// Directory of the target captures (`ambient` and `laser` frames) with their sidecars.
-    pub dir: PathBuf,
-    /// The camera's calibration (any format); default: the sidecars' `calibration`.
-    #[cfg_attr(feature = "cli", arg(long))]
-    pub calib: Option<PathBuf>,
-    /// Target description (`target.toml`); default: the sidecars' `target`, else DIR/target.toml.
-    #[cfg_attr(feature = "cli", arg(long))]
-    pub target: Option<PathBuf>,
+    /// The target frames (`ambient` and `laser`), the camera's calibration, the target, the truth.
+    #[cfg_attr(feature = "cli", command(flatten))]
+    pub inputs: CalibInputs,
     /// Calibration to write: the input's, with the fitted plane as `laser_planes`.
     #[cfg_attr(feature = "cli", arg(long))]
     pub out: PathBuf,
-    /// A true calibration (camera and plane) to judge the result by (FORMATS.md §5).
-    #[cfg_attr(feature = "cli", arg(long))]
-    pub truth: Option<PathBuf>,
     /// The fit's parameters.
     #[cfg_attr(feature = "cli", arg(skip))]
     pub params: LaserCalibParams,
@@ -112,11 +105,11 @@ fn views_error(dir: &Path, problem: String) -> InferError {
 /// The camera calibration: `explicit`, else the first sidecar's
 /// `calibration`, relative to its frame.
 fn camera_calibration(job: &LaserJob, frames: &[data::target::TargetFrame]) -> Result<Calibration> {
-    let path = match &job.calib {
+    let path = match &job.inputs.calib {
         Some(p) => p.clone(),
         None => named_by_sidecars(frames, |s| s.calibration.as_deref()).ok_or_else(|| {
             views_error(
-                &job.dir,
+                &job.inputs.dir,
                 "no camera calibration: pass --calib (from `weldsight calibrate camera`) or name one in the \
                      sidecars' `calibration`"
                     .into(),
@@ -131,8 +124,8 @@ fn camera_calibration(job: &LaserJob, frames: &[data::target::TargetFrame]) -> R
 pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
     let start = Instant::now();
     job.params.validate()?;
-    let frames = load_target_frames(&job.dir)?;
-    let (_, board) = load_target(&target_path(&job.dir, &frames, job.target.as_deref()))?;
+    let frames = load_target_frames(&job.inputs.dir)?;
+    let (_, board) = load_target(&target_path(&job.inputs.dir, &frames, job.inputs.target.as_deref()))?;
     let mut calibration = camera_calibration(job, &frames)?;
     let camera = calibration.camera.clone();
     let found = detect_views(&frames, &board, &CornerParams::default());
@@ -208,7 +201,7 @@ pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
     if spans.len() < 2 {
         let why: Vec<String> = skipped.iter().map(|s| format!("{}: {}", s.frame, s.why)).collect();
         return Err(views_error(
-            &job.dir,
+            &job.inputs.dir,
             format!(
                 "{} laser frame(s) with the stripe on a located board; a plane needs at least 2 placements{}{}",
                 spans.len(),
@@ -218,7 +211,7 @@ pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
         ));
     }
     let fit = fit_laser_plane(&points, &job.params)
-        .map_err(|e| views_error(&job.dir, format!("the laser plane could not be fitted: {e}")))?;
+        .map_err(|e| views_error(&job.inputs.dir, format!("the laser plane could not be fitted: {e}")))?;
     let n = Vec3::from(fit.plane.normal);
     let placements = spans
         .iter()
@@ -238,7 +231,7 @@ pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
         })
         .collect();
     let z_range_mm = points.iter().fold([f64::INFINITY, f64::NEG_INFINITY], |r, p| [r[0].min(p.z), r[1].max(p.z)]);
-    let judged = match &job.truth {
+    let judged = match &job.inputs.truth {
         Some(path) => {
             let truth = load_calibration(path)?;
             let plane = truth.main_plane()?;
@@ -361,11 +354,8 @@ mod tests {
             let camera_file = dir.join("camera.toml");
             save_calibration(&cal, &camera_file)?;
             let job = LaserJob {
-                dir: dir.clone(),
-                calib: Some(camera_file),
-                target: None,
+                inputs: CalibInputs { calib: Some(camera_file), truth: Some(truth.clone()), ..CalibInputs::new(&dir) },
                 out: dir.join("out.toml"),
-                truth: Some(truth.clone()),
                 params: LaserCalibParams::default(),
             };
             let report = calibrate_laser_dir(&job)?;
@@ -396,17 +386,15 @@ mod tests {
         let req = TargetRequest { count: 4, seed: 5, shift: 0, laser: false, hand_eye: false, out: dir.clone() };
         simulate_targets(&req)?;
         let job = LaserJob {
-            dir: dir.clone(),
-            calib: Some(dir.join(TRUTH_FILE)),
-            target: None,
+            inputs: CalibInputs { calib: Some(dir.join(TRUTH_FILE)), ..CalibInputs::new(&dir) },
             out: dir.join("out.toml"),
-            truth: None,
             params: LaserCalibParams::default(),
         };
         let e = calibrate_laser_dir(&job).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("0 laser frame(s)") && e.contains("at least 2 placements"), "{e}");
         assert!(!job.out.exists(), "nothing is written on an error");
-        let no_calib = LaserJob { calib: None, ..job };
+        let mut no_calib = job;
+        no_calib.inputs.calib = None;
         let e = calibrate_laser_dir(&no_calib).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("no camera calibration"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
