@@ -14,7 +14,10 @@ use std::path::Path;
 use common::{TempDir, TestResult, describe, weldsight};
 use serde_json::Value;
 
-fn rows(path: &Path) -> Result<(Vec<String>, Vec<Vec<f64>>), Box<dyn std::error::Error>> {
+/// A CSV's header and its rows of numbers.
+type Table = (Vec<String>, Vec<Vec<f64>>);
+
+fn rows(path: &Path) -> Result<Table, Box<dyn std::error::Error>> {
     let text = std::fs::read_to_string(path)?;
     let mut lines = text.lines();
     let head: Vec<String> = lines.next().ok_or("empty csv")?.split(',').map(String::from).collect();
