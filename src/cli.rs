@@ -574,6 +574,9 @@ pub enum CalibrateCommand {
 pub struct HandEyeArgs {
     #[command(flatten)]
     pub job: infer::calibrate_hand_eye::HandEyeJob,
+    /// Also write an HTML report (the transform, its spread and error, per-pose RMS, the poses), atomically.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
     /// Output: a table for people, or one JSON summary object.
     #[arg(long, value_enum, default_value_t)]
     pub format: OutputFormat,

@@ -233,6 +233,9 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Calibrate(CalibrateCommand::HandEye(a)) => {
             let r =
                 Bar::new().spin("calibrate hand-eye", || infer::calibrate_hand_eye::calibrate_hand_eye_dir(&a.job))?;
+            if let Some(path) = &a.report {
+                infer::report::calibration::write_hand_eye(&r, path)?;
+            }
             summary(a.format, &r.json(), || r.table())?;
             Ok(ExitCode::SUCCESS)
         }

@@ -1,5 +1,5 @@
 //! `calibrate camera --report` and `calibrate laser --report` on a small
-//! simulated target set: each page is written, self-contained, carries its
+//! simulated target set, `calibrate hand-eye --report` on sphere profiles: each page is written, self-contained, carries its
 //! section titles and plots, and renders in headless Chromium without
 //! console errors to a screenshot that is not blank. The corner-coverage
 //! plot holds one mark per detected corner. The screenshots stay under the
@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use infer::report::calibration::{CAMERA_SECTIONS, LASER_SECTIONS};
+use infer::report::calibration::{CAMERA_SECTIONS, HAND_EYE_SECTIONS, LASER_SECTIONS};
 
 mod common;
 
@@ -88,5 +88,30 @@ fn camera_and_laser_reports_render_with_their_sections() -> TestResult {
         assert!(html.contains(label), "the laser report lacks {label}");
     }
     screenshot(&laser_page, &shots()?.join("laser.png"), (1400, 2000))?;
+    Ok(())
+}
+
+#[test]
+fn the_hand_eye_report_renders_with_its_sections_and_every_pose() -> TestResult {
+    let tmp = TempDir::new("hand-eye-report")?;
+    let set = tmp.join("sphere");
+    run_ok(&["simulate", "sphere", "--count", "12", "--seed", "8104", "--out", &s(&set)])?;
+    let page = tmp.join("hand-eye.html");
+    let truth = set.join("truth-calib.toml");
+    let out = tmp.join("calib.toml");
+    run_ok(&["calibrate", "hand-eye", &s(&set), "--out", &s(&out), "--truth", &s(&truth), "--report", &s(&page)])?;
+    let html = std::fs::read_to_string(&page)?;
+    check_page(&html, &HAND_EYE_SECTIONS)?;
+    for label in ["tool_from_camera", "error against the truth", "RMS (mm)", "circle radius (mm)"] {
+        assert!(html.contains(label), "the hand-eye report lacks {label}");
+    }
+    // One row per profile used in the pose table.
+    let poses = html.split("<h2>Poses</h2>").nth(1).unwrap_or("");
+    let used = std::fs::read_dir(&set)?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "csv"))
+        .count();
+    assert_eq!(poses.matches("<tr><td>").count(), used, "a row per pose");
+    screenshot(&page, &shots()?.join("hand-eye.png"), (1400, 1800))?;
     Ok(())
 }

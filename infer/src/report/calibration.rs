@@ -22,6 +22,7 @@ use plotters::prelude::*;
 
 use crate::Result;
 use crate::calibrate::CameraReport;
+use crate::calibrate_hand_eye::HandEyeReport;
 use crate::calibrate_laser::LaserReport;
 use crate::report::esc;
 use crate::report::plot::{self, Axis, COLOURS, GREY, Legend, Mark, SIZE, Series, Ticks};
@@ -31,6 +32,8 @@ pub const CAMERA_SECTIONS: [&str; 5] =
     ["Summary", "Corner coverage", "Residual vectors", "Per-frame RMS", "Expected error across the image"];
 /// Section titles of the laser page, in order.
 pub const LASER_SECTIONS: [&str; 4] = ["Summary", "Per-placement RMS", "Points on the plane", "Residuals"];
+/// Section titles of the hand-eye report, in page order.
+pub const HAND_EYE_SECTIONS: [&str; 3] = ["Summary", "Per-pose RMS", "Poses"];
 /// Width of an image-space plot (px); its height follows the image's aspect.
 const IMAGE_PLOT_WIDTH: u32 = 720;
 /// Residual arrows are scaled so that the 95th-percentile residual is about this long (image px).
@@ -504,6 +507,96 @@ pub fn render_laser(r: &LaserReport) -> String {
     h
 }
 
+/// A pose as `R` (its rotation vector, degrees) and `t` (mm).
+fn pose_text(p: &features::calib::Pose) -> String {
+    let w = p.rotation.scaled_axis() * (180.0 / std::f64::consts::PI);
+    let t = p.translation;
+    format!(
+        "rotation vector [{:.4}, {:.4}, {:.4}]°, translation [{:.3}, {:.3}, {:.3}] mm",
+        w.x, w.y, w.z, t.x, t.y, t.z
+    )
+}
+
+/// The HTML page of a hand-eye calibration: the transform, its spread and
+/// (with a truth) its error; each pose's RMS residual; the poses used.
+pub fn render_hand_eye(r: &HandEyeReport) -> String {
+    let mut h = page_head("weldsight: hand-eye calibration");
+    let [summary, rms, poses] = HAND_EYE_SECTIONS;
+    let e = &r.result;
+    let mut t = String::from("<table>");
+    row(&mut t, "calibration written", r.out.display().to_string());
+    row(&mut t, "method", r.method.to_string());
+    row(&mut t, "tool_from_camera", pose_text(&e.tool_from_camera));
+    row(&mut t, "closed form", pose_text(&e.closed_form));
+    row(&mut t, "poses used / skipped", format!("{} / {}", e.poses, r.skipped.len()));
+    row(&mut t, "RMS residual", format!("{:.4} mm ({} iterations)", e.rms_mm, e.iterations));
+    if let (Some(rot), Some(tr)) = (e.rotation_std_deg, e.translation_std_mm) {
+        row(&mut t, "jackknife spread (1 σ)", format!("rotation {rot:.4}°, translation {tr:.4} mm"));
+    }
+    if let Some((d, c)) = r.sphere {
+        row(
+            &mut t,
+            "sphere",
+            format!("diameter {d:.3} mm, centre in the base [{:.3}, {:.3}, {:.3}] mm", c.x, c.y, c.z),
+        );
+    }
+    if let Some(j) = &r.judged {
+        row(
+            &mut t,
+            "error against the truth",
+            format!(
+                "rotation {:.4}°, translation {:.4} mm (closed form: {:.4}°, {:.4} mm)",
+                j.rotation_deg, j.translation_mm, j.closed_form_rotation_deg, j.closed_form_translation_mm
+            ),
+        );
+    }
+    row(&mut t, "time", format!("{:.2} s", r.total_s));
+    t.push_str("</table>");
+    skipped_list(&mut t, &r.skipped);
+    let _ = write!(h, "<h2>{summary}</h2>{t}");
+    // The bars are labelled by the pose's number (`sphere_007.csv` → `007`); the table names the files.
+    let names: Vec<String> = r
+        .poses
+        .iter()
+        .map(|p| {
+            let stem = p.name.rsplit_once('.').map_or(p.name.as_str(), |(s, _)| s);
+            stem.rsplit_once('_').map_or(stem, |(_, n)| n).to_string()
+        })
+        .collect();
+    let values = r.poses.iter().map(|p| Some(p.rms_mm)).collect();
+    let _ = write!(
+        h,
+        "<h2>{rms}</h2>{}",
+        rms_bars("RMS residual of each pose after the refinement", "pose (number)", &names, values, "mm")
+    );
+    let mut list = String::from("<table><tr><th>pose</th><th>RMS (mm)</th>");
+    let profiles = r.poses.iter().any(|p| p.profile.is_some());
+    if profiles {
+        list.push_str("<th>points</th><th>circle radius (mm)</th><th>centre offset (mm)</th><th>translation only</th>");
+    }
+    list.push_str("</tr>");
+    for p in &r.poses {
+        let _ = write!(list, "<tr><td>{}</td><td>{:.4}</td>", esc(&p.name), p.rms_mm);
+        if let Some(q) = &p.profile {
+            let _ = write!(
+                list,
+                "<td>{}</td><td>{:.3}</td><td>{:.3}</td><td>{}</td>",
+                q.points,
+                q.circle_radius_mm,
+                q.offset_mm,
+                if q.translation_only { "yes" } else { "no" }
+            );
+        } else if profiles {
+            list.push_str("<td></td><td></td><td></td><td></td>");
+        }
+        list.push_str("</tr>");
+    }
+    list.push_str("</table>");
+    let _ = write!(h, "<h2>{poses}</h2>{list}");
+    h.push_str("</body></html>\n");
+    h
+}
+
 /// The frames a calibration skipped and why, as a list (nothing when none were).
 fn skipped_list(t: &mut String, skipped: &[data::target::Skipped]) {
     if skipped.is_empty() {
@@ -519,6 +612,12 @@ fn skipped_list(t: &mut String, skipped: &[data::target::Skipped]) {
 /// Writes [`render_camera`]'s page to `path` atomically.
 pub fn write_camera(r: &CameraReport, path: &Path) -> Result<()> {
     data::write_atomic(path, render_camera(r).as_bytes())?;
+    Ok(())
+}
+
+/// Writes [`render_hand_eye`]'s page to `path` atomically.
+pub fn write_hand_eye(r: &HandEyeReport, path: &Path) -> Result<()> {
+    data::write_atomic(path, render_hand_eye(r).as_bytes())?;
     Ok(())
 }
 
