@@ -24,7 +24,7 @@ const SECONDS: f64 = 20.0;
 fn twenty_seconds_of_load_lose_and_duplicate_nothing() -> common::TestResult {
     let dir = common::TempDir::new("station-load")?;
     let cameras = bead_and_joint_cameras(dir.path(), 8, RATE / 2.0, 17_101)?;
-    let text = load_station_toml("127.0.0.1:0", "sqlite:load.db", 2);
+    let text = load_station_toml("127.0.0.1:0", "sqlite:load.db", 2, "");
     let config = StationConfig::parse(&text, &dir.join("station.toml"), dir.path())?;
     let addr = config.listen_addr()?;
     let station = Arc::new(Station::start(config, None)?);

@@ -114,6 +114,24 @@ pub struct StationSection {
     /// Worker threads; absent means one per core.
     #[serde(default)]
     pub workers: Option<usize>,
+    /// SQLite's `synchronous`: `full` (every commit on the disk) or `normal`
+    /// (commits survive a crash of the station, not a power loss).
+    #[serde(default)]
+    pub sqlite_synchronous: SqliteSync,
+}
+
+/// How SQLite syncs its commits (`station.sqlite_synchronous`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SqliteSync {
+    /// `synchronous = FULL`: each commit is synced to the disk before it is
+    /// answered (about 3.4 ms a commit on this project's VM disk).
+    #[default]
+    Full,
+    /// `synchronous = NORMAL` in WAL mode: a commit is in the WAL (the OS's
+    /// cache) when answered; it survives the station's crash (`kill -9`),
+    /// the last ones may be lost with the machine's power.
+    Normal,
 }
 
 /// What a source's captures show, which decides its pipeline.
@@ -488,6 +506,7 @@ limits = { max_height_mm = 3.0 }
             (format!("{GOOD}\n[mqtt]\nqueue_capacity = 0\n"), "mqtt.queue_capacity"),
             (format!("{GOOD}\n[mqtt]\nclient_id = \" \"\n"), "mqtt.client_id"),
             (format!("{GOOD}\n[mqtt]\nport = 1883\n"), "port"),
+            (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nsqlite_synchronous = \"off\""), "off"),
         ];
         for (text, key) in cases {
             match parse(&text, d.path()) {

@@ -374,7 +374,8 @@ impl Station {
     /// `None`), checks every source's pipeline, resumes the open parts and
     /// starts the workers.
     pub fn start(config: StationConfig, db: Option<&str>) -> Result<Self> {
-        let store = Store::open(db.unwrap_or(&config.station.db))?;
+        let full = config.station.sqlite_synchronous == crate::config::SqliteSync::Full;
+        let store = Store::open_with(db.unwrap_or(&config.station.db), full)?;
         Self::with_store(config, store)
     }
 

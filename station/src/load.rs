@@ -211,7 +211,7 @@ pub struct Camera {
     /// Frames per second.
     pub fps: f64,
     /// Encoded images and their sidecars (JSON objects), sent in turn.
-    pub pool: Vec<(Vec<u8>, Value)>,
+    pub pool: Vec<(Arc<Vec<u8>>, Value)>,
 }
 
 /// What to run.
@@ -299,7 +299,8 @@ struct Shot {
     image: Arc<Vec<u8>>,
     sidecar: Vec<u8>,
     id: String,
-    due: Instant,
+    /// When it is due, from the start of its phase.
+    offset: Duration,
 }
 
 #[derive(Default)]
@@ -336,7 +337,7 @@ fn send(c: &mut HttpClient, s: &Shot, retries: &AtomicU64, deadline: Instant) ->
     }
 }
 
-fn shot(cam: &Camera, k: u64, base: u64, due: Instant) -> Shot {
+fn shot(cam: &Camera, k: u64, base: u64, offset: Duration) -> Shot {
     let n = cam.pool.len().max(1);
     let (image, sidecar) = cam.pool.get((k as usize) % n).cloned().unwrap_or_default();
     let mut sidecar = sidecar;
@@ -346,7 +347,7 @@ fn shot(cam: &Camera, k: u64, base: u64, due: Instant) -> Shot {
     }
     let sidecar = sidecar.to_string().into_bytes();
     let id = capture_id(&image, &sidecar);
-    Shot { name: format!("{}-{:07}.png", cam.name, base + k), image: Arc::new(image), sidecar, id, due }
+    Shot { name: format!("{}-{:07}.png", cam.name, base + k), image, sidecar, id, offset }
 }
 
 /// Runs the fixed-rate phase, then the saturation phase, then compares the
@@ -354,13 +355,12 @@ fn shot(cam: &Camera, k: u64, base: u64, due: Instant) -> Shot {
 pub fn run(p: &LoadParams) -> std::io::Result<LoadReport> {
     // Every capture prepared before the clock starts.
     let mut plans: Vec<Vec<Shot>> = Vec::new();
-    let t0 = Instant::now() + Duration::from_millis(200);
     let mut offered = 0.0;
     for (ci, cam) in p.cameras.iter().enumerate() {
         let frames = (p.duration.as_secs_f64() * cam.fps).floor() as u64;
         offered += cam.fps;
         let base = p.sequence_base + (ci as u64) * 100_000_000;
-        let plan = (0..frames).map(|k| shot(cam, k, base, t0 + Duration::from_secs_f64(k as f64 / cam.fps))).collect();
+        let plan = (0..frames).map(|k| shot(cam, k, base, Duration::from_secs_f64(k as f64 / cam.fps))).collect();
         plans.push(plan);
     }
     let sent: usize = plans.iter().map(Vec::len).sum();
@@ -368,6 +368,8 @@ pub fn run(p: &LoadParams) -> std::io::Result<LoadReport> {
     let retries = Arc::new(AtomicU64::new(0));
     let tally = Arc::new(Mutex::new(Tally::default()));
     let failure: Arc<Mutex<Option<std::io::Error>>> = Arc::new(Mutex::new(None));
+    // The clock starts once every capture is prepared (ids included).
+    let t0 = Instant::now() + Duration::from_millis(200);
     let deadline = t0 + p.duration + Duration::from_secs(120);
     std::thread::scope(|scope| {
         for plan in &plans {
@@ -380,12 +382,13 @@ pub fn run(p: &LoadParams) -> std::io::Result<LoadReport> {
                     loop {
                         let Some(s) = plan.get(next.fetch_add(1, Ordering::Relaxed)) else { return };
                         let now = Instant::now();
-                        if s.due > now {
-                            std::thread::sleep(s.due - now);
+                        let due = t0 + s.offset;
+                        if due > now {
+                            std::thread::sleep(due - now);
                         }
                         match send(&mut c, s, &retries, deadline) {
                             Ok(v) => {
-                                let lat = s.due.elapsed().as_micros() as u64;
+                                let lat = due.elapsed().as_micros() as u64;
                                 let mut t = tally.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
                                 t.latencies_us.push(lat);
                                 if let Some(e) = v.get("elapsed_us").and_then(Value::as_u64) {
@@ -435,7 +438,7 @@ pub fn run(p: &LoadParams) -> std::io::Result<LoadReport> {
                         let k = counter.fetch_add(1, Ordering::Relaxed);
                         let ci = (k as usize) % p.cameras.len();
                         let Some(cam) = p.cameras.get(ci) else { return };
-                        let s = shot(cam, k, base + (ci as u64) * 100_000_000, Instant::now());
+                        let s = shot(cam, k, base + (ci as u64) * 100_000_000, Duration::ZERO);
                         let sent_at = Instant::now();
                         match send(&mut c, &s, &AtomicU64::new(0), sent_at + Duration::from_secs(60)) {
                             Ok(_) => {
@@ -501,7 +504,7 @@ pub fn bead_and_joint_cameras(dir: &std::path::Path, pool: usize, fps: f64, seed
         for p in &sim.captures {
             let sidecar: Value = serde_json::from_slice(&std::fs::read(p.with_extension("json"))?)
                 .map_err(|e| std::io::Error::new(ErrorKind::InvalidData, e))?;
-            images.push((std::fs::read(p)?, sidecar));
+            images.push((Arc::new(std::fs::read(p)?), sidecar));
         }
         cams.push(Camera { name: format!("{name}-cam"), fps, pool: images });
     }
@@ -509,10 +512,11 @@ pub fn bead_and_joint_cameras(dir: &std::path::Path, pool: usize, fps: f64, seed
 }
 
 /// A `station.toml` for [`bead_and_joint_cameras`]' directory: the two
-/// sources, `workers` workers, listening on `listen`, storing in `db`.
-pub fn load_station_toml(listen: &str, db: &str, workers: usize) -> String {
+/// sources, `workers` workers, listening on `listen`, storing in `db`, and
+/// the `[station]` lines `extra`.
+pub fn load_station_toml(listen: &str, db: &str, workers: usize, extra: &str) -> String {
     format!(
-        "[station]\nname = \"load-cell\"\nlisten = \"{listen}\"\ndb = \"{db}\"\nworkers = {workers}\n\n\
+        "[station]\nname = \"load-cell\"\nlisten = \"{listen}\"\ndb = \"{db}\"\nworkers = {workers}\n{extra}\n\n\
          [[source]]\nname = \"bead-cam\"\nkind = \"bead\"\ncalibration = \"bead/calib.toml\"\n\n\
          [[source]]\nname = \"joint-cam\"\nkind = \"butt-joint\"\ncalibration = \"joint/calib.toml\"\n"
     )
@@ -564,10 +568,12 @@ mod tests {
 
     #[test]
     fn each_shot_has_its_own_id() {
-        let cam =
-            Camera { name: "c".into(), fps: 60.0, pool: vec![(vec![1, 2, 3], serde_json::json!({"kind": "bead"}))] };
-        let now = Instant::now();
-        let (a, b) = (shot(&cam, 0, 0, now), shot(&cam, 1, 0, now));
+        let cam = Camera {
+            name: "c".into(),
+            fps: 60.0,
+            pool: vec![(Arc::new(vec![1, 2, 3]), serde_json::json!({"kind": "bead"}))],
+        };
+        let (a, b) = (shot(&cam, 0, 0, Duration::ZERO), shot(&cam, 1, 0, Duration::ZERO));
         assert_ne!(a.id, b.id, "one pool image, two captures");
         assert_eq!(a.id, capture_id(&[1, 2, 3], &a.sidecar));
         let v: Value = serde_json::from_slice(&b.sidecar).unwrap_or_default();

@@ -487,14 +487,14 @@ impl Subscriber {
         let mut s = Self { stream, buf: Vec::new() };
         let deadline = Instant::now() + CONNECT_TIMEOUT;
         while Instant::now() < deadline {
-            if let Some((h, body)) = s.packet(CONNECT_TIMEOUT)? {
-                if h >> 4 == 9 {
-                    // SUBACK: granted QoS or 0x80 (failure).
-                    return match body.get(2) {
-                        Some(0x80) | None => Err(std::io::Error::other("the broker refused the subscription")),
-                        Some(_) => Ok(s),
-                    };
-                }
+            if let Some((h, body)) = s.packet(CONNECT_TIMEOUT)?
+                && h >> 4 == 9
+            {
+                // SUBACK: granted QoS or 0x80 (failure).
+                return match body.get(2) {
+                    Some(0x80) | None => Err(std::io::Error::other("the broker refused the subscription")),
+                    Some(_) => Ok(s),
+                };
             }
         }
         Err(std::io::Error::new(ErrorKind::TimedOut, "no SUBACK"))

@@ -8,6 +8,13 @@
 //! never stored twice. A result and its part's new state are committed in
 //! one transaction, so a part never counts a frame the store lost.
 //!
+//! SQLite's WAL is checkpointed by a thread of the store with its own
+//! connection (`PRAGMA wal_checkpoint(PASSIVE)` every
+//! [`CHECKPOINT_PERIOD`]), not by the committing thread: an automatic
+//! checkpoint inside a commit copies megabytes and syncs the database file
+//! while every worker waits for the store, which is what made the
+//! end-to-end p99 of the load test (benches/station_load.rs) over a second.
+//!
 //! Both backends run the same SQL text (PostgreSQL's `$N` placeholders;
 //! SQLite reads them as `?N`). The connection sits behind a mutex: SQLite
 //! has one writer anyway, and the station's commits are short.
@@ -172,6 +179,51 @@ enum Conn {
 pub struct Store {
     conn: Mutex<Conn>,
     url: String,
+    _checkpointer: Option<Checkpointer>,
+}
+
+/// How often the SQLite WAL is checkpointed off the commit path.
+pub const CHECKPOINT_PERIOD: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// The thread that checkpoints a SQLite store's WAL; stopped on drop.
+struct Checkpointer {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Checkpointer {
+    fn start(path: &str) -> Result<Self> {
+        let c = rusqlite::Connection::open(path).map_err(|e| err(&format!("open {path} (checkpoints)"), e))?;
+        c.execute_batch("PRAGMA busy_timeout = 5000;").map_err(|e| err("pragmas", e))?;
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = std::sync::Arc::clone(&stop);
+        let handle = std::thread::Builder::new()
+            .name("station-checkpoint".into())
+            .spawn(move || {
+                let tick = std::time::Duration::from_millis(20);
+                let mut waited = std::time::Duration::ZERO;
+                while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                    std::thread::sleep(tick);
+                    waited += tick;
+                    if waited >= CHECKPOINT_PERIOD {
+                        waited = std::time::Duration::ZERO;
+                        // A busy or failed checkpoint is tried again at the next period.
+                        let _ = c.query_row("PRAGMA wal_checkpoint(PASSIVE)", [], |_| Ok(()));
+                    }
+                }
+            })
+            .map_err(|e| StationError::Io { path: "checkpoint thread".into(), source: e })?;
+        Ok(Self { stop, handle: Some(handle) })
+    }
+}
+
+impl Drop for Checkpointer {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
 }
 
 impl std::fmt::Debug for Store {
@@ -205,19 +257,36 @@ impl Store {
     /// Opens (creating and migrating) the store at `url`: `sqlite:PATH`, a
     /// plain path (SQLite), or `postgres://…`.
     pub fn open(url: &str) -> Result<Self> {
+        Self::open_with(url, true)
+    }
+
+    /// [`Store::open`]; `sync_full` false opens SQLite with `synchronous =
+    /// NORMAL` (a commit survives a crash of the station, `kill -9`
+    /// included, but the last ones may not survive a power loss), true with
+    /// `FULL` (every commit synced to the disk). PostgreSQL ignores it.
+    pub fn open_with(url: &str, sync_full: bool) -> Result<Self> {
         if url.starts_with("postgres://") || url.starts_with("postgresql://") {
             Self::open_postgres(url, None)
         } else {
-            Self::open_sqlite(url.strip_prefix("sqlite:").unwrap_or(url))
+            Self::open_sqlite_with(url.strip_prefix("sqlite:").unwrap_or(url), sync_full)
         }
     }
 
-    /// Opens a SQLite file in WAL mode.
+    /// Opens a SQLite file in WAL mode, `synchronous = FULL`.
     pub fn open_sqlite(path: &str) -> Result<Self> {
+        Self::open_sqlite_with(path, true)
+    }
+
+    fn open_sqlite_with(path: &str, sync_full: bool) -> Result<Self> {
         let c = rusqlite::Connection::open(path).map_err(|e| err(&format!("open {path}"), e))?;
-        c.execute_batch("PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA busy_timeout = 5000;")
-            .map_err(|e| err("pragmas", e))?;
-        let s = Self { conn: Mutex::new(Conn::Sqlite(c)), url: format!("sqlite:{path}") };
+        let sync = if sync_full { "FULL" } else { "NORMAL" };
+        c.execute_batch(&format!(
+            "PRAGMA journal_mode = WAL; PRAGMA synchronous = {sync}; PRAGMA busy_timeout = 5000; \
+             PRAGMA wal_autocheckpoint = 0;"
+        ))
+        .map_err(|e| err("pragmas", e))?;
+        let checkpointer = Some(Checkpointer::start(path)?);
+        let s = Self { conn: Mutex::new(Conn::Sqlite(c)), url: format!("sqlite:{path}"), _checkpointer: checkpointer };
         s.migrate()?;
         Ok(s)
     }
@@ -231,7 +300,7 @@ impl Store {
             c.batch_execute(&format!("CREATE SCHEMA IF NOT EXISTS \"{s}\"; SET search_path TO \"{s}\""))
                 .map_err(|e| err("schema", e))?;
         }
-        let s = Self { conn: Mutex::new(Conn::Postgres(Box::new(c))), url: url.to_string() };
+        let s = Self { conn: Mutex::new(Conn::Postgres(Box::new(c))), url: url.to_string(), _checkpointer: None };
         s.migrate()?;
         Ok(s)
     }
