@@ -5,7 +5,8 @@
 //! pose, Eq. 8–13, in [`crate::seam_frame`]).
 //!
 //! Per profile ([`Reconstructor::push`]): the section is segmented by
-//! `features::profile::segment_profile` (the single-profile measurement) and
+//! `features::profile::segment_profile`'s method (the single-profile
+//! measurement, through a `ProfileSegmenter` that keeps its buffers) and
 //! its start and end (the toes) and crest are mapped into the base frame by
 //! `base_from_tool · tool_from_camera · camera_from_laserplane` (the laser
 //! plane's frame of FORMATS.md §5). A profile whose segmentation fails is
@@ -46,11 +47,11 @@
 use features::calib::Pose;
 use features::calib::hand_eye::PlaneFrame;
 use features::camera::LaserPlane;
-use features::profile::{ProfileParams, ProfileSegmentation, segment_profile};
+use features::profile::{ProfileParams, ProfileSegmentation, ProfileSegmenter};
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use serde::Serialize;
 
-use crate::seam_frame::{SeamAngles, SeamFrame, check_pose, vec3};
+use crate::seam_frame::{SeamAngles, SeamFrame, check_pose, check_pose_with, vec3};
 use crate::{MotionError, Result};
 
 /// Default half-width of the smoothing window along the seam, mm.
@@ -250,13 +251,21 @@ pub struct Reconstructor {
     measures: Vec<ProfileMeasure>,
     skipped: Vec<Skipped>,
     next: usize,
+    segmenter: ProfileSegmenter,
 }
 
 impl Reconstructor {
     /// A reconstructor for one seam.
     pub fn new(params: ReconstructParams, mount: Mount) -> Result<Self> {
         params.validate()?;
-        Ok(Self { params, mount, measures: Vec::new(), skipped: Vec::new(), next: 0 })
+        Ok(Self {
+            params,
+            mount,
+            measures: Vec::new(),
+            skipped: Vec::new(),
+            next: 0,
+            segmenter: ProfileSegmenter::new(),
+        })
     }
 
     /// Adds the next profile: segments it and maps it into the base frame. A
@@ -264,8 +273,8 @@ impl Reconstructor {
     /// rotation is an error.
     pub fn push(&mut self, points: &[Option<[f64; 2]>], base_from_tool: &Pose) -> Result<()> {
         let index = self.next;
-        check_pose(base_from_tool, &format!("profile {index}: robot pose"))?;
-        match segment_profile(points, &self.params.segmentation) {
+        check_pose_with(base_from_tool, || format!("profile {index}: robot pose"))?;
+        match self.segmenter.segment(points, &self.params.segmentation) {
             Ok(seg) => self.push_segmentation(&seg, base_from_tool),
             Err(e) => {
                 self.skipped.push(Skipped { index, reason: format!("segmentation failed: {e}") });
@@ -278,7 +287,7 @@ impl Reconstructor {
     /// Adds the next profile's segmentation (already computed).
     pub fn push_segmentation(&mut self, seg: &ProfileSegmentation, base_from_tool: &Pose) -> Result<()> {
         let index = self.next;
-        check_pose(base_from_tool, &format!("profile {index}: robot pose"))?;
+        check_pose_with(base_from_tool, || format!("profile {index}: robot pose"))?;
         let plane = self.mount.base_from_plane(base_from_tool);
         self.measures.push(map_segmentation(index, seg, &plane));
         self.next += 1;

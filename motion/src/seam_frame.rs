@@ -159,10 +159,21 @@ pub fn checked_pose(rotation: [[f64; 3]; 3], translation: [f64; 3], what: &str) 
 
 /// Checks a pose built elsewhere (its rotation may have been made unchecked).
 pub fn check_pose(p: &Pose, what: &str) -> Result<()> {
+    check_pose_with(p, || what.to_string())
+}
+
+/// [`check_pose`] naming the pose only when it is refused (no allocation
+/// on the good path, for per-profile use).
+pub fn check_pose_with(p: &Pose, what: impl FnOnce() -> String) -> Result<()> {
     let m = p.rotation.matrix();
+    let finite = m.iter().chain(p.translation.iter()).all(|x| x.is_finite());
+    let dev = (m.transpose() * m - Matrix3::identity()).abs().max();
+    if finite && dev <= ROTATION_TOL && (m.determinant() - 1.0).abs() <= ROTATION_TOL {
+        return Ok(());
+    }
     let rows =
         [[m[(0, 0)], m[(0, 1)], m[(0, 2)]], [m[(1, 0)], m[(1, 1)], m[(1, 2)]], [m[(2, 0)], m[(2, 1)], m[(2, 2)]]];
-    checked_pose(rows, [p.translation.x, p.translation.y, p.translation.z], what).map(|_| ())
+    checked_pose(rows, [p.translation.x, p.translation.y, p.translation.z], &what()).map(|_| ())
 }
 
 #[cfg(test)]
