@@ -119,6 +119,15 @@ const BINOM: [[f64; SUF_Z]; SUF_Z] = {
     t
 };
 
+/// An LDLᵀ factor of the kept columns `cols[..m]` of a [`Gram`].
+struct Ldl {
+    cols: [usize; MAX_BASIS],
+    m: usize,
+    l: [[f64; MAX_BASIS]; MAX_BASIS],
+    ld: [[f64; MAX_BASIS]; MAX_BASIS],
+    d: [f64; MAX_BASIS],
+}
+
 /// The normal equations of one knot placement over all columns (upper
 /// triangle of `g`), the right side `r`, the number of columns and of
 /// weighted points.
@@ -199,8 +208,9 @@ impl<'a> Window<'a> {
     fn fit(&self, w: &Weights, t1: Option<f64>, t2: f64) -> Option<Hinge> {
         // The fast path builds the normal equations once for all the masks.
         let gram = if self.fast(w, t1, t2) { Some(self.gram(w, t1, t2)?) } else { None };
-        let fit_masked = |keep: &[bool; MAX_BASIS]| match &gram {
-            Some(g) => self.solve_gram(w, g, t1, t2, keep),
+        let mut ldl = None;
+        let mut fit_masked = |keep: &[bool; MAX_BASIS]| match &gram {
+            Some(g) => self.solve_gram(w, g, (t1, t2), keep, &mut ldl),
             None => self.fit_masked_plain(w, t1, t2, keep),
         };
         let quad = if t1.is_some() { 4 } else { 3 };
@@ -276,7 +286,7 @@ impl<'a> Window<'a> {
     #[cfg(test)]
     fn fit_masked(&self, wt: &Weights, t1: Option<f64>, t2: f64, keep: &[bool; MAX_BASIS]) -> Option<Hinge> {
         if self.fast(wt, t1, t2) {
-            self.solve_gram(wt, &self.gram(wt, t1, t2)?, t1, t2, keep)
+            self.solve_gram(wt, &self.gram(wt, t1, t2)?, (t1, t2), keep, &mut None)
         } else {
             self.fit_masked_plain(wt, t1, t2, keep)
         }
@@ -376,15 +386,24 @@ impl<'a> Window<'a> {
     /// The fit of the columns of `gram` flagged in `keep`, solved by an LDLᵀ
     /// factorisation (the matrix is symmetric positive definite unless
     /// singular; a pivot not above `1e-13` times the largest diagonal entry is
-    /// singular, as in [`solve_leading`]).
+    /// singular, as in [`solve_leading`]). The rows of `prev`'s factor whose
+    /// columns are the same are reused (a row only depends on the rows above),
+    /// and the factor is left there for the next mask.
     fn solve_gram(
         &self,
         wt: &Weights,
         gram: &Gram,
-        t1: Option<f64>,
-        t2: f64,
+        (t1, t2): (Option<f64>, f64),
         keep: &[bool; MAX_BASIS],
+        prev: &mut Option<Ldl>,
     ) -> Option<Hinge> {
+        let mut f = prev.take().unwrap_or(Ldl {
+            cols: [usize::MAX; MAX_BASIS],
+            m: 0,
+            l: [[0.0; MAX_BASIS]; MAX_BASIS],
+            ld: [[0.0; MAX_BASIS]; MAX_BASIS],
+            d: [0.0; MAX_BASIS],
+        });
         let mut cols = [0usize; MAX_BASIS];
         let mut m = 0;
         for k in 0..gram.cols.min(MAX_BASIS) {
@@ -396,39 +415,38 @@ impl<'a> Window<'a> {
         if m <= 2 || gram.used < m + 1 {
             return None;
         }
-        // The kept block, lower triangle.
-        let mut a = [[0.0; MAX_BASIS]; MAX_BASIS];
-        for i in 0..m {
-            for j in 0..=i {
-                a[i][j] = gram.g[cols[j]][cols[i]];
-            }
-        }
-        let big = (0..m).map(|i| a[i][i].abs()).fold(0.0, f64::max);
+        let same = (0..m.min(f.m)).take_while(|&i| f.cols[i] == cols[i]).count();
+        let a = |i: usize, j: usize| gram.g[cols[j]][cols[i]];
+        let big = (0..m).map(|i| a(i, i).abs()).fold(0.0, f64::max);
         if !(big > 0.0) {
             return None;
         }
-        // LDLᵀ: `l` unit lower triangular, `ld[i][k] = l[i][k]·d[k]`.
-        let mut l = [[0.0; MAX_BASIS]; MAX_BASIS];
-        let mut ld = [[0.0; MAX_BASIS]; MAX_BASIS];
-        let mut d = [0.0; MAX_BASIS];
-        for j in 0..m {
-            let mut dj = a[j][j];
-            for k in 0..j {
-                dj -= l[j][k] * ld[j][k];
-            }
-            if !(dj > big * 1e-13) {
-                return None;
-            }
-            d[j] = dj;
-            for i in j + 1..m {
-                let mut v = a[i][j];
+        // LDLᵀ by rows: `l` unit lower triangular, `ld[i][k] = l[i][k]·d[k]`.
+        let (l, ld, d) = (&mut f.l, &mut f.ld, &mut f.d);
+        for i in same..m {
+            for j in 0..i {
+                let mut v = a(i, j);
                 for k in 0..j {
                     v -= ld[i][k] * l[j][k];
                 }
                 ld[i][j] = v;
-                l[i][j] = v / dj;
+                l[i][j] = v / d[j];
+            }
+            let mut di = a(i, i);
+            for k in 0..i {
+                di -= l[i][k] * ld[i][k];
+            }
+            d[i] = di;
+            if !(di > big * 1e-13) {
+                return None;
             }
         }
+        if !(0..same).all(|i| d[i] > big * 1e-13) {
+            return None;
+        }
+        f.cols = cols;
+        f.m = m;
+        let (l, d) = (&f.l, &f.d);
         let mut atb = [0.0; MAX_BASIS];
         let mut y = [0.0; MAX_BASIS];
         for i in 0..m {
@@ -459,6 +477,7 @@ impl<'a> Window<'a> {
         let zz = wt.cum.last().map_or(0.0, |t| t[5]);
         let fitted: f64 = x.iter().zip(atb.iter()).take(m).map(|(a, b)| a * b).sum();
         let h = Hinge { coef, sse: (zz - fitted).max(0.0), t1, t2 };
+        *prev = Some(f);
         h.sse.is_finite().then_some(h)
     }
 
