@@ -833,7 +833,7 @@ mod tests {
             let wt = win.weights(w, &mut pool);
             let (lo, hi) = win.knot_range().ok_or_else(|| TestCaseError::fail("range"))?;
             let t2 = lo + (hi - lo) * (0.05 + 0.9 * f2);
-            let t1 = bevel.then(|| lo + (t2 - lo) * f1 * 0.95);
+            let t1 = bevel.then_some(lo + (t2 - lo) * f1 * 0.95);
             let mut keep = [true; MAX_BASIS];
             let quad = if t1.is_some() { 4 } else { 3 };
             if mask & 1 == 1 { keep[quad] = false; }
@@ -849,7 +849,7 @@ mod tests {
                         prop_assert!((za - zb).abs() < 1e-7, "z {za} vs {zb} at {}", q[0]);
                     }
                     // And the constrained fit (negative curvature terms dropped) agrees.
-                    let (ca, cb) = (win.fit(&wt, t1, t2), win.fit(&wt, t1, t2).map(|_| ()).and(plain_fit(&win, &wt, t1, t2)));
+                    let (ca, cb) = (win.fit(&wt, t1, t2), plain_fit(&win, &wt, t1, t2));
                     prop_assert_eq!(ca.is_some(), cb.is_some());
                     if let (Some(ca), Some(cb)) = (ca, cb) {
                         prop_assert!((ca.sse - cb.sse).abs() <= 1e-9 * (1.0 + zz) + 1e-9 * cb.sse);

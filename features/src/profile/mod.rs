@@ -71,11 +71,45 @@
 //! region break, or nothing rising between the plates) or parameters out of range
 //! give an error, never a sentinel.
 //!
+//! Speed (issue 18: a profiler delivers 500–2,000 profiles per second). The
+//! searches are those described above, evaluated faster with the same results
+//! (widths and heights within 1e-5 mm of the direct evaluation on 600
+//! simulated profiles, every bevel decision the same):
+//! - A hinge fit is O(1) instead of O(m) over the m points of a side window:
+//!   every entry of its normal equations is a sum over the points at or after
+//!   a knot of a polynomial in `X − T` (scaled x), taken from suffix sums of
+//!   the powers of `Y = X − X_last` (about the window's last point, so the
+//!   binomial shift to the knot adds no cancellation: `|Y| ≤ X_last − T` on
+//!   the suffix). The knot's moments are memoised (a scan moves one knot with
+//!   the other fixed); the normal equations are built once per knot placement
+//!   and each curvature mask is solved by an LDLᵀ that reuses the rows of the
+//!   columns the masks share. A side costs O(m) for the sums plus O(1) per
+//!   evaluated knot placement (a few hundred to a few thousand), instead of
+//!   O(m) per placement.
+//! - The LMedS line of the robust seeds and bump tests counts, for each pair
+//!   line, the squared residuals below the best median so far (in blocks,
+//!   stopping once the pair cannot win) and only selects the median of a pair
+//!   that may beat it: O(L) per pair without a selection, the same line bit
+//!   for bit. The seeds of the profile's two ends are found once for the wall
+//!   curvature's walks and the segmentation's when the wall is flat.
+//! - [`ProfileSegmenter`] keeps every buffer between profiles (the one-shot
+//!   [`segment_profile`] makes a fresh one): warm, it does not allocate.
+//!
+//! The plain evaluations stay as the references the proptests compare with:
+//! `Window::fit_masked_plain` (and an unsorted window still uses it),
+//! `fit::fit_line_lmeds`, `fit::minimize_scan_golden`,
+//! `signal::noise::{noise_sigma, running_median}`. Medians over 16 simulated
+//! profiles of 770–800 points (`cargo bench --profile fasttest --bench
+//! profile`, shared 2-core machine): `Robust` about 18 ms before, about 1 ms
+//! after; `Paper` 0.03 ms (its walk was already O(n)).
+//!
 //! Layout: `walk` holds the region walk both methods share (Eq. 1–3, with the
 //! robust seed and bump skipping), `paper` the paper's method, `robust` the
 //! robust method's coarse stage, wall curvature and crest, `hinge` its per-side
-//! hinge fits. The generic numerics live in `fit` (Gaussian elimination,
-//! LMedS line, golden section) and `signal` (noise σ, running median).
+//! hinge fits, `lmeds` the seeds' LMedS line, `scratch` the buffers
+//! ([`ProfileSegmenter`]) and the allocation-free noise σ, running median and
+//! knot scan. The generic numerics live in `fit` (Gaussian elimination, LMedS
+//! line, golden section) and `signal` (noise σ, running median).
 
 mod hinge;
 mod lmeds;
