@@ -107,7 +107,7 @@ fn spawn(config: &Path, db: &str, addr: SocketAddr, log: &Path) -> Res<Proc> {
 
 /// The run: clients upload every capture until answered while the station
 /// is killed `KILLS` times; returns the answers (id -> result JSON without `id`).
-fn run(tag: &str, db: &str, seed: u64) -> Res<(BTreeMap<String, Value>, Vec<Cap>, common::TempDir)> {
+fn run(tag: &str, db: &str, extra: &str, seed: u64) -> Res<(BTreeMap<String, Value>, Vec<Cap>, common::TempDir)> {
     let dir = common::TempDir::new(tag)?;
     let caps = captures(&dir, 12, 30)?;
     let port = free_port()?;
@@ -116,7 +116,7 @@ fn run(tag: &str, db: &str, seed: u64) -> Res<(BTreeMap<String, Value>, Vec<Cap>
     std::fs::write(
         &config,
         format!(
-            "[station]\nname = \"kill-cell\"\nlisten = \"{addr}\"\nworkers = 2\n\n\
+            "[station]\nname = \"kill-cell\"\nlisten = \"{addr}\"\nworkers = 2\n{extra}\n\n\
              [[source]]\nname = \"bead-cam\"\nkind = \"bead\"\ncalibration = \"bead/calib.toml\"\nframes_per_part = {FRAMES_PER_PART}\n\n\
              [[source]]\nname = \"joint-cam\"\nkind = \"butt-joint\"\ncalibration = \"joint/calib.toml\"\n"
         ),
@@ -241,7 +241,17 @@ fn sigkill_loses_nothing_in_sqlite() -> R {
     let probe = common::TempDir::new("station-kill-db")?;
     let db_path: PathBuf = probe.join("kill.db");
     let db = format!("sqlite:{}", db_path.display());
-    let (answers, caps, _dir) = run("station-kill-sqlite", &db, 0x5151)?;
+    let (answers, caps, _dir) = run("station-kill-sqlite", &db, "", 0x5151)?;
+    check(&Store::open(&db)?, &answers, &caps)
+}
+
+/// `synchronous = NORMAL` (the WAL not synced per commit) keeps every
+/// commit across a crash of the process as well.
+#[test]
+fn sigkill_loses_nothing_in_sqlite_synchronous_normal() -> R {
+    let probe = common::TempDir::new("station-kill-db-normal")?;
+    let db = format!("sqlite:{}", probe.join("kill.db").display());
+    let (answers, caps, _dir) = run("station-kill-normal", &db, "sqlite_synchronous = \"normal\"", 0x7272)?;
     check(&Store::open(&db)?, &answers, &caps)
 }
 
@@ -251,7 +261,7 @@ fn sigkill_loses_nothing_in_postgres() -> R {
     // The schema made and migrated here; the station reaches it through the search path.
     drop(Store::open_postgres(PG_URL, Some(&schema))?);
     let db = format!("{PG_URL}?options=-csearch_path%3D{schema}");
-    let out = run("station-kill-pg", &db, 0x9090);
+    let out = run("station-kill-pg", &db, "", 0x9090);
     let checked =
         out.and_then(|(answers, caps, _dir)| check(&Store::open_postgres(PG_URL, Some(&schema))?, &answers, &caps));
     Store::drop_postgres_schema(PG_URL, &schema)?;

@@ -12,8 +12,8 @@
 //! connection (`PRAGMA wal_checkpoint(PASSIVE)` every
 //! [`CHECKPOINT_PERIOD`]), not by the committing thread: an automatic
 //! checkpoint inside a commit copies megabytes and syncs the database file
-//! while every worker waits for the store, which is what made the
-//! end-to-end p99 of the load test (benches/station_load.rs) over a second.
+//! while every worker waits for the store (the one commit that runs it is
+//! the slowest of its thousand).
 //!
 //! Both backends run the same SQL text (PostgreSQL's `$N` placeholders;
 //! SQLite reads them as `?N`). The connection sits behind a mutex: SQLite
