@@ -192,7 +192,8 @@ pub fn simulate(req: &SimRequest) -> Result<SimSummary> {
         save_calibration(&nugget::calibration(camera), &req.out.join(CALIBRATION_FILE))?;
     } else if req.scene != Scene::Profile {
         // Bead and joint captures record the mount's pose: the hand-eye is known.
-        let calibration = Calibration { tool_from_camera: Some(laser::sensor_tool_from_camera()), ..sensor.calibration() };
+        let calibration =
+            Calibration { tool_from_camera: Some(laser::sensor_tool_from_camera()), ..sensor.calibration() };
         save_calibration(&calibration, &req.out.join(CALIBRATION_FILE))?;
     }
     let all = crate::pool::map_indexed(req.count, || (), |_, i| write_one(req, &sensor, i))
