@@ -98,10 +98,12 @@
 //! The plain evaluations stay as the references the proptests compare with:
 //! `Window::fit_masked_plain` (and an unsorted window still uses it),
 //! `fit::fit_line_lmeds`, `fit::minimize_scan_golden`,
-//! `signal::noise::{noise_sigma, running_median}`. Medians over 16 simulated
-//! profiles of 770–800 points (`cargo bench --profile fasttest --bench
-//! profile`, shared 2-core machine): `Robust` about 18 ms before, about 1 ms
-//! after; `Paper` 0.03 ms (its walk was already O(n)).
+//! `signal::noise::{noise_sigma, running_median}`. Per profile, criterion
+//! medians (`cargo bench --profile fasttest --bench profile`, a shared 2-core
+//! machine, two runs each): on the simulator's largest profiles (16 of 770–800
+//! points) `Robust` 17–23 ms before, 1.2–1.7 ms after; on its ordinary mix
+//! (16 of 220–280 points on average) 2.9–6.1 ms before, 0.54–0.93 ms after;
+//! `Paper` 0.007–0.03 ms before and after (its walk was already O(n)).
 //!
 //! Layout: `walk` holds the region walk both methods share (Eq. 1–3, with the
 //! robust seed and bump skipping), `paper` the paper's method, `robust` the
