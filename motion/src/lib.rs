@@ -6,15 +6,15 @@
 //! Depends on `features` only (poses, fits) and does no I/O: files are read and
 //! written by `infer::motion`.
 
-pub mod error;
 pub mod bspline;
+pub mod dh;
+pub mod error;
 pub mod grind;
+pub mod ik;
+pub mod pid;
 pub mod reconstruct;
 pub mod seam_frame;
-pub mod dh;
-pub mod ik;
 pub mod standoff;
-pub mod pid;
 pub mod tracking;
 
 pub use error::{MotionError, Result};
