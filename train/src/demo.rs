@@ -4,8 +4,9 @@
 //! streams tracked by both chains, the spot-weld ensemble trained and
 //! evaluated (with the noise curves), the alignment CNN trained, exported
 //! to ONNX and run through ONNX Runtime beside the geometric measurement,
-//! and a camera calibrated from a simulated checkerboard set against its
-//! truth. It writes every set, model and report under one directory and
+//! a camera calibrated from a simulated checkerboard set against its
+//! truth, and the motion layer (a seam reconstructed from profiles and robot
+//! poses, its grinding path, the seam-tracking loop). It writes every set, model and report under one directory and
 //! ends with where the reports are.
 //!
 //! Sizes: [`DemoPlan::quick`] (the default) is sized to run in about three
@@ -18,6 +19,7 @@ use std::path::{Path, PathBuf};
 
 use data::capture::load_sidecar;
 use data::sim::nugget::NuggetCamera;
+use data::sim::seam::{SeamRequest, simulate_seam};
 use data::sim::target::{TRUTH_FILE, TargetRequest, simulate_targets};
 use data::sim::{Scene, SimRequest, simulate};
 use features::bead::{AcceptanceLimits, BeadParams};
@@ -31,6 +33,9 @@ use infer::evaluate::measure::{EvalMethod, evaluate_dir_with};
 use infer::evaluate::multipass::BorderScore;
 use infer::evaluate::narrow_butt::{stream_accuracy, stream_options};
 use infer::measure::{StripeStation, StripeTask};
+use infer::motion::grind::{DEFAULT_SAMPLE_MM, DEFAULT_U_STEP_MM, GrindRequest, plan_grind};
+use infer::motion::reconstruct::{ReconstructRequest, reconstruct_weld};
+use infer::motion::tracking::{TrackingArgs, TrackingRequest};
 use infer::narrow_butt::{StreamOptions, track_stream};
 use infer::progress::Progress;
 use infer::spot::SpotStation;
@@ -143,6 +148,7 @@ pub fn run_demo(
         outputs.reports.push((format!("alignment CNN on {name}"), report));
     }
     outputs.calibration = Some(calibration(root, plan, seed, out)?);
+    outputs.reports.push(("seam-tracking loop".into(), motion(root, plan, seed, out)?));
     outputs.overlays = Some(overlays(root, out)?);
     writeln!(out, "Measure one set yourself: weldsight measure bead {}", root.join("bead-shift0").display())
         .map_err(&e)?;
@@ -435,6 +441,42 @@ fn calibration(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write) -> 
     writeln!(out, "Calibrate yourself: weldsight calibrate camera {} --out calib.toml", dir.display()).map_err(&e)?;
     Ok(cal)
 }
+
+/// The motion layer: a curved seam's profiles at recorded robot poses (with
+/// pose noise) reconstructed in the base frame, the grinding path over it,
+/// and the narrow-butt seam-tracking loop (step, straight and S-curved
+/// seams) with its report; returns the report's path.
+fn motion(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write) -> Result<PathBuf> {
+    let e = io(root);
+    let dir = root.join("seam-shift0");
+    let profiles = (5 * plan.stripe_count).clamp(60, 400);
+    let req =
+        SeamRequest { count: profiles, seed: seed + 300, shift: 0, curved: true, pose_noise: true, out: dir.clone() };
+    let sum = simulate_seam(&req)?;
+    writeln!(out, "\n== seam-shift0: {}", sum.line(&dir)).map_err(&e)?;
+    let weld = root.join("seam-weld");
+    let (rec, _) = reconstruct_weld(&ReconstructRequest::new(dir.clone(), None, dir.join("calib.toml"), weld.clone()))?;
+    writeln!(out, "reconstructed: {}", rec.line()).map_err(&e)?;
+    let path = root.join("grind-path.csv");
+    let grind = GrindRequest {
+        weld: weld.clone(),
+        wheel_width: DEMO_WHEEL_WIDTH_MM,
+        u_step: DEFAULT_U_STEP_MM,
+        sample: DEFAULT_SAMPLE_MM,
+        out: path,
+    };
+    let (g, _) = plan_grind(&grind)?;
+    writeln!(out, "grinding path: {}", g.line()).map_err(&e)?;
+    let tracking = root.join("tracking");
+    writeln!(out, "\n== seam tracking (narrow-butt §5: step, straight and S-curved seams) in {}", tracking.display())
+        .map_err(&e)?;
+    let req = TrackingRequest { out: tracking.clone(), seed: seed + 301, args: TrackingArgs::default() };
+    infer::motion::tracking::run(&req, infer::record::Format::Table, out)?;
+    Ok(tracking.join("report.html"))
+}
+
+/// The grinding wheel's width of the demo's path (mm).
+const DEMO_WHEEL_WIDTH_MM: f64 = 4.0;
 
 #[cfg(test)]
 mod tests {

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 
 use motion::bspline::Jumps;
 #[cfg(feature = "cli")]
-use motion::grind::{DEFAULT_SAMPLE_MM, DEFAULT_U_STEP_MM};
+pub use motion::grind::{DEFAULT_SAMPLE_MM, DEFAULT_U_STEP_MM};
 use motion::grind::{GrindParams, GrindPath, plan_grind as plan};
 use serde::Serialize;
 
