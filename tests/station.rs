@@ -333,3 +333,24 @@ fn sqlite_and_postgres_stations_store_the_same_rows() -> R {
     assert_eq!(sqlite, pg);
     Ok(())
 }
+
+#[test]
+fn a_source_with_a_seam_axis_measures_posed_captures_across_the_weld() -> R {
+    let f = fixture("station-seam-axis", 2)?;
+    let st = Station::start(f.config("", "seam_axis = [0.0, 1.0, 0.0]")?, None)?;
+    let task = StripeTask::Bead(Default::default(), Default::default());
+    for p in &f.beads {
+        let a = st.process(capture(p, Some("bead-cam"), None)?)?;
+        assert!(a.row.ok, "{}: {}", p.display(), a.row.result);
+        let stored: Value = serde_json::from_str(&a.row.result)?;
+        // The simulated captures carry their robot_pose: the section was taken across the weld...
+        assert!(stored.get("weld_axis_camera").is_some_and(Value::is_array), "{stored}");
+        assert!(stored.get("crest_base_mm").is_some_and(Value::is_array), "{stored}");
+        // ...and the stored height is the library's across-weld height, not the plain one.
+        let across = StripeStation::new(task.clone(), None).with_seam_axis(Some([0.0, 1.0, 0.0])).measure(p).to_json();
+        assert_eq!(stored["height_mm"], across["height_mm"], "{}", p.display());
+        let plain = StripeStation::new(task.clone(), None).measure(p).to_json();
+        assert!(plain.get("weld_axis_camera").is_none());
+    }
+    Ok(())
+}

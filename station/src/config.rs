@@ -219,6 +219,12 @@ pub struct SourceConfig {
     /// A directory watched for new capture + sidecar pairs.
     #[serde(default)]
     pub watch: Option<PathBuf>,
+    /// Bead and butt-joint sources: the weld's direction in the robot's base
+    /// frame; captures with a `robot_pose`, under a calibration with
+    /// `tool_from_camera`, are measured in the weld's true cross-section
+    /// (`infer::measure::StripeStation::with_seam_axis`).
+    #[serde(default)]
+    pub seam_axis: Option<[f64; 3]>,
 }
 
 fn default_broker() -> String {
@@ -422,6 +428,14 @@ impl StationConfig {
                     return Err((key("limits"), e.to_string()));
                 }
             }
+            if let Some(a) = s.seam_axis {
+                if !matches!(s.kind, SourceKind::Bead | SourceKind::ButtJoint) {
+                    return Err((key("seam_axis"), "a seam axis is for bead and butt-joint sources".into()));
+                }
+                if !a.iter().all(|v| v.is_finite()) || a.iter().all(|v| *v == 0.0) {
+                    return Err((key("seam_axis"), format!("expected a direction [x, y, z], not all zero, got {a:?}")));
+                }
+            }
             if s.frames_per_part == 0 {
                 return Err((key("frames_per_part"), "expected at least 1".into()));
             }
@@ -493,6 +507,7 @@ limits = { max_height_mm = 3.0 }
             (GOOD.replace("kind = \"bead\"", "kind = \"butt-joint\""), "source[0].limits"),
             (GOOD.replace("max_height_mm = 3.0", "max_height_mm = -1.0"), "source[0].limits"),
             (format!("{GOOD}frames_per_part = 0\n"), "source[0].frames_per_part"),
+            (format!("{GOOD}seam_axis = [0.0, 0.0, 0.0]\n"), "source[0].seam_axis"),
             (format!("{GOOD}part_timeout_s = -2.0\n"), "source[0].part_timeout_s"),
             (format!("{GOOD}watch = \"nowhere\"\n"), "source[0].watch"),
             (format!("{GOOD}colour = 1\n"), "colour"),

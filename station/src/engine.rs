@@ -303,7 +303,7 @@ impl Pipeline {
                     _ => StripeTask::Joint(features::butt_joint::JointParams::default()),
                 };
                 // The calibration is the source's, whatever the sidecar names.
-                let mut station = StripeStation::new(task, s.calibration.as_deref());
+                let mut station = StripeStation::new(task, s.calibration.as_deref()).with_seam_axis(s.seam_axis);
                 station.check_calibration().map_err(|e| fail(e.to_string()))?;
                 Ok(Self::Stripe(Box::new(station)))
             }
