@@ -8,37 +8,17 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use motion::dh::{Arm, Convention, DhJoint, DhTable};
+use motion::dh::Arm;
 use motion::ik;
 
+/// The arm of docs/robot.toml, the file the commands read.
 fn paper_arm() -> Option<Arm> {
-    let row = |a_mm, alpha_deg, d_mm, theta_offset_deg, lim: f64| DhJoint {
-        a_mm,
-        alpha_deg,
-        d_mm,
-        theta_offset_deg,
-        min_deg: -lim,
-        max_deg: lim,
-    };
-    let table = DhTable {
-        name: "spot-weld-fsvm-2020 Table 1".into(),
-        convention: Convention::Standard,
-        joint: vec![
-            row(100.0, -90.0, 0.0, 0.0, 170.0),
-            row(290.0, 0.0, 0.0, -90.0, 120.0),
-            row(121.0, -90.0, 0.0, 0.0, 150.0),
-            row(0.0, 90.0, 310.0, 0.0, 180.0),
-            row(0.0, 90.0, 0.0, -90.0, 120.0),
-            row(0.0, 0.0, 325.5, 0.0, 360.0),
-        ],
-        flange_from_tool: None,
-    };
-    Arm::new(&table).ok()
+    infer::motion::robot::read_dh(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/robot.toml")).ok()
 }
 
 fn bench(c: &mut Criterion) {
     let Some(arm) = paper_arm() else {
-        eprintln!("motion_ik bench: the paper's table did not validate");
+        eprintln!("motion_ik bench: docs/robot.toml did not load");
         return;
     };
     let Ok(g) = ik::geometry(&arm) else {
