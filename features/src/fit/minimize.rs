@@ -24,6 +24,20 @@ pub fn minimize_scan_golden(
     f: &dyn Fn(f64) -> Option<f64>,
 ) -> Option<(f64, f64)> {
     let inside: Vec<f64> = cands.iter().copied().filter(|&t| t > lo && t < hi).collect();
+    minimize_scan_golden_inside(&inside, lo, hi, max_scan, golden_iters, f)
+}
+
+/// [`minimize_scan_golden`] once the candidates inside `(lo, hi)` are
+/// `inside` (in the caller's order): for callers that have them as a slice
+/// already and must not allocate.
+pub fn minimize_scan_golden_inside(
+    inside: &[f64],
+    lo: f64,
+    hi: f64,
+    max_scan: usize,
+    golden_iters: usize,
+    f: &dyn Fn(f64) -> Option<f64>,
+) -> Option<(f64, f64)> {
     // Every `stride`-th candidate first, then all of them next to the best.
     let stride = inside.len().div_ceil(max_scan.max(1)).max(1);
     let mut best: Option<(usize, f64, f64)> = None;

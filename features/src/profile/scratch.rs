@@ -11,8 +11,9 @@
 use super::hinge::SUF;
 use super::{ProfileParams, ProfileSegmentation};
 use crate::Result;
+use crate::fit::minimize::minimize_scan_golden_inside;
 use crate::fit::minimize_scan_golden;
-use crate::stats::{MAD_TO_SIGMA, median};
+use crate::stats::median;
 
 /// Buffers lent to the segmentation's steps: a step takes what it needs and
 /// gives it back, emptied but with its capacity, once done (on errors too).
@@ -104,22 +105,7 @@ impl ProfileSegmenter {
     }
 }
 
-/// [`crate::signal::noise::noise_sigma`] with a caller-kept buffer.
-pub(super) fn noise_sigma_in(pts: &[[f64; 2]], r: &mut Vec<f64>) -> f64 {
-    r.clear();
-    r.extend(pts.windows(3).filter_map(|w| {
-        let (a, b, c) = (w.first()?, w.get(1)?, w.get(2)?);
-        let span = c[0] - a[0];
-        if !(span.abs() > 1e-12) {
-            return None;
-        }
-        let wc = (b[0] - a[0]) / span;
-        let wa = 1.0 - wc;
-        let res = b[1] - (wa * a[1] + wc * c[1]);
-        Some(res.abs() / (1.0 + wa * wa + wc * wc).sqrt())
-    }));
-    median(r).map_or(0.0, |m| MAD_TO_SIGMA * m)
-}
+pub(super) use crate::signal::noise::noise_sigma_in;
 
 /// Longest running-median window [`running_median_in`] takes on the stack.
 const MAX_MEDIAN_WINDOW: usize = 15;
@@ -157,58 +143,7 @@ pub(super) fn minimize_sorted(
     let a = cands.partition_point(|&t| !(t > lo));
     let b = cands.partition_point(|&t| t < hi).max(a);
     let inside = cands.get(a..b).unwrap_or(&[]);
-    // From here on the reference's body over `inside`.
-    let stride = inside.len().div_ceil(max_scan.max(1)).max(1);
-    let mut best: Option<(usize, f64, f64)> = None;
-    let try_at = |k: usize, best: &mut Option<(usize, f64, f64)>| {
-        if let Some(&t) = inside.get(k)
-            && let Some(v) = f(t)
-            && best.is_none_or(|b| v < b.2)
-        {
-            *best = Some((k, t, v));
-        }
-    };
-    for k in (0..inside.len()).step_by(stride) {
-        try_at(k, &mut best);
-    }
-    if stride > 1
-        && let Some((kb, _, _)) = best
-    {
-        for k in kb.saturating_sub(stride - 1)..(kb + stride).min(inside.len()) {
-            try_at(k, &mut best);
-        }
-    }
-    let (mut a, mut b, t_best, v_best) = match best {
-        Some((k, t, v)) => (
-            if k == 0 { lo } else { inside.get(k - 1).copied().unwrap_or(lo) },
-            inside.get(k + 1).copied().unwrap_or(hi),
-            t,
-            v,
-        ),
-        None if hi > lo && inside.is_empty() => (lo, hi, 0.5 * (lo + hi), f(0.5 * (lo + hi))?),
-        None => return None,
-    };
-    let g = |t: f64| f(t).unwrap_or(f64::INFINITY);
-    let phi = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
-    let (mut fc, mut fd) = (g(c), g(d));
-    for _ in 0..golden_iters {
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - phi * (b - a);
-            fc = g(c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + phi * (b - a);
-            fd = g(d);
-        }
-    }
-    let (t, v) = if fc < fd { (c, fc) } else { (d, fd) };
-    Some(if v < v_best { (t, v) } else { (t_best, v_best) })
+    minimize_scan_golden_inside(inside, lo, hi, max_scan, golden_iters, f)
 }
 
 #[cfg(test)]

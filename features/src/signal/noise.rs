@@ -10,21 +10,24 @@ use crate::stats::{MAD_TO_SIGMA, median};
 
 /// Robust σ of the z noise of `(x, z)` samples (module doc).
 pub fn noise_sigma(pts: &[[f64; 2]]) -> f64 {
-    let mut r: Vec<f64> = pts
-        .windows(3)
-        .filter_map(|w| {
-            let (a, b, c) = (w.first()?, w.get(1)?, w.get(2)?);
-            let span = c[0] - a[0];
-            if !(span.abs() > 1e-12) {
-                return None;
-            }
-            let wc = (b[0] - a[0]) / span;
-            let wa = 1.0 - wc;
-            let res = b[1] - (wa * a[1] + wc * c[1]);
-            Some(res.abs() / (1.0 + wa * wa + wc * wc).sqrt())
-        })
-        .collect();
-    median(&mut r).map_or(0.0, |m| MAD_TO_SIGMA * m)
+    noise_sigma_in(pts, &mut Vec::new())
+}
+
+/// [`noise_sigma`] with a caller-kept buffer `r` (no allocation once it is warm).
+pub fn noise_sigma_in(pts: &[[f64; 2]], r: &mut Vec<f64>) -> f64 {
+    r.clear();
+    r.extend(pts.windows(3).filter_map(|w| {
+        let (a, b, c) = (w.first()?, w.get(1)?, w.get(2)?);
+        let span = c[0] - a[0];
+        if !(span.abs() > 1e-12) {
+            return None;
+        }
+        let wc = (b[0] - a[0]) / span;
+        let wa = 1.0 - wc;
+        let res = b[1] - (wa * a[1] + wc * c[1]);
+        Some(res.abs() / (1.0 + wa * wa + wc * wc).sqrt())
+    }));
+    median(r).map_or(0.0, |m| MAD_TO_SIGMA * m)
 }
 
 /// Running median of `v` over `2 · half + 1` samples (fewer at the ends).
