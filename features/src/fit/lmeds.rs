@@ -58,6 +58,14 @@ pub fn fit_line_lmeds(pts: &[[f64; 2]], max_pairs: usize, eval_points: usize, in
         }
     }
     let (med, slope, intercept) = best?;
+    refit_inliers(pts, med, slope, intercept, inlier_k)
+}
+
+/// The least-squares refit of the points within `inlier_k` robust σ of the
+/// LMedS line (`med` its median squared residual), the LMedS line itself
+/// when fewer than two are or the fit degenerates. Shared by
+/// [`fit_line_lmeds`] and the profile's allocation-free LMedS.
+pub fn refit_inliers(pts: &[[f64; 2]], med: f64, slope: f64, intercept: f64, inlier_k: f64) -> Option<LmedsLine> {
     let thr = inlier_k * MAD_TO_SIGMA * med.sqrt();
     let [x0, z0] = *pts.first()?;
     let (mut cn, mut sx, mut sz, mut sxx, mut sxz) = (0.0, 0.0, 0.0, 0.0, 0.0);

@@ -14,10 +14,11 @@
 //! residuals contain a NaN has its median computed as there.
 
 use crate::fit::LmedsLine;
+use crate::fit::lmeds::refit_inliers;
 
 /// Residuals counted between two checks of the early stop.
 const LMEDS_BLOCK: usize = 16;
-use crate::stats::{MAD_TO_SIGMA, median};
+use crate::stats::median;
 
 /// [`crate::fit::fit_line_lmeds`] with a caller-kept residual buffer and the
 /// counting test (module doc).
@@ -80,29 +81,7 @@ pub(super) fn lmeds_line(
         }
     }
     let (med, slope, intercept) = best?;
-    let thr = inlier_k * MAD_TO_SIGMA * med.sqrt();
-    let [x0, z0] = *pts.first()?;
-    let (mut cn, mut sx, mut sz, mut sxx, mut sxz) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for q in pts {
-        if (q[1] - (slope * q[0] + intercept)).abs() <= thr {
-            let (x, z) = (q[0] - x0, q[1] - z0);
-            cn += 1.0;
-            sx += x;
-            sz += z;
-            sxx += x * x;
-            sxz += x * z;
-        }
-    }
-    let den = cn * sxx - sx * sx;
-    let refit = (cn >= 2.0 && den > 1e-300)
-        .then(|| {
-            let s = (cn * sxz - sx * sz) / den;
-            let a = (sz - s * sx) / cn;
-            (s, z0 + a - s * x0)
-        })
-        .filter(|(s, c)| s.is_finite() && c.is_finite());
-    let (slope, intercept) = refit.unwrap_or((slope, intercept));
-    Some(LmedsLine { slope, intercept, median_sq: med })
+    refit_inliers(pts, med, slope, intercept, inlier_k)
 }
 
 #[cfg(test)]
