@@ -250,7 +250,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Plan(PlanCommand::Grind(r)) => {
-            let (report, _) = Bar::new().spin("plan grind", || infer::motion::grind::plan_grind(&r))?;
+            let report = Bar::new().spin("plan grind", || infer::motion::grind::plan_grind(&r))?;
             println!("{}", report.line());
             Ok(ExitCode::SUCCESS)
         }

@@ -465,7 +465,7 @@ fn motion(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write) -> Resul
         sample: DEFAULT_SAMPLE_MM,
         out: path,
     };
-    let (g, _) = plan_grind(&grind)?;
+    let g = plan_grind(&grind)?;
     writeln!(out, "grinding path: {}", g.line()).map_err(&e)?;
     let tracking = root.join("tracking");
     writeln!(out, "\n== seam tracking (narrow-butt §5: step, straight and S-curved seams) in {}", tracking.display())

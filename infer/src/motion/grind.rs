@@ -11,7 +11,6 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use motion::bspline::Jumps;
 #[cfg(feature = "cli")]
 pub use motion::grind::{DEFAULT_SAMPLE_MM, DEFAULT_U_STEP_MM};
 use motion::grind::{GrindParams, GrindPath, plan_grind as plan};
@@ -48,22 +47,8 @@ pub struct GrindRequest {
 /// What `plan grind` planned and wrote.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GrindReport {
-    /// Passes across the weld.
-    pub passes: usize,
-    /// The U step used, mm.
-    pub u_step_mm: f64,
-    /// U-step points per pass.
-    pub steps_per_pass: usize,
-    /// The V step, mm.
-    pub v_step_mm: f64,
-    /// Offsets of the passes, mm.
-    pub offsets_mm: Vec<f64>,
-    /// Largest jumps of the path and its first two derivatives at the knots.
-    pub jumps: Jumps,
-    /// Largest distance of the crest spline from the reconstructed crest, mm.
-    pub crest_deviation_mm: f64,
-    /// Waypoints written.
-    pub waypoints: usize,
+    /// The path: its steps, passes, checks and poses.
+    pub path: GrindPath,
     /// The poses CSV.
     pub out: PathBuf,
 }
@@ -74,15 +59,15 @@ impl GrindReport {
         format!(
             "{} passes {:.2} mm apart, {} U steps of {:.3} mm each; C2 jumps at the knots {:.1e} / {:.1e} / {:.1e} \
              (C, C', C''), {:.4} mm from the crest; {} poses written to {}",
-            self.passes,
-            self.v_step_mm,
-            self.steps_per_pass.saturating_sub(1),
-            self.u_step_mm,
-            self.jumps.position,
-            self.jumps.first,
-            self.jumps.second,
-            self.crest_deviation_mm,
-            self.waypoints,
+            self.path.passes,
+            self.path.v_step_mm,
+            self.path.steps_per_pass.saturating_sub(1),
+            self.path.u_step_mm,
+            self.path.jumps.position,
+            self.path.jumps.first,
+            self.path.jumps.second,
+            self.path.crest_deviation_mm,
+            self.path.waypoints.len(),
             self.out.display()
         )
     }
@@ -105,7 +90,7 @@ pub fn path_csv(path: &GrindPath) -> String {
 }
 
 /// Reads the stations, plans the path and writes its poses.
-pub fn plan_grind(req: &GrindRequest) -> Result<(GrindReport, GrindPath)> {
+pub fn plan_grind(req: &GrindRequest) -> Result<GrindReport> {
     let stations_path = if req.weld.is_dir() { req.weld.join(STATIONS_FILE) } else { req.weld.clone() };
     let stations = load_stations(&stations_path)?;
     let params = GrindParams { u_step_mm: req.u_step, wheel_width_mm: req.wheel_width, sample_mm: req.sample };
@@ -115,18 +100,7 @@ pub fn plan_grind(req: &GrindRequest) -> Result<(GrindReport, GrindPath)> {
         std::fs::create_dir_all(dir).map_err(|source| InferError::Io { path: dir.to_path_buf(), source })?;
     }
     data::write_atomic(&req.out, path_csv(&path).as_bytes())?;
-    let report = GrindReport {
-        passes: path.passes,
-        u_step_mm: path.u_step_mm,
-        steps_per_pass: path.steps_per_pass,
-        v_step_mm: path.v_step_mm,
-        offsets_mm: path.offsets_mm.clone(),
-        jumps: path.jumps,
-        crest_deviation_mm: path.crest_deviation_mm,
-        waypoints: path.waypoints.len(),
-        out: req.out.clone(),
-    };
-    Ok((report, path))
+    Ok(GrindReport { path, out: req.out.clone() })
 }
 
 #[cfg(test)]
@@ -151,12 +125,13 @@ mod tests {
         reconstruct_weld(&req)?;
         let out = dir.path().join("path.csv");
         let g = GrindRequest { weld: weld_dir, wheel_width: 4.0, u_step: 15.0, sample: 1.0, out: out.clone() };
-        let (report, path) = plan_grind(&g)?;
+        let report = plan_grind(&g)?;
         println!("{}", report.line());
-        assert!(report.jumps.position < 1e-6 && report.jumps.first < 1e-5 && report.jumps.second < 1e-5, "{report:?}");
-        assert!(report.crest_deviation_mm < 0.05, "{report:?}");
-        assert!(report.u_step_mm <= 15.0 && report.u_step_mm > 14.0, "{report:?}");
-        for w in report.offsets_mm.windows(2) {
+        let path = &report.path;
+        assert!(path.jumps.position < 1e-6 && path.jumps.first < 1e-5 && path.jumps.second < 1e-5, "{:?}", path.jumps);
+        assert!(path.crest_deviation_mm < 0.05, "{}", path.crest_deviation_mm);
+        assert!(path.u_step_mm <= 15.0 && path.u_step_mm > 14.0, "{}", path.u_step_mm);
+        for w in path.offsets_mm.windows(2) {
             assert!((w[1] - w[0] - 4.0).abs() < 1e-12);
         }
         let text = std::fs::read_to_string(&out)?;
@@ -167,7 +142,7 @@ mod tests {
         assert_eq!(rows.len(), path.waypoints.len());
         assert!(rows.iter().all(|r| r.len() == 20 && r.iter().all(|x| x.is_finite())));
         let knots = rows.iter().filter(|r| r[0] == 0.0 && r[4] == 1.0).count();
-        assert_eq!(knots, report.steps_per_pass);
+        assert_eq!(knots, path.steps_per_pass);
         let e = plan_grind(&GrindRequest { wheel_width: -1.0, ..g.clone() }).err().map(|e| e.to_string());
         assert!(e.is_some_and(|e| e.contains("wheel_width_mm")));
         Ok(())
