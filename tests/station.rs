@@ -6,11 +6,10 @@
 //! rows in SQLite and in the real PostgreSQL.
 
 use std::error::Error;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use data::sim::{Scene, SimRequest, simulate};
 use infer::measure::{StripeStation, StripeTask};
 use serde_json::Value;
 use station::config::StationConfig;
@@ -26,24 +25,11 @@ type Res<T> = Result<T, Box<dyn Error>>;
 
 const PG_URL: &str = "postgres://postgres@127.0.0.1:5432/test";
 
-/// Simulated bead and joint sets (seeded) and a config over them.
-struct Fixture {
-    dir: common::TempDir,
-    beads: Vec<PathBuf>,
-    joints: Vec<PathBuf>,
-}
+/// Simulated bead and joint sets (seeded).
+type Fixture = common::StripeSets;
 
 fn fixture(tag: &str, count: usize) -> Res<Fixture> {
-    let dir = common::TempDir::new(tag)?;
-    let mut sets = Vec::new();
-    for (scene, name, seed) in [(Scene::Bead, "bead", 7101), (Scene::ButtJoint, "joint", 7102)] {
-        let out = dir.join(name);
-        let s = simulate(&SimRequest { scene, count, seed, shift: 0, out, without: Default::default() })?;
-        sets.push(s.captures);
-    }
-    let joints = sets.pop().unwrap_or_default();
-    let beads = sets.pop().unwrap_or_default();
-    Ok(Fixture { dir, beads, joints })
+    common::stripe_sets(tag, count, [7101, 7102])
 }
 
 impl Fixture {

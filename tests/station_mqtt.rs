@@ -12,12 +12,11 @@ use std::collections::BTreeMap;
 use std::error::Error;
 use std::io::{Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use data::sim::{Scene, SimRequest, simulate};
 use serde_json::Value;
 use station::config::StationConfig;
 use station::engine::{CaptureIn, Station};
@@ -36,23 +35,11 @@ fn unique(tag: &str) -> String {
     format!("{tag}-{}-{nanos}", std::process::id())
 }
 
-struct Fixture {
-    dir: common::TempDir,
-    beads: Vec<PathBuf>,
-    joints: Vec<PathBuf>,
-}
+/// Simulated bead and joint sets (seeded).
+type Fixture = common::StripeSets;
 
 fn fixture(tag: &str, count: usize) -> Res<Fixture> {
-    let dir = common::TempDir::new(tag)?;
-    let mut sets = Vec::new();
-    for (scene, name, seed) in [(Scene::Bead, "bead", 7301), (Scene::ButtJoint, "joint", 7302)] {
-        let s =
-            simulate(&SimRequest { scene, count, seed, shift: 0, out: dir.join(name), without: Default::default() })?;
-        sets.push(s.captures);
-    }
-    let joints = sets.pop().unwrap_or_default();
-    let beads = sets.pop().unwrap_or_default();
-    Ok(Fixture { dir, beads, joints })
+    common::stripe_sets(tag, count, [7301, 7302])
 }
 
 fn config(f: &Fixture, broker: &str, prefix: &str) -> Res<StationConfig> {
@@ -96,6 +83,14 @@ fn capture(path: &Path, part: Option<&str>) -> Res<CaptureIn> {
 /// Messages on `sub` until `n` distinct ones came (a resend counts once) or `timeout`.
 fn collect(sub: &mut Subscriber, n: usize, timeout: Duration) -> Res<BTreeMap<String, (String, Value)>> {
     let mut got = BTreeMap::new();
+    collect_into(sub, &mut got, n, timeout)?;
+    Ok(got)
+}
+
+/// Adds messages to `got` until it holds `n` distinct ones or `timeout`
+/// passes. A message sent again (QoS 1: its acknowledgement was lost in a
+/// cut) lands on the key it already has, so it is not counted twice.
+fn collect_into(sub: &mut Subscriber, got: &mut BTreeMap<String, (String, Value)>, n: usize, timeout: Duration) -> R {
     let start = Instant::now();
     while got.len() < n && start.elapsed() < timeout {
         if let Some((topic, payload)) = sub.next(Duration::from_millis(200))? {
@@ -107,7 +102,7 @@ fn collect(sub: &mut Subscriber, n: usize, timeout: Duration) -> Res<BTreeMap<St
             got.insert(key, (topic, v));
         }
     }
-    Ok(got)
+    Ok(())
 }
 
 /// Every result message matches its stored row, every part message its stored part.
@@ -273,8 +268,9 @@ fn the_station_outlives_its_broker_and_catches_up() -> R {
     }
     std::thread::sleep(Duration::from_millis(300));
     relay.restore();
+    // Until all six are in: the first one may come again, its acknowledgement lost in the cut.
     let mut all = got;
-    all.extend(collect(&mut sub, 5, Duration::from_secs(15))?);
+    collect_into(&mut sub, &mut all, 6, Duration::from_secs(15))?;
     check_against_store(&st, &prefix, &all)?;
     assert_eq!(all.len(), 6);
     assert!(metric(&st, "mqtt_reconnects_total") >= 1.0, "{}", st.metrics_text());

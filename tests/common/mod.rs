@@ -87,6 +87,25 @@ pub fn sim_set(
     Ok(data::sim::simulate(&req)?.captures)
 }
 
+/// A simulated bead set and a butt-joint set (every nuisance on, shift 0)
+/// in one temporary directory, as the station tests feed them.
+pub struct StripeSets {
+    /// The directory, `bead/` and `joint/` inside.
+    pub dir: TempDir,
+    /// The bead captures.
+    pub beads: Vec<PathBuf>,
+    /// The butt-joint captures.
+    pub joints: Vec<PathBuf>,
+}
+
+/// `count` bead captures (seed `seeds[0]`) and `count` joint captures (seed `seeds[1]`).
+pub fn stripe_sets(tag: &str, count: usize, seeds: [u64; 2]) -> Result<StripeSets, Box<dyn Error>> {
+    let dir = TempDir::new(tag)?;
+    let beads = sim_set(data::sim::Scene::Bead, count, seeds[0], 0, &dir.join("bead"))?;
+    let joints = sim_set(data::sim::Scene::ButtJoint, count, seeds[1], 0, &dir.join("joint"))?;
+    Ok(StripeSets { dir, beads, joints })
+}
+
 /// Chromium, as `.ci/run` installs it.
 pub fn chromium() -> Option<PathBuf> {
     ["/usr/bin/chromium", "/usr/bin/chromium-browser"].into_iter().map(PathBuf::from).find(|p| p.is_file())
