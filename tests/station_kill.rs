@@ -163,8 +163,20 @@ fn run(tag: &str, db: &str, extra: &str, seed: u64) -> Res<(BTreeMap<String, Val
     }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let (mut kills, mut during) = (0, 0);
+    // Each kill at a seeded moment within its share of the run, by answers
+    // received, not by the clock: on a fast machine the clients would
+    // otherwise be done before the kills, and the test would test nothing.
+    let total = caps.len();
+    let share = total / (KILLS + 1);
     while kills < KILLS {
-        std::thread::sleep(Duration::from_millis(rng.random_range(100..700)));
+        let target = kills * share + share / 2 + rng.random_range(0..share.max(2) / 2);
+        let waited = Instant::now();
+        while answers.lock().map_err(|_| "lock")?.len() < target
+            && finished.load(Ordering::Relaxed) < 2
+            && waited.elapsed() < Duration::from_secs(60)
+        {
+            std::thread::sleep(Duration::from_millis(2));
+        }
         let mut st = station.lock().map_err(|_| "lock")?;
         if finished.load(Ordering::Relaxed) < 2 {
             during += 1;
