@@ -1,4 +1,6 @@
-//! Helpers of this crate's unit tests.
+//! Helpers of this crate's unit tests; the workspace's integration tests
+//! include this file too (`tests/common/mod.rs`), for one way of making a
+//! test's directory.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -109,6 +109,48 @@ pub fn fit_line_total(points: &[[f64; 2]]) -> Option<NormalLine> {
     Some(NormalLine { normal, c, rms: (ss / n).sqrt() })
 }
 
+/// Running sums of an ordinary least-squares line `z = slope · x + a`, added
+/// point by point: for fits that choose their points as they go (inliers,
+/// a growing region, an iterator) without collecting them. Callers centre
+/// the points first where conditioning matters, and judge from [`Self::det`]
+/// whether the line is determined.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LineSums {
+    /// Points added.
+    pub n: f64,
+    /// Σx.
+    pub sx: f64,
+    /// Σz.
+    pub sz: f64,
+    /// Σx².
+    pub sxx: f64,
+    /// Σxz.
+    pub sxz: f64,
+}
+
+impl LineSums {
+    /// Adds the point `(x, z)`.
+    pub fn add(&mut self, x: f64, z: f64) {
+        self.n += 1.0;
+        self.sx += x;
+        self.sz += z;
+        self.sxx += x * x;
+        self.sxz += x * z;
+    }
+
+    /// `n·Σx² − (Σx)²`, the normal equations' determinant: zero (up to
+    /// rounding) when fewer than two distinct x were added.
+    pub fn det(&self) -> f64 {
+        self.n * self.sxx - self.sx * self.sx
+    }
+
+    /// `(slope, a)` of the line: not finite where [`Self::det`] is zero.
+    pub fn line(&self) -> (f64, f64) {
+        let slope = (self.n * self.sxz - self.sx * self.sz) / self.det();
+        (slope, (self.sz - slope * self.sx) / self.n)
+    }
+}
+
 /// A polynomial `y = Σ c_k (x - x0)^k`, centred at `x0` for conditioning.
 /// Its coefficients live inline (at most [`MAX_DEGREE`]` + 1`), so fitting
 /// one on a per-frame path allocates nothing.

@@ -4,29 +4,17 @@
 //! result; a measurement that is returned is finite.
 #![no_main]
 
-use std::sync::Mutex;
-
 use features::butt_joint::{JointParams, JointScratch, measure_joint};
-use features::section::StripeGeometry;
 use libfuzzer_sys::fuzz_target;
-use weldsight_fuzz::{STRIPE_CALIBRATION, SizeCache, image_input, outcome, reference, scaled};
-
-static GEOMETRY: Mutex<SizeCache<(usize, usize), Result<StripeGeometry, String>>> = Mutex::new(SizeCache::new(64));
+use weldsight_fuzz::{image_input, stripe_geometry, twice};
 
 fuzz_target!(|bytes: &[u8]| {
     let Some(input) = image_input(bytes, 0) else { return };
     let img = &input.image;
-    let mut cache = GEOMETRY.lock().unwrap_or_else(|e| e.into_inner());
-    let geo = cache.get_or((img.width(), img.height()), || {
-        StripeGeometry::new(&scaled(&reference(STRIPE_CALIBRATION), img.width(), img.height()))
-            .map_err(|e| e.to_string())
-    });
-    let Ok(geo) = geo else { return };
+    let Some(geo) = stripe_geometry(img.width(), img.height()) else { return };
     let params = JointParams::default();
     let mut scratch = JointScratch::new();
-    let first = measure_joint(img, geo, &params, &mut scratch);
-    let second = measure_joint(img, geo, &params, &mut scratch);
-    assert_eq!(outcome(&first), outcome(&second), "a second pass on the warm scratch gave another result");
+    let first = twice(|| measure_joint(img, &geo, &params, &mut scratch));
     if let Ok(m) = first {
         assert!(
             m.misalignment_mm.is_finite() && m.gap_mm.is_finite() && m.joint_px.iter().all(|x| x.is_finite()),

@@ -6,16 +6,14 @@
 
 use features::nugget::{NuggetMethod, NuggetParams, NuggetScratch, measure_nugget};
 use libfuzzer_sys::fuzz_target;
-use weldsight_fuzz::{image_input, outcome};
+use weldsight_fuzz::{image_input, twice};
 
 fuzz_target!(|bytes: &[u8]| {
     let Some(input) = image_input(bytes, 0) else { return };
     let method = if input.flags & 2 != 0 { NuggetMethod::Paper } else { NuggetMethod::Robust };
     let params = NuggetParams { method, ..NuggetParams::default() };
     let mut scratch = NuggetScratch::new();
-    let first = measure_nugget(&input.image, &params, &mut scratch);
-    let second = measure_nugget(&input.image, &params, &mut scratch);
-    assert_eq!(outcome(&first), outcome(&second), "a second pass on the warm scratch gave another result");
+    let first = twice(|| measure_nugget(&input.image, &params, &mut scratch));
     if let Ok(m) = first {
         let ellipses = [&m.outer, &m.inner].into_iter().flat_map(|e| [e.cx, e.cy, e.a, e.b, e.angle_deg]);
         assert!(

@@ -6,9 +6,11 @@
 
 use std::collections::VecDeque;
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 
 use features::camera::Calibration;
 use features::image::GrayImage;
+use features::section::StripeGeometry;
 
 /// The bead / butt-joint simulator's calibration (640×480), shift 0, seed 1.
 pub const STRIPE_CALIBRATION: &str = include_str!("../calib/stripe.toml");
@@ -176,6 +178,31 @@ impl<K: PartialEq, T> SizeCache<K, T> {
         };
         &mut self.entries[at].1
     }
+}
+
+/// The stripe geometry of [`STRIPE_CALIBRATION`] scaled to `width × height`
+/// (built once per size, the 64 most recent kept): what the bead and
+/// butt-joint targets measure with; `None` where the scaled calibration
+/// gives no geometry.
+pub fn stripe_geometry(width: usize, height: usize) -> Option<Arc<StripeGeometry>> {
+    type Geometries = SizeCache<(usize, usize), Result<Arc<StripeGeometry>, String>>;
+    static GEOMETRY: Mutex<Geometries> = Mutex::new(SizeCache::new(64));
+    let mut cache = GEOMETRY.lock().unwrap_or_else(|e| e.into_inner());
+    let geo = cache.get_or((width, height), || {
+        StripeGeometry::new(&scaled(&reference(STRIPE_CALIBRATION), width, height))
+            .map(Arc::new)
+            .map_err(|e| e.to_string())
+    });
+    geo.as_ref().ok().cloned()
+}
+
+/// Runs `pass` twice (the second on the scratch the first left warm) and
+/// returns the first result; a second result that differs is a finding.
+pub fn twice<T: std::fmt::Debug, E: std::fmt::Display>(mut pass: impl FnMut() -> Result<T, E>) -> Result<T, E> {
+    let first = pass();
+    let second = pass();
+    assert_eq!(outcome(&first), outcome(&second), "a second pass on the warm scratch gave another result");
+    first
 }
 
 /// Bytes per profile point: a tag and two 8-byte values.

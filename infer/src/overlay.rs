@@ -35,6 +35,7 @@
 
 use std::path::{Path, PathBuf};
 
+use features::fit::LineSums;
 use features::fit::ellipse::Ellipse;
 use features::image::GrayImage;
 use features::narrow_butt::cross_laser::StripeLine;
@@ -188,20 +189,16 @@ pub fn ellipse(img: &mut RgbImage, e: &Ellipse, colour: Rgb<u8>) {
 /// The straight line `v = a + b·u` through points, by least squares; `None`
 /// for fewer than two distinct columns.
 pub fn fit_row_line(points: impl IntoIterator<Item = [f64; 2]>) -> Option<(f64, f64)> {
-    let (mut n, mut su, mut sv, mut suu, mut suv) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut sums = LineSums::default();
     for [u, v] in points {
-        n += 1.0;
-        su += u;
-        sv += v;
-        suu += u * u;
-        suv += u * v;
+        sums.add(u, v);
     }
-    let det = n * suu - su * su;
-    if n < 2.0 || !(det.abs() > 1e-9 * n * n) {
+    let n = sums.n;
+    if n < 2.0 || !(sums.det().abs() > 1e-9 * n * n) {
         return None;
     }
-    let b = (n * suv - su * sv) / det;
-    Some(((sv - b * su) / n, b))
+    let (b, a) = sums.line();
+    Some((a, b))
 }
 
 /// The image point at section position `s`: linear between the two

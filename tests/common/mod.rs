@@ -8,12 +8,15 @@
 use std::error::Error;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde_json::Value;
 
 /// Result of a test.
 pub type TestResult = Result<(), Box<dyn Error>>;
+
+/// The unique-directory maker of `data`'s unit tests, shared by these.
+#[path = "../../data/src/test_util.rs"]
+mod test_util;
 
 /// A fresh directory under the system's temp dir, unique per process, call
 /// and time, removed (with its contents) when dropped.
@@ -22,15 +25,7 @@ pub struct TempDir(PathBuf);
 impl TempDir {
     /// Creates `weldsight-TAG-…` under the temp dir.
     pub fn new(tag: &str) -> std::io::Result<Self> {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-        let dir = std::env::temp_dir().join(format!(
-            "weldsight-{tag}-{}-{nanos}-{}",
-            std::process::id(),
-            COUNTER.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir)?;
-        Ok(Self(dir))
+        test_util::temp_dir(tag).map(Self)
     }
 
     /// A path inside the directory.

@@ -82,11 +82,9 @@ impl Sensor {
         };
         let incidence = if hard { uniform(rng, 24.0, 38.0) } else { uniform(rng, 29.0, 31.0) }.to_radians();
         let roll = if hard { uniform(rng, -3.0, 3.0) } else { uniform(rng, -0.5, 0.5) }.to_radians();
-        let n0 = Vector3::new(0.0, -incidence.cos(), incidence.sin());
-        let n = Rotation3::from_axis_angle(&Vector3::z_axis(), roll) * n0;
         // The sheet crosses the optical axis near the wall, a little off-centre.
         let through = Vec3::new(0.0, uniform(rng, -2.0, 2.0), standoff_mm);
-        let plane = LaserPlane { name: "main".into(), normal: [n.x, n.y, n.z], d_mm: n.dot(&through) };
+        let plane = sheet(incidence, roll, &through);
         Self { camera, plane, standoff_mm }
     }
 
@@ -477,6 +475,15 @@ impl Surface for BeadScene {
             .find_map(|(d, toe)| d.filter(|[a, b, _]| x - toe >= *a && x - toe <= *b).map(|[_, _, f]| f));
         base * dropout.unwrap_or(1.0)
     }
+}
+
+/// The laser sheet `main` of a simulated sensor: its normal tilted from the
+/// camera's −y axis toward +z by `incidence` (radians), rolled about the
+/// optical axis by `roll` (radians), through the point `through` (camera frame, mm).
+pub(crate) fn sheet(incidence: f64, roll: f64, through: &Vec3) -> LaserPlane {
+    let n0 = Vector3::new(0.0, -incidence.cos(), incidence.sin());
+    let n = Rotation3::from_axis_angle(&Vector3::z_axis(), roll) * n0;
+    LaserPlane { name: "main".into(), normal: [n.x, n.y, n.z], d_mm: n.dot(through) }
 }
 
 /// Noise of a recorded robot pose: σ of the rotation about each axis (degrees).

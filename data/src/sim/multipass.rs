@@ -35,7 +35,7 @@
 //! Random streams: the sensor draws from ChaCha8 stream 0 of the seed, the
 //! workpiece and pose from stream 1, frame `j` from stream `j + 2`.
 
-use features::camera::{Camera, LaserPlane, RayTable, Vec3};
+use features::camera::{Camera, RayTable, Vec3};
 use nalgebra::{Rotation3, Vector3};
 use rand::Rng;
 use serde_json::{Value, json};
@@ -314,10 +314,8 @@ pub fn draw_sensor<R: Rng>(rng: &mut R, shift: u8) -> Sensor {
     };
     let incidence = if hard { uniform(rng, 28.0, 42.0) } else { uniform(rng, 33.0, 37.0) }.to_radians();
     let roll = if hard { uniform(rng, -2.0, 2.0) } else { uniform(rng, -0.3, 0.3) }.to_radians();
-    let n0 = Vector3::new(0.0, -incidence.cos(), incidence.sin());
-    let n = Rotation3::from_axis_angle(&Vector3::z_axis(), roll) * n0;
     let through = Vec3::new(0.0, uniform(rng, -0.8, 0.8), standoff_mm);
-    let plane = LaserPlane { name: "main".into(), normal: [n.x, n.y, n.z], d_mm: n.dot(&through) };
+    let plane = super::laser::sheet(incidence, roll, &through);
     Sensor { camera, plane, standoff_mm }
 }
 

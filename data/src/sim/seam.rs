@@ -415,11 +415,7 @@ fn draw_rig<R: Rng>(rng: &mut R, req: &SeamRequest) -> Result<Rig> {
         cy: 239.5 + uniform(rng, -5.0, 5.0),
         distortion: vec![0.0; 5],
     };
-    let incidence = uniform(rng, 25.0, 35.0).to_radians();
-    let roll = uniform(rng, -4.0, 4.0).to_radians();
-    let n = Rotation3::from_axis_angle(&Vector3::z_axis(), roll) * Vector3::new(0.0, -incidence.cos(), incidence.sin());
-    let through = Vector3::new(0.0, uniform(rng, -3.0, 3.0), 100.0);
-    let plane = LaserPlane { name: "main".into(), normal: [n.x, n.y, n.z], d_mm: n.dot(&through) };
+    let (plane, through) = super::target::draw_rig_sheet(rng, 100.0);
     let frame = PlaneFrame::of(&plane).map_err(|e| DataError::dataset(&req.out, e.to_string()))?;
     let camera_from_plane = plane_pose(&frame);
     let aim = frame.to_plane(&through);

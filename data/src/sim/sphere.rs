@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 
 use super::noise::{gauss, uniform};
 use super::rng_for;
-use super::target::TRUTH_FILE;
+use super::target::{TRUTH_FILE, draw_rig_sheet, draw_tool_from_camera};
 use crate::calib::save_calibration;
 use crate::capture::sidecar_path;
 use crate::error::write_file;
@@ -174,21 +174,9 @@ fn draw_rig<R: Rng>(rng: &mut R, shift: u8) -> Result<Rig> {
         cy: 0.5 * f64::from(h) - 0.5 + uniform(rng, -8.0, 8.0),
         distortion: vec![uniform(rng, -0.18, 0.02), uniform(rng, -0.05, 0.08), 0.0, 0.0, 0.0],
     };
-    let incidence = uniform(rng, 25.0, 35.0).to_radians();
-    let roll = uniform(rng, -4.0, 4.0).to_radians();
-    let n0 = Vector3::new(0.0, -incidence.cos(), incidence.sin());
-    let n = Rotation3::from_axis_angle(&Vector3::z_axis(), roll) * n0;
-    let through = Vec3::new(0.0, uniform(rng, -3.0, 3.0), 100.0);
-    let plane = LaserPlane { name: "main".into(), normal: [n.x, n.y, n.z], d_mm: n.dot(&through) };
+    let (plane, _) = draw_rig_sheet(rng, 100.0);
     let frame = PlaneFrame::of(&plane).map_err(|e| DataError::dataset(Path::new("sphere rig"), e.to_string()))?;
-    let tool_from_camera = Pose {
-        rotation: Rotation3::from_euler_angles(
-            uniform(rng, -0.4, 0.4),
-            uniform(rng, -0.4, 0.4),
-            uniform(rng, -std::f64::consts::PI, std::f64::consts::PI),
-        ),
-        translation: Vector3::new(uniform(rng, -40.0, 40.0), uniform(rng, -40.0, 40.0), uniform(rng, 60.0, 140.0)),
-    };
+    let tool_from_camera = draw_tool_from_camera(rng);
     let radius = 0.5 * SPHERE_DIAMETER_MM;
     let centre_base =
         Vector3::new(uniform(rng, 500.0, 700.0), uniform(rng, -150.0, 150.0), uniform(rng, 0.0, 50.0) + 30.0 + radius);

@@ -150,24 +150,36 @@ fn draw_camera<R: Rng>(rng: &mut R, r: &CameraRanges) -> Camera {
     }
 }
 
-fn draw_rig<R: Rng>(rng: &mut R, shift: u8) -> Rig {
-    let camera = draw_camera(rng, if shift == 0 { &CAMERA_SHIFT0 } else { &CAMERA_SHIFT1 });
-    let depth_mm = if shift == 0 { [78.0, 125.0] } else { [75.0, 120.0] };
-    let standoff = 0.5 * (depth_mm[0] + depth_mm[1]);
+/// The rig's light plane: incidence 25–35°, roll ±4°, through a point ±3 mm
+/// off the optical axis at `standoff_mm`; also returns that point. The
+/// sphere and seam simulators draw theirs the same way.
+pub(super) fn draw_rig_sheet<R: Rng>(rng: &mut R, standoff_mm: f64) -> (LaserPlane, Vec3) {
     let incidence = uniform(rng, 25.0, 35.0).to_radians();
     let roll = uniform(rng, -4.0, 4.0).to_radians();
-    let n0 = Vector3::new(0.0, -incidence.cos(), incidence.sin());
-    let n = Rotation3::from_axis_angle(&Vector3::z_axis(), roll) * n0;
-    let through = Vec3::new(0.0, uniform(rng, -3.0, 3.0), standoff);
-    let plane = LaserPlane { name: "main".into(), normal: [n.x, n.y, n.z], d_mm: n.dot(&through) };
-    let tool_from_camera = Pose {
+    let through = Vec3::new(0.0, uniform(rng, -3.0, 3.0), standoff_mm);
+    (super::laser::sheet(incidence, roll, &through), through)
+}
+
+/// The rig's `tool_from_camera`: tilted up to 0.4 rad about x and y, any
+/// turn about z, up to 40 mm off the flange's axis and 60–140 mm along it.
+/// The sphere simulator mounts its sensor the same way.
+pub(super) fn draw_tool_from_camera<R: Rng>(rng: &mut R) -> Pose {
+    Pose {
         rotation: Rotation3::from_euler_angles(
             uniform(rng, -0.4, 0.4),
             uniform(rng, -0.4, 0.4),
             uniform(rng, -std::f64::consts::PI, std::f64::consts::PI),
         ),
         translation: Vector3::new(uniform(rng, -40.0, 40.0), uniform(rng, -40.0, 40.0), uniform(rng, 60.0, 140.0)),
-    };
+    }
+}
+
+fn draw_rig<R: Rng>(rng: &mut R, shift: u8) -> Rig {
+    let camera = draw_camera(rng, if shift == 0 { &CAMERA_SHIFT0 } else { &CAMERA_SHIFT1 });
+    let depth_mm = if shift == 0 { [78.0, 125.0] } else { [75.0, 120.0] };
+    let standoff = 0.5 * (depth_mm[0] + depth_mm[1]);
+    let (plane, _) = draw_rig_sheet(rng, standoff);
+    let tool_from_camera = draw_tool_from_camera(rng);
     let base_from_target = Pose {
         rotation: Rotation3::from_euler_angles(
             std::f64::consts::PI + uniform(rng, -0.1, 0.1),

@@ -7,6 +7,7 @@
 //! fewer than two points with distinct x. The refit falls back to the LMedS
 //! pair line when the inliers are degenerate.
 
+use crate::fit::LineSums;
 use crate::stats::{MAD_TO_SIGMA, median};
 
 /// A least-median-of-squares line.
@@ -68,22 +69,15 @@ pub fn fit_line_lmeds(pts: &[[f64; 2]], max_pairs: usize, eval_points: usize, in
 pub fn refit_inliers(pts: &[[f64; 2]], med: f64, slope: f64, intercept: f64, inlier_k: f64) -> Option<LmedsLine> {
     let thr = inlier_k * MAD_TO_SIGMA * med.sqrt();
     let [x0, z0] = *pts.first()?;
-    let (mut cn, mut sx, mut sz, mut sxx, mut sxz) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut sums = LineSums::default();
     for q in pts {
         if (q[1] - (slope * q[0] + intercept)).abs() <= thr {
-            let (x, z) = (q[0] - x0, q[1] - z0);
-            cn += 1.0;
-            sx += x;
-            sz += z;
-            sxx += x * x;
-            sxz += x * z;
+            sums.add(q[0] - x0, q[1] - z0);
         }
     }
-    let den = cn * sxx - sx * sx;
-    let refit = (cn >= 2.0 && den > 1e-300)
+    let refit = (sums.n >= 2.0 && sums.det() > 1e-300)
         .then(|| {
-            let s = (cn * sxz - sx * sz) / den;
-            let a = (sz - s * sx) / cn;
+            let (s, a) = sums.line();
             (s, z0 + a - s * x0)
         })
         .filter(|(s, c)| s.is_finite() && c.is_finite());

@@ -97,9 +97,9 @@ type KnotMoments = (u64, [f64; SUF_Z], [f64; WELD_DEGREE + 1]);
 impl Weights {
     /// Gives the buffers back to `pool`.
     fn give_back(self, pool: &mut Pool) {
-        pool.put_f64s(self.w);
-        pool.put_cum(self.cum);
-        pool.put_suf(self.suf);
+        pool.f64s.put(self.w);
+        pool.cum.put(self.cum);
+        pool.suf.put(self.suf);
     }
 }
 
@@ -237,7 +237,7 @@ impl<'a> Window<'a> {
     /// Weights for this window's points, with running sums for [`Window::fit`]
     /// (in buffers of `pool`, given back by [`Weights::give_back`]).
     fn weights(&self, w: Vec<f64>, pool: &mut Pool) -> Weights {
-        let mut cum = pool.cum();
+        let mut cum = pool.cum.take();
         let mut acc = [0.0; 7];
         cum.push(acc);
         for (q, &wi) in self.pts.iter().zip(&w) {
@@ -251,7 +251,7 @@ impl<'a> Window<'a> {
         }
         let sorted = self.xs.windows(2).all(|p| p.first() <= p.get(1));
         let x_last = self.xs.last().map_or(0.0, |&x| (x - self.xr) / self.scale);
-        let mut suf = pool.suf();
+        let mut suf = pool.suf.take();
         if sorted {
             suf.resize(self.pts.len() + 1, [0.0; SUF]);
             let mut acc = [0.0; SUF];
@@ -599,11 +599,11 @@ struct Chosen {
 /// best pair of knots (coarse grid on a subsample, then coordinate descent),
 /// and the bevel decision between them.
 fn fit_window(win: &Window, w: &Weights, pool: &mut Pool) -> Option<Chosen> {
-    let (mut sub_pts, mut sub_xs, mut knots) = (pool.pts(), pool.f64s(), pool.f64s());
+    let (mut sub_pts, mut sub_xs, mut knots) = (pool.pts.take(), pool.f64s.take(), pool.f64s.take());
     let r = fit_window_in(win, w, (&mut sub_pts, &mut sub_xs, &mut knots), pool);
-    pool.put_pts(sub_pts);
-    pool.put_f64s(sub_xs);
-    pool.put_f64s(knots);
+    pool.pts.put(sub_pts);
+    pool.f64s.put(sub_xs);
+    pool.f64s.put(knots);
     r
 }
 
@@ -624,7 +624,7 @@ fn fit_window_in(
     let step = m.div_ceil(GRID_POINTS).max(1);
     sub_pts.extend(win.pts.iter().step_by(step).copied());
     let Some(sub) = Window::new(sub_pts, win.deg, sub_xs) else { return Some(single) };
-    let mut sub_w = pool.f64s();
+    let mut sub_w = pool.f64s.take();
     sub_w.extend(w.w.iter().step_by(step).copied());
     let sub_w = sub.weights(sub_w, pool);
     let kstep = m.div_ceil(GRID_KNOTS).max(1);
@@ -693,12 +693,12 @@ fn fit_window_in(
 /// Weights that drop isolated spikes: points farther than `thr` from the
 /// running median of their neighbours.
 fn despike(pts: &[[f64; 2]], thr: f64, pool: &mut Pool) -> Vec<f64> {
-    let (mut zs, mut zm, mut w) = (pool.f64s(), pool.f64s(), pool.f64s());
+    let (mut zs, mut zm, mut w) = (pool.f64s.take(), pool.f64s.take(), pool.f64s.take());
     zs.extend(pts.iter().map(|q| q[1]));
     running_median_in(&zs, MEDIAN_HALF, &mut zm);
     w.extend(zs.iter().zip(&zm).map(|(z, m)| if (z - m).abs() > thr { 0.0 } else { 1.0 }));
-    pool.put_f64s(zs);
-    pool.put_f64s(zm);
+    pool.f64s.put(zs);
+    pool.f64s.put(zm);
     w
 }
 
@@ -739,9 +739,9 @@ fn refine(win: &Window, w: &Weights, t1: Option<f64>, t2: f64, r: f64) -> Option
 /// whether there is a bevel and locates the knots; pass 2 trims the outliers of
 /// that model and refines the knots near the first ones.
 pub(super) fn fit_side(pts: &[[f64; 2]], bumps: &[f64], sigma: f64, pool: &mut Pool) -> Option<Side> {
-    let mut xs = pool.f64s();
+    let mut xs = pool.f64s.take();
     let r = fit_side_in(pts, bumps, sigma, &mut xs, pool);
-    pool.put_f64s(xs);
+    pool.f64s.put(xs);
     r
 }
 
@@ -759,7 +759,7 @@ fn fit_side_in(pts: &[[f64; 2]], bumps: &[f64], sigma: f64, xs: &mut Vec<f64>, p
     };
     let toe1 = pass1.h.t2;
     let thr = (TRIM_K * sigma).max(TRIM_FLOOR_MM);
-    let mut w2 = pool.f64s();
+    let mut w2 = pool.f64s.take();
     w2.extend(
         pts.iter().zip(&w.w).map(|(q, wi)| if (q[1] - win.eval(&pass1.h, q[0])).abs() > thr { 0.0 } else { *wi }),
     );

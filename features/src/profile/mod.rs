@@ -261,10 +261,10 @@ pub fn segment_profile(points: &[Option<[f64; 2]>], p: &ProfileParams) -> Result
 /// [`segment_profile`] with the buffers of `pool`.
 fn segment_with(points: &[Option<[f64; 2]>], p: &ProfileParams, pool: &mut Pool) -> Result<ProfileSegmentation> {
     p.validate()?;
-    let (mut index, mut pts) = (pool.idx(), pool.pts());
+    let (mut index, mut pts) = (pool.idx.take(), pool.pts.take());
     let r = segment_valid(points, p, pool, &mut index, &mut pts);
-    pool.put_idx(index);
-    pool.put_pts(pts);
+    pool.idx.put(index);
+    pool.pts.put(pts);
     r
 }
 

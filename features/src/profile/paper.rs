@@ -15,10 +15,10 @@ pub(super) fn paper(
     p: &ProfileParams,
     pool: &mut Pool,
 ) -> Result<ProfileSegmentation> {
-    let mut rev = pool.pts();
+    let mut rev = pool.pts.take();
     rev.extend(pts.iter().rev().copied());
     let r = paper_on(pts, &rev, index, p, pool);
-    pool.put_pts(rev);
+    pool.pts.put(rev);
     r
 }
 

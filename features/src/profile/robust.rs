@@ -76,10 +76,10 @@ fn trim_weights(res: &[f64], thr: f64, w: &mut [f64]) -> bool {
 /// Zero weights for bumps (spatter) on a walked plate `pts[..=last]`: short runs
 /// toward the sensor from `line` that come back to it (module doc).
 fn mark_bumps(pts: &[[f64; 2]], walk_line: &Line, last: usize, sigma: f64, w: &mut [f64], pool: &mut Pool) {
-    let (mut d, mut eval) = (pool.f64s(), pool.pts());
+    let (mut d, mut eval) = (pool.f64s.take(), pool.pts.take());
     mark_bumps_in(pts, walk_line, last, sigma, w, (&mut d, &mut eval));
-    pool.put_f64s(d);
-    pool.put_pts(eval);
+    pool.f64s.put(d);
+    pool.pts.put(eval);
 }
 
 /// [`mark_bumps`] with the buffers `d` (LMedS residuals, then distances from
@@ -163,13 +163,13 @@ fn window_start(pts: &[[f64; 2]], walk: &Walk, brk: usize) -> usize {
 /// The weld height as the maximum of a local polynomial around the crest, in the
 /// frame of the start–end line; returns the height and the crest point.
 fn crest_fit(pts: &[[f64; 2]], p1: [f64; 2], p2: [f64; 2], pool: &mut Pool) -> Option<(f64, [f64; 2])> {
-    let (mut sv, mut local) = (pool.pts(), pool.pts());
-    let (mut vs, mut smooth, mut w, mut res) = (pool.f64s(), pool.f64s(), pool.f64s(), pool.f64s());
+    let (mut sv, mut local) = (pool.pts.take(), pool.pts.take());
+    let (mut vs, mut smooth, mut w, mut res) = (pool.f64s.take(), pool.f64s.take(), pool.f64s.take(), pool.f64s.take());
     let r = crest_fit_in(pts, p1, p2, (&mut sv, &mut local), (&mut vs, &mut smooth, &mut w, &mut res));
-    pool.put_pts(sv);
-    pool.put_pts(local);
+    pool.pts.put(sv);
+    pool.pts.put(local);
     for v in [vs, smooth, w, res] {
-        pool.put_f64s(v);
+        pool.f64s.put(v);
     }
     r
 }
@@ -294,11 +294,11 @@ fn wall_curvature(
     let lb = n.checked_sub(1 + wb.last);
     wb.give_back(pool);
     let lb = lb?;
-    let (mut rows, mut side, mut w, mut res) = (pool.pts(), pool.f64s(), pool.f64s(), pool.f64s());
+    let (mut rows, mut side, mut w, mut res) = (pool.pts.take(), pool.f64s.take(), pool.f64s.take(), pool.f64s.take());
     let r = wall_fit(pts, (la, lb), sigma, (&mut rows, &mut side), (&mut w, &mut res));
-    pool.put_pts(rows);
+    pool.pts.put(rows);
     for v in [side, w, res] {
-        pool.put_f64s(v);
+        pool.f64s.put(v);
     }
     r
 }
@@ -432,28 +432,28 @@ pub(super) fn robust(
     p: &ProfileParams,
     pool: &mut Pool,
 ) -> Result<ProfileSegmentation> {
-    let mut buf = pool.f64s();
+    let mut buf = pool.f64s.take();
     let sigma = noise_sigma_in(pts, &mut buf);
-    pool.put_f64s(buf);
+    pool.f64s.put(buf);
     let tau = (COARSE_SIGMA_K * sigma).max(COARSE_TAU_FLOOR_MM).min(p.ds_mm);
     // Each end in its own frame: reversed order, x mirrored, so x grows toward the weld.
-    let mut mir = pool.pts();
+    let mut mir = pool.pts.take();
     mir.extend(pts.iter().rev().map(|q| [-q[0], q[1]]));
     let seeds = (robust_seed(pts, 0, p.seed_points, pool), robust_seed(&mir, 0, p.seed_points, pool));
     let r = match wall_curvature((pts, &mir), seeds, p, (tau, sigma), pool) {
         Some((curv, xc)) => {
-            let (mut flat, mut flat_mir) = (pool.pts(), pool.pts());
+            let (mut flat, mut flat_mir) = (pool.pts.take(), pool.pts.take());
             flat.extend(pts.iter().map(|q| [q[0], q[1] - curv * (q[0] - xc).powi(2)]));
             flat_mir.extend(flat.iter().rev().map(|q| [-q[0], q[1]]));
             let seeds = (robust_seed(&flat, 0, p.seed_points, pool), robust_seed(&flat_mir, 0, p.seed_points, pool));
             let r = robust_flat(pts, (&flat, &flat_mir), seeds, index, p, (sigma, tau), (curv, xc), pool);
-            pool.put_pts(flat);
-            pool.put_pts(flat_mir);
+            pool.pts.put(flat);
+            pool.pts.put(flat_mir);
             r
         }
         None => robust_flat(pts, (pts, &mir), seeds, index, p, (sigma, tau), (0.0, 0.0), pool),
     };
-    pool.put_pts(mir);
+    pool.pts.put(mir);
     r
 }
 
@@ -479,8 +479,8 @@ fn robust_flat(
             return Err(e);
         }
     };
-    let (mut zs, mut zm, mut wf, mut wm) = (pool.f64s(), pool.f64s(), pool.f64s(), pool.f64s());
-    let (mut between, mut hull) = (pool.pts(), pool.pts());
+    let (mut zs, mut zm, mut wf, mut wm) = (pool.f64s.take(), pool.f64s.take(), pool.f64s.take(), pool.f64s.take());
+    let (mut between, mut hull) = (pool.pts.take(), pool.pts.take());
     let r = robust_walked(
         orig,
         (pts, mir),
@@ -494,10 +494,10 @@ fn robust_flat(
     wa.give_back(pool);
     wb.give_back(pool);
     for v in [zs, zm, wf, wm] {
-        pool.put_f64s(v);
+        pool.f64s.put(v);
     }
-    pool.put_pts(between);
-    pool.put_pts(hull);
+    pool.pts.put(between);
+    pool.pts.put(hull);
     r
 }
 

@@ -19,67 +19,38 @@ use crate::stats::median;
 /// gives it back, emptied but with its capacity, once done (on errors too).
 #[derive(Debug, Default, Clone)]
 pub(super) struct Pool {
-    f64s: Vec<Vec<f64>>,
-    pts: Vec<Vec<[f64; 2]>>,
-    idx: Vec<Vec<usize>>,
-    cum: Vec<Vec<[f64; 7]>>,
-    suf: Vec<Vec<[f64; SUF]>>,
+    /// `f64` buffers.
+    pub(super) f64s: Shelf<f64>,
+    /// Point buffers.
+    pub(super) pts: Shelf<[f64; 2]>,
+    /// Index buffers.
+    pub(super) idx: Shelf<usize>,
+    /// Buffers of hinge running sums.
+    pub(super) cum: Shelf<[f64; 7]>,
+    /// Buffers of hinge suffix sums.
+    pub(super) suf: Shelf<[f64; SUF]>,
 }
 
-impl Pool {
-    /// An empty `f64` buffer.
-    pub(super) fn f64s(&mut self) -> Vec<f64> {
-        self.f64s.pop().unwrap_or_default()
+/// The emptied buffers of one element type in a [`Pool`].
+#[derive(Debug, Clone)]
+pub(super) struct Shelf<T>(Vec<Vec<T>>);
+
+impl<T> Default for Shelf<T> {
+    fn default() -> Self {
+        Self(Vec::new())
+    }
+}
+
+impl<T> Shelf<T> {
+    /// An empty buffer (one given back before, with its capacity, when there is one).
+    pub(super) fn take(&mut self) -> Vec<T> {
+        self.0.pop().unwrap_or_default()
     }
 
-    /// Gives an `f64` buffer back.
-    pub(super) fn put_f64s(&mut self, mut v: Vec<f64>) {
+    /// Gives a buffer back.
+    pub(super) fn put(&mut self, mut v: Vec<T>) {
         v.clear();
-        self.f64s.push(v);
-    }
-
-    /// An empty point buffer.
-    pub(super) fn pts(&mut self) -> Vec<[f64; 2]> {
-        self.pts.pop().unwrap_or_default()
-    }
-
-    /// Gives a point buffer back.
-    pub(super) fn put_pts(&mut self, mut v: Vec<[f64; 2]>) {
-        v.clear();
-        self.pts.push(v);
-    }
-
-    /// An empty index buffer.
-    pub(super) fn idx(&mut self) -> Vec<usize> {
-        self.idx.pop().unwrap_or_default()
-    }
-
-    /// Gives an index buffer back.
-    pub(super) fn put_idx(&mut self, mut v: Vec<usize>) {
-        v.clear();
-        self.idx.push(v);
-    }
-
-    /// An empty buffer of hinge running sums.
-    pub(super) fn cum(&mut self) -> Vec<[f64; 7]> {
-        self.cum.pop().unwrap_or_default()
-    }
-
-    /// Gives a buffer of hinge running sums back.
-    pub(super) fn put_cum(&mut self, mut v: Vec<[f64; 7]>) {
-        v.clear();
-        self.cum.push(v);
-    }
-
-    /// An empty buffer of hinge suffix sums.
-    pub(super) fn suf(&mut self) -> Vec<[f64; SUF]> {
-        self.suf.pop().unwrap_or_default()
-    }
-
-    /// Gives a buffer of hinge suffix sums back.
-    pub(super) fn put_suf(&mut self, mut v: Vec<[f64; SUF]>) {
-        v.clear();
-        self.suf.push(v);
+        self.0.push(v);
     }
 }
 

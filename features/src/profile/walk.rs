@@ -11,7 +11,7 @@
 use super::ProfileParams;
 use super::lmeds::lmeds_line;
 use super::scratch::Pool;
-use crate::fit::{fit_line, solve_leading};
+use crate::fit::{LineSums, fit_line, solve_leading};
 use crate::{FeatureError, Result};
 
 /// Robust: a region seed spans at least this length, mm (and `seed_points` points).
@@ -82,11 +82,8 @@ impl Line {
 struct Running {
     x0: f64,
     z0: f64,
-    n: f64,
-    sx: f64,
-    sz: f64,
-    sxx: f64,
-    sxz: f64,
+    /// The line's sums (centred points).
+    sums: LineSums,
     /// Whether a curvature term is fitted once the region is long enough.
     curved: bool,
     sx3: f64,
@@ -100,11 +97,7 @@ impl Running {
         Self {
             x0: origin[0],
             z0: origin[1],
-            n: 0.0,
-            sx: 0.0,
-            sz: 0.0,
-            sxx: 0.0,
-            sxz: 0.0,
+            sums: LineSums::default(),
             curved,
             sx3: 0.0,
             sx4: 0.0,
@@ -115,11 +108,7 @@ impl Running {
 
     fn add(&mut self, q: [f64; 2]) {
         let (x, z) = (q[0] - self.x0, q[1] - self.z0);
-        self.n += 1.0;
-        self.sx += x;
-        self.sz += z;
-        self.sxx += x * x;
-        self.sxz += x * z;
+        self.sums.add(x, z);
         if self.curved {
             self.sx3 += x * x * x;
             self.sx4 += x * x * x * x;
@@ -130,23 +119,22 @@ impl Running {
 
     /// The line of `z − curv · x²` (centred x).
     fn line_with(&self, curv: f64) -> Option<Line> {
-        let den = self.n * self.sxx - self.sx * self.sx;
-        if self.n < 2.0 || !(den > 1e-300) {
+        let s = &self.sums;
+        if s.n < 2.0 || !(s.det() > 1e-300) {
             return None;
         }
-        let (sz, sxz) = (self.sz - curv * self.sxx, self.sxz - curv * self.sx3);
-        let slope = (self.n * sxz - self.sx * sz) / den;
-        let a = (sz - slope * self.sx) / self.n;
+        let (slope, a) = LineSums { sz: s.sz - curv * s.sxx, sxz: s.sxz - curv * self.sx3, ..*s }.line();
         let line = Line { slope, intercept: self.z0 + a - slope * self.x0, curv, xc: self.x0 };
         (line.slope.is_finite() && line.intercept.is_finite() && curv.is_finite()).then_some(line)
     }
 
     fn line(&self) -> Option<Line> {
-        if !(self.curved && self.span >= CURVE_MIN_SPAN_MM && self.n >= CURVE_MIN_POINTS as f64) {
+        let s = &self.sums;
+        if !(self.curved && self.span >= CURVE_MIN_SPAN_MM && s.n >= CURVE_MIN_POINTS as f64) {
             return self.line_with(0.0);
         }
-        let mut a = [[self.n, self.sx, self.sxx], [self.sx, self.sxx, self.sx3], [self.sxx, self.sx3, self.sx4]];
-        let mut b = [self.sz, self.sxz, self.sxxz];
+        let mut a = [[s.n, s.sx, s.sxx], [s.sx, s.sxx, self.sx3], [s.sxx, self.sx3, self.sx4]];
+        let mut b = [s.sz, s.sxz, self.sxxz];
         let curv = solve_leading(&mut a, &mut b, 3).map_or(0.0, |c| c[2]).clamp(-MAX_WALL_CURV, MAX_WALL_CURV);
         self.line_with(curv).or_else(|| self.line_with(0.0))
     }
@@ -159,10 +147,10 @@ impl Running {
 /// tilt the plate line.
 /// Returns the window's first and one-past-last index and its line.
 pub(super) fn robust_seed(pts: &[[f64; 2]], start: usize, seed_points: usize, pool: &mut Pool) -> Option<Seed> {
-    let (mut res, mut eval) = (pool.f64s(), pool.pts());
+    let (mut res, mut eval) = (pool.f64s.take(), pool.pts.take());
     let r = robust_seed_in(pts, start, seed_points, &mut res, &mut eval);
-    pool.put_f64s(res);
-    pool.put_pts(eval);
+    pool.f64s.put(res);
+    pool.pts.put(eval);
     r
 }
 
@@ -223,7 +211,7 @@ pub(super) struct Walk {
 impl Walk {
     /// Gives the walk's buffer back to `pool`.
     pub(super) fn give_back(self, pool: &mut Pool) {
-        pool.put_idx(self.skips);
+        pool.idx.put(self.skips);
     }
 }
 
@@ -266,7 +254,7 @@ pub(super) fn seeded_walk(
     pool: &mut Pool,
 ) -> Result<Walk> {
     let (seed_start, seed_end, line0) = seed.ok_or_else(too_few)?;
-    Ok(grow(pts, (seed_start, seed_end), line0, p, tau, true, curved, pool.idx()))
+    Ok(grow(pts, (seed_start, seed_end), line0, p, tau, true, curved, pool.idx.take()))
 }
 
 /// One region growth: the seed `pts[seed_start..seed_end]` (robust: its inliers

@@ -36,6 +36,26 @@ pub fn top_n_reference(row: &[u32], n: usize, counts: &mut [u32]) {
     }
 }
 
+/// The rows whose selection needs no ranking: a row of at most `n` values
+/// selects every value (its count is raised here), `n == 0` none. `true`
+/// when the row is settled.
+fn settled_without_ranking(row_len: usize, n: usize, counts: &mut [u32]) -> bool {
+    if row_len <= n {
+        for c in counts.iter_mut().take(row_len) {
+            *c += 1;
+        }
+        return true;
+    }
+    n == 0
+}
+
+/// The next row's first threshold from this row's N-th value `nth`
+/// ([`GUESS_MARGIN`] below it); none for a zero N-th value (a flat row),
+/// which would let every value pass.
+fn next_guess(nth: u32) -> Option<u32> {
+    (nth > 0).then(|| (f64::from(nth) * GUESS_MARGIN) as u32)
+}
+
 /// Scratch of the radix select (reused across rows and frames).
 #[derive(Debug, Clone)]
 pub struct TopN {
@@ -59,13 +79,7 @@ impl TopN {
 
     /// Adds 1 to `counts[i]` for each of the `n` largest values of `row`.
     pub fn accumulate(&mut self, row: &[u32], n: usize, counts: &mut [u32]) {
-        if row.len() <= n {
-            for (c, _) in counts.iter_mut().zip(row) {
-                *c += 1;
-            }
-            return;
-        }
-        if n == 0 {
+        if settled_without_ranking(row.len(), n, counts) {
             return;
         }
         if let Some(t) = self.guess
@@ -74,8 +88,7 @@ impl TopN {
             return;
         }
         let t = self.radix(row, n, counts);
-        // A zero N-th value (a flat row) would let every value pass the guess.
-        self.guess = (t > 0).then(|| (f64::from(t) * GUESS_MARGIN) as u32);
+        self.guess = next_guess(t);
     }
 
     /// Exact selection among the values ≥ `t`, when between `n` and 4`n` pass.
@@ -106,7 +119,7 @@ impl TopN {
                 *c += 1;
             }
         }
-        self.guess = (nth > 0).then(|| (f64::from(nth) * GUESS_MARGIN) as u32);
+        self.guess = next_guess(nth);
         true
     }
 
@@ -239,19 +252,9 @@ impl TopNSmall {
         self.guess = None;
     }
 
-    fn next_guess(nth: u16) -> Option<u16> {
-        (nth > 0).then(|| (f64::from(nth) * GUESS_MARGIN) as u16)
-    }
-
     /// Adds 1 to `counts[i]` for each of the `n` largest values of `row`.
     pub fn accumulate(&mut self, row: &[u16], n: usize, counts: &mut [u32]) {
-        if row.len() <= n {
-            for (c, _) in counts.iter_mut().zip(row) {
-                *c += 1;
-            }
-            return;
-        }
-        if n == 0 {
+        if settled_without_ranking(row.len(), n, counts) {
             return;
         }
         if let Some(t) = self.guess
@@ -268,7 +271,7 @@ impl TopNSmall {
                     }
                 }
             }
-            self.guess = Self::next_guess(nth);
+            self.guess = next_guess(u32::from(nth)).map(|g| g as u16);
             return;
         }
         let (nth, above) = nth_largest_small(|| row.iter().map(|&v| v.min(SMALL_MAX)), n, &mut self.hi, &mut self.lo);
@@ -280,7 +283,7 @@ impl TopNSmall {
                 *c += 1;
             }
         }
-        self.guess = Self::next_guess(nth);
+        self.guess = next_guess(u32::from(nth)).map(|g| g as u16);
     }
 
     /// Gathers the values ≥ `t` in column order: a block of [`SMALL_BLOCK`]

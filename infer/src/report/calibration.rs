@@ -16,8 +16,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use plotters::coord::Shift;
-use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::Result;
@@ -25,7 +23,7 @@ use crate::calibrate::CameraReport;
 use crate::calibrate_hand_eye::HandEyeReport;
 use crate::calibrate_laser::LaserReport;
 use crate::report::esc;
-use crate::report::plot::{self, Axis, COLOURS, GREY, Legend, Mark, SIZE, Series, Ticks};
+use crate::report::plot::{self, Axis, COLOURS, FONT, GREY, Legend, Mark, SIZE, Series, Ticks, fail, svg};
 
 /// Section titles of the camera page, in order.
 pub const CAMERA_SECTIONS: [&str; 5] =
@@ -40,29 +38,8 @@ const IMAGE_PLOT_WIDTH: u32 = 720;
 const ARROW_TARGET_PX: f64 = 12.0;
 /// Bins of the laser residual histogram: √n within these bounds.
 const BINS: (usize, usize) = (8, 40);
-/// Font of the plots drawn here.
-const FONT: &str = "sans-serif";
-
-type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 /// A chart over an image's pixel coordinates.
-type ImageChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
-
-fn fail<E: std::fmt::Debug>(e: E) -> String {
-    format!("{e:?}")
-}
-
-/// Draws into an SVG string; a failure becomes a paragraph, as in [`plot`].
-fn svg(title: &str, size: (u32, u32), draw: impl FnOnce(&Area<'_>) -> std::result::Result<(), String>) -> String {
-    let mut out = String::new();
-    let result = {
-        let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
-        root.fill(&WHITE).map_err(fail).and_then(|()| draw(&root)).and_then(|()| root.present().map_err(fail))
-    };
-    match result {
-        Ok(()) => out,
-        Err(e) => format!("<p class=\"plot-error\">The plot “{}” could not be drawn: {}.</p>", esc(title), esc(&e)),
-    }
-}
+type ImageChart<'a, 'b> = plot::Chart<'a, 'b>;
 
 /// Size of an image-space plot of a `w`×`h` image: [`IMAGE_PLOT_WIDTH`]
 /// wide, the plotting area with the image's aspect.
@@ -423,21 +400,7 @@ fn residual_histogram(title: &str, values: &[f64]) -> String {
             .y_label_formatter(&|v: &f64| if (v - v.round()).abs() < 1e-9 { format!("{v:.0}") } else { String::new() })
             .draw()
             .map_err(fail)?;
-        chart
-            .draw_series(
-                b.iter().filter(|bin| bin.2 > 0).map(|&(l, r, c)| {
-                    Rectangle::new([(l, 0.0), (r, c as f64)], ShapeStyle::from(&COLOURS[0]).filled())
-                }),
-            )
-            .map_err(fail)?;
-        chart
-            .draw_series(
-                b.iter().filter(|bin| bin.2 > 0).map(|&(l, r, c)| {
-                    Rectangle::new([(l, 0.0), (r, c as f64)], ShapeStyle::from(&WHITE).stroke_width(1))
-                }),
-            )
-            .map_err(fail)?;
-        Ok(())
+        plot::draw_bars(&mut chart, &b, ShapeStyle::from(&COLOURS[0]).filled())
     })
 }
 

@@ -17,6 +17,7 @@ use plotters::chart::MeshStyle;
 /// data leave empty).
 pub use plotters::chart::SeriesLabelPosition as Legend;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::report::esc;
@@ -26,7 +27,7 @@ pub const PAD: f64 = 0.04;
 /// Default plot size (px).
 pub const SIZE: (u32, u32) = (640, 360);
 /// Font of titles, labels and ticks.
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 /// Title size (px).
 const TITLE_PX: u32 = 17;
 /// Axis description size (px).
@@ -167,15 +168,18 @@ impl Series {
     }
 }
 
-type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+/// The drawing area of an SVG plot.
+pub(crate) type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 type Failure = String;
 
-fn fail<E: std::fmt::Debug>(e: E) -> Failure {
+/// A plotters error as the text of a [`Failure`].
+pub(crate) fn fail<E: std::fmt::Debug>(e: E) -> Failure {
     format!("{e:?}")
 }
 
-/// Draws into an SVG string of `size`; a failure becomes a paragraph.
-fn svg(title: &str, size: (u32, u32), draw: impl FnOnce(&Area<'_>) -> Result<(), Failure>) -> String {
+/// Draws into an SVG string of `size`; a failure becomes a paragraph. The
+/// calibration pages draw their image-space plots through it too.
+pub(crate) fn svg(title: &str, size: (u32, u32), draw: impl FnOnce(&Area<'_>) -> Result<(), Failure>) -> String {
     let mut out = String::new();
     let result = {
         let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
@@ -185,6 +189,24 @@ fn svg(title: &str, size: (u32, u32), draw: impl FnOnce(&Area<'_>) -> Result<(),
         Ok(()) => out,
         Err(e) => format!("<p class=\"plot-error\">The plot “{}” could not be drawn: {}.</p>", esc(title), esc(&e)),
     }
+}
+
+/// A chart over two `f64` axes.
+pub(crate) type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Draws the non-empty `bins` (left edge, right edge, count) as bars filled
+/// with `fill`, then their white outlines: every histogram of the reports.
+pub(crate) fn draw_bars(
+    chart: &mut Chart<'_, '_>,
+    bins: &[(f64, f64, usize)],
+    fill: ShapeStyle,
+) -> Result<(), Failure> {
+    let bars = |style: ShapeStyle| {
+        bins.iter().filter(|bin| bin.2 > 0).map(move |&(l, r, c)| Rectangle::new([(l, 0.0), (r, c as f64)], style))
+    };
+    chart.draw_series(bars(fill)).map_err(fail)?;
+    chart.draw_series(bars(ShapeStyle::from(&WHITE).stroke_width(1))).map_err(fail)?;
+    Ok(())
 }
 
 /// The frame every plot shares: title, margin and the label areas
@@ -406,18 +428,7 @@ pub fn histogram(
             .y_label_formatter(&|v: &f64| if (v - v.round()).abs() < 1e-9 { format!("{v:.0}") } else { String::new() })
             .draw()
             .map_err(fail)?;
-        chart
-            .draw_series(b.iter().filter(|bin| bin.2 > 0).map(|&(l, r, c)| {
-                Rectangle::new([(l, 0.0), (r, c as f64)], ShapeStyle::from(&colour).filled().stroke_width(1))
-            }))
-            .map_err(fail)?;
-        chart
-            .draw_series(
-                b.iter().filter(|bin| bin.2 > 0).map(|&(l, r, c)| {
-                    Rectangle::new([(l, 0.0), (r, c as f64)], ShapeStyle::from(&WHITE).stroke_width(1))
-                }),
-            )
-            .map_err(fail)?;
+        draw_bars(&mut chart, &b, ShapeStyle::from(&colour).filled().stroke_width(1))?;
         if lo < 0.0 && hi > 0.0 {
             chart
                 .draw_series(DashedLineSeries::new([(0.0, 0.0), (0.0, top)], 6, 4, ShapeStyle::from(&GREY)))
