@@ -8,6 +8,7 @@ mod run;
 use std::process::ExitCode;
 
 use clap::Parser;
+use infer::cli::CliError;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
@@ -29,7 +30,7 @@ fn main() -> ExitCode {
                 }
             }
             eprintln!("error: {msg}");
-            if e.downcast_ref::<run::UsageError>().is_some() {
+            if e.downcast_ref::<CliError>().is_some_and(CliError::is_usage) {
                 ExitCode::from(run::EXIT_USAGE)
             } else {
                 ExitCode::from(run::EXIT_FAILED)

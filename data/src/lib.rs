@@ -33,6 +33,8 @@ pub mod align;
 mod atomic;
 pub mod calib;
 pub mod capture;
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod dataset;
 mod error;
 pub mod opencv;

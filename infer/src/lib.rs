@@ -6,6 +6,8 @@ pub mod align;
 pub mod calibrate;
 pub mod calibrate_hand_eye;
 pub mod calibrate_laser;
+#[cfg(feature = "cli")]
+pub mod cli;
 mod error;
 pub mod evaluate;
 pub mod finite;

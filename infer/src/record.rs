@@ -118,10 +118,11 @@ impl<T: Serialize> Serialize for Record<T> {
     }
 }
 
-/// How records are printed.
+/// How records are printed (`--format`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Format {
-    /// Aligned columns for people.
+    /// Aligned columns.
     #[default]
     Table,
     /// JSON Lines.

@@ -6,6 +6,8 @@
 //! pipeline ([`demo`]).
 
 pub mod align;
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod demo;
 mod error;
 pub mod spot;
