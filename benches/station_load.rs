@@ -13,6 +13,8 @@
 //! `STATION_LOAD_SATURATION_SECONDS` (default 20), `STATION_LOAD_WORKERS`
 //! (default 2), `STATION_LOAD_POOL` (captures per camera, default 60),
 //! `STATION_LOAD_DB` (a `postgres://…` URL instead of the SQLite file),
+//! `STATION_LOAD_PART_FRAMES` (frames of a part, default 60 as the LPG
+//! paper's vessels; 0 sends no part),
 //! `STATION_LOAD_SYNC` (`full`, the default, or `normal`: SQLite's
 //! `station.sqlite_synchronous`).
 
@@ -54,6 +56,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let saturation = env_f64("STATION_LOAD_SATURATION_SECONDS", 20.0);
     let workers = env_f64("STATION_LOAD_WORKERS", 2.0) as usize;
     let pool = env_f64("STATION_LOAD_POOL", 60.0) as usize;
+    let frames_per_part = env_f64("STATION_LOAD_PART_FRAMES", 60.0) as u64;
     let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_nanos();
     let dir = TempDir(std::env::temp_dir().join(format!("weldsight-station-load-{}-{nanos}", std::process::id())));
     std::fs::create_dir_all(dir.path())?;
@@ -67,7 +70,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let station = Arc::new(Station::start(config, None)?);
     let server = HttpServer::start(Arc::clone(&station), addr, false)?;
     eprintln!(
-        "station_load: {seconds} s at {rate} captures/s, then {saturation} s of saturation, {workers} workers, store {db} (sqlite_synchronous {sync})"
+        "station_load: {seconds} s at {rate} captures/s, then {saturation} s of saturation, {workers} workers, store {db} (sqlite_synchronous {sync}), a part every {frames_per_part} frames of a camera"
     );
     let report = run(&LoadParams {
         addr: server.addr(),
@@ -77,6 +80,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         saturation: Duration::from_secs_f64(saturation),
         saturation_connections: 4,
         sequence_base: 0,
+        frames_per_part,
     })?;
     server.stop()?;
     station.shutdown();

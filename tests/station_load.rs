@@ -19,6 +19,8 @@ mod common;
 const RATE: f64 = 40.0;
 /// Length of the fixed-rate phase.
 const SECONDS: f64 = 20.0;
+/// Frames of a part (a vessel), as the bench sends them.
+const FRAMES_PER_PART: u64 = 60;
 
 #[test]
 fn twenty_seconds_of_load_lose_and_duplicate_nothing() -> common::TestResult {
@@ -37,6 +39,7 @@ fn twenty_seconds_of_load_lose_and_duplicate_nothing() -> common::TestResult {
         saturation: Duration::from_secs(3),
         saturation_connections: 4,
         sequence_base: 0,
+        frames_per_part: FRAMES_PER_PART,
     })?;
     eprint!("{}", report.text());
     assert_eq!(report.sent, (RATE * SECONDS) as usize);
@@ -47,6 +50,28 @@ fn twenty_seconds_of_load_lose_and_duplicate_nothing() -> common::TestResult {
     assert_eq!(report.foreign, 0, "stored results nobody sent");
     let stored = station.store().results_since(None, 100_000)?.unwrap_or_default().len();
     assert_eq!(stored, report.sent + report.saturation_answered);
+    // Every frame counted in its part once under concurrent commits: a
+    // part's inspected frames are its measured captures in commit order up
+    // to the one that decided it (all of them while it is open), and a part
+    // accepted or warned has exactly its 60.
+    let results = station.store().results_since(None, 100_000)?.unwrap_or_default();
+    let parts = station.store().parts()?;
+    assert!(parts.len() >= 2 * (SECONDS as usize * RATE as usize / 2) / FRAMES_PER_PART as usize);
+    for p in &parts {
+        let caps: Vec<_> = results.iter().filter(|r| r.part.as_deref() == Some(p.part.as_str())).collect();
+        let upto = match &p.deciding {
+            Some(d) => caps
+                .iter()
+                .position(|r| &r.id == d)
+                .ok_or_else(|| format!("{}: deciding capture not stored", p.part))?,
+            None => caps.len().saturating_sub(1),
+        };
+        let measured = caps.iter().take(upto + 1).filter(|r| r.ok).count() as i64;
+        assert_eq!(p.inspected, measured, "part {} ({})", p.part, p.verdict);
+        if p.verdict == "accept" || p.verdict == "warn" {
+            assert_eq!(p.inspected, FRAMES_PER_PART as i64, "part {}", p.part);
+        }
+    }
     server.stop()?;
     station.shutdown();
     Ok(())

@@ -209,6 +209,12 @@ struct OpenPart {
     state: PartState,
 }
 
+/// A part's state in memory, locked on its own: the frames of one part are
+/// committed one at a time (the stored part and the one in memory move
+/// together), while other parts' frames go on and share the store's group
+/// commits. `None`: not in memory (new, or decided and being forgotten).
+type PartSlot = Arc<Mutex<Option<OpenPart>>>;
+
 /// A stored result or part verdict, for listeners (MQTT, the page); sent
 /// only once it is committed.
 #[derive(Debug, Clone, PartialEq)]
@@ -257,7 +263,7 @@ struct Shared {
     config: StationConfig,
     store: Store,
     metrics: Metrics,
-    parts: Mutex<HashMap<String, OpenPart>>,
+    parts: Mutex<HashMap<String, PartSlot>>,
     depth: AtomicUsize,
     stopping: AtomicBool,
     listeners: Mutex<Vec<Sender<Event>>>,
@@ -395,7 +401,7 @@ impl Station {
                     deciding: None,
                     last_frame_us: p.last_frame_us,
                 };
-                parts.insert(p.part, OpenPart { source, state });
+                parts.insert(p.part, Arc::new(Mutex::new(Some(OpenPart { source, state }))));
             }
         }
         let workers = config
@@ -776,44 +782,64 @@ fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> O
         result: result.to_string(),
     };
     let store_err = |e: StationError| Refusal::Store(format!("the result could not be stored: {e}"));
-    let (row, fresh, decided) = match &job.part {
-        None => {
-            let (row, fresh) = sh.store.commit(&new, None).map_err(store_err)?;
-            (row, fresh, None)
-        }
-        Some(part) => {
-            // The part's lock is held across the commit, so that the stored
-            // part and the one in memory move together.
-            let mut parts = lock(&sh.parts);
-            let known = parts.get(part).map(|p| p.state.clone());
-            let mut state = match known {
-                Some(s) => s,
-                None => match sh.store.part(part).map_err(store_err)? {
-                    // A part already decided keeps its verdict.
-                    Some(row) if row.verdict != "open" => {
-                        let (row, fresh) = sh.store.commit(&new, None).map_err(store_err)?;
-                        drop(parts);
-                        return finish(sh, job, row, fresh, None, None);
-                    }
-                    _ => PartState::new(source.frames_per_part, now_us()),
-                },
-            };
-            let decided = state.add(&job.id, frame, now_us());
-            let prow = part_row(part, source, &state);
-            let (row, fresh) = sh.store.commit(&new, Some(&prow)).map_err(store_err)?;
-            if fresh {
-                if state.verdict.is_decided() {
-                    parts.remove(part);
-                } else {
-                    parts.insert(part.clone(), OpenPart { source: job.source, state });
-                }
-            }
-            drop(parts);
-            let decided = if fresh { decided } else { None };
-            return finish(sh, job, row, fresh, decided, decided.map(|_| (part.as_str(), prow)));
-        }
+    let Some(part) = &job.part else {
+        let (row, fresh) = sh.store.commit(&new, None).map_err(store_err)?;
+        return finish(sh, job, row, fresh, None, None);
     };
-    finish(sh, job, row, fresh, decided, None)
+    let slot = Arc::clone(lock(&sh.parts).entry(part.clone()).or_default());
+    let out = commit_part_frame(sh, job, source, part, &slot, &new, frame);
+    forget_if_empty(sh, part, &slot);
+    out
+}
+
+/// Commits a frame of `part` with the part's new state, holding the
+/// part's slot across the commit.
+fn commit_part_frame(
+    sh: &Shared,
+    job: &Job,
+    source: &SourceConfig,
+    part: &str,
+    slot: &PartSlot,
+    new: &NewResult,
+    frame: FrameVerdict,
+) -> Outcome {
+    let store_err = |e: StationError| Refusal::Store(format!("the result could not be stored: {e}"));
+    let mut held = lock(slot);
+    let known = held.as_ref().map(|p| p.state.clone());
+    let mut state = match known {
+        Some(s) => s,
+        None => match sh.store.part(part).map_err(store_err)? {
+            // A part already decided keeps its verdict.
+            Some(row) if row.verdict != "open" => {
+                let (row, fresh) = sh.store.commit(new, None).map_err(store_err)?;
+                drop(held);
+                return finish(sh, job, row, fresh, None, None);
+            }
+            _ => PartState::new(source.frames_per_part, now_us()),
+        },
+    };
+    let decided = state.add(&job.id, frame, now_us());
+    let prow = part_row(part, source, &state);
+    let (row, fresh) = sh.store.commit(new, Some(&prow)).map_err(store_err)?;
+    if fresh {
+        *held = (!state.verdict.is_decided()).then_some(OpenPart { source: job.source, state });
+    }
+    drop(held);
+    let decided = if fresh { decided } else { None };
+    finish(sh, job, row, fresh, decided, decided.map(|_| (part, prow)))
+}
+
+/// Removes `part` from memory when its slot is still `slot` and holds no
+/// state (decided, or a frame that could not be committed); a slot in use
+/// is left to its user.
+fn forget_if_empty(sh: &Shared, part: &str, slot: &PartSlot) {
+    let mut parts = lock(&sh.parts);
+    if let Some(s) = parts.get(part)
+        && Arc::ptr_eq(s, slot)
+        && s.try_lock().is_ok_and(|held| held.is_none())
+    {
+        parts.remove(part);
+    }
 }
 
 fn finish(
@@ -856,22 +882,32 @@ fn reaper(sh: &Shared) {
         let mut expired = Vec::new();
         {
             let mut parts = lock(&sh.parts);
-            parts.retain(|part, p| {
+            parts.retain(|part, slot| {
+                // A part whose frame is being committed is not timing out.
+                let mut held = match slot.try_lock() {
+                    Ok(h) => h,
+                    Err(std::sync::TryLockError::Poisoned(p)) => p.into_inner(),
+                    Err(std::sync::TryLockError::WouldBlock) => return true,
+                };
+                let Some(p) = held.as_mut() else { return false };
                 let Some(source) = sh.config.sources.get(p.source) else { return false };
                 let timeout_us = (source.part_timeout_s * 1e6) as i64;
-                if p.state.expire(now, timeout_us) {
-                    expired.push(part_row(part, source, &p.state));
-                    false
-                } else {
-                    true
+                if !p.state.expire(now, timeout_us) {
+                    return true;
                 }
+                // Stored while the part's slot is held, so that a frame
+                // waiting for it finds the part decided.
+                let row = part_row(part, source, &p.state);
+                if sh.store.put_part(&row).is_ok() {
+                    expired.push(row);
+                }
+                *held = None;
+                false
             });
-            for row in &expired {
-                if sh.store.put_part(row).is_ok() {
-                    let captures = sh.store.part_captures(&row.part).unwrap_or_default();
-                    emit(sh, &Event::Part(part_json(row, &captures)));
-                }
-            }
+        }
+        for row in &expired {
+            let captures = sh.store.part_captures(&row.part).unwrap_or_default();
+            emit(sh, &Event::Part(part_json(row, &captures)));
         }
     }
 }

@@ -231,6 +231,10 @@ pub struct LoadParams {
     pub saturation_connections: usize,
     /// A first sequence number, so that captures of two runs on one store differ.
     pub sequence_base: u64,
+    /// Frames of a part (a vessel: the sidecar's `part`, a new one every
+    /// this many frames of a camera, as a line inspects them); 0 sends
+    /// captures without a part.
+    pub frames_per_part: u64,
 }
 
 /// Latency percentiles (ms).
@@ -337,13 +341,16 @@ fn send(c: &mut HttpClient, s: &Shot, retries: &AtomicU64, deadline: Instant) ->
     }
 }
 
-fn shot(cam: &Camera, k: u64, base: u64, offset: Duration) -> Shot {
+fn shot(cam: &Camera, k: u64, base: u64, frames_per_part: u64, offset: Duration) -> Shot {
     let n = cam.pool.len().max(1);
     let (image, sidecar) = cam.pool.get((k as usize) % n).cloned().unwrap_or_default();
     let mut sidecar = sidecar;
     if let Value::Object(m) = &mut sidecar {
         m.insert("sequence".into(), Value::from(base + k));
         m.insert("timestamp_us".into(), Value::from(((base + k) as f64 * 1e6 / cam.fps) as u64));
+        if let Some(part) = (base + k).checked_div(frames_per_part) {
+            m.insert("part".into(), Value::from(format!("{}-{part:08}", cam.name)));
+        }
     }
     let sidecar = sidecar.to_string().into_bytes();
     let id = capture_id(&image, &sidecar);
@@ -360,7 +367,9 @@ pub fn run(p: &LoadParams) -> std::io::Result<LoadReport> {
         let frames = (p.duration.as_secs_f64() * cam.fps).floor() as u64;
         offered += cam.fps;
         let base = p.sequence_base + (ci as u64) * 100_000_000;
-        let plan = (0..frames).map(|k| shot(cam, k, base, Duration::from_secs_f64(k as f64 / cam.fps))).collect();
+        let plan = (0..frames)
+            .map(|k| shot(cam, k, base, p.frames_per_part, Duration::from_secs_f64(k as f64 / cam.fps)))
+            .collect();
         plans.push(plan);
     }
     let sent: usize = plans.iter().map(Vec::len).sum();
@@ -438,7 +447,7 @@ pub fn run(p: &LoadParams) -> std::io::Result<LoadReport> {
                         let k = counter.fetch_add(1, Ordering::Relaxed);
                         let ci = (k as usize) % p.cameras.len();
                         let Some(cam) = p.cameras.get(ci) else { return };
-                        let s = shot(cam, k, base + (ci as u64) * 100_000_000, Duration::ZERO);
+                        let s = shot(cam, k, base + (ci as u64) * 100_000_000, p.frames_per_part, Duration::ZERO);
                         let sent_at = Instant::now();
                         match send(&mut c, &s, &AtomicU64::new(0), sent_at + Duration::from_secs(60)) {
                             Ok(_) => {
@@ -573,10 +582,18 @@ mod tests {
             fps: 60.0,
             pool: vec![(Arc::new(vec![1, 2, 3]), serde_json::json!({"kind": "bead"}))],
         };
-        let (a, b) = (shot(&cam, 0, 0, Duration::ZERO), shot(&cam, 1, 0, Duration::ZERO));
+        let (a, b) = (shot(&cam, 0, 0, 0, Duration::ZERO), shot(&cam, 1, 0, 0, Duration::ZERO));
         assert_ne!(a.id, b.id, "one pool image, two captures");
         assert_eq!(a.id, capture_id(&[1, 2, 3], &a.sidecar));
         let v: Value = serde_json::from_slice(&b.sidecar).unwrap_or_default();
-        assert_eq!((v["sequence"].as_u64(), v["kind"].as_str()), (Some(1), Some("bead")));
+        assert_eq!((v["sequence"].as_u64(), v["kind"].as_str(), v.get("part")), (Some(1), Some("bead"), None));
+        // With parts: a new one every 60 frames.
+        let part = |k| {
+            let v: Value = serde_json::from_slice(&shot(&cam, k, 0, 60, Duration::ZERO).sidecar).unwrap_or_default();
+            v["part"].as_str().map(str::to_string)
+        };
+        assert_eq!(part(0).as_deref(), Some("c-00000000"));
+        assert_eq!(part(59), part(0));
+        assert_eq!(part(60).as_deref(), Some("c-00000001"));
     }
 }

@@ -15,11 +15,21 @@
 //! while every worker waits for the store (the one commit that runs it is
 //! the slowest of its thousand).
 //!
+//! Commits are grouped ([`Store::commit`]): a caller that finds another's
+//! transaction in progress queues its result and waits; when that
+//! transaction ends, the next caller in line commits every queued result in
+//! one transaction, so one sync to the disk (SQLite `synchronous = FULL`,
+//! about 3.4 ms on this project's VM) serves all of them instead of each
+//! waiting for its own in turn. Each caller is answered only once its own
+//! result is durable, with its own row, as before. A batch that fails is
+//! committed again one result at a time, so one bad result fails alone.
+//!
 //! Both backends run the same SQL text (PostgreSQL's `$N` placeholders;
 //! SQLite reads them as `?N`). The connection sits behind a mutex: SQLite
 //! has one writer anyway, and the station's commits are short.
 
-use std::sync::Mutex;
+use std::collections::HashMap;
+use std::sync::{Condvar, LazyLock, Mutex, MutexGuard, PoisonError};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use crate::{Result, StationError};
@@ -124,6 +134,35 @@ macro_rules! part_row {
     };
 }
 
+/// The values of [`INSERT_RESULT`] (`$r` a [`NewResult`]) or [`UPSERT_PART`]
+/// (`$p` a [`PartRow`]), `$now` the commit's time, as an array of the
+/// driver's parameter type `$dyn`: the one list for both stores.
+macro_rules! result_values {
+    ($r:expr, $now:expr, $dyn:ty) => {
+        [&$r.id as &$dyn, &$r.source, &$r.part, &$r.kind, &$r.ok, &$r.verdict, &$r.result, &$now]
+    };
+}
+
+/// See [`result_values!`].
+macro_rules! part_values {
+    ($p:expr, $now:expr, $dyn:ty) => {
+        [
+            &$p.part as &$dyn,
+            &$p.source,
+            &$p.expected,
+            &$p.inspected,
+            &$p.warned,
+            &$p.verdict,
+            &$p.deciding,
+            &$p.last_frame_us,
+            &$now,
+        ]
+    };
+}
+
+type SqliteValue = dyn rusqlite::ToSql;
+type PgValue = dyn postgres::types::ToSql + Sync;
+
 /// A stored result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ResultRow {
@@ -179,7 +218,35 @@ enum Conn {
 pub struct Store {
     conn: Mutex<Conn>,
     url: String,
+    group: Mutex<Group>,
+    /// Signalled when a group's transaction ends.
+    group_done: Condvar,
     _checkpointer: Option<Checkpointer>,
+}
+
+/// A result waiting to be committed with the next group.
+struct Pending {
+    ticket: u64,
+    result: NewResult,
+    part: Option<PartRow>,
+}
+
+/// The group commit's state (see the module doc).
+#[derive(Default)]
+struct Group {
+    /// Results waiting for the next transaction, in the order they came.
+    pending: Vec<Pending>,
+    /// Whether a caller is committing a group now.
+    committing: bool,
+    /// How many results the transaction in progress holds.
+    in_flight: usize,
+    /// Answers not yet taken by their callers, by ticket.
+    done: HashMap<u64, Result<(ResultRow, bool)>>,
+    next_ticket: u64,
+    /// Transactions that committed results (a group retried one by one counts each).
+    transactions: u64,
+    /// Results committed by them.
+    committed: u64,
 }
 
 /// How often the SQLite WAL is checkpointed off the commit path.
@@ -246,6 +313,67 @@ fn sqlite_sql(sql: &str) -> String {
     sql.replace('$', "?")
 }
 
+static SQLITE_INSERT_RESULT: LazyLock<String> = LazyLock::new(|| sqlite_sql(INSERT_RESULT));
+static SQLITE_UPSERT_PART: LazyLock<String> = LazyLock::new(|| sqlite_sql(UPSERT_PART));
+static SELECT_RESULT: LazyLock<String> =
+    LazyLock::new(|| format!("SELECT {RESULT_COLUMNS} FROM results WHERE id = $1"));
+static SQLITE_SELECT_RESULT: LazyLock<String> = LazyLock::new(|| sqlite_sql(&SELECT_RESULT));
+
+/// Commits the results of `batch` (and the part of each that is new) in
+/// one transaction; each one's stored row and whether it was new, in
+/// order. A result stored before, or earlier in the batch, is answered
+/// with its stored row and its part is not written.
+fn commit_in_one(conn: &mut Conn, batch: &[Pending]) -> Result<Vec<(ResultRow, bool)>> {
+    let now = now_us();
+    let mut rows = Vec::with_capacity(batch.len());
+    match conn {
+        Conn::Sqlite(c) => {
+            let tx = c.transaction().map_err(|e| err("begin", e))?;
+            for p in batch {
+                let r = &p.result;
+                let n = tx
+                    .prepare_cached(&SQLITE_INSERT_RESULT)
+                    .and_then(|mut st| st.execute(&result_values!(r, now, SqliteValue)[..]))
+                    .map_err(|e| err("insert result", e))?;
+                if n == 1
+                    && let Some(part) = &p.part
+                {
+                    tx.prepare_cached(&SQLITE_UPSERT_PART)
+                        .and_then(|mut st| st.execute(&part_values!(part, now, SqliteValue)[..]))
+                        .map_err(|e| err("write part", e))?;
+                }
+                let row = tx
+                    .prepare_cached(&SQLITE_SELECT_RESULT)
+                    .and_then(|mut st| st.query_row([&r.id], |x| Ok(result_row!(x, get))))
+                    .map_err(|e| err("read back", e))?;
+                rows.push((row, n == 1));
+            }
+            tx.commit().map_err(|e| err("commit", e))?;
+        }
+        Conn::Postgres(c) => {
+            let mut tx = c.transaction().map_err(|e| err("begin", e))?;
+            for p in batch {
+                let r = &p.result;
+                let n = tx
+                    .execute(INSERT_RESULT, &result_values!(r, now, PgValue)[..])
+                    .map_err(|e| err("insert result", e))?;
+                if n == 1
+                    && let Some(part) = &p.part
+                {
+                    tx.execute(UPSERT_PART, &part_values!(part, now, PgValue)[..]).map_err(|e| err("write part", e))?;
+                }
+                let row = tx
+                    .query_one(SELECT_RESULT.as_str(), &[&r.id])
+                    .and_then(|x| Ok(result_row!(x, try_get)))
+                    .map_err(|e| err("read back", e))?;
+                rows.push((row, n == 1));
+            }
+            tx.commit().map_err(|e| err("commit", e))?;
+        }
+    }
+    Ok(rows)
+}
+
 fn check_schema_name(schema: &str) -> Result<()> {
     if schema.is_empty() || !schema.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
         return Err(err("schema", format!("`{schema}` is not a plain schema name (letters, digits, _)")));
@@ -286,9 +414,19 @@ impl Store {
         ))
         .map_err(|e| err("pragmas", e))?;
         let checkpointer = Some(Checkpointer::start(path)?);
-        let s = Self { conn: Mutex::new(Conn::Sqlite(c)), url: format!("sqlite:{path}"), _checkpointer: checkpointer };
+        let s = Self::new(Conn::Sqlite(c), format!("sqlite:{path}"), checkpointer);
         s.migrate()?;
         Ok(s)
+    }
+
+    fn new(conn: Conn, url: String, checkpointer: Option<Checkpointer>) -> Self {
+        Self {
+            conn: Mutex::new(conn),
+            url,
+            group: Mutex::new(Group::default()),
+            group_done: Condvar::new(),
+            _checkpointer: checkpointer,
+        }
     }
 
     /// Opens PostgreSQL; with `schema`, the tables live in that schema
@@ -300,7 +438,7 @@ impl Store {
             c.batch_execute(&format!("CREATE SCHEMA IF NOT EXISTS \"{s}\"; SET search_path TO \"{s}\""))
                 .map_err(|e| err("schema", e))?;
         }
-        let s = Self { conn: Mutex::new(Conn::Postgres(Box::new(c))), url: url.to_string(), _checkpointer: None };
+        let s = Self::new(Conn::Postgres(Box::new(c)), url.to_string(), None);
         s.migrate()?;
         Ok(s)
     }
@@ -317,9 +455,20 @@ impl Store {
         matches!(*self.lock(), Conn::Postgres(_))
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Conn> {
+    fn lock(&self) -> MutexGuard<'_, Conn> {
         // A panic while holding the lock leaves a connection that is still usable.
-        self.conn.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+        self.conn.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn lock_group(&self) -> MutexGuard<'_, Group> {
+        self.group.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Transactions that committed results so far, and the results they
+    /// committed (their ratio is the mean group size).
+    pub fn commit_counts(&self) -> (u64, u64) {
+        let g = self.lock_group();
+        (g.transactions, g.committed)
     }
 
     /// The schema version in the store.
@@ -365,71 +514,59 @@ impl Store {
     }
 
     /// Commits a result and, when it is new, its part's state, in one
-    /// transaction. Returns the stored row and whether it was new; a result
+    /// transaction (with the other results waiting at the time: see the
+    /// module doc). Returns the stored row and whether it was new; a result
     /// already stored is returned as stored and `part` is not written.
+    /// Returns once the result is durable.
     pub fn commit(&self, r: &NewResult, part: Option<&PartRow>) -> Result<(ResultRow, bool)> {
-        let now = now_us();
-        let inserted = match &mut *self.lock() {
-            Conn::Sqlite(c) => {
-                let tx = c.transaction().map_err(|e| err("begin", e))?;
-                let n = tx
-                    .execute(
-                        &sqlite_sql(INSERT_RESULT),
-                        rusqlite::params![r.id, r.source, r.part, r.kind, r.ok, r.verdict, r.result, now],
-                    )
-                    .map_err(|e| err("insert result", e))?;
-                if n == 1
-                    && let Some(p) = part
-                {
-                    tx.execute(
-                        &sqlite_sql(UPSERT_PART),
-                        rusqlite::params![
-                            p.part,
-                            p.source,
-                            p.expected,
-                            p.inspected,
-                            p.warned,
-                            p.verdict,
-                            p.deciding,
-                            p.last_frame_us,
-                            now
-                        ],
-                    )
-                    .map_err(|e| err("write part", e))?;
-                }
-                tx.commit().map_err(|e| err("commit", e))?;
-                n == 1
+        let mut g = self.lock_group();
+        let ticket = g.next_ticket;
+        g.next_ticket += 1;
+        g.pending.push(Pending { ticket, result: r.clone(), part: part.cloned() });
+        loop {
+            if let Some(answer) = g.done.remove(&ticket) {
+                return answer;
             }
-            Conn::Postgres(c) => {
-                let mut tx = c.transaction().map_err(|e| err("begin", e))?;
-                let n = tx
-                    .execute(INSERT_RESULT, &[&r.id, &r.source, &r.part, &r.kind, &r.ok, &r.verdict, &r.result, &now])
-                    .map_err(|e| err("insert result", e))?;
-                if n == 1
-                    && let Some(p) = part
-                {
-                    tx.execute(
-                        UPSERT_PART,
-                        &[
-                            &p.part,
-                            &p.source,
-                            &p.expected,
-                            &p.inspected,
-                            &p.warned,
-                            &p.verdict,
-                            &p.deciding,
-                            &p.last_frame_us,
-                            &now,
-                        ],
-                    )
-                    .map_err(|e| err("write part", e))?;
-                }
-                tx.commit().map_err(|e| err("commit", e))?;
-                n == 1
+            if g.committing {
+                g = self.group_done.wait(g).unwrap_or_else(PoisonError::into_inner);
+                continue;
             }
-        };
-        let row = self.result(&r.id)?.ok_or_else(|| err("read back", format!("result {} is missing", r.id)))?;
-        Ok((row, inserted))
+            // This caller commits the group: its own result and every one queued.
+            let batch = std::mem::take(&mut g.pending);
+            g.committing = true;
+            g.in_flight = batch.len();
+            drop(g);
+            let (answers, transactions) = self.commit_group(&batch);
+            g = self.lock_group();
+            g.transactions += transactions;
+            for (p, a) in batch.iter().zip(answers) {
+                g.committed += u64::from(a.is_ok());
+                g.done.insert(p.ticket, a);
+            }
+            g.committing = false;
+            g.in_flight = 0;
+            self.group_done.notify_all();
+        }
+    }
+
+    /// Commits `batch` in one transaction, or, when that fails, each result
+    /// in a transaction of its own; one answer per result, in order, and the
+    /// number of transactions that committed.
+    fn commit_group(&self, batch: &[Pending]) -> (Vec<Result<(ResultRow, bool)>>, u64) {
+        let mut conn = self.lock();
+        if let Ok(rows) = commit_in_one(&mut conn, batch) {
+            return (rows.into_iter().map(Ok).collect(), 1);
+        }
+        if batch.len() == 1 {
+            // Nothing to split: the one result's error, from a second try.
+            let a = commit_in_one(&mut conn, batch).map(|mut v| v.remove(0));
+            let n = u64::from(a.is_ok());
+            return (vec![a], n);
+        }
+        let answers: Vec<_> =
+            batch.iter().map(|p| commit_in_one(&mut conn, std::slice::from_ref(p)).map(|mut v| v.remove(0))).collect();
+        let n = answers.iter().filter(|a| a.is_ok()).count() as u64;
+        (answers, n)
     }
 
     /// Writes a part's state alone (a timeout's `incomplete`).
@@ -437,46 +574,18 @@ impl Store {
         let now = now_us();
         match &mut *self.lock() {
             Conn::Sqlite(c) => c
-                .execute(
-                    &sqlite_sql(UPSERT_PART),
-                    rusqlite::params![
-                        p.part,
-                        p.source,
-                        p.expected,
-                        p.inspected,
-                        p.warned,
-                        p.verdict,
-                        p.deciding,
-                        p.last_frame_us,
-                        now
-                    ],
-                )
+                .execute(&SQLITE_UPSERT_PART, &part_values!(p, now, SqliteValue)[..])
                 .map(|_| ())
                 .map_err(|e| err("write part", e)),
-            Conn::Postgres(c) => c
-                .execute(
-                    UPSERT_PART,
-                    &[
-                        &p.part,
-                        &p.source,
-                        &p.expected,
-                        &p.inspected,
-                        &p.warned,
-                        &p.verdict,
-                        &p.deciding,
-                        &p.last_frame_us,
-                        &now,
-                    ],
-                )
-                .map(|_| ())
-                .map_err(|e| err("write part", e)),
+            Conn::Postgres(c) => {
+                c.execute(UPSERT_PART, &part_values!(p, now, PgValue)[..]).map(|_| ()).map_err(|e| err("write part", e))
+            }
         }
     }
 
     /// The result with this id.
     pub fn result(&self, id: &str) -> Result<Option<ResultRow>> {
-        let q = format!("SELECT {RESULT_COLUMNS} FROM results WHERE id = $1");
-        Ok(self.results_where(&q, &[id.to_string()], None)?.into_iter().next())
+        Ok(self.results_where(&SELECT_RESULT, &[id.to_string()], None)?.into_iter().next())
     }
 
     /// Up to `limit` results in commit order after the one with id `after`

@@ -83,3 +83,73 @@ fn sqlite_and_postgres_hold_the_same_rows() -> Result<()> {
     assert_eq!(sqlite, pg);
     Ok(())
 }
+
+/// Holds the store's connection while `results` are committed from as many
+/// threads, until every one of them is queued behind it; then lets them
+/// go. Returns each thread's answer, in the order of `results`.
+fn commit_behind_a_busy_connection(s: &Store, results: &[NewResult]) -> Vec<Result<(ResultRow, bool)>> {
+    std::thread::scope(|scope| {
+        let busy = s.lock();
+        let handles: Vec<_> = results.iter().map(|r| scope.spawn(move || s.commit(r, None))).collect();
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+        loop {
+            let g = s.lock_group();
+            if g.pending.len() + g.in_flight == results.len() || std::time::Instant::now() > deadline {
+                break;
+            }
+            drop(g);
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        drop(busy);
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|_| Err(err("test", "a committer panicked")))).collect()
+    })
+}
+
+#[test]
+fn commits_queued_behind_a_transaction_go_in_one_group() -> Result<()> {
+    let dir = tempfile::tempdir().map_err(|e| err("tempdir", e))?;
+    let path = dir.path().join("station.db");
+    let s = Store::open(&format!("sqlite:{}", path.display()))?;
+    // Eight captures, the fifth sent twice.
+    let mut results: Vec<_> = (0..8).map(|i| new(&format!("id{i}"), None, true, "accept")).collect();
+    results.push(new("id4", None, true, "reject"));
+    let answers = commit_behind_a_busy_connection(&s, &results).into_iter().collect::<Result<Vec<_>>>()?;
+    // The first caller's transaction waited for the connection; every other
+    // one queued behind it and went in the next: two transactions at most.
+    let (transactions, committed) = s.commit_counts();
+    assert!(transactions <= 2, "{transactions} transactions for 9 commits");
+    assert_eq!(committed, 9);
+    assert_eq!(answers.iter().filter(|(_, fresh)| *fresh).count(), 8, "the repeated capture is stored once");
+    let (first, again) = (&answers[4].0, &answers[8].0);
+    assert_eq!(first, again, "the repeat is answered with the stored row");
+    assert_eq!(first.verdict.as_deref(), Some("accept"));
+    let mut seqs: Vec<i64> = answers.iter().filter(|(_, f)| *f).map(|(r, _)| r.seq).collect();
+    seqs.sort_unstable();
+    assert_eq!(seqs, (1..=8).collect::<Vec<_>>());
+    // What each caller was answered is what is stored.
+    for (row, _) in &answers {
+        assert_eq!(s.result(&row.id)?.as_ref(), Some(row));
+    }
+    Ok(())
+}
+
+#[test]
+fn a_result_that_cannot_be_stored_fails_alone_in_its_group() -> Result<()> {
+    let schema = format!("store_group_test_{}", std::process::id());
+    let s = Store::open_postgres(PG_URL, Some(&schema))?;
+    // PostgreSQL refuses a NUL character in text: the whole group's
+    // transaction fails, and each result is then committed alone.
+    let mut bad = new("bad", None, true, "accept");
+    bad.result = "{\"capture\":\"bad\u{0}.png\"}".into();
+    let results = [new("a", None, true, "accept"), bad, new("c", None, false, "")];
+    let answers = commit_behind_a_busy_connection(&s, &results);
+    let stored = s.results_since(None, 10);
+    Store::drop_postgres_schema(PG_URL, &schema)?;
+    assert!(answers[0].as_ref().is_ok_and(|(_, fresh)| *fresh), "{:?}", answers[0]);
+    assert!(answers[1].as_ref().is_err_and(|e| e.to_string().contains("insert result")), "{:?}", answers[1]);
+    assert!(answers[2].as_ref().is_ok_and(|(_, fresh)| *fresh), "{:?}", answers[2]);
+    let mut ids: Vec<String> = stored?.unwrap_or_default().into_iter().map(|r| r.id).collect();
+    ids.sort();
+    assert_eq!(ids, ["a", "c"]);
+    Ok(())
+}
