@@ -80,29 +80,23 @@ impl HttpClient {
         content_type: Option<&str>,
         body: &[u8],
     ) -> std::io::Result<Reply> {
-        let r = self.try_request(method, path, content_type, body);
+        let mut head = format!("{method} {path} HTTP/1.1\r\nHost: {}\r\nContent-Length: {}\r\n", self.addr, body.len());
+        if let Some(t) = content_type {
+            head.push_str(&format!("Content-Type: {t}\r\n"));
+        }
+        head.push_str("\r\n");
+        let r = self.exchange(head.as_bytes(), body);
         if r.is_err() {
             self.conn = None;
         }
         r
     }
 
-    fn try_request(
-        &mut self,
-        method: &str,
-        path: &str,
-        content_type: Option<&str>,
-        body: &[u8],
-    ) -> std::io::Result<Reply> {
-        let addr = self.addr;
+    /// Sends a request's `head` and `body` and reads the reply.
+    fn exchange(&mut self, head: &[u8], body: &[u8]) -> std::io::Result<Reply> {
         let s = self.stream()?;
-        let mut head = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nContent-Length: {}\r\n", body.len());
-        if let Some(t) = content_type {
-            head.push_str(&format!("Content-Type: {t}\r\n"));
-        }
-        head.push_str("\r\n");
         let w = s.get_mut();
-        w.write_all(head.as_bytes())?;
+        w.write_all(head)?;
         w.write_all(body)?;
         let mut line = String::new();
         s.read_line(&mut line)?;

@@ -200,20 +200,9 @@ pub fn label_noise_curve(
         .collect()
 }
 
-/// Accuracy of FSVM and plain SVM with salt-and-pepper noise in every image.
+/// Accuracy of FSVM and plain SVM with salt-and-pepper noise in every
+/// image, reporting the feature extraction of each level on `progress`.
 pub fn salt_pepper_curve(
-    train_dir: &Path,
-    test_dir: &Path,
-    levels: &[f64],
-    nugget: &NuggetParams,
-    params: &FsvmParams,
-    seed: u64,
-) -> Result<Vec<NoisePoint>> {
-    salt_pepper_curve_with(train_dir, test_dir, levels, nugget, params, seed, &NoProgress)
-}
-
-/// [`salt_pepper_curve`], reporting the feature extraction of each level.
-pub fn salt_pepper_curve_with(
     train_dir: &Path,
     test_dir: &Path,
     levels: &[f64],
@@ -331,7 +320,7 @@ pub fn evaluate_spot(
         let plain = FsvmParams { membership: Membership::None, ..params };
         r.plain = Some(confusion_of(&train_rows(&xt, &yt, &plain)?, &x, &y)?);
         r.label_noise = label_noise_curve((&xt, &yt), (&x, &y), &LABEL_NOISE, &params, seed)?;
-        r.salt_pepper = salt_pepper_curve_with(td, data, &SALT_PEPPER, &nugget, &params, seed, progress)?;
+        r.salt_pepper = salt_pepper_curve(td, data, &SALT_PEPPER, &nugget, &params, seed, progress)?;
     }
     if let Some(p) = report {
         data::write_atomic(p, r.html().as_bytes()).map_err(|source| TrainError::Write {
