@@ -353,3 +353,67 @@ fn report_renders_in_headless_chromium() -> TestResult {
     common::screenshot(&report, &dir.join("shot.png"), (1200, 2000))?;
     Ok(())
 }
+
+/// A station's CNN butt-joint source (`method = "cnn"`) labels each posted
+/// joint as `weldsight infer align` labels the same file, stores the label
+/// as the verdict, and rejects a part (a vessel) at its first misaligned
+/// frame, as the LPG paper's rule and `infer vessel` do.
+#[test]
+fn station_cnn_source_labels_as_infer_align() -> TestResult {
+    use station::config::StationConfig;
+    use station::engine::{CaptureIn, Station};
+    let f = fixture()?;
+    let o = ok(&["infer", "align", "--model", &s(&f.onnx), "--format", "json", &s(&f.test_dir)])?;
+    let want = json_lines(&o)?;
+    let lib = find_ort_library(None)?;
+    let dir = root().join("station");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir)?;
+    let text = format!(
+        "[station]\nname = \"cnn-cell\"\ndb = \"sqlite:station.db\"\nworkers = 2\nort_lib = \"{}\"\n\n\
+         [[source]]\nname = \"joint-cnn\"\nkind = \"butt-joint\"\nmethod = \"cnn\"\nmodel = \"{}\"\n\
+         calibration = \"{}\"\nframes_per_part = {}\n",
+        s(&lib),
+        s(&f.onnx),
+        s(&f.test_dir.join("calib.toml")),
+        want.len()
+    );
+    let st = Station::start(StationConfig::parse(&text, Path::new("station.toml"), &dir)?, None)?;
+    let mut first_misaligned = None;
+    let mut last = None;
+    for w in &want {
+        let cap = Path::new(w["capture"].as_str().ok_or("capture")?);
+        let mut sidecar: Value = serde_json::from_slice(&std::fs::read(cap.with_extension("json"))?)?;
+        if let Value::Object(m) = &mut sidecar {
+            m.insert("part".into(), Value::String("vessel-1".into()));
+        }
+        let name = cap.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let a = st.process(CaptureIn {
+            source: Some("joint-cnn".into()),
+            name,
+            image: std::fs::read(cap)?,
+            sidecar: serde_json::to_vec(&sidecar)?,
+        })?;
+        let got: Value = serde_json::from_str(&a.row.result)?;
+        assert!(a.row.ok, "{}: {}", cap.display(), a.row.result);
+        assert_eq!(got["class"], w["class"], "{}", cap.display());
+        assert_eq!(a.row.verdict.as_deref(), w["class"].as_str(), "{}", cap.display());
+        let (p, q) = (got["p_misaligned"].as_f64().ok_or("p")?, w["p_misaligned"].as_f64().ok_or("p")?);
+        assert!((p - q).abs() <= 1e-5, "{}: p {p} against infer align's {q}", cap.display());
+        if first_misaligned.is_none() && w["class"] == "misaligned" {
+            first_misaligned = Some(a.row.id.clone());
+        }
+        last = Some(a.row.id);
+    }
+    let part = st.store().part("vessel-1")?.ok_or("part not stored")?;
+    match &first_misaligned {
+        Some(id) => {
+            assert_eq!(part.verdict, "reject");
+            assert_eq!(part.deciding.as_ref(), Some(id), "rejected at its first misaligned frame");
+        }
+        None => assert_eq!((part.verdict.as_str(), part.inspected), ("accept", want.len() as i64), "{last:?}"),
+    }
+    assert!(first_misaligned.is_some(), "the held-out set has misaligned joints");
+    st.shutdown();
+    Ok(())
+}

@@ -118,6 +118,11 @@ pub struct StationSection {
     /// (commits survive a crash of the station, not a power loss).
     #[serde(default)]
     pub sqlite_synchronous: SqliteSync,
+    /// The ONNX Runtime library for CNN butt-joint sources; absent, it is
+    /// found as `weldsight infer align` finds it (`ORT_DYLIB_PATH`, the
+    /// `onnxruntime` Python package, the cache).
+    #[serde(default)]
+    pub ort_lib: Option<PathBuf>,
 }
 
 /// How SQLite syncs its commits (`station.sqlite_synchronous`).
@@ -166,6 +171,18 @@ impl SourceKind {
     }
 }
 
+/// How a butt-joint source labels its joints (`method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum JointMethod {
+    /// The geometric misalignment measurement against the threshold.
+    #[default]
+    Geometric,
+    /// The alignment CNN (LPG paper §2.2), an exported `.onnx` model run by
+    /// ONNX Runtime (`model`).
+    Cnn,
+}
+
 /// A bead source's acceptance limits (mm); absent keys keep the defaults of
 /// `features::bead::AcceptanceLimits`.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -204,9 +221,13 @@ pub struct SourceConfig {
     /// the configuration file. It overrides any the sidecars name.
     #[serde(default)]
     pub calibration: Option<PathBuf>,
-    /// The spot-weld model (spot).
+    /// The spot-weld model (spot) or the exported alignment CNN
+    /// (butt-joint with `method = "cnn"`).
     #[serde(default)]
     pub model: Option<PathBuf>,
+    /// Butt-joint sources: `geometric` (the default) or `cnn`.
+    #[serde(default)]
+    pub method: Option<JointMethod>,
     /// Acceptance limits (bead only).
     #[serde(default)]
     pub limits: Option<LimitsConfig>,
@@ -306,6 +327,7 @@ impl StationConfig {
             join(&mut s.model);
             join(&mut s.watch);
         }
+        join(&mut self.station.ort_lib);
         if let Some(rest) = self.station.db.strip_prefix("sqlite:")
             && Path::new(rest).is_relative()
         {
@@ -353,6 +375,11 @@ impl StationConfig {
         }
         if st.queue_capacity == 0 {
             return bad("station.queue_capacity", "expected at least 1".into());
+        }
+        if let Some(l) = &st.ort_lib
+            && !l.is_file()
+        {
+            return bad("station.ort_lib", format!("{} is not a file (the ONNX Runtime library)", l.display()));
         }
         if st.capture_time_limit_ms == 0 {
             return bad("station.capture_time_limit_ms", "expected at least 1 ms".into());
@@ -404,8 +431,32 @@ impl StationConfig {
                     if s.calibration.is_none() {
                         return Err((key("calibration"), format!("a {} source needs a calibration", s.kind.as_str())));
                     }
-                    if s.model.is_some() {
-                        return Err((key("model"), format!("a {} source takes no model", s.kind.as_str())));
+                    let cnn = s.method == Some(JointMethod::Cnn);
+                    if s.method.is_some() && s.kind != SourceKind::ButtJoint {
+                        return Err((key("method"), "a method (geometric or cnn) is for butt-joint sources".into()));
+                    }
+                    match (&s.model, cnn) {
+                        (Some(_), false) => {
+                            return Err((
+                                key("model"),
+                                format!(
+                                    "a {} source takes no model (a butt-joint source with method = \"cnn\" takes its .onnx)",
+                                    s.kind.as_str()
+                                ),
+                            ));
+                        }
+                        (None, true) => {
+                            return Err((
+                                key("model"),
+                                "a cnn butt-joint source needs its exported .onnx model".into(),
+                            ));
+                        }
+                        _ => {}
+                    }
+                    if let Some(m) = &s.model
+                        && !m.extension().is_some_and(|e| e.eq_ignore_ascii_case("onnx"))
+                    {
+                        return Err((key("model"), format!("{}: expected an exported .onnx model", m.display())));
                     }
                 }
                 SourceKind::Spot => {
@@ -414,11 +465,12 @@ impl StationConfig {
                     }
                 }
             }
-            if let Some(p) = s.calibration.as_ref().or(s.model.as_ref())
-                && !p.is_file()
-            {
-                let k = if s.calibration.is_some() { "calibration" } else { "model" };
-                return Err((key(k), format!("{} is not a file", p.display())));
+            for (k, p) in [("calibration", &s.calibration), ("model", &s.model)] {
+                if let Some(p) = p
+                    && !p.is_file()
+                {
+                    return Err((key(k), format!("{} is not a file", p.display())));
+                }
             }
             if let Some(l) = &s.limits {
                 if s.kind != SourceKind::Bead {
@@ -477,6 +529,18 @@ calibration = "calib.toml"
 limits = { max_height_mm = 3.0 }
 "#;
 
+    /// [`GOOD`] as a butt-joint source (its `limits` line to be replaced).
+    const JOINT: &str = r#"
+[station]
+name = "cell-3"
+
+[[source]]
+name = "cam-joint"
+kind = "butt-joint"
+calibration = "calib.toml"
+limits
+"#;
+
     #[test]
     fn defaults_and_relative_paths() -> std::result::Result<(), String> {
         let d = dir_with_calib().map_err(|e| e.to_string())?;
@@ -522,6 +586,13 @@ limits = { max_height_mm = 3.0 }
             (format!("{GOOD}\n[mqtt]\nclient_id = \" \"\n"), "mqtt.client_id"),
             (format!("{GOOD}\n[mqtt]\nport = 1883\n"), "port"),
             (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nsqlite_synchronous = \"off\""), "off"),
+            (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nort_lib = \"no-such.so\""), "station.ort_lib"),
+            (format!("{GOOD}method = \"cnn\"\n"), "source[0].method"),
+            (JOINT.replace("limits", "method = \"cnn\"\n#"), "source[0].model"),
+            (JOINT.replace("limits", "model = \"calib.toml\"\n#"), "source[0].model"),
+            (JOINT.replace("limits", "method = \"cnn\"\nmodel = \"calib.toml\"\n#"), "source[0].model"),
+            (JOINT.replace("limits", "method = \"cnn\"\nmodel = \"no.onnx\"\n#"), "source[0].model"),
+            (JOINT.replace("limits", "method = \"neural\"\n#"), "neural"),
         ];
         for (text, key) in cases {
             match parse(&text, d.path()) {

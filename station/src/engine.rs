@@ -21,14 +21,16 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use data::align::AlignPreprocessor;
 use data::capture::{Kind, Sidecar, decode_image_bytes, parse_sidecar};
 use features::butt_joint::JointLabel;
+use infer::align::{AlignResult, AlignSession, MISALIGNED_AT};
 use infer::measure::{StripeResult, StripeStation, StripeTask};
 use infer::record::Record;
 use infer::spot::{NuggetResult, SpotStation};
 use serde_json::{Value, json};
 
-use crate::config::{SourceConfig, SourceKind, StationConfig};
+use crate::config::{JointMethod, SourceConfig, SourceKind, StationConfig};
 use crate::id::capture_id;
 use crate::metrics::Metrics;
 use crate::parts::{FrameVerdict, PartState, PartVerdict};
@@ -294,25 +296,54 @@ impl std::fmt::Debug for Station {
 enum Pipeline {
     Stripe(Box<StripeStation>),
     Spot(Box<SpotStation>),
+    Cnn(Box<CnnJoint>),
+}
+
+/// A butt-joint source's alignment CNN: the exported model in an ONNX
+/// Runtime session (one intra-op thread: the workers are the parallelism),
+/// the model's preprocessing with the source's calibration, and the input
+/// and output buffers reused frame to frame.
+struct CnnJoint {
+    session: AlignSession,
+    pre: AlignPreprocessor,
+    input: Vec<f32>,
+    probs: Vec<f32>,
+}
+
+impl CnnJoint {
+    fn open(s: &SourceConfig, ort_lib: Option<&Path>) -> std::result::Result<Self, String> {
+        let model = s.model.as_deref().ok_or("no model")?;
+        let lib = infer::align::find_ort_library(ort_lib).map_err(|e| e.to_string())?;
+        let session = AlignSession::open(model, &lib, 1).map_err(|e| e.to_string())?;
+        let params = session.input_params().map_err(|e| e.to_string())?;
+        let pre = AlignPreprocessor::new(params, s.calibration.as_deref()).map_err(|e| e.to_string())?;
+        let input = vec![0.0; session.input_len()];
+        Ok(Self { session, pre, input, probs: Vec::with_capacity(1) })
+    }
+
+    /// The CNN's decision on one decoded capture, as `infer align` gives it.
+    fn classify(&mut self, name: &str, image: &features::image::GrayImage) -> std::result::Result<AlignResult, String> {
+        let t = Instant::now();
+        self.pre.from_image(image, Path::new(name), &mut self.input).map_err(|e| e.to_string())?;
+        self.session.normalise(&mut self.input);
+        self.session.run(&self.input, &mut self.probs).map_err(|e| e.to_string())?;
+        let p = self.probs.first().copied().map(f64::from).ok_or("the model gave no probability")?;
+        if !(0.0..=1.0).contains(&p) {
+            return Err(format!("the model gave p_misaligned = {p}, not a probability in [0, 1]; no class is given"));
+        }
+        let class = if p >= MISALIGNED_AT { JointLabel::Misaligned } else { JointLabel::Aligned };
+        Ok(AlignResult { class, p_misaligned: p, elapsed_us: t.elapsed().as_micros() as u64 })
+    }
 }
 
 impl Pipeline {
-    fn new(s: &SourceConfig) -> Result<Self> {
+    fn new(s: &SourceConfig, ort_lib: Option<&Path>) -> Result<Self> {
         let fail = |message: String| StationError::Pipeline { source_name: s.name.clone(), message };
         match s.kind {
-            SourceKind::Bead | SourceKind::ButtJoint => {
-                let task = match s.kind {
-                    SourceKind::Bead => StripeTask::Bead(
-                        features::bead::BeadParams::default(),
-                        s.limits.clone().unwrap_or_default().limits(),
-                    ),
-                    _ => StripeTask::Joint(features::butt_joint::JointParams::default()),
-                };
-                // The calibration is the source's, whatever the sidecar names.
-                let mut station = StripeStation::new(task, s.calibration.as_deref()).with_seam_axis(s.seam_axis);
-                station.check_calibration().map_err(|e| fail(e.to_string()))?;
-                Ok(Self::Stripe(Box::new(station)))
+            SourceKind::ButtJoint if s.method == Some(JointMethod::Cnn) => {
+                Ok(Self::Cnn(Box::new(CnnJoint::open(s, ort_lib).map_err(fail)?)))
             }
+            SourceKind::Bead | SourceKind::ButtJoint => Self::stripe(s),
             SourceKind::Spot => {
                 let path = s.model.as_deref().ok_or_else(|| fail("no model".into()))?;
                 let model = infer::spot::load_model(path).map_err(|e| fail(e.to_string()))?;
@@ -321,6 +352,23 @@ impl Pipeline {
                 Ok(Self::Spot(Box::new(station)))
             }
         }
+    }
+
+    /// A bead or butt-joint source's stripe measurement (also what draws a
+    /// CNN source's overlay).
+    fn stripe(s: &SourceConfig) -> Result<Self> {
+        let task = match s.kind {
+            SourceKind::Bead => {
+                StripeTask::Bead(features::bead::BeadParams::default(), s.limits.clone().unwrap_or_default().limits())
+            }
+            _ => StripeTask::Joint(features::butt_joint::JointParams::default()),
+        };
+        // The calibration is the source's, whatever the sidecar names.
+        let mut station = StripeStation::new(task, s.calibration.as_deref()).with_seam_axis(s.seam_axis);
+        station
+            .check_calibration()
+            .map_err(|e| StationError::Pipeline { source_name: s.name.clone(), message: e.to_string() })?;
+        Ok(Self::Stripe(Box::new(station)))
     }
 
     /// Runs one decoded capture; the §4 JSON, the stored verdict and the part's frame verdict.
@@ -371,6 +419,17 @@ impl Pipeline {
                 };
                 (rec.to_json(), mode, frame)
             }
+            Self::Cnn(cnn) => {
+                let rec = Record::new(name, cnn.classify(name, image));
+                let (label, frame) = match rec.value() {
+                    Some(a) => (
+                        serde_json::to_value(a.class).ok().and_then(|v| v.as_str().map(str::to_string)),
+                        if a.class == JointLabel::Misaligned { FrameVerdict::Reject } else { FrameVerdict::Accept },
+                    ),
+                    None => (None, FrameVerdict::Failed),
+                };
+                (rec.to_json(), label, frame)
+            }
         }
     }
 }
@@ -388,7 +447,7 @@ impl Station {
     /// Starts on an opened store.
     pub fn with_store(config: StationConfig, store: Store) -> Result<Self> {
         for s in &config.sources {
-            Pipeline::new(s)?;
+            Pipeline::new(s, config.station.ort_lib.as_deref())?;
         }
         let mut parts = HashMap::new();
         for p in store.open_parts()? {
@@ -427,7 +486,7 @@ impl Station {
             let (shared, rx) = (Arc::clone(&shared), Arc::clone(&rx));
             let mut pipelines = HashMap::new();
             for (k, s) in shared.config.sources.iter().enumerate() {
-                pipelines.insert(k, Pipeline::new(s)?);
+                pipelines.insert(k, Pipeline::new(s, shared.config.station.ort_lib.as_deref())?);
             }
             let h = std::thread::Builder::new()
                 .name(format!("station-worker-{i}"))
@@ -516,7 +575,7 @@ impl Station {
                 let st = match drawers.entry(source) {
                     std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
                     std::collections::hash_map::Entry::Vacant(v) => {
-                        let Pipeline::Stripe(st) = Pipeline::new(cfg).map_err(|e| e.to_string())? else {
+                        let Pipeline::Stripe(st) = Pipeline::stripe(cfg).map_err(|e| e.to_string())? else {
                             return Err("not a stripe source".into());
                         };
                         v.insert(*st)

@@ -120,9 +120,13 @@ fn commits_queued_behind_a_transaction_go_in_one_group() -> Result<()> {
     assert!(transactions <= 2, "{transactions} transactions for 9 commits");
     assert_eq!(committed, 9);
     assert_eq!(answers.iter().filter(|(_, fresh)| *fresh).count(), 8, "the repeated capture is stored once");
-    let (first, again) = (&answers[4].0, &answers[8].0);
-    assert_eq!(first, again, "the repeat is answered with the stored row");
-    assert_eq!(first.verdict.as_deref(), Some("accept"));
+    // The two threads with id4 raced into the queue: whichever went first
+    // is stored, the other is answered with its row.
+    let ((a, a_fresh), (b, b_fresh)) = (&answers[4], &answers[8]);
+    assert_eq!(a, b, "the repeat is answered with the stored row");
+    assert_ne!(a_fresh, b_fresh, "one of the two is stored, the other answered from the store");
+    let stored = if *a_fresh { &results[4] } else { &results[8] };
+    assert_eq!(a.verdict, stored.verdict);
     let mut seqs: Vec<i64> = answers.iter().filter(|(_, f)| *f).map(|(r, _)| r.seq).collect();
     seqs.sort_unstable();
     assert_eq!(seqs, (1..=8).collect::<Vec<_>>());
