@@ -130,6 +130,7 @@ pub struct LineSums {
 
 impl LineSums {
     /// Adds the point `(x, z)`.
+    #[inline]
     pub fn add(&mut self, x: f64, z: f64) {
         self.n += 1.0;
         self.sx += x;
@@ -140,11 +141,13 @@ impl LineSums {
 
     /// `n·Σx² − (Σx)²`, the normal equations' determinant: zero (up to
     /// rounding) when fewer than two distinct x were added.
+    #[inline]
     pub fn det(&self) -> f64 {
         self.n * self.sxx - self.sx * self.sx
     }
 
     /// `(slope, a)` of the line: not finite where [`Self::det`] is zero.
+    #[inline]
     pub fn line(&self) -> (f64, f64) {
         let slope = (self.n * self.sxz - self.sx * self.sz) / self.det();
         (slope, (self.sz - slope * self.sx) / self.n)

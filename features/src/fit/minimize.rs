@@ -23,21 +23,17 @@ pub fn minimize_scan_golden(
     golden_iters: usize,
     f: &dyn Fn(f64) -> Option<f64>,
 ) -> Option<(f64, f64)> {
-    let inside: Vec<f64> = cands.iter().copied().filter(|&t| t > lo && t < hi).collect();
-    minimize_scan_golden_inside(&inside, lo, hi, max_scan, golden_iters, f)
-}
-
-/// [`minimize_scan_golden`] once the candidates inside `(lo, hi)` are
-/// `inside` (in the caller's order): for callers that have them as a slice
-/// already and must not allocate.
-pub fn minimize_scan_golden_inside(
-    inside: &[f64],
-    lo: f64,
-    hi: f64,
-    max_scan: usize,
-    golden_iters: usize,
-    f: &dyn Fn(f64) -> Option<f64>,
-) -> Option<(f64, f64)> {
+    // Sorted candidates (the profile segmentation's, every profile): those
+    // inside are a sub-slice and nothing is allocated; others are filtered.
+    let filtered: Vec<f64>;
+    let inside = if cands.windows(2).all(|w| w.first() <= w.get(1)) {
+        let a = cands.partition_point(|&t| !(t > lo));
+        let b = cands.partition_point(|&t| t < hi).max(a);
+        cands.get(a..b).unwrap_or(&[])
+    } else {
+        filtered = cands.iter().copied().filter(|&t| t > lo && t < hi).collect();
+        &filtered
+    };
     // Every `stride`-th candidate first, then all of them next to the best.
     let stride = inside.len().div_ceil(max_scan.max(1)).max(1);
     let mut best: Option<(usize, f64, f64)> = None;
@@ -115,5 +111,31 @@ mod tests {
         assert_eq!((t, v), (503.0, 0.0));
         assert!(minimize_scan_golden(&cands, 5.0, 5.0, 10, 20, &f).is_none());
         Ok(())
+    }
+
+    proptest::proptest! {
+        /// The sorted path (a sub-slice) gives what filtering gives, bit for
+        /// bit: the same candidates behind one more, outside `(lo, hi)` and
+        /// out of order, take the filtering path.
+        #[test]
+        fn sorted_candidates_give_what_filtering_gives(
+            mut cands in proptest::collection::vec(-2.0f64..2.0, 0..150),
+            lo in -2.5f64..1.0,
+            len in 0.0f64..4.0,
+            centre in -2.0f64..2.0,
+            max_scan in 1usize..80,
+            iters in 0usize..25,
+            fail_above in -1.0f64..3.0,
+        ) {
+            cands.sort_by(f64::total_cmp);
+            let hi = lo + len;
+            // A bumpy cost that fails (None) on part of the interval.
+            let f = |t: f64| (t < fail_above).then(|| (t - centre).powi(2) + 0.1 * (7.0 * t).sin());
+            let unsorted: Vec<f64> = std::iter::once(hi + 1.0).chain(cands.iter().copied()).collect();
+            let got = minimize_scan_golden(&cands, lo, hi, max_scan, iters, &f);
+            let want = minimize_scan_golden(&unsorted, lo, hi, max_scan, iters, &f);
+            let bits = |r: Option<(f64, f64)>| r.map(|(t, v)| (t.to_bits(), v.to_bits()));
+            proptest::prop_assert_eq!(bits(got), bits(want));
+        }
     }
 }

@@ -7,9 +7,9 @@
 //! in mm; `None` when the window is too short or the fits are singular.
 
 use super::robust::MEDIAN_HALF;
-use super::scratch::{Pool, minimize_sorted, running_median_in};
+use super::scratch::{Pool, running_median_in};
 use super::walk::Line;
-use crate::fit::solve_leading;
+use crate::fit::{minimize_scan_golden, solve_leading};
 use std::cell::Cell;
 
 /// Robust: fewest plate samples before the first knot.
@@ -576,7 +576,7 @@ impl<'a> Window<'a> {
 /// [`crate::fit::minimize_scan_golden`] (without its allocation) with the hinge search's [`SCAN_CANDIDATES`] and
 /// [`GOLDEN_ITERS`].
 pub(super) fn minimize(cands: &[f64], lo: f64, hi: f64, f: &dyn Fn(f64) -> Option<f64>) -> Option<(f64, f64)> {
-    minimize_sorted(cands, lo, hi, SCAN_CANDIDATES, GOLDEN_ITERS, f)
+    minimize_scan_golden(cands, lo, hi, SCAN_CANDIDATES, GOLDEN_ITERS, f)
 }
 
 /// The refined fit of one side.

@@ -1,8 +1,9 @@
 //! Scratch buffers of the profile segmentation, kept by the caller across
 //! profiles ([`ProfileSegmenter`]), and the allocation-free versions of the
-//! generic kernels it uses: noise σ, running median and the candidate scan
-//! with golden section. Each equals its reference in `signal::noise` and
-//! `fit::minimize` bit for bit (proptests below).
+//! generic kernels it uses: noise σ and running median. Each equals its
+//! reference in `signal::noise` bit for bit (proptests below). (The
+//! candidate scan with golden section, `fit::minimize_scan_golden`, does
+//! not allocate on the segmentation's sorted candidates.)
 //!
 //! Contract: a warm [`ProfileSegmenter`] (one that has segmented a profile
 //! taking the same path before) does not allocate on a profile it segments;
@@ -11,8 +12,6 @@
 use super::hinge::SUF;
 use super::{ProfileParams, ProfileSegmentation};
 use crate::Result;
-use crate::fit::minimize::minimize_scan_golden_inside;
-use crate::fit::minimize_scan_golden;
 use crate::stats::median;
 
 /// Buffers lent to the segmentation's steps: a step takes what it needs and
@@ -97,26 +96,6 @@ pub(super) fn running_median_in(v: &[f64], half: usize, out: &mut Vec<f64>) {
     }));
 }
 
-/// [`minimize_scan_golden`] without its allocation when the candidates are
-/// sorted (those inside `(lo, hi)` are then a sub-slice); unsorted candidates
-/// go to it.
-pub(super) fn minimize_sorted(
-    cands: &[f64],
-    lo: f64,
-    hi: f64,
-    max_scan: usize,
-    golden_iters: usize,
-    f: &dyn Fn(f64) -> Option<f64>,
-) -> Option<(f64, f64)> {
-    if !cands.windows(2).all(|w| w.first() <= w.get(1)) {
-        return minimize_scan_golden(cands, lo, hi, max_scan, golden_iters, f);
-    }
-    let a = cands.partition_point(|&t| !(t > lo));
-    let b = cands.partition_point(|&t| t < hi).max(a);
-    let inside = cands.get(a..b).unwrap_or(&[]);
-    minimize_scan_golden_inside(inside, lo, hi, max_scan, golden_iters, f)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -136,27 +115,6 @@ mod tests {
             prop_assert_eq!(noise_sigma_in(&pts, &mut buf).to_bits(), noise_sigma(&pts).to_bits());
             running_median_in(&zs, half, &mut buf);
             prop_assert_eq!(&buf, &running_median(&zs, half));
-        }
-
-        #[test]
-        fn minimize_equals_the_reference(
-            mut cands in proptest::collection::vec(-2.0f64..2.0, 0..150),
-            sorted in proptest::bool::weighted(0.8),
-            lo in -2.5f64..1.0,
-            len in 0.0f64..4.0,
-            centre in -2.0f64..2.0,
-            max_scan in 1usize..80,
-            iters in 0usize..25,
-            fail_above in -1.0f64..3.0,
-        ) {
-            if sorted {
-                cands.sort_by(f64::total_cmp);
-            }
-            // A bumpy cost that fails (None) on part of the interval.
-            let f = |t: f64| (t < fail_above).then(|| (t - centre).powi(2) + 0.1 * (7.0 * t).sin());
-            let got = minimize_sorted(&cands, lo, lo + len, max_scan, iters, &f);
-            let want = minimize_scan_golden(&cands, lo, lo + len, max_scan, iters, &f);
-            prop_assert_eq!(got.map(|(t, v)| (t.to_bits(), v.to_bits())), want.map(|(t, v)| (t.to_bits(), v.to_bits())));
         }
     }
 }
