@@ -251,6 +251,19 @@ pub struct AlignResult {
 /// Probability at or above which a joint is `misaligned`.
 pub const MISALIGNED_AT: f64 = 0.5;
 
+impl AlignResult {
+    /// The decision on the model's probability of `misaligned` `p`, taken
+    /// in `elapsed_us`: a `p` that is not a finite number in [0, 1] is an
+    /// error, never a class.
+    pub fn from_probability(p: f64, elapsed_us: u64) -> std::result::Result<Self, String> {
+        if !(0.0..=1.0).contains(&p) {
+            return Err(format!("the model gave p_misaligned = {p}, not a probability in [0, 1]; no class is given"));
+        }
+        let class = if p >= MISALIGNED_AT { JointLabel::Misaligned } else { JointLabel::Aligned };
+        Ok(Self { class, p_misaligned: p, elapsed_us })
+    }
+}
+
 /// Classifies captures in batches: preprocesses each (failures become error
 /// records), runs the model on the good ones `batch` at a time. A
 /// probability that is not a finite number in [0, 1] is an error record,
@@ -293,18 +306,9 @@ pub fn classify_with(
         session.run(x, probs)?;
         let per = t.elapsed().as_micros() as u64 / pending.len() as u64;
         for (&(i, pre_us), &p) in pending.iter().zip(probs.iter()) {
-            let p = f64::from(p);
             let Some(r) = records.get_mut(i) else { continue };
             let name = r.capture().to_string();
-            *r = if (0.0..=1.0).contains(&p) {
-                let class = if p >= MISALIGNED_AT { JointLabel::Misaligned } else { JointLabel::Aligned };
-                Record::ok(name, AlignResult { class, p_misaligned: p, elapsed_us: pre_us + per })
-            } else {
-                Record::failed(
-                    name,
-                    format!("the model gave p_misaligned = {p}, not a probability in [0, 1]; no class is given"),
-                )
-            };
+            *r = Record::new(name, AlignResult::from_probability(f64::from(p), pre_us + per));
         }
         x.clear();
         pending.clear();

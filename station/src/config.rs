@@ -377,9 +377,9 @@ impl StationConfig {
             return bad("station.queue_capacity", "expected at least 1".into());
         }
         if let Some(l) = &st.ort_lib
-            && !l.is_file()
+            && let Err(e) = infer::align::check_library(l, "station.ort_lib")
         {
-            return bad("station.ort_lib", format!("{} is not a file (the ONNX Runtime library)", l.display()));
+            return bad("station.ort_lib", e.to_string());
         }
         if st.capture_time_limit_ms == 0 {
             return bad("station.capture_time_limit_ms", "expected at least 1 ms".into());
@@ -529,17 +529,10 @@ calibration = "calib.toml"
 limits = { max_height_mm = 3.0 }
 "#;
 
-    /// [`GOOD`] as a butt-joint source (its `limits` line to be replaced).
-    const JOINT: &str = r#"
-[station]
-name = "cell-3"
-
-[[source]]
-name = "cam-joint"
-kind = "butt-joint"
-calibration = "calib.toml"
-limits
-"#;
+    /// [`GOOD`] as a butt-joint source with `keys` in place of its limits.
+    fn joint(keys: &str) -> String {
+        GOOD.replace("kind = \"bead\"", "kind = \"butt-joint\"").replace("limits = { max_height_mm = 3.0 }", keys)
+    }
 
     #[test]
     fn defaults_and_relative_paths() -> std::result::Result<(), String> {
@@ -587,12 +580,13 @@ limits
             (format!("{GOOD}\n[mqtt]\nport = 1883\n"), "port"),
             (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nsqlite_synchronous = \"off\""), "off"),
             (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nort_lib = \"no-such.so\""), "station.ort_lib"),
+            (GOOD.replace("name = \"cell-3\"", "name = \"cell-3\"\nort_lib = \"calib.toml\""), "not a shared library"),
             (format!("{GOOD}method = \"cnn\"\n"), "source[0].method"),
-            (JOINT.replace("limits", "method = \"cnn\"\n#"), "source[0].model"),
-            (JOINT.replace("limits", "model = \"calib.toml\"\n#"), "source[0].model"),
-            (JOINT.replace("limits", "method = \"cnn\"\nmodel = \"calib.toml\"\n#"), "source[0].model"),
-            (JOINT.replace("limits", "method = \"cnn\"\nmodel = \"no.onnx\"\n#"), "source[0].model"),
-            (JOINT.replace("limits", "method = \"neural\"\n#"), "neural"),
+            (joint("method = \"cnn\""), "source[0].model"),
+            (joint("model = \"calib.toml\""), "source[0].model"),
+            (joint("method = \"cnn\"\nmodel = \"calib.toml\""), "source[0].model"),
+            (joint("method = \"cnn\"\nmodel = \"no.onnx\""), "source[0].model"),
+            (joint("method = \"neural\""), "neural"),
         ];
         for (text, key) in cases {
             match parse(&text, d.path()) {

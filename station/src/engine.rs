@@ -24,7 +24,7 @@ use std::time::{Duration, Instant};
 use data::align::AlignPreprocessor;
 use data::capture::{Kind, Sidecar, decode_image_bytes, parse_sidecar};
 use features::butt_joint::JointLabel;
-use infer::align::{AlignResult, AlignSession, MISALIGNED_AT};
+use infer::align::{AlignResult, AlignSession};
 use infer::measure::{StripeResult, StripeStation, StripeTask};
 use infer::record::Record;
 use infer::spot::{NuggetResult, SpotStation};
@@ -328,11 +328,7 @@ impl CnnJoint {
         self.session.normalise(&mut self.input);
         self.session.run(&self.input, &mut self.probs).map_err(|e| e.to_string())?;
         let p = self.probs.first().copied().map(f64::from).ok_or("the model gave no probability")?;
-        if !(0.0..=1.0).contains(&p) {
-            return Err(format!("the model gave p_misaligned = {p}, not a probability in [0, 1]; no class is given"));
-        }
-        let class = if p >= MISALIGNED_AT { JointLabel::Misaligned } else { JointLabel::Aligned };
-        Ok(AlignResult { class, p_misaligned: p, elapsed_us: t.elapsed().as_micros() as u64 })
+        AlignResult::from_probability(p, t.elapsed().as_micros() as u64)
     }
 }
 

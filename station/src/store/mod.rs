@@ -554,14 +554,11 @@ impl Store {
     /// number of transactions that committed.
     fn commit_group(&self, batch: &[Pending]) -> (Vec<Result<(ResultRow, bool)>>, u64) {
         let mut conn = self.lock();
-        if let Ok(rows) = commit_in_one(&mut conn, batch) {
-            return (rows.into_iter().map(Ok).collect(), 1);
-        }
-        if batch.len() == 1 {
-            // Nothing to split: the one result's error, from a second try.
-            let a = commit_in_one(&mut conn, batch).map(|mut v| v.remove(0));
-            let n = u64::from(a.is_ok());
-            return (vec![a], n);
+        match commit_in_one(&mut conn, batch) {
+            Ok(rows) => return (rows.into_iter().map(Ok).collect(), 1),
+            // Nothing to split: the one result's error.
+            Err(e) if batch.len() == 1 => return (vec![Err(e)], 0),
+            Err(_) => {}
         }
         let answers: Vec<_> =
             batch.iter().map(|p| commit_in_one(&mut conn, std::slice::from_ref(p)).map(|mut v| v.remove(0))).collect();
