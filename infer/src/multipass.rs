@@ -35,14 +35,12 @@ const CYCLE: u64 = 3;
 /// Frames of one light a set needs.
 const HISTORY: usize = 3;
 
+/// The lights of a stream as sidecars name them: L1, L2 and L3.
+pub const LIGHTS: [&str; 3] = ["dls-left", "dls-right", "sls"];
+
 /// Which light lit a frame: 0 L1, 1 L2, 2 L3.
-fn light_index(name: &str) -> Option<usize> {
-    match name {
-        "dls-left" => Some(0),
-        "dls-right" => Some(1),
-        "sls" => Some(2),
-        _ => None,
-    }
+pub fn light_index(name: &str) -> Option<usize> {
+    LIGHTS.iter().position(|l| *l == name)
 }
 
 /// An 8-bit frame converted once on load (the captures are 8-bit files).
@@ -190,6 +188,55 @@ impl MultipassTracker {
                 Record::ok(name, result)
             }
         })
+    }
+}
+
+/// What one frame gave a stream that answers every frame (the station).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum MultipassFrame {
+    /// The frame closed a frame set: its borders.
+    Set(MultipassResult),
+    /// The frame was taken into the history without closing a set.
+    Held(HeldFrame),
+}
+
+/// A frame taken into a stream's history, measured with the set a later
+/// L3 frame closes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HeldFrame {
+    /// Its light (`dls-left`, `dls-right`, `sls`).
+    pub light: &'static str,
+    /// Its frame number.
+    pub sequence: u64,
+    /// What the stream waits for before the frame is measured.
+    pub waiting_for: String,
+}
+
+impl MultipassTracker {
+    /// [`MultipassTracker::push`], answering every frame: a frame that
+    /// closes no set is [`MultipassFrame::Held`], saying what it waits for.
+    pub fn push_each(&mut self, capture: Capture, name: &str) -> Record<MultipassFrame> {
+        let sidecar = capture.sidecar.as_ref();
+        let light = sidecar.and_then(|s| s.light.as_deref()).and_then(light_index);
+        let sequence = sidecar.and_then(|s| s.sequence);
+        let Some(r) = self.push(capture, name) else {
+            let (Some(li), Some(sequence)) = (light, sequence) else {
+                return Record::failed(name, "the frame closed no set and has no light or sequence");
+            };
+            let waiting_for = if li == 2 {
+                format!(
+                    "frame set {} of the {HISTORY} a stream fills before its first borders (each set's last {HISTORY} frames of each light)",
+                    self.sets_seen
+                )
+            } else {
+                "the sls frame that closes its frame set".to_string()
+            };
+            let light = LIGHTS.get(li).copied().unwrap_or("sls");
+            return Record::ok(name, MultipassFrame::Held(HeldFrame { light, sequence, waiting_for }));
+        };
+        let capture = r.capture().to_string();
+        Record::new(capture, r.into_outcome().map(MultipassFrame::Set))
     }
 }
 

@@ -153,6 +153,17 @@ pub enum FrameResult {
     Usls(UslsFrameResult),
 }
 
+impl Light {
+    /// The light a sidecar's `light` names (`usls`, `laser`).
+    pub fn parse(name: &str) -> Option<Self> {
+        match name {
+            "usls" => Some(Self::Usls),
+            "laser" => Some(Self::Laser),
+            _ => None,
+        }
+    }
+}
+
 impl FrameResult {
     /// The light of the frame.
     pub fn light(&self) -> Light {
@@ -231,12 +242,12 @@ fn frames_of(dir: &Path) -> Result<Vec<std::result::Result<Frame, Record<FrameRe
             }),
             Ok(Some(s)) => {
                 let light = match s.light.as_deref() {
-                    Some("usls") => Ok(Light::Usls),
-                    Some("laser") => Ok(Light::Laser),
                     None => Ok(if i.is_multiple_of(2) { Light::Usls } else { Light::Laser }),
-                    Some(other) => Err(format!(
-                        "capture {name}: sidecar `light` is `{other}`; a narrow-butt stream expects `usls` or `laser`"
-                    )),
+                    Some(l) => Light::parse(l).ok_or_else(|| {
+                        format!(
+                            "capture {name}: sidecar `light` is `{l}`; a narrow-butt stream expects `usls` or `laser`"
+                        )
+                    }),
                 };
                 match light {
                     Ok(light) => Ok(Frame {
@@ -283,6 +294,285 @@ fn arr(p: &Vec3) -> [f64; 3] {
     [p.x, p.y, p.z]
 }
 
+/// What one frame gave before pairing: its record, the groove of a USLS
+/// frame, and whether the frame has something to draw.
+struct Measured {
+    record: Record<FrameResult>,
+    groove: Option<GrooveFrame>,
+    drawable: bool,
+}
+
+/// Frames before the newest whose laser planes a [`NarrowButtStream`] keeps
+/// (a frame in order uses the two newest; one arriving late finds its own).
+const KEEP_PLANES: usize = 8;
+
+/// A narrow-butt stream measured frame by frame, as a station receives it:
+/// the calibration and its ray table, the groove and cross-laser chains
+/// with their buffers, the last USLS frame's groove (which the next laser
+/// frame leaves out) and the laser planes seen so far.
+///
+/// [`track_stream`] measures a directory's frames through it and pairs each
+/// groove with the laser planes on both sides once the stream is read.
+/// [`NarrowButtStream::push`] cannot wait for the next laser frame: it
+/// pairs a USLS frame with the planes already seen, the two newest before
+/// it extrapolated linearly in the frame number (what [`track_stream`] does
+/// at a stream's end), so that its result for frame *k* is the one
+/// [`track_stream`] gives frame *k* on the frames up to *k*.
+pub struct NarrowButtStream {
+    geometry: Geometry,
+    laser_params: CrossLaserParams,
+    tracker: GrooveTracker,
+    scratch: CrossLaserScratch,
+    laser: CrossLaser,
+    groove: Groove,
+    last_groove: Option<(Vec<Option<f64>>, f64)>,
+    planes: BTreeMap<u64, (SurfacePlane, String)>,
+}
+
+impl std::fmt::Debug for NarrowButtStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NarrowButtStream").field("planes", &self.planes.len()).finish()
+    }
+}
+
+impl NarrowButtStream {
+    /// A stream under the calibration file `calib` (its camera, laser planes
+    /// and, for `tool_point_mm`, `tool_from_camera`).
+    pub fn new(calib: &Path, groove: GrooveParams, laser: CrossLaserParams) -> Result<Self> {
+        let geometry = geometry(calib).map_err(InferError::Calibration)?;
+        Self::with_geometry(geometry, groove, laser)
+    }
+
+    fn with_geometry(geometry: Geometry, groove: GrooveParams, laser: CrossLaserParams) -> Result<Self> {
+        Ok(Self {
+            geometry,
+            laser_params: laser,
+            tracker: GrooveTracker::new(groove)?,
+            scratch: CrossLaserScratch::new(),
+            laser: CrossLaser::default(),
+            groove: Groove::default(),
+            last_groove: None,
+            planes: BTreeMap::new(),
+        })
+    }
+
+    /// The calibration's image size (width, height).
+    pub fn frame_size(&self) -> (u32, u32) {
+        (self.geometry.cal.camera.width, self.geometry.cal.camera.height)
+    }
+
+    /// The groove of the last USLS frame measured.
+    pub fn last_groove(&self) -> &Groove {
+        &self.groove
+    }
+
+    /// The cross laser of the last laser frame measured.
+    pub fn last_cross_laser(&self) -> &CrossLaser {
+        &self.laser
+    }
+
+    /// Measures one frame (`name` labels its record) and, for a USLS frame,
+    /// puts its groove on the laser planes seen so far; see the type's doc.
+    pub fn push(&mut self, name: &str, light: Light, sequence: u64, img: &GrayImage) -> Record<FrameResult> {
+        let m = self.measure(name.to_string(), Path::new(name), light, sequence, img);
+        let mut record = m.record;
+        if let (Some(gf), Some(FrameResult::Usls(f))) = (m.groove, record.value_mut()) {
+            self.pair(sequence, &gf, None, f);
+        }
+        while self.planes.len() > KEEP_PLANES {
+            self.planes.pop_first();
+        }
+        record.rechecked()
+    }
+
+    /// Measures one frame: a laser frame's plane (kept for pairing) or a
+    /// USLS frame's groove (unpaired).
+    fn measure(&mut self, name: String, path: &Path, light: Light, sequence: u64, img: &GrayImage) -> Measured {
+        let failed = |record| Measured { record, groove: None, drawable: false };
+        let g = &self.geometry;
+        if let Err(e) = check_size(img, g, path) {
+            return failed(Record::failed(name, e));
+        }
+        let start = Instant::now();
+        match light {
+            Light::Laser => {
+                let band = self.last_groove.as_ref().map(|(c, hw)| GrooveBand { centres: c, half_width_px: *hw });
+                let r = measure_cross_laser(
+                    img,
+                    &g.cal.laser_planes,
+                    &g.rays,
+                    &self.laser_params,
+                    band,
+                    &mut self.scratch,
+                    &mut self.laser,
+                );
+                let elapsed = start.elapsed().as_micros() as u64;
+                match (r, self.laser.plane) {
+                    (Ok(()), Some(p)) => {
+                        let result = LaserFrameResult {
+                            light: Light::Laser,
+                            sequence,
+                            plane: PlaneResult { normal: arr(&p.normal), d_mm: p.d_mm },
+                            plane_rms_mm: p.rms_mm,
+                            stripe_points: p.points,
+                            elapsed_us: elapsed,
+                        };
+                        let record = Record::ok(name.clone(), FrameResult::Laser(result));
+                        if record.is_ok() {
+                            self.planes.insert(sequence, (p, name));
+                        }
+                        Measured { record, groove: None, drawable: true }
+                    }
+                    (Err(e), _) => failed(Record::failed(name, format!("laser frame: {e}"))),
+                    (Ok(()), None) => failed(Record::failed(name, "laser frame: no plane")),
+                }
+            }
+            Light::Usls => {
+                let groove = &mut self.groove;
+                if let Err(e) = self.tracker.detect(img, groove) {
+                    return failed(Record::failed(name, format!("USLS frame: {e}")));
+                }
+                let elapsed = start.elapsed().as_micros() as u64;
+                let mid = img.height() / 2;
+                let Some(u_mid) = groove.centre_near(mid, NEAR_ROWS) else {
+                    return failed(Record::failed(
+                        name,
+                        format!("USLS frame: groove not found within {NEAR_ROWS} rows of the middle row"),
+                    ));
+                };
+                let row = |v: usize| groove.centre_near(v, NEAR_ROWS);
+                let gf = GrooveFrame {
+                    u_mid,
+                    width_px: groove.width_near(mid, NEAR_ROWS),
+                    edge_rows: [row(mid.saturating_sub(DIRECTION_ROWS)), row(mid + DIRECTION_ROWS)],
+                    separation: groove.separation,
+                    apr: groove.region.apr(),
+                    elapsed_us: elapsed,
+                };
+                let record = Record::ok(
+                    name,
+                    FrameResult::Usls(UslsFrameResult {
+                        light: Light::Usls,
+                        sequence,
+                        groove_u_px: gf.u_mid,
+                        groove_width_px: gf.width_px,
+                        separation_degree: gf.separation,
+                        apr_px: gf.apr,
+                        plane: None,
+                        laser_frames: Vec::new(),
+                        groove_point_mm: None,
+                        groove_width_mm: None,
+                        tool_point_mm: None,
+                        path_point_mm: None,
+                        missing: None,
+                        elapsed_us: gf.elapsed_us,
+                    }),
+                );
+                let hw = gf.width_px.unwrap_or(0.0) / 2.0;
+                match &mut self.last_groove {
+                    Some((c, w)) => {
+                        c.clear();
+                        c.extend_from_slice(&groove.centres);
+                        *w = hw;
+                    }
+                    None => self.last_groove = Some((groove.centres.clone(), hw)),
+                }
+                Measured { record, groove: Some(gf), drawable: true }
+            }
+        }
+    }
+
+    /// Puts the groove of USLS frame `seq` on the nearest laser planes kept
+    /// and completes its result `f`.
+    fn pair(&self, seq: u64, gf: &GrooveFrame, stage: Option<&BTreeMap<u64, (f64, f64)>>, f: &mut UslsFrameResult) {
+        let (g, planes) = (&self.geometry, &self.planes);
+        // The two planes nearest in time, one on each side when there are:
+        // the groove point is interpolated (or, at the ends of the stream,
+        // extrapolated) linearly in the frame number between them.
+        let mut near: Vec<(u64, &(SurfacePlane, String))> = Vec::with_capacity(2);
+        match (planes.range(..seq).next_back(), planes.range(seq + 1..).next()) {
+            (Some((b, pb)), Some((a, pa))) => near.extend([(*b, pb), (*a, pa)]),
+            (Some((b, pb)), None) => {
+                near.push((*b, pb));
+                near.extend(planes.range(..*b).next_back().map(|(s, p)| (*s, p)));
+            }
+            (None, Some((a, pa))) => {
+                near.push((*a, pa));
+                near.extend(planes.range(a + 1..).next().map(|(s, p)| (*s, p)));
+            }
+            (None, None) => {}
+        }
+        if near.is_empty() {
+            f.missing = Some("plane, groove_point_mm: no laser frame of the stream gave a plane".into());
+            return;
+        }
+        let mid = (g.cal.camera.height as f64 / 2.0).floor();
+        let on = |pl: &SurfacePlane, u: f64, v: f64| groove_point(pl, &g.rays, u, v);
+        // Weight of the second plane: t = (k - s1) / (s2 - s1).
+        let t = match near.as_slice() {
+            [(s1, _), (s2, _)] if s1 != s2 => (seq as f64 - *s1 as f64) / (*s2 as f64 - *s1 as f64),
+            _ => 0.0,
+        };
+        let blend = |a: Vec3, b: Option<Vec3>| b.map_or(a, |b| a + (b - a) * t);
+        let first = near.first().map(|(_, p)| p.0);
+        let second = near.get(1).map(|(_, p)| p.0);
+        let point = first.and_then(|p1| {
+            let a = on(&p1, gf.u_mid, mid)?;
+            Some(blend(a, second.and_then(|p2| on(&p2, gf.u_mid, mid))))
+        });
+        let (normal, d) = match (first, second) {
+            (Some(p1), Some(p2)) => {
+                ((p1.normal + (p2.normal - p1.normal) * t).normalize(), p1.d_mm + (p2.d_mm - p1.d_mm) * t)
+            }
+            (Some(p1), None) => (p1.normal, p1.d_mm),
+            _ => return,
+        };
+        let chosen: Vec<&(SurfacePlane, String)> = near.iter().map(|(_, p)| *p).collect();
+        f.plane = Some(PlaneResult { normal: arr(&normal), d_mm: d });
+        f.laser_frames = chosen.iter().map(|(_, n)| n.clone()).collect();
+        let Some(point) = point else {
+            f.missing = Some("groove_point_mm: the groove's ray does not meet the plane".into());
+            return;
+        };
+        f.groove_point_mm = Some(arr(&point));
+        // Width across the groove: edges at the middle row on the plane, less
+        // their component along the groove's 3-D direction.
+        if let Some(wpx) = gf.width_px {
+            let plane0 = chosen.first().map(|(pl, _)| *pl);
+            let width = plane0.and_then(|pl| {
+                let e1 = on(&pl, gf.u_mid - wpx / 2.0, mid)?;
+                let e2 = on(&pl, gf.u_mid + wpx / 2.0, mid)?;
+                let across = e2 - e1;
+                let dir = match gf.edge_rows {
+                    [Some(a), Some(b)] => {
+                        let p1 = on(&pl, a, mid - DIRECTION_ROWS as f64)?;
+                        let p2 = on(&pl, b, mid + DIRECTION_ROWS as f64)?;
+                        Some((p2 - p1).normalize())
+                    }
+                    _ => None,
+                };
+                Some(match dir {
+                    Some(dv) => (across - dv * across.dot(&dv)).norm(),
+                    None => across.norm(),
+                })
+            });
+            f.groove_width_mm = width;
+        }
+        match g.cal.to_tool(&point) {
+            Some(t) => {
+                f.tool_point_mm = Some(arr(&t));
+                if let Some(stage) = stage {
+                    match stage.get(&seq) {
+                        Some(&(lx, ly)) => f.path_point_mm = Some([t.x - lx, t.y - ly, t.z]),
+                        None => f.missing = Some(format!("path_point_mm: no stage row for frame {seq}")),
+                    }
+                }
+            }
+            None => f.missing = Some("tool_point_mm: the calibration has no tool_from_camera".into()),
+        }
+    }
+}
+
 /// Runs a stream directory and returns one record per frame, in frame
 /// order, and the overlays that could not be written (one sentence each;
 /// their frames' records stand). Only an unreadable directory is an error;
@@ -325,15 +615,16 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record<Fram
         Some(p) => geometry(p),
         None => Err(format!("{}: no calibration; pass --calib or give the frames sidecars naming one", dir.display())),
     };
-    let mut tracker = GrooveTracker::new(opts.groove)?;
-    let mut scratch = CrossLaserScratch::new();
-    let mut laser = CrossLaser::default();
-    let mut groove = Groove::default();
-    // The last USLS frame's groove, which the next laser frame leaves out.
-    let mut last_groove: Option<(Vec<Option<f64>>, f64)> = None;
+    // Without a calibration every frame fails; bad chain parameters fail the run.
+    let mut stream = match geometry {
+        Ok(g) => Ok(NarrowButtStream::with_geometry(g, opts.groove, opts.laser)?),
+        Err(e) => {
+            GrooveTracker::new(opts.groove)?;
+            Err(e)
+        }
+    };
     let mut records: Vec<Record<FrameResult>> = Vec::with_capacity(frames.len());
-    // Per frame: its record index and what it gave.
-    let mut planes: BTreeMap<u64, (SurfacePlane, String)> = BTreeMap::new();
+    // Per USLS frame: its record index and what it gave.
     let mut grooves: Vec<(usize, u64, GrooveFrame)> = Vec::new();
     for f in frames {
         let f = match f {
@@ -344,8 +635,8 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record<Fram
             }
         };
         let name = f.path.display().to_string();
-        let g = match &geometry {
-            Ok(g) => g,
+        let s = match &mut stream {
+            Ok(s) => s,
             Err(e) => {
                 records.push(Record::failed(name, e));
                 continue;
@@ -358,191 +649,24 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record<Fram
                 continue;
             }
         };
-        if let Err(e) = check_size(&img, g, &f.path) {
-            records.push(Record::failed(name, e));
-            continue;
-        }
-        let start = Instant::now();
-        match f.light {
-            Light::Laser => {
-                let band = last_groove.as_ref().map(|(c, hw)| GrooveBand { centres: c, half_width_px: *hw });
-                let r = measure_cross_laser(
-                    &img,
-                    &g.cal.laser_planes,
-                    &g.rays,
-                    &opts.laser,
-                    band,
-                    &mut scratch,
-                    &mut laser,
-                );
-                let elapsed = start.elapsed().as_micros() as u64;
-                match (r, laser.plane) {
-                    (Ok(()), Some(p)) => {
-                        if opts.overlay.is_some() {
-                            draw(&f.path, &overlay::draw_cross_laser(&img, &laser.lines));
-                        }
-                        let result = LaserFrameResult {
-                            light: Light::Laser,
-                            sequence: f.sequence,
-                            plane: PlaneResult { normal: arr(&p.normal), d_mm: p.d_mm },
-                            plane_rms_mm: p.rms_mm,
-                            stripe_points: p.points,
-                            elapsed_us: elapsed,
-                        };
-                        let record = Record::ok(name.clone(), FrameResult::Laser(result));
-                        if record.is_ok() {
-                            planes.insert(f.sequence, (p, name));
-                        }
-                        records.push(record);
-                    }
-                    (Err(e), _) => records.push(Record::failed(name, format!("laser frame: {e}"))),
-                    (Ok(()), None) => records.push(Record::failed(name, "laser frame: no plane")),
-                }
+        let m = s.measure(name, &f.path, f.light, f.sequence, &img);
+        if m.drawable && opts.overlay.is_some() {
+            match f.light {
+                Light::Laser => draw(&f.path, &overlay::draw_cross_laser(&img, &s.laser.lines)),
+                Light::Usls => draw(&f.path, &overlay::draw_groove(&img, &s.groove.centres, &s.groove.widths_px)),
             }
-            Light::Usls => match tracker.detect(&img, &mut groove) {
-                Err(e) => records.push(Record::failed(name, format!("USLS frame: {e}"))),
-                Ok(()) => {
-                    let elapsed = start.elapsed().as_micros() as u64;
-                    let mid = img.height() / 2;
-                    let Some(u_mid) = groove.centre_near(mid, NEAR_ROWS) else {
-                        records.push(Record::failed(
-                            name,
-                            format!("USLS frame: groove not found within {NEAR_ROWS} rows of the middle row"),
-                        ));
-                        continue;
-                    };
-                    if opts.overlay.is_some() {
-                        draw(&f.path, &overlay::draw_groove(&img, &groove.centres, &groove.widths_px));
-                    }
-                    let row = |v: usize| groove.centre_near(v, NEAR_ROWS);
-                    let gf = GrooveFrame {
-                        u_mid,
-                        width_px: groove.width_near(mid, NEAR_ROWS),
-                        edge_rows: [row(mid.saturating_sub(DIRECTION_ROWS)), row(mid + DIRECTION_ROWS)],
-                        separation: groove.separation,
-                        apr: groove.region.apr(),
-                        elapsed_us: elapsed,
-                    };
-                    records.push(Record::ok(
-                        name,
-                        FrameResult::Usls(UslsFrameResult {
-                            light: Light::Usls,
-                            sequence: f.sequence,
-                            groove_u_px: gf.u_mid,
-                            groove_width_px: gf.width_px,
-                            separation_degree: gf.separation,
-                            apr_px: gf.apr,
-                            plane: None,
-                            laser_frames: Vec::new(),
-                            groove_point_mm: None,
-                            groove_width_mm: None,
-                            tool_point_mm: None,
-                            path_point_mm: None,
-                            missing: None,
-                            elapsed_us: gf.elapsed_us,
-                        }),
-                    ));
-                    let hw = gf.width_px.unwrap_or(0.0) / 2.0;
-                    match &mut last_groove {
-                        Some((c, w)) => {
-                            c.clear();
-                            c.extend_from_slice(&groove.centres);
-                            *w = hw;
-                        }
-                        None => last_groove = Some((groove.centres.clone(), hw)),
-                    }
-                    grooves.push((records.len() - 1, f.sequence, gf));
-                }
-            },
+        }
+        records.push(m.record);
+        if let Some(gf) = m.groove {
+            grooves.push((records.len() - 1, f.sequence, gf));
         }
     }
-    // Pair each groove with the nearest laser plane(s).
-    for (idx, seq, gf) in grooves {
-        let Some(FrameResult::Usls(f)) = records.get_mut(idx).and_then(Record::value_mut) else { continue };
-        let Ok(g) = &geometry else { continue };
-        // The two planes nearest in time, one on each side when there are:
-        // the groove point is interpolated (or, at the ends of the stream,
-        // extrapolated) linearly in the frame number between them.
-        let mut near: Vec<(u64, &(SurfacePlane, String))> = Vec::with_capacity(2);
-        match (planes.range(..seq).next_back(), planes.range(seq + 1..).next()) {
-            (Some((b, pb)), Some((a, pa))) => near.extend([(*b, pb), (*a, pa)]),
-            (Some((b, pb)), None) => {
-                near.push((*b, pb));
-                near.extend(planes.range(..*b).next_back().map(|(s, p)| (*s, p)));
+    // Pair each groove with the nearest laser plane(s), once every plane is known.
+    if let Ok(s) = &stream {
+        for (idx, seq, gf) in grooves {
+            if let Some(FrameResult::Usls(f)) = records.get_mut(idx).and_then(Record::value_mut) {
+                s.pair(seq, &gf, stage.as_ref(), f);
             }
-            (None, Some((a, pa))) => {
-                near.push((*a, pa));
-                near.extend(planes.range(a + 1..).next().map(|(s, p)| (*s, p)));
-            }
-            (None, None) => {}
-        }
-        if near.is_empty() {
-            f.missing = Some("plane, groove_point_mm: no laser frame of the stream gave a plane".into());
-            continue;
-        }
-        let mid = (g.cal.camera.height as f64 / 2.0).floor();
-        let on = |pl: &SurfacePlane, u: f64, v: f64| groove_point(pl, &g.rays, u, v);
-        // Weight of the second plane: t = (k - s1) / (s2 - s1).
-        let t = match near.as_slice() {
-            [(s1, _), (s2, _)] if s1 != s2 => (seq as f64 - *s1 as f64) / (*s2 as f64 - *s1 as f64),
-            _ => 0.0,
-        };
-        let blend = |a: Vec3, b: Option<Vec3>| b.map_or(a, |b| a + (b - a) * t);
-        let first = near.first().map(|(_, p)| p.0);
-        let second = near.get(1).map(|(_, p)| p.0);
-        let point = first.and_then(|p1| {
-            let a = on(&p1, gf.u_mid, mid)?;
-            Some(blend(a, second.and_then(|p2| on(&p2, gf.u_mid, mid))))
-        });
-        let (normal, d) = match (first, second) {
-            (Some(p1), Some(p2)) => {
-                ((p1.normal + (p2.normal - p1.normal) * t).normalize(), p1.d_mm + (p2.d_mm - p1.d_mm) * t)
-            }
-            (Some(p1), None) => (p1.normal, p1.d_mm),
-            _ => continue,
-        };
-        let chosen: Vec<&(SurfacePlane, String)> = near.iter().map(|(_, p)| *p).collect();
-        f.plane = Some(PlaneResult { normal: arr(&normal), d_mm: d });
-        f.laser_frames = chosen.iter().map(|(_, n)| n.clone()).collect();
-        let Some(point) = point else {
-            f.missing = Some("groove_point_mm: the groove's ray does not meet the plane".into());
-            continue;
-        };
-        f.groove_point_mm = Some(arr(&point));
-        // Width across the groove: edges at the middle row on the plane, less
-        // their component along the groove's 3-D direction.
-        if let Some(wpx) = gf.width_px {
-            let plane0 = chosen.first().map(|(pl, _)| *pl);
-            let width = plane0.and_then(|pl| {
-                let e1 = on(&pl, gf.u_mid - wpx / 2.0, mid)?;
-                let e2 = on(&pl, gf.u_mid + wpx / 2.0, mid)?;
-                let across = e2 - e1;
-                let dir = match gf.edge_rows {
-                    [Some(a), Some(b)] => {
-                        let p1 = on(&pl, a, mid - DIRECTION_ROWS as f64)?;
-                        let p2 = on(&pl, b, mid + DIRECTION_ROWS as f64)?;
-                        Some((p2 - p1).normalize())
-                    }
-                    _ => None,
-                };
-                Some(match dir {
-                    Some(dv) => (across - dv * across.dot(&dv)).norm(),
-                    None => across.norm(),
-                })
-            });
-            f.groove_width_mm = width;
-        }
-        match g.cal.to_tool(&point) {
-            Some(t) => {
-                f.tool_point_mm = Some(arr(&t));
-                if let Some(stage) = &stage {
-                    match stage.get(&seq) {
-                        Some(&(lx, ly)) => f.path_point_mm = Some([t.x - lx, t.y - ly, t.z]),
-                        None => f.missing = Some(format!("path_point_mm: no stage row for frame {seq}")),
-                    }
-                }
-            }
-            None => f.missing = Some("tool_point_mm: the calibration has no tool_from_camera".into()),
         }
     }
     Ok((records.into_iter().map(Record::rechecked).collect(), overlay_errors))
