@@ -5,7 +5,9 @@
 //! PostgreSQL alike: every result a client was answered with is stored, as
 //! answered (no committed result lost); no capture is stored twice; every
 //! capture has exactly one result; commit order has no hole; every part's
-//! stored state counts exactly its stored frames.
+//! stored state counts exactly its stored frames. Bead, butt-joint and
+//! narrow-butt stream captures are mixed (a stream source's turns start
+//! again with each station).
 
 use std::collections::{BTreeMap, HashMap};
 use std::error::Error;
@@ -47,7 +49,13 @@ struct Cap {
 /// through the kills.
 fn captures(dir: &common::TempDir, count: usize, variants: usize) -> Res<Vec<Cap>> {
     let mut out = Vec::new();
-    for (scene, sub, seed) in [(Scene::Bead, "bead", 7401), (Scene::ButtJoint, "joint", 7402)] {
+    // A few narrow-butt stream frames too (large images; a stream source's turns across restarts).
+    let scenes = [
+        (Scene::Bead, "bead", 7401, count),
+        (Scene::ButtJoint, "joint", 7402, count),
+        (Scene::NarrowButt, "nb", 7403, 2),
+    ];
+    for (scene, sub, seed, count) in scenes {
         let s =
             simulate(&SimRequest { scene, count, seed, shift: 0, out: dir.join(sub), without: Default::default() })?;
         for v in 0..variants {
@@ -118,7 +126,8 @@ fn run(tag: &str, db: &str, extra: &str, seed: u64) -> Res<(BTreeMap<String, Val
         format!(
             "[station]\nname = \"kill-cell\"\nlisten = \"{addr}\"\nworkers = 2\n{extra}\n\n\
              [[source]]\nname = \"bead-cam\"\nkind = \"bead\"\ncalibration = \"bead/calib.toml\"\nframes_per_part = {FRAMES_PER_PART}\n\n\
-             [[source]]\nname = \"joint-cam\"\nkind = \"butt-joint\"\ncalibration = \"joint/calib.toml\"\n"
+             [[source]]\nname = \"joint-cam\"\nkind = \"butt-joint\"\ncalibration = \"joint/calib.toml\"\n\n\
+             [[source]]\nname = \"nb-cam\"\nkind = \"narrow-butt\"\ncalibration = \"nb/calib.toml\"\n"
         ),
     )?;
     let log = dir.join("station.log");

@@ -149,6 +149,13 @@ pub enum SourceKind {
     ButtJoint,
     /// Resistance spot welds (the fuzzy-SVM failure-mode model).
     Spot,
+    /// A narrow-butt sensor's strobed stream (USLS and cross-laser frames):
+    /// the groove of each USLS frame on the workpiece plane of the laser
+    /// frames before it.
+    NarrowButt,
+    /// A multi-layer / multi-pass sensor's strobed stream (L1, L2, L3
+    /// frames): the bead borders of each frame set.
+    Multipass,
 }
 
 impl SourceKind {
@@ -158,6 +165,8 @@ impl SourceKind {
             Self::Bead => data::capture::Kind::Bead,
             Self::ButtJoint => data::capture::Kind::ButtJoint,
             Self::Spot => data::capture::Kind::Nugget,
+            Self::NarrowButt => data::capture::Kind::NarrowButt,
+            Self::Multipass => data::capture::Kind::Multipass,
         }
     }
 
@@ -167,7 +176,15 @@ impl SourceKind {
             Self::Bead => "bead",
             Self::ButtJoint => "butt-joint",
             Self::Spot => "spot",
+            Self::NarrowButt => "narrow-butt",
+            Self::Multipass => "multipass",
         }
+    }
+
+    /// Whether the source's frames are a stream (measured in the order they
+    /// arrive, each with the state the earlier ones left).
+    pub fn is_stream(self) -> bool {
+        matches!(self, Self::NarrowButt | Self::Multipass)
     }
 }
 
@@ -217,7 +234,8 @@ pub struct SourceConfig {
     pub name: String,
     /// The pipeline.
     pub kind: SourceKind,
-    /// Calibration file (bead, butt-joint); relative paths are relative to
+    /// Calibration file (bead, butt-joint; the sensor's for narrow-butt and
+    /// multipass); relative paths are relative to
     /// the configuration file. It overrides any the sidecars name.
     #[serde(default)]
     pub calibration: Option<PathBuf>,
@@ -426,15 +444,26 @@ impl StationConfig {
             if s.name.trim().is_empty() || !names.insert(s.name.as_str()) {
                 return Err((key("name"), format!("expected a unique non-empty name, got `{}`", s.name)));
             }
+            if s.method.is_some() && s.kind != SourceKind::ButtJoint {
+                return Err((key("method"), "a method (geometric or cnn) is for butt-joint sources".into()));
+            }
             match s.kind {
+                SourceKind::NarrowButt | SourceKind::Multipass => {
+                    if s.calibration.is_none() {
+                        return Err((
+                            key("calibration"),
+                            format!("a {} source needs the sensor's calibration", s.kind.as_str()),
+                        ));
+                    }
+                    if s.model.is_some() {
+                        return Err((key("model"), format!("a {} source takes no model", s.kind.as_str())));
+                    }
+                }
                 SourceKind::Bead | SourceKind::ButtJoint => {
                     if s.calibration.is_none() {
                         return Err((key("calibration"), format!("a {} source needs a calibration", s.kind.as_str())));
                     }
                     let cnn = s.method == Some(JointMethod::Cnn);
-                    if s.method.is_some() && s.kind != SourceKind::ButtJoint {
-                        return Err((key("method"), "a method (geometric or cnn) is for butt-joint sources".into()));
-                    }
                     match (&s.model, cnn) {
                         (Some(_), false) => {
                             return Err((
@@ -534,6 +563,22 @@ limits = { max_height_mm = 3.0 }
         GOOD.replace("kind = \"bead\"", "kind = \"butt-joint\"").replace("limits = { max_height_mm = 3.0 }", keys)
     }
 
+    /// A stream source of `kind` with `keys`.
+    fn stream(kind: &str, keys: &str) -> String {
+        format!("[station]\nname = \"cell-3\"\n\n[[source]]\nname = \"s\"\nkind = \"{kind}\"\n{keys}\n")
+    }
+
+    #[test]
+    fn stream_sources_parse() -> std::result::Result<(), String> {
+        let d = dir_with_calib().map_err(|e| e.to_string())?;
+        for kind in ["narrow-butt", "multipass"] {
+            let c = parse(&stream(kind, "calibration = \"calib.toml\""), d.path())?;
+            let s = c.source("s").ok_or("source missing")?;
+            assert!(s.kind.is_stream() && s.kind.as_str() == kind);
+        }
+        Ok(())
+    }
+
     #[test]
     fn defaults_and_relative_paths() -> std::result::Result<(), String> {
         let d = dir_with_calib().map_err(|e| e.to_string())?;
@@ -587,6 +632,11 @@ limits = { max_height_mm = 3.0 }
             (joint("method = \"cnn\"\nmodel = \"calib.toml\""), "source[0].model"),
             (joint("method = \"cnn\"\nmodel = \"no.onnx\""), "source[0].model"),
             (joint("method = \"neural\""), "neural"),
+            (stream("narrow-butt", "calibration = \"calib.toml\"\nmethod = \"cnn\""), "source[0].method"),
+            (stream("multipass", "calibration = \"calib.toml\"\nmodel = \"calib.toml\""), "source[0].model"),
+            (stream("multipass", ""), "source[0].calibration"),
+            (stream("narrow-butt", "calibration = \"calib.toml\"\nlimits = {}"), "source[0].limits"),
+            (stream("narrow-butt", "calibration = \"calib.toml\"\nseam_axis = [1.0, 0.0, 0.0]"), "source[0].seam_axis"),
         ];
         for (text, key) in cases {
             match parse(&text, d.path()) {

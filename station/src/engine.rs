@@ -1,6 +1,7 @@
 //! The station's engine: a bounded queue in front of worker threads (one
-//! per core by default), one typed pipeline per source and worker, the
-//! store, and the part verdicts.
+//! per core by default), one typed pipeline per source and worker (a stream
+//! source's frames measured in their turn by its one stream state,
+//! [`crate::streams`]), the store, and the part verdicts.
 //!
 //! A capture is checked before it is queued (size, sidecar, source, kind,
 //! already stored), so that a bad one is answered at once with a reason and
@@ -21,20 +22,17 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use data::align::AlignPreprocessor;
 use data::capture::{Kind, Sidecar, decode_image_bytes, parse_sidecar};
-use features::butt_joint::JointLabel;
-use infer::align::{AlignResult, AlignSession};
-use infer::measure::{StripeResult, StripeStation, StripeTask};
-use infer::record::Record;
-use infer::spot::{NuggetResult, SpotStation};
+use infer::measure::StripeStation;
 use serde_json::{Value, json};
 
-use crate::config::{JointMethod, SourceConfig, SourceKind, StationConfig};
+use crate::config::{SourceConfig, SourceKind, StationConfig};
 use crate::id::capture_id;
 use crate::metrics::Metrics;
 use crate::parts::{FrameVerdict, PartState, PartVerdict};
+use crate::pipeline::Pipeline;
 use crate::store::{NewResult, PartRow, ResultRow, Store, now_us};
+use crate::streams::{Drawing, StreamSource};
 use crate::{Result, StationError};
 
 /// How often open parts are checked against their timeout.
@@ -51,6 +49,8 @@ struct Recent {
     name: String,
     image: Vec<u8>,
     sidecar: Sidecar,
+    /// A stream frame's detections (other sources are measured again to be drawn).
+    drawing: Option<Drawing>,
 }
 
 /// One capture as it arrives.
@@ -202,6 +202,8 @@ struct Job {
     image: Vec<u8>,
     sidecar: Sidecar,
     part: Option<String>,
+    /// A stream source's turn ([`crate::streams`]).
+    turn: Option<u64>,
     submitted: Instant,
     reply: Sender<Outcome>,
 }
@@ -272,6 +274,8 @@ struct Shared {
     recent: Mutex<std::collections::VecDeque<Recent>>,
     events: Mutex<std::collections::VecDeque<Value>>,
     drawers: Mutex<HashMap<usize, StripeStation>>,
+    /// Per source: its stream state when it is a stream source.
+    streams: Vec<Option<StreamSource>>,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -292,144 +296,6 @@ impl std::fmt::Debug for Station {
     }
 }
 
-/// A source's pipeline, one per worker (its buffers are reused frame to frame).
-enum Pipeline {
-    Stripe(Box<StripeStation>),
-    Spot(Box<SpotStation>),
-    Cnn(Box<CnnJoint>),
-}
-
-/// A butt-joint source's alignment CNN: the exported model in an ONNX
-/// Runtime session (one intra-op thread: the workers are the parallelism),
-/// the model's preprocessing with the source's calibration, and the input
-/// and output buffers reused frame to frame.
-struct CnnJoint {
-    session: AlignSession,
-    pre: AlignPreprocessor,
-    input: Vec<f32>,
-    probs: Vec<f32>,
-}
-
-impl CnnJoint {
-    fn open(s: &SourceConfig, ort_lib: Option<&Path>) -> std::result::Result<Self, String> {
-        let model = s.model.as_deref().ok_or("no model")?;
-        let lib = infer::align::find_ort_library(ort_lib).map_err(|e| e.to_string())?;
-        let session = AlignSession::open(model, &lib, 1).map_err(|e| e.to_string())?;
-        let params = session.input_params().map_err(|e| e.to_string())?;
-        let pre = AlignPreprocessor::new(params, s.calibration.as_deref()).map_err(|e| e.to_string())?;
-        let input = vec![0.0; session.input_len()];
-        Ok(Self { session, pre, input, probs: Vec::with_capacity(1) })
-    }
-
-    /// The CNN's decision on one decoded capture, as `infer align` gives it.
-    fn classify(&mut self, name: &str, image: &features::image::GrayImage) -> std::result::Result<AlignResult, String> {
-        let t = Instant::now();
-        self.pre.from_image(image, Path::new(name), &mut self.input).map_err(|e| e.to_string())?;
-        self.session.normalise(&mut self.input);
-        self.session.run(&self.input, &mut self.probs).map_err(|e| e.to_string())?;
-        let p = self.probs.first().copied().map(f64::from).ok_or("the model gave no probability")?;
-        AlignResult::from_probability(p, t.elapsed().as_micros() as u64)
-    }
-}
-
-impl Pipeline {
-    fn new(s: &SourceConfig, ort_lib: Option<&Path>) -> Result<Self> {
-        let fail = |message: String| StationError::Pipeline { source_name: s.name.clone(), message };
-        match s.kind {
-            SourceKind::ButtJoint if s.method == Some(JointMethod::Cnn) => {
-                Ok(Self::Cnn(Box::new(CnnJoint::open(s, ort_lib).map_err(fail)?)))
-            }
-            SourceKind::Bead | SourceKind::ButtJoint => Self::stripe(s),
-            SourceKind::Spot => {
-                let path = s.model.as_deref().ok_or_else(|| fail("no model".into()))?;
-                let model = infer::spot::load_model(path).map_err(|e| fail(e.to_string()))?;
-                let station = SpotStation::new(model, features::nugget::NuggetParams::default())
-                    .map_err(|e| fail(e.to_string()))?;
-                Ok(Self::Spot(Box::new(station)))
-            }
-        }
-    }
-
-    /// A bead or butt-joint source's stripe measurement (also what draws a
-    /// CNN source's overlay).
-    fn stripe(s: &SourceConfig) -> Result<Self> {
-        let task = match s.kind {
-            SourceKind::Bead => {
-                StripeTask::Bead(features::bead::BeadParams::default(), s.limits.clone().unwrap_or_default().limits())
-            }
-            _ => StripeTask::Joint(features::butt_joint::JointParams::default()),
-        };
-        // The calibration is the source's, whatever the sidecar names.
-        let mut station = StripeStation::new(task, s.calibration.as_deref()).with_seam_axis(s.seam_axis);
-        station
-            .check_calibration()
-            .map_err(|e| StationError::Pipeline { source_name: s.name.clone(), message: e.to_string() })?;
-        Ok(Self::Stripe(Box::new(station)))
-    }
-
-    /// Runs one decoded capture; the §4 JSON, the stored verdict and the part's frame verdict.
-    fn run(
-        &mut self,
-        name: &str,
-        sidecar: &Sidecar,
-        image: &features::image::GrayImage,
-    ) -> (Value, Option<String>, FrameVerdict) {
-        match self {
-            Self::Stripe(station) => {
-                let rec: Record<StripeResult> = station.measure_image(name, image, Some(sidecar));
-                let (verdict, frame) = match rec.value() {
-                    Some(StripeResult::Bead(b)) => {
-                        let v = b.verdict;
-                        let name = serde_json::to_value(v).ok().and_then(|v| v.as_str().map(str::to_string));
-                        let frame = match v {
-                            features::bead::Verdict::Accept => FrameVerdict::Accept,
-                            features::bead::Verdict::Warn => FrameVerdict::Warn,
-                            features::bead::Verdict::Reject => FrameVerdict::Reject,
-                        };
-                        (name, frame)
-                    }
-                    Some(StripeResult::Joint(j)) => {
-                        let name = serde_json::to_value(j.label).ok().and_then(|v| v.as_str().map(str::to_string));
-                        let frame = match (j.label, j.second_look) {
-                            (JointLabel::Misaligned, _) => FrameVerdict::Reject,
-                            (_, true) => FrameVerdict::Warn,
-                            _ => FrameVerdict::Accept,
-                        };
-                        (name, frame)
-                    }
-                    None => (None, FrameVerdict::Failed),
-                };
-                (rec.to_json(), verdict, frame)
-            }
-            Self::Spot(station) => {
-                let t = Instant::now();
-                let outcome = station
-                    .classify_image(image)
-                    .map(|(m, p)| NuggetResult::new(&m, &p, t.elapsed().as_micros() as u64));
-                let rec = Record::new(name, outcome);
-                let mode = rec.to_json().get("failure_mode").and_then(Value::as_str).map(str::to_string);
-                let frame = match mode.as_deref() {
-                    None => FrameVerdict::Failed,
-                    Some("normal") => FrameVerdict::Accept,
-                    Some(_) => FrameVerdict::Reject,
-                };
-                (rec.to_json(), mode, frame)
-            }
-            Self::Cnn(cnn) => {
-                let rec = Record::new(name, cnn.classify(name, image));
-                let (label, frame) = match rec.value() {
-                    Some(a) => (
-                        serde_json::to_value(a.class).ok().and_then(|v| v.as_str().map(str::to_string)),
-                        if a.class == JointLabel::Misaligned { FrameVerdict::Reject } else { FrameVerdict::Accept },
-                    ),
-                    None => (None, FrameVerdict::Failed),
-                };
-                (rec.to_json(), label, frame)
-            }
-        }
-    }
-}
-
 impl Station {
     /// Opens the store at `db` (the configuration's `station.db` when
     /// `None`), checks every source's pipeline, resumes the open parts and
@@ -442,8 +308,14 @@ impl Station {
 
     /// Starts on an opened store.
     pub fn with_store(config: StationConfig, store: Store) -> Result<Self> {
+        let mut streams = Vec::with_capacity(config.sources.len());
         for s in &config.sources {
-            Pipeline::new(s, config.station.ort_lib.as_deref())?;
+            if s.kind.is_stream() {
+                streams.push(Some(StreamSource::open(s)?));
+            } else {
+                Pipeline::new(s, config.station.ort_lib.as_deref())?;
+                streams.push(None);
+            }
         }
         let mut parts = HashMap::new();
         for p in store.open_parts()? {
@@ -475,13 +347,14 @@ impl Station {
             recent: Mutex::new(std::collections::VecDeque::with_capacity(RECENT_CAPTURES + 1)),
             events: Mutex::new(std::collections::VecDeque::with_capacity(RECENT_EVENTS + 1)),
             drawers: Mutex::new(HashMap::new()),
+            streams,
         });
         let rx = Arc::new(Mutex::new(rx));
         let mut handles = Vec::new();
         for i in 0..workers {
             let (shared, rx) = (Arc::clone(&shared), Arc::clone(&rx));
             let mut pipelines = HashMap::new();
-            for (k, s) in shared.config.sources.iter().enumerate() {
+            for (k, s) in shared.config.sources.iter().enumerate().filter(|(_, s)| !s.kind.is_stream()) {
                 pipelines.insert(k, Pipeline::new(s, shared.config.station.ort_lib.as_deref())?);
             }
             let h = std::thread::Builder::new()
@@ -538,15 +411,16 @@ impl Station {
     /// The PNG of one of the last [`RECENT_CAPTURES`] committed captures
     /// with its detections drawn over it (`infer::overlay`; a spot capture
     /// in grey); `None` when the capture is not among them. The capture is
-    /// measured again for the drawing, off the workers' path.
+    /// measured again for the drawing, off the workers' path; a stream
+    /// frame, which cannot be, is drawn from the detections kept with it.
     pub fn overlay_png(&self, id: &str) -> Option<std::result::Result<Vec<u8>, String>> {
         let sh = &self.shared;
-        let (source, name, bytes, sidecar) = {
+        let (source, name, bytes, sidecar, drawing) = {
             let recent = lock(&sh.recent);
             let r = recent.iter().find(|r| r.id == id)?;
-            (r.source, r.name.clone(), r.image.clone(), r.sidecar.clone())
+            (r.source, r.name.clone(), r.image.clone(), r.sidecar.clone(), r.drawing.clone())
         };
-        Some(self.draw(source, &name, &bytes, &sidecar))
+        Some(self.draw(source, &name, &bytes, &sidecar, drawing.as_ref()))
     }
 
     /// The last [`RECENT_EVENTS`] events as the page reads them, oldest
@@ -561,7 +435,14 @@ impl Station {
         lock(&self.shared.recent).iter().map(|r| r.id.clone()).collect()
     }
 
-    fn draw(&self, source: usize, name: &str, bytes: &[u8], sidecar: &Sidecar) -> std::result::Result<Vec<u8>, String> {
+    fn draw(
+        &self,
+        source: usize,
+        name: &str,
+        bytes: &[u8],
+        sidecar: &Sidecar,
+        drawing: Option<&Drawing>,
+    ) -> std::result::Result<Vec<u8>, String> {
         let sh = &self.shared;
         let cfg = sh.config.sources.get(source).ok_or("no such source")?;
         let image = decode_image_bytes(bytes, Path::new(name)).map_err(|e| e.to_string())?;
@@ -579,6 +460,9 @@ impl Station {
                 };
                 let (_, drawn) = st.measure_image_drawn(name, &image, Some(sidecar));
                 drawn.unwrap_or_else(|| infer::overlay::grey_rgb(&image))
+            }
+            SourceKind::NarrowButt | SourceKind::Multipass => {
+                drawing.map_or_else(|| infer::overlay::grey_rgb(&image), |d| d.render(&image))
             }
             SourceKind::Spot => infer::overlay::grey_rgb(&image),
         };
@@ -640,6 +524,10 @@ impl Station {
         let sidecar = parse_sidecar(text, &origin).map_err(|e| Refusal::BadSidecar(e.to_string()))?;
         let part = sidecar_part(text, &origin)?;
         let source = self.resolve_source(cap.source.as_deref(), sidecar.kind)?;
+        let stream = sh.streams.get(source).and_then(Option::as_ref);
+        if let Some(st) = stream {
+            st.check_sidecar(&sidecar, &origin)?;
+        }
         let id = capture_id(&cap.image, &cap.sidecar);
         match sh.store.result(&id) {
             Ok(Some(row)) => {
@@ -650,22 +538,28 @@ impl Station {
             Err(e) => return Err(Refusal::Store(format!("the store could not be read: {e}"))),
         }
         let (reply, rx) = std::sync::mpsc::channel();
-        let job = Job {
+        let mut job = Job {
             id: id.clone(),
             source,
             name: cap.name,
             image: cap.image,
             sidecar,
             part,
+            turn: None,
             submitted: Instant::now(),
             reply,
         };
         let guard = lock(&self.tx);
         let Some(tx) = guard.as_ref() else { return Err(Refusal::ShuttingDown) };
         sh.depth.fetch_add(1, Ordering::Relaxed);
+        // A stream frame's turn is its place in the queue: taken under the queue's lock.
+        job.turn = stream.map(StreamSource::take_turn);
         match tx.try_send(job) {
             Ok(()) => Ok(Ticket { id, rx }),
             Err(e) => {
+                if let Some(st) = stream {
+                    st.give_back_turn();
+                }
                 sh.depth.fetch_sub(1, Ordering::Relaxed);
                 Err(match e {
                     TrySendError::Full(_) => Refusal::QueueFull,
@@ -805,13 +699,30 @@ fn worker(sh: &Shared, rx: &Mutex<Receiver<Job>>, mut pipelines: HashMap<usize, 
     }
 }
 
-fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> Outcome {
-    let source = sh.config.sources.get(job.source).ok_or_else(|| Refusal::UnknownSource("no such source".into()))?;
+/// A capture's measurement: the §4 JSON, the stored verdict, the part's
+/// frame verdict, a stream frame's drawing and the time it took.
+type Measured = (Value, Option<String>, FrameVerdict, Option<Drawing>, Duration);
+
+/// Measures a capture: a stream frame in its turn, any other with the worker's pipeline.
+fn measure(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> std::result::Result<Measured, Refusal> {
+    if let Some(turn) = job.turn {
+        let st = sh.streams.get(job.source).and_then(Option::as_ref);
+        let st = st.ok_or_else(|| Refusal::UnknownSource("no such stream source".into()))?;
+        let out = st.run(turn, &job.name, &job.image, &job.sidecar, job.part.as_deref())?;
+        return Ok((out.result, None, out.frame, out.drawing, out.spent));
+    }
     let image = decode_image_bytes(&job.image, Path::new(&job.name)).map_err(|e| Refusal::Corrupt(e.to_string()))?;
-    let pipeline = pipelines.get_mut(&job.source).ok_or_else(|| Refusal::UnknownSource(source.name.clone()))?;
+    let pipeline = pipelines.get_mut(&job.source).ok_or_else(|| Refusal::UnknownSource("no such source".into()))?;
     let t = Instant::now();
-    let (mut result, mut verdict, mut frame) = pipeline.run(&job.name, &job.sidecar, &image);
-    let spent = t.elapsed();
+    let (result, verdict, frame) = pipeline.run(&job.name, &job.sidecar, &image);
+    Ok((result, verdict, frame, None, t.elapsed()))
+}
+
+fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> Outcome {
+    // Measured first: a stream frame's turn is passed on whatever follows.
+    let measured = measure(sh, job, pipelines);
+    let source = sh.config.sources.get(job.source).ok_or_else(|| Refusal::UnknownSource("no such source".into()))?;
+    let (mut result, mut verdict, mut frame, mut drawing, spent) = measured?;
     let limit = Duration::from_millis(sh.config.station.capture_time_limit_ms);
     if spent > limit {
         result = json!({
@@ -825,6 +736,7 @@ fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> O
         });
         verdict = None;
         frame = FrameVerdict::Failed;
+        drawing = None;
     }
     let ok = result.get("ok").and_then(Value::as_bool).unwrap_or(false);
     let new = NewResult {
@@ -839,10 +751,10 @@ fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> O
     let store_err = |e: StationError| Refusal::Store(format!("the result could not be stored: {e}"));
     let Some(part) = &job.part else {
         let (row, fresh) = sh.store.commit(&new, None).map_err(store_err)?;
-        return finish(sh, job, row, fresh, None, None);
+        return finish(sh, job, row, fresh, None, None, drawing);
     };
     let slot = Arc::clone(lock(&sh.parts).entry(part.clone()).or_default());
-    let out = commit_part_frame(sh, job, source, part, &slot, &new, frame);
+    let out = commit_part_frame(sh, job, part, &slot, &new, frame, drawing);
     forget_if_empty(sh, part, &slot);
     out
 }
@@ -852,13 +764,14 @@ fn handle(sh: &Shared, job: &Job, pipelines: &mut HashMap<usize, Pipeline>) -> O
 fn commit_part_frame(
     sh: &Shared,
     job: &Job,
-    source: &SourceConfig,
     part: &str,
     slot: &PartSlot,
     new: &NewResult,
     frame: FrameVerdict,
+    drawing: Option<Drawing>,
 ) -> Outcome {
     let store_err = |e: StationError| Refusal::Store(format!("the result could not be stored: {e}"));
+    let source = sh.config.sources.get(job.source).ok_or_else(|| Refusal::UnknownSource("no such source".into()))?;
     let mut held = lock(slot);
     let known = held.as_ref().map(|p| p.state.clone());
     let mut state = match known {
@@ -868,7 +781,7 @@ fn commit_part_frame(
             Some(row) if row.verdict != "open" => {
                 let (row, fresh) = sh.store.commit(new, None).map_err(store_err)?;
                 drop(held);
-                return finish(sh, job, row, fresh, None, None);
+                return finish(sh, job, row, fresh, None, None, drawing);
             }
             _ => PartState::new(source.frames_per_part, now_us()),
         },
@@ -881,7 +794,7 @@ fn commit_part_frame(
     }
     drop(held);
     let decided = if fresh { decided } else { None };
-    finish(sh, job, row, fresh, decided, decided.map(|_| (part, prow)))
+    finish(sh, job, row, fresh, decided, decided.map(|_| (part, prow)), drawing)
 }
 
 /// Removes `part` from memory when its slot is still `slot` and holds no
@@ -904,6 +817,7 @@ fn finish(
     fresh: bool,
     part_verdict: Option<PartVerdict>,
     decided: Option<(&str, PartRow)>,
+    drawing: Option<Drawing>,
 ) -> Outcome {
     let answer = Answer { row, duplicate: !fresh, part_verdict };
     if fresh {
@@ -916,6 +830,7 @@ fn finish(
                 name: job.name.clone(),
                 image: job.image.clone(),
                 sidecar: job.sidecar.clone(),
+                drawing,
             });
             while recent.len() > RECENT_CAPTURES {
                 recent.pop_front();

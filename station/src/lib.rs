@@ -12,8 +12,10 @@ pub mod load;
 pub mod metrics;
 pub mod mqtt;
 pub mod parts;
+mod pipeline;
 pub mod service;
 pub mod store;
+pub mod streams;
 pub mod watch;
 
 use std::path::PathBuf;

@@ -22,6 +22,10 @@ pub enum FrameVerdict {
     Reject,
     /// The frame could not be inspected: it counts as missing.
     Failed,
+    /// A stream took the frame without a measurement of its own (a laser
+    /// frame's plane, a multipass frame waiting for the frame that closes
+    /// its set): neither inspected nor missing.
+    Pending,
 }
 
 /// A part's verdict.
@@ -101,7 +105,7 @@ impl PartState {
         }
         self.last_frame_us = now_us;
         match frame {
-            FrameVerdict::Failed => return None,
+            FrameVerdict::Failed | FrameVerdict::Pending => return None,
             FrameVerdict::Reject => {
                 self.inspected += 1;
                 self.verdict = PartVerdict::Reject;
@@ -180,6 +184,19 @@ mod tests {
         assert_eq!(p.add("late", Accept, 5000), None, "a decided part takes no more frames");
         let (mut done, _) = run(2, &[Accept, Accept]);
         assert!(!done.expire(i64::MAX, 1), "a decided part never expires");
+    }
+
+    #[test]
+    fn pending_frames_neither_count_nor_go_missing() {
+        let (p, d) = run(2, &[Pending, Accept, Pending, Pending, Accept]);
+        assert_eq!((p.verdict, p.inspected, d), (PartVerdict::Accept, 2, Some((4, PartVerdict::Accept))));
+        let (mut p, _) = run(3, &[Accept, Pending, Pending]);
+        assert_eq!(
+            (p.verdict, p.inspected, p.last_frame_us),
+            (PartVerdict::Open, 1, 2),
+            "a pending frame is a frame in time"
+        );
+        assert!(!p.expire(2 + 999, 1000));
     }
 
     #[test]
