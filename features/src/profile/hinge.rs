@@ -119,13 +119,27 @@ const BINOM: [[f64; SUF_Z]; SUF_Z] = {
     t
 };
 
-/// An LDLᵀ factor of the kept columns `cols[..m]` of a [`Gram`].
+/// An LDLᵀ factor of the kept columns `cols[..m]` of a [`Gram`]; `m = 0`:
+/// none (nothing to reuse).
 struct Ldl {
     cols: [usize; MAX_BASIS],
     m: usize,
     l: [[f64; MAX_BASIS]; MAX_BASIS],
     ld: [[f64; MAX_BASIS]; MAX_BASIS],
     d: [f64; MAX_BASIS],
+}
+
+impl Ldl {
+    /// No factor.
+    fn empty() -> Self {
+        Self {
+            cols: [usize::MAX; MAX_BASIS],
+            m: 0,
+            l: [[0.0; MAX_BASIS]; MAX_BASIS],
+            ld: [[0.0; MAX_BASIS]; MAX_BASIS],
+            d: [0.0; MAX_BASIS],
+        }
+    }
 }
 
 /// The normal equations of one knot placement over all columns (upper
@@ -208,7 +222,7 @@ impl<'a> Window<'a> {
     fn fit(&self, w: &Weights, t1: Option<f64>, t2: f64) -> Option<Hinge> {
         // The fast path builds the normal equations once for all the masks.
         let gram = if self.fast(w, t1, t2) { Some(self.gram(w, t1, t2)?) } else { None };
-        let mut ldl = None;
+        let mut ldl = Ldl::empty();
         let mut fit_masked = |keep: &[bool; MAX_BASIS]| match &gram {
             Some(g) => self.solve_gram(w, g, (t1, t2), keep, &mut ldl),
             None => self.fit_masked_plain(w, t1, t2, keep),
@@ -286,7 +300,7 @@ impl<'a> Window<'a> {
     #[cfg(test)]
     fn fit_masked(&self, wt: &Weights, t1: Option<f64>, t2: f64, keep: &[bool; MAX_BASIS]) -> Option<Hinge> {
         if self.fast(wt, t1, t2) {
-            self.solve_gram(wt, &self.gram(wt, t1, t2)?, (t1, t2), keep, &mut None)
+            self.solve_gram(wt, &self.gram(wt, t1, t2)?, (t1, t2), keep, &mut Ldl::empty())
         } else {
             self.fit_masked_plain(wt, t1, t2, keep)
         }
@@ -386,24 +400,19 @@ impl<'a> Window<'a> {
     /// The fit of the columns of `gram` flagged in `keep`, solved by an LDLᵀ
     /// factorisation (the matrix is symmetric positive definite unless
     /// singular; a pivot not above `1e-13` times the largest diagonal entry is
-    /// singular, as in [`solve_leading`]). The rows of `prev`'s factor whose
+    /// singular, as in [`solve_leading`]). The rows of `f`'s factor whose
     /// columns are the same are reused (a row only depends on the rows above),
-    /// and the factor is left there for the next mask.
+    /// and the factor is left there for the next mask (none after a failure).
+    /// In place: the factor is the size of many fits' arithmetic, and copying
+    /// it in and out of an `Option` per solve cost a tenth of the profile's time.
     fn solve_gram(
         &self,
         wt: &Weights,
         gram: &Gram,
         (t1, t2): (Option<f64>, f64),
         keep: &[bool; MAX_BASIS],
-        prev: &mut Option<Ldl>,
+        f: &mut Ldl,
     ) -> Option<Hinge> {
-        let mut f = prev.take().unwrap_or(Ldl {
-            cols: [usize::MAX; MAX_BASIS],
-            m: 0,
-            l: [[0.0; MAX_BASIS]; MAX_BASIS],
-            ld: [[0.0; MAX_BASIS]; MAX_BASIS],
-            d: [0.0; MAX_BASIS],
-        });
         let mut cols = [0usize; MAX_BASIS];
         let mut m = 0;
         for k in 0..gram.cols.min(MAX_BASIS) {
@@ -412,10 +421,12 @@ impl<'a> Window<'a> {
                 m += 1;
             }
         }
+        let same = (0..m.min(f.m)).take_while(|&i| f.cols[i] == cols[i]).count();
+        // From here on a failure leaves no factor to reuse.
+        f.m = 0;
         if m <= 2 || gram.used < m + 1 {
             return None;
         }
-        let same = (0..m.min(f.m)).take_while(|&i| f.cols[i] == cols[i]).count();
         let a = |i: usize, j: usize| gram.g[cols[j]][cols[i]];
         let big = (0..m).map(|i| a(i, i).abs()).fold(0.0, f64::max);
         if !(big > 0.0) {
@@ -444,8 +455,6 @@ impl<'a> Window<'a> {
         if !(0..same).all(|i| d[i] > big * 1e-13) {
             return None;
         }
-        f.cols = cols;
-        f.m = m;
         let (l, d) = (&f.l, &f.d);
         let mut atb = [0.0; MAX_BASIS];
         let mut y = [0.0; MAX_BASIS];
@@ -468,6 +477,8 @@ impl<'a> Window<'a> {
         if !x.iter().all(|v| v.is_finite()) {
             return None;
         }
+        f.cols = cols;
+        f.m = m;
         let mut coef = [0.0; MAX_BASIS];
         for (v, &k) in x.iter().zip(cols.iter()).take(m) {
             if let Some(cf) = coef.get_mut(k) {
@@ -477,7 +488,6 @@ impl<'a> Window<'a> {
         let zz = wt.cum.last().map_or(0.0, |t| t[5]);
         let fitted: f64 = x.iter().zip(atb.iter()).take(m).map(|(a, b)| a * b).sum();
         let h = Hinge { coef, sse: (zz - fitted).max(0.0), t1, t2 };
-        *prev = Some(f);
         h.sse.is_finite().then_some(h)
     }
 
@@ -660,12 +670,15 @@ fn fit_window_in(
             (t1, cur) = (t, v);
         }
         let f2 = |t: f64| win.fit(w, Some(t1), t).map(|h| h.sse);
+        let mut moved = false;
         if let Some((t, v)) = minimize(win.xs, b2.0.max(t1 + MIN_KNOT_GAP_MM), b2.1.min(hi), &f2)
             && v < cur
         {
-            (t2, cur) = (t, v);
+            (t2, cur, moved) = (t, v, true);
         }
-        if !(cur < before * (1.0 - 1e-9)) {
+        // With the weld knot where it was, the next round would scan the
+        // bevel knot exactly as this one did and change nothing.
+        if !moved || !(cur < before * (1.0 - 1e-9)) {
             break;
         }
     }
@@ -722,12 +735,14 @@ fn refine(win: &Window, w: &Weights, t1: Option<f64>, t2: f64, r: f64) -> Option
             (t1, cur) = (t, v);
         }
         let f2 = |t: f64| win.fit(w, Some(t1), t).map(|h| h.sse);
+        let mut moved = false;
         if let Some((t, v)) = minimize(win.xs, (c2 - r).max(t1 + MIN_KNOT_GAP_MM), (c2 + r).min(hi), &f2)
             && v < cur
         {
-            (t2, cur) = (t, v);
+            (t2, cur, moved) = (t, v, true);
         }
-        if !(cur < before * (1.0 - 1e-9)) {
+        // As in fit_window_in: an unmoved weld knot ends the descent.
+        if !moved || !(cur < before * (1.0 - 1e-9)) {
             break;
         }
     }

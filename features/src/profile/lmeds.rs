@@ -8,7 +8,8 @@
 //! means the median is below (for even `L` the mean of two values below is
 //! below), at most `h − 1` means it is not, and exactly `h` (even `L` only)
 //! is settled by computing it. Counting is one vectorisable pass; the
-//! selection it replaces is several.
+//! selection it replaces is several. And the tried pairs (every `stride`-th
+//! in the reference's order) are visited directly, not counted through.
 //!
 //! Contract: as [`crate::fit::fit_line_lmeds`] on finite points; a pair whose
 //! residuals contain a NaN has its median computed as there.
@@ -42,12 +43,22 @@ pub(super) fn lmeds_line(
     // (odd `len`), or for it possibly to be (even `len`, settled by computing it).
     let need = if len % 2 == 1 { h + 1 } else { h };
     let mut best: Option<(f64, f64, f64)> = None;
-    let mut k = 0usize;
+    // Pairs are numbered 1, 2, … in the order (i, j > i); every `stride`-th is
+    // tried. Row `i` holds the numbers `before + 1 ..= before + n − 1 − i`,
+    // pair `(i, j)` being `before + j − i`: its tried pairs are visited
+    // directly instead of counting (and dividing) through all n²/2 of them.
+    let mut before = 0usize;
     for (i, a) in pts.iter().enumerate() {
-        for b in pts.iter().skip(i + 1) {
-            k += 1;
+        let start = before;
+        let last = start + (n - 1 - i);
+        before = last;
+        let mut number = (start / stride + 1) * stride;
+        while number <= last {
+            let j = i + (number - start);
+            number += stride;
+            let Some(b) = pts.get(j) else { break };
             let dx = b[0] - a[0];
-            if !k.is_multiple_of(stride) || !(dx.abs() > 1e-12) {
+            if !(dx.abs() > 1e-12) {
                 continue;
             }
             let slope = (b[1] - a[1]) / dx;
