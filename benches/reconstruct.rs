@@ -3,7 +3,9 @@
 //! reconstruction of the buffer as `reconstruct weld` runs it after reading
 //! the files, with each profile's segmentation (`features::profile`,
 //! robust) and without it (the segmentations computed beforehand: the
-//! mapping into the base frame and the robust smoothing along the seam).
+//! mapping into the base frame and the robust smoothing along the seam),
+//! and with the buffer segmented on every core (`segment_buffer`, as
+//! `reconstruct weld` runs it).
 //! Throughput is per profile: divide a median by 400 for the time per
 //! profile.
 
@@ -14,7 +16,7 @@ use data::sim::seam::{SEAM_CALIB_FILE, SeamRequest, simulate_seam};
 use features::calib::Pose;
 use features::profile::segment_profile;
 use infer::motion::reconstruct::{load_profile, profile_csvs};
-use motion::reconstruct::{Mount, ReconstructParams, Reconstructor};
+use motion::reconstruct::{Mount, ReconstructParams, Reconstructor, segment_buffer};
 
 /// Profiles along the benchmarked seam.
 const PROFILES: usize = 400;
@@ -46,6 +48,18 @@ fn bench(c: &mut Criterion) {
             let Ok(mut rec) = Reconstructor::new(params, mount) else { return };
             for (pts, pose) in &inputs {
                 let _ = rec.push(black_box(pts), pose);
+            }
+            black_box(rec.finish().ok());
+        });
+    });
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let buffer: Vec<&[Option<[f64; 2]>]> = inputs.iter().map(|(p, _)| p.as_slice()).collect();
+    g.bench_function(format!("400 profiles, with segmentation on {threads} threads"), |b| {
+        b.iter(|| {
+            let Ok(mut rec) = Reconstructor::new(params, mount) else { return };
+            let out = segment_buffer(black_box(&buffer), &params.segmentation, threads);
+            for (seg, (_, pose)) in out.iter().zip(&inputs) {
+                let _ = rec.push_segmented(seg.as_ref(), pose);
             }
             black_box(rec.finish().ok());
         });

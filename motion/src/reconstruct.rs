@@ -274,14 +274,32 @@ impl Reconstructor {
     pub fn push(&mut self, points: &[Option<[f64; 2]>], base_from_tool: &Pose) -> Result<()> {
         let index = self.next;
         check_pose_with(base_from_tool, || format!("profile {index}: robot pose"))?;
-        match self.segmenter.segment(points, &self.params.segmentation) {
-            Ok(seg) => self.push_segmentation(&seg, base_from_tool),
+        let seg = self.segmenter.segment(points, &self.params.segmentation);
+        self.push_segmented(seg.as_ref(), base_from_tool)
+    }
+
+    /// Adds the next profile by its segmentation's outcome (from
+    /// [`segment_buffer`]): as [`Reconstructor::push`] after the segmentation.
+    pub fn push_segmented(
+        &mut self,
+        seg: std::result::Result<&ProfileSegmentation, &features::FeatureError>,
+        base_from_tool: &Pose,
+    ) -> Result<()> {
+        match seg {
+            Ok(seg) => self.push_segmentation(seg, base_from_tool),
             Err(e) => {
+                let index = self.next;
+                check_pose_with(base_from_tool, || format!("profile {index}: robot pose"))?;
                 self.skipped.push(Skipped { index, reason: format!("segmentation failed: {e}") });
                 self.next += 1;
                 Ok(())
             }
         }
+    }
+
+    /// The segmentation parameters.
+    pub fn params(&self) -> &ReconstructParams {
+        &self.params
     }
 
     /// Adds the next profile's segmentation (already computed).
@@ -309,6 +327,41 @@ impl Reconstructor {
     pub fn finish(&self) -> Result<Weld> {
         reconstruct(&self.measures, &self.skipped, self.next, &self.params)
     }
+}
+
+/// Segments a buffer of profiles on `threads` threads at once (each with its
+/// own `ProfileSegmenter`, over a contiguous share of the buffer), the
+/// outcomes in the buffer's order: the same as segmenting them one by one
+/// (each segmentation depends on its profile alone), in about `1 / threads`
+/// of the time. This is how a whole seam keeps up with a profiler: the
+/// profiles are independent until [`Reconstructor::finish`]. `threads` 0 or 1
+/// segments on the calling thread.
+pub fn segment_buffer(
+    profiles: &[&[Option<[f64; 2]>]],
+    params: &ProfileParams,
+    threads: usize,
+) -> Vec<std::result::Result<ProfileSegmentation, features::FeatureError>> {
+    let run = |share: &[&[Option<[f64; 2]>]]| {
+        let mut segmenter = ProfileSegmenter::new();
+        share.iter().map(|p| segmenter.segment(p, params)).collect::<Vec<_>>()
+    };
+    let threads = threads.clamp(1, profiles.len().max(1));
+    if threads == 1 {
+        return run(profiles);
+    }
+    let share = profiles.len().div_ceil(threads);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = profiles.chunks(share).map(|c| scope.spawn(move || run(c))).collect();
+        let mut out = Vec::with_capacity(profiles.len());
+        for h in handles {
+            match h.join() {
+                Ok(v) => out.extend(v),
+                // A segmentation that panicked (a bug) panics here, as it would have one by one.
+                Err(e) => std::panic::resume_unwind(e),
+            }
+        }
+        out
+    })
 }
 
 /// Checks that profiles and poses pair up: as many of each, and where both
@@ -756,5 +809,38 @@ mod tests {
             assert!((v[0] - (1.0 + 2.0 * t0 - 0.3 * t0 * t0)).abs() < 1e-8, "{t0}: {}", v[0]);
             assert!((d[5] - (2.0 - 0.6 * t0)).abs() < 1e-8);
         }
+    }
+    /// A buffer segmented on several threads gives each profile's own
+    /// segmentation, in order, failures included.
+    #[test]
+    fn a_buffer_segments_as_one_by_one() {
+        // Beads of varying height and width on a flat plate, a little noise,
+        // and every fifth profile too short to segment.
+        let profiles: Vec<Vec<Option<[f64; 2]>>> = (0..23u32)
+            .map(|k| {
+                let n = if k % 5 == 4 { 6 } else { 400 };
+                let (h, w) = (1.0 + 0.05 * f64::from(k), 3.0 + 0.1 * f64::from(k % 7));
+                (0..n)
+                    .map(|i| {
+                        let x = -10.0 + 0.05 * f64::from(i);
+                        let bead = if x.abs() < w { h * (1.0 - (x / w).powi(2)) } else { 0.0 };
+                        let noise = 0.004 * ((f64::from(i * 7919 + k * 104_729) * 0.618).fract() - 0.5);
+                        Some([x, 100.0 - bead + noise])
+                    })
+                    .collect()
+            })
+            .collect();
+        let buffer: Vec<&[Option<[f64; 2]>]> = profiles.iter().map(Vec::as_slice).collect();
+        let params = ProfileParams::default();
+        let one_by_one: Vec<_> =
+            buffer.iter().map(|p| features::profile::segment_profile(p, &params).map_err(|e| e.to_string())).collect();
+        assert!(one_by_one.iter().filter(|r| r.is_ok()).count() >= 15, "{one_by_one:?}");
+        assert!(one_by_one.iter().any(|r| r.is_err()));
+        for threads in [0, 1, 2, 3, 7, 50] {
+            let got: Vec<_> =
+                segment_buffer(&buffer, &params, threads).into_iter().map(|r| r.map_err(|e| e.to_string())).collect();
+            assert_eq!(got, one_by_one, "{threads} threads");
+        }
+        assert!(segment_buffer(&[], &params, 4).is_empty());
     }
 }

@@ -25,7 +25,7 @@ use features::calib::Pose;
 use motion::MotionError;
 use motion::reconstruct::{
     DEFAULT_SMOOTHING_MM, DEFAULT_TIME_TOL_US, Mount, ReconstructParams, Reconstructor, Skipped, Station, Weld,
-    check_pairing, plane_point,
+    check_pairing, plane_point, segment_buffer,
 };
 use motion::seam_frame::{SeamAngles, SeamFrame, checked_pose};
 use serde::{Deserialize, Serialize};
@@ -457,9 +457,14 @@ pub fn reconstruct_weld(req: &ReconstructRequest) -> Result<(ReconstructReport, 
     let (poses, poses_from) = paired_poses(req, &files)?;
     let params = ReconstructParams { smoothing_mm: req.smoothing_mm, ..ReconstructParams::default() };
     let mut rec = Reconstructor::new(params, mount).map_err(motion_error)?;
+    // The profiles are segmented on every core at once, then pushed in order.
+    let buffer: Vec<&[Option<[f64; 2]>]> = files.iter().map(|f| f.points.as_slice()).collect();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let segs = segment_buffer(&buffer, &rec.params().segmentation, threads);
     let mut cloud = Vec::new();
-    for (k, (f, pose)) in files.iter().zip(&poses).enumerate() {
-        rec.push(&f.points, pose).map_err(|e| InferError::Evaluate(format!("{}: {e}", f.path.display())))?;
+    for (k, ((f, pose), seg)) in files.iter().zip(&poses).zip(&segs).enumerate() {
+        rec.push_segmented(seg.as_ref(), pose)
+            .map_err(|e| InferError::Evaluate(format!("{}: {e}", f.path.display())))?;
         let to_base = mount.base_from_plane(pose);
         cloud.extend(f.points.iter().flatten().map(|p| {
             let q = plane_point(&to_base, *p);
