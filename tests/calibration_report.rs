@@ -2,7 +2,10 @@
 //! simulated target set, `calibrate hand-eye --report` on sphere profiles: each page is written, self-contained, carries its
 //! section titles and plots, and renders in headless Chromium without
 //! console errors to a screenshot that is not blank. The corner-coverage
-//! plot holds one mark per detected corner. The screenshots stay under the
+//! plot holds one mark per detected corner. `--corners` writes mrcal's corners
+//! file (every corner, by frame), and `evaluate calibration` judges the file
+//! as `--truth` did (the truth against itself: exact; a missing file: exit 1
+//! naming it). The screenshots stay under the
 //! target dir's `tmp/calibration-shots/` for a person to look at.
 //!
 //! Needs Debian's `chromium`, which `.ci/run` installs.
@@ -50,7 +53,48 @@ fn camera_and_laser_reports_render_with_their_sections() -> TestResult {
     run_ok(&["simulate", "target", "--laser", "--count", "8", "--seed", "8103", "--out", &s(&set)])?;
     let camera = tmp.join("camera.toml");
     let camera_page = tmp.join("camera.html");
-    run_ok(&["calibrate", "camera", &s(&set), "--out", &s(&camera), "--report", &s(&camera_page)])?;
+    let corners = tmp.join("corners.vnl");
+    let o = weldsight()
+        .args(["calibrate", "camera", &s(&set), "--out", &s(&camera), "--report", &s(&camera_page)])
+        .args(["--corners", &s(&corners), "--truth", &s(&set.join("truth-calib.toml")), "--format", "json"])
+        .output()?;
+    assert!(o.status.success(), "{}", describe(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout)?;
+    // mrcal's corners file: every corner of every frame used, named by its frame.
+    let vnl = std::fs::read_to_string(&corners)?;
+    let rows: Vec<&str> = vnl.lines().filter(|l| !l.starts_with('#')).collect();
+    assert_eq!(rows.len(), 8 * 88, "one row per corner");
+    for r in &rows {
+        let f: Vec<&str> = r.split(' ').collect();
+        assert!(f.len() == 4 && set.join(f[0]).is_file() && f[3] == "0", "{r}");
+        assert!(f[1].parse::<f64>().is_ok_and(|u| (0.0..640.0).contains(&u)), "{r}");
+    }
+    // evaluate calibration judges a file as calibrate camera --truth did; the truth against itself is exact.
+    let judge = |calib: &Path| -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+        let o = weldsight()
+            .args(["evaluate", "calibration", &s(calib), "--truth", &s(&set.join("truth-calib.toml"))])
+            .args(["--format", "json"])
+            .output()?;
+        assert!(o.status.success(), "{}", describe(&o));
+        Ok(serde_json::from_slice(&o.stdout)?)
+    };
+    let j = judge(&camera)?;
+    assert_eq!(j["mean_px"].as_f64(), summary["error_field_px"]["mean"].as_f64(), "{j} {summary}");
+    assert_eq!(j["max_px"].as_f64(), summary["error_field_px"]["max"].as_f64());
+    let exact = judge(&set.join("truth-calib.toml"))?;
+    assert!(exact["max_px"].as_f64().is_some_and(|m| m < 1e-9), "{exact}");
+    // A calibration whose error field is not finite is an error, not a result.
+    let wild = tmp.join("wild.toml");
+    std::fs::write(
+        &wild,
+        "[camera]\nwidth = 640\nheight = 480\nfx = 695.0\nfy = 699.0\ncx = 323.0\ncy = 241.0\ndistortion = [1e300, 0.0, 0.0, 0.0, 0.0]\n",
+    )?;
+    let o = weldsight().args(["evaluate", "calibration", &s(&wild), "--truth", &s(&camera)]).output()?;
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not finite"), "{}", describe(&o));
+    let o = weldsight().args(["evaluate", "calibration", "missing.toml", "--truth", &s(&camera)]).output()?;
+    assert_eq!(o.status.code(), Some(1), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.toml"), "{}", describe(&o));
     let html = std::fs::read_to_string(&camera_page)?;
     check_page(&html, &CAMERA_SECTIONS)?;
     // Coverage, arrows, residual scatter, RMS bars, expected-error map.

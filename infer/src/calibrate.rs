@@ -239,6 +239,20 @@ impl CameraReport {
         })
     }
 
+    /// The detected corners as mrcal's corners file (vnl: `filename x y
+    /// level`, every corner of each used frame in the board's order, x
+    /// fastest, level 0), for `mrcal-calibrate-cameras --corners-cache`:
+    /// mrcal solving on weldsight's corners.
+    pub fn mrcal_corners(&self) -> String {
+        let mut s = String::from("# filename x y level\n");
+        for (f, pts) in self.frames.iter().zip(&self.corners) {
+            for p in pts {
+                let _ = writeln!(s, "{} {:.6} {:.6} 0", f.frame, p[0], p[1]);
+            }
+        }
+        s
+    }
+
     /// The camera as an OpenCV FileStorage YAML (`--format opencv`; `cv::FileStorage` reads it).
     pub fn opencv_yaml(&self) -> String {
         let cal = features::camera::Calibration {

@@ -84,6 +84,9 @@ pub struct CameraArgs {
     /// Also write an HTML report (corner coverage, residuals, per-frame RMS, expected-error map), atomically.
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// Also write the detected corners as mrcal's corners file (`mrcal-calibrate-cameras --corners-cache`), atomically.
+    #[arg(long)]
+    pub corners: Option<PathBuf>,
 }
 
 impl CalibrateCommand {
@@ -95,6 +98,9 @@ impl CalibrateCommand {
                 let r = Bar::new().spin("calibrate", || crate::calibrate::calibrate_dir(&a.job))?;
                 if let Some(path) = &a.report {
                     crate::report::calibration::write_camera(&r, path)?;
+                }
+                if let Some(path) = &a.corners {
+                    data::write_atomic(path, r.mrcal_corners().as_bytes())?;
                 }
                 match a.format {
                     CameraFormat::Table => summary(out, Format::Table, &r.json(), || r.table()),

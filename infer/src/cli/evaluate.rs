@@ -1,6 +1,7 @@
 //! `weldsight evaluate measure|narrow-butt|multipass|align`: a labelled
 //! directory measured, tracked or classified and compared with its truth,
-//! the summary printed (a table or one JSON object). `evaluate spot` needs
+//! the summary printed (a table or one JSON object); `evaluate
+//! calibration`: a camera calibration judged against the true camera. `evaluate spot` needs
 //! the training stack's features and comparisons: its arguments are here,
 //! its run is the `train` crate's.
 
@@ -77,6 +78,33 @@ pub enum EvaluateCommand {
         #[arg(long, value_enum, default_value_t)]
         format: Format,
     },
+    /// Judge a camera calibration (weldsight's, OpenCV's or another tool's) against the true camera.
+    #[command(
+        after_help = "The error field of FORMATS.md §5: the pixel distance between where the two cameras put the same ray,\nover a 16 px grid of the image, after the small rotation of the camera frame that best aligns them.\n\nExample:\n  weldsight simulate target --count 20 --seed 7 --out t7\n  weldsight evaluate calibration opencv.yml --truth t7/truth-calib.toml"
+    )]
+    Calibration {
+        /// The calibration to judge (TOML, or an OpenCV FileStorage .yml/.yaml/.xml/.json).
+        calib: PathBuf,
+        /// The true calibration (a simulated set's truth-calib.toml).
+        #[arg(long)]
+        truth: PathBuf,
+        /// Output format of the summary.
+        #[arg(long, value_enum, default_value_t)]
+        format: Format,
+    },
+}
+
+/// The error field of a calibration against the truth (`evaluate calibration`).
+#[derive(Debug, serde::Serialize)]
+pub struct CalibrationJudgement {
+    /// The calibration judged.
+    pub calib: String,
+    /// Mean of the error field (px).
+    pub mean_px: f64,
+    /// Largest error of the field (px).
+    pub max_px: f64,
+    /// RMS of the field (px).
+    pub rms_px: f64,
 }
 
 /// `weldsight evaluate spot`'s arguments.
@@ -134,6 +162,33 @@ impl EvaluateCommand {
                 Ok(score.failed > 0 || bad)
             }
             Self::Spot(_) => Err(CliError::usage(SPOT_NEEDS_TRAINING)),
+            Self::Calibration { calib, truth, format } => {
+                let est = data::calib::load_calibration(calib)?;
+                let tru = data::calib::load_calibration(truth)?;
+                let against = || format!("{} against {}", calib.display(), truth.display());
+                let f = features::calib::error_field::error_field(&est.camera, &tru.camera)
+                    .map_err(|e| crate::InferError::Calibration(format!("{}: {e}", against())))?;
+                if ![f.mean, f.max, f.rms].iter().all(|v| v.is_finite()) {
+                    return Err(crate::InferError::Calibration(format!(
+                        "{}: the error field is not finite (the calibration does not project every ray of the true camera into its image)",
+                        against()
+                    ))
+                    .into());
+                }
+                let j = CalibrationJudgement {
+                    calib: calib.display().to_string(),
+                    mean_px: f.mean,
+                    max_px: f.max,
+                    rms_px: f.rms,
+                };
+                summary(out, *format, &j, || {
+                    format!(
+                        "{}: error field mean {:.4} px, max {:.4} px, rms {:.4} px\n",
+                        j.calib, j.mean_px, j.max_px, j.rms_px
+                    )
+                })?;
+                Ok(false)
+            }
             Self::Align { ort, data, report, metrics, format } => {
                 let mut session = ort.open()?;
                 let job = AlignEvalJob {
