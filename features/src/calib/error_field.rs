@@ -108,7 +108,14 @@ pub fn error_field(calibrated: &Camera, truth: &Camera) -> Result<ErrorField> {
         })
         .collect();
     let w = rot.scaled_axis();
-    Ok(summarise(GRID_PX, cols, rows, values, [w.x, w.y, w.z]))
+    let field = summarise(GRID_PX, cols, rows, values, [w.x, w.y, w.z]);
+    if ![field.mean, field.max, field.rms].iter().all(|v| v.is_finite()) {
+        return Err(FeatureError::calib(
+            "camera",
+            "the error field is not finite (the calibration does not project every ray of the true camera into its image)",
+        ));
+    }
+    Ok(field)
 }
 
 /// The expected error field of a calibration from the covariance of its nine
@@ -199,5 +206,15 @@ mod tests {
         let m = error_field(&off, &cam())?;
         assert!((m.mean / a.mean - 1.0).abs() < 0.1, "{} vs {}", m.mean, a.mean);
         Ok(())
+    }
+
+    #[test]
+    fn a_calibration_that_throws_rays_to_infinity_has_no_error_field() {
+        // k1 = 1e300 is finite, so it validates, but it projects every ray off
+        // the camera's corners to infinity: an error naming the cause, not a
+        // field of infinities (JSON would print them as null).
+        let wild = Camera { distortion: vec![1e300, 0.0, 0.0, 0.0, 0.0], ..cam() };
+        let e = error_field(&wild, &cam()).err().map(|e| e.to_string());
+        assert!(e.as_deref().is_some_and(|e| e.contains("not finite")), "{e:?}");
     }
 }

@@ -168,13 +168,6 @@ impl EvaluateCommand {
                 let against = || format!("{} against {}", calib.display(), truth.display());
                 let f = features::calib::error_field::error_field(&est.camera, &tru.camera)
                     .map_err(|e| crate::InferError::Calibration(format!("{}: {e}", against())))?;
-                if ![f.mean, f.max, f.rms].iter().all(|v| v.is_finite()) {
-                    return Err(crate::InferError::Calibration(format!(
-                        "{}: the error field is not finite (the calibration does not project every ray of the true camera into its image)",
-                        against()
-                    ))
-                    .into());
-                }
                 let j = CalibrationJudgement {
                     calib: calib.display().to_string(),
                     mean_px: f.mean,
