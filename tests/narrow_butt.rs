@@ -115,6 +115,7 @@ fn frame(dir: &Path, name: &str, light: &str, seq: u64, f: impl Fn(usize, usize)
         sequence: Some(seq),
         timestamp_us: None,
         robot_pose: None,
+        stage_mm: None,
         truth: None,
     };
     save_sidecar(&path, &s)?;

@@ -116,7 +116,7 @@ fn narrow_butt_frames_are_answered_as_the_stream_up_to_them() -> TestResult {
     let caps = frames.iter().map(|p| capture(p, Some("seam-1"))).collect::<Res<Vec<_>>>()?;
     let answers = post_all(&st, caps)?;
 
-    let mut worst_point_mm: f64 = 0.0;
+    let (mut worst_point_mm, mut paths): (f64, usize) = (0.0, 0);
     for (k, (path, answer)) in frames.iter().zip(&answers).enumerate() {
         // The reference: `track narrow-butt` on the frames up to this one.
         let prefix = dir.join(format!("prefix{k}"));
@@ -126,7 +126,9 @@ fn narrow_butt_frames_are_answered_as_the_stream_up_to_them() -> TestResult {
             std::fs::copy(p, prefix.join(file_name(p)))?;
             std::fs::copy(p.with_extension("json"), prefix.join(file_name(&p.with_extension("json"))))?;
         }
-        let (records, _) = track_stream(&prefix, &StreamOptions::default())?;
+        // The sidecars carry each frame's stage row (`stage_mm`), as stage.csv does for track.
+        let opts = StreamOptions { stage: Some(dir.join("nb/stage.csv")), ..StreamOptions::default() };
+        let (records, _) = track_stream(&prefix, &opts)?;
         let reference = records
             .iter()
             .find(|r| r.capture().ends_with(&file_name(path)))
@@ -134,6 +136,10 @@ fn narrow_butt_frames_are_answered_as_the_stream_up_to_them() -> TestResult {
         let got = stored(answer)?;
         assert_eq!(comparable(got.clone()), comparable(reference.to_json()), "frame {k} ({})", file_name(path));
         assert!(!answer.duplicate);
+        if got.get("tool_point_mm").is_some() {
+            assert!(got.get("path_point_mm").is_some(), "frame {k}: a tool point without its path point: {got}");
+            paths += 1;
+        }
         // The 3-D groove point against the truth (the paper's 0.05 mm at shift 0).
         if let Some(p) = got.get("groove_point_mm").and_then(Value::as_array) {
             let s: Value = serde_json::from_slice(&std::fs::read(path.with_extension("json"))?)?;
@@ -143,6 +149,7 @@ fn narrow_butt_frames_are_answered_as_the_stream_up_to_them() -> TestResult {
         }
     }
     assert!(worst_point_mm <= 0.05, "groove point error {worst_point_mm:.4} mm, over 0.05 mm");
+    assert_eq!(paths, usls - 1, "every USLS frame after the first laser frame is on the path");
     // The first USLS frame comes before any laser frame: found, not placed in 3-D.
     let first = stored(&answers[0])?;
     assert_eq!(first.get("ok"), Some(&Value::Bool(true)));

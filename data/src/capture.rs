@@ -116,6 +116,11 @@ pub struct Sidecar {
     /// `tool_from_camera` it places the camera in the base frame.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot_pose: Option<RigidTransform>,
+    /// The stage's displacement `[lx, ly]` (mm, tool frame) when a
+    /// narrow-butt frame was taken, as a stream's `stage.csv` row gives it
+    /// (FORMATS.md §2): what places a station's groove point on the path.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stage_mm: Option<[f64; 2]>,
     /// Ground truth when known; keys by kind (FORMATS.md §2).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<serde_json::Value>,
@@ -128,7 +133,16 @@ pub use crate::truth::{
 impl Sidecar {
     /// A sidecar with only the kind set.
     pub fn new(kind: Kind) -> Self {
-        Self { kind, calibration: None, light: None, sequence: None, timestamp_us: None, robot_pose: None, truth: None }
+        Self {
+            kind,
+            calibration: None,
+            light: None,
+            sequence: None,
+            timestamp_us: None,
+            robot_pose: None,
+            stage_mm: None,
+            truth: None,
+        }
     }
 
     /// The bead ground truth; `None` if absent or malformed. Prefer
@@ -222,6 +236,7 @@ pub fn parse_sidecar(text: &str, origin: &Path) -> Result<Sidecar> {
         sequence: field(&map, "sequence", origin)?,
         timestamp_us: field(&map, "timestamp_us", origin)?,
         robot_pose,
+        stage_mm: field(&map, "stage_mm", origin)?,
         truth,
     })
 }
@@ -652,6 +667,10 @@ mod tests {
         assert!(e.as_deref().unwrap_or_default().contains("missing `kind`"), "{e:?}");
         let e = parse_sidecar(r#"{"kind": "bead", "sequence": "x"}"#, origin).err().map(|e| e.to_string());
         assert!(e.as_deref().unwrap_or_default().contains("`sequence`"), "{e:?}");
+        let e = parse_sidecar(r#"{"kind": "narrow-butt", "stage_mm": [1.5]}"#, origin).err().map(|e| e.to_string());
+        assert!(e.as_deref().unwrap_or_default().contains("`stage_mm`"), "{e:?}");
+        let s = parse_sidecar(r#"{"kind": "narrow-butt", "stage_mm": [1.5, -0.25]}"#, origin)?;
+        assert_eq!(s.stage_mm, Some([1.5, -0.25]));
         assert!(matches!(parse_sidecar("{", origin), Err(DataError::Parse { .. })));
 
         let s = parse_sidecar(

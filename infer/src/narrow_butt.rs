@@ -373,11 +373,20 @@ impl NarrowButtStream {
 
     /// Measures one frame (`name` labels its record) and, for a USLS frame,
     /// puts its groove on the laser planes seen so far; see the type's doc.
-    pub fn push(&mut self, name: &str, light: Light, sequence: u64, img: &GrayImage) -> Record<FrameResult> {
+    /// With the stage's displacement `stage_mm` (`[lx, ly]`, a stage row) a
+    /// USLS frame's result gets its `path_point_mm`.
+    pub fn push(
+        &mut self,
+        name: &str,
+        light: Light,
+        sequence: u64,
+        stage_mm: Option<[f64; 2]>,
+        img: &GrayImage,
+    ) -> Record<FrameResult> {
         let m = self.measure(name.to_string(), Path::new(name), light, sequence, img);
         let mut record = m.record;
         if let (Some(gf), Some(FrameResult::Usls(f))) = (m.groove, record.value_mut()) {
-            self.pair(sequence, &gf, None, f);
+            self.pair(sequence, &gf, stage_mm.map(|[lx, ly]| Some((lx, ly))), f);
         }
         while self.planes.len() > KEEP_PLANES {
             self.planes.pop_first();
@@ -483,8 +492,10 @@ impl NarrowButtStream {
     }
 
     /// Puts the groove of USLS frame `seq` on the nearest laser planes kept
-    /// and completes its result `f`.
-    fn pair(&self, seq: u64, gf: &GrooveFrame, stage: Option<&BTreeMap<u64, (f64, f64)>>, f: &mut UslsFrameResult) {
+    /// and completes its result `f`. `stage`: `None` without stage
+    /// displacements; `Some(None)` when they are given but not this frame's
+    /// (its `missing` says so).
+    fn pair(&self, seq: u64, gf: &GrooveFrame, stage: Option<Option<(f64, f64)>>, f: &mut UslsFrameResult) {
         let (g, planes) = (&self.geometry, &self.planes);
         // The two planes nearest in time, one on each side when there are:
         // the groove point is interpolated (or, at the ends of the stream,
@@ -561,9 +572,9 @@ impl NarrowButtStream {
         match g.cal.to_tool(&point) {
             Some(t) => {
                 f.tool_point_mm = Some(arr(&t));
-                if let Some(stage) = stage {
-                    match stage.get(&seq) {
-                        Some(&(lx, ly)) => f.path_point_mm = Some([t.x - lx, t.y - ly, t.z]),
+                if let Some(row) = stage {
+                    match row {
+                        Some((lx, ly)) => f.path_point_mm = Some([t.x - lx, t.y - ly, t.z]),
                         None => f.missing = Some(format!("path_point_mm: no stage row for frame {seq}")),
                     }
                 }
@@ -665,7 +676,7 @@ pub fn track_stream(dir: &Path, opts: &StreamOptions) -> Result<(Vec<Record<Fram
     if let Ok(s) = &stream {
         for (idx, seq, gf) in grooves {
             if let Some(FrameResult::Usls(f)) = records.get_mut(idx).and_then(Record::value_mut) {
-                s.pair(seq, &gf, stage.as_ref(), f);
+                s.pair(seq, &gf, stage.as_ref().map(|rows| rows.get(&seq).copied()), f);
             }
         }
     }

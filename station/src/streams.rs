@@ -267,7 +267,7 @@ impl StreamSource {
         Ok(match &mut stream.tracker {
             Tracker::NarrowButt(nb) => {
                 let light = sidecar.light.as_deref().and_then(Light::parse).unwrap_or(Light::Usls);
-                let rec = nb.push(name, light, sequence, &image);
+                let rec = nb.push(name, light, sequence, sidecar.stage_mm, &image);
                 let spent = start.elapsed();
                 let frame = match rec.value() {
                     Some(FrameResult::Usls(u)) if u.missing.is_none() => FrameVerdict::Accept,

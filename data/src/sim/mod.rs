@@ -239,6 +239,7 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
             sequence: Some(i as u64),
             timestamp_us: None,
             robot_pose: None,
+            stage_mm: None,
             truth: Some(json!({
                 "width_mm": t.width_mm, "height_mm": t.height_mm,
                 "start_mm": t.start_mm, "end_mm": t.end_mm,
@@ -332,6 +333,7 @@ fn write_one(req: &SimRequest, sensor: &Sensor, i: usize) -> Result<(PathBuf, St
         sequence: Some(i as u64),
         timestamp_us: None,
         robot_pose: Some(robot_pose),
+        stage_mm: None,
         truth: Some(truth),
     };
     save_sidecar(&path, &sidecar)?;

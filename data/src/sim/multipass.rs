@@ -665,6 +665,7 @@ pub fn simulate_stream(req: &super::SimRequest) -> crate::Result<super::SimSumma
             sequence: Some(j as u64),
             timestamp_us: Some(j as u64 * FRAME_US),
             robot_pose: None,
+            stage_mm: None,
             truth: Some(stream.truth(j)),
         };
         save_sidecar(&path, &sidecar)?;

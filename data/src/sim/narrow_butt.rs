@@ -702,7 +702,7 @@ pub fn simulate_stream(req: &SimRequest) -> Result<SimSummary> {
         let path = r?;
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         manifest.push_str(&format!("{name},{},train\n", light_of(i)));
-        let (lx, ly) = wp.stage(i);
+        let [lx, ly] = stage_row(&wp, i);
         stage.push_str(&format!("{i},{lx:.6},{ly:.6}\n"));
         captures.push(path);
     }
@@ -711,6 +711,14 @@ pub fn simulate_stream(req: &SimRequest) -> Result<SimSummary> {
         crate::write_atomic(&p, text.as_bytes())?;
     }
     Ok(SimSummary { captures })
+}
+
+/// Frame `i`'s stage displacement as `stage.csv` holds it (6 decimals), so
+/// that a frame's sidecar `stage_mm` and its stage row are the same numbers.
+fn stage_row(wp: &Workpiece, i: usize) -> [f64; 2] {
+    let (lx, ly) = wp.stage(i);
+    let six = |v: f64| format!("{v:.6}").parse().unwrap_or(v);
+    [six(lx), six(ly)]
 }
 
 fn light_of(i: usize) -> &'static str {
@@ -735,6 +743,7 @@ fn write_frame(
         sequence: Some(i as u64),
         timestamp_us: Some(i as u64 * FRAME_US),
         robot_pose: None,
+        stage_mm: Some(stage_row(wp, i)),
         truth: Some(truth_of(sensor, wp, i)),
     };
     save_sidecar(&path, &sidecar)?;

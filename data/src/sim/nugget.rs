@@ -439,6 +439,7 @@ pub(super) fn write_nugget(
         sequence: Some(i as u64),
         timestamp_us: None,
         robot_pose: None,
+        stage_mm: None,
         truth: Some(n.truth()),
     };
     save_sidecar(&path, &sidecar)?;
