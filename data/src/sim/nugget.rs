@@ -9,7 +9,12 @@
 //! stand-off (scale) varies by ±6 % (shift 0) or 0.75–1.3× (shift 1).
 //! Intensities are 8-bit DN before quantisation. Every random choice comes
 //! from the caller's stream. Shift 1 adds uneven lighting, stains, dust,
-//! defocus blur and another scale.
+//! defocus blur and another scale, and the looks of other cameras, ring
+//! lights and coatings (issue 19): a spangled sheet of polygonal zinc grains
+//! with brushed texture (half the captures), a brighter sheet, a soft
+//! heat-affected zone (2–8× the edge width, half), and a fusion zone darker
+//! than the zone around it with the ring light's thin glint on its edge
+//! (40 %). Shift 0 draws exactly as before these were added.
 
 use std::f64::consts::PI;
 
@@ -137,6 +142,87 @@ impl Nugget {
 fn normalise_angle(deg: f64) -> f64 {
     let d = deg.rem_euclid(180.0);
     if d > 90.0 { d - 180.0 } else { d }
+}
+
+/// Chance, at shift 1, of each appearance another camera, ring light or
+/// coating gives a nugget: a spangled sheet, a soft heat-affected zone, and
+/// a fusion zone darker than the zone around it with the ring light's
+/// reflection on its edge.
+const SPANGLE_CHANCE: f64 = 0.5;
+const SOFT_HAZ_CHANCE: f64 = 0.5;
+const DARK_FUSION_CHANCE: f64 = 0.4;
+
+/// One spangle grain of a zinc coating: its seed point, its brightness offset
+/// (DN) and the direction and period (px) of its brushed texture.
+#[derive(Debug, Clone, Copy)]
+struct Grain {
+    u: f64,
+    v: f64,
+    dn: f64,
+    dir: (f64, f64),
+    period: f64,
+}
+
+/// How a capture's station renders a nugget beyond the nominal look (drawn at
+/// shift 1 only, so shift 0 draws exactly as before).
+#[derive(Debug, Clone, Default)]
+struct Appearance {
+    /// Spangle grains (nearest seed wins); empty for the value-noise sheet.
+    grains: Vec<Grain>,
+    /// Brushed-texture amplitude inside each grain (DN).
+    brush_dn: f64,
+    /// Extra sheet brightness (DN): a brighter coating.
+    sheet_dn: f64,
+    /// Factor on the heat-affected zone's edge width (1: nominal).
+    haz_soft: f64,
+    /// `Some((depth below the HAZ, reflection))` for a fusion zone darker than the HAZ
+    /// with the ring light's thin bright reflection on its edge (DN).
+    dark_fusion: Option<(f64, f64)>,
+}
+
+impl Appearance {
+    fn draw(rng: &mut ChaCha8Rng, shift: u8, w: usize, h: usize) -> Self {
+        if shift == 0 {
+            return Self { haz_soft: 1.0, ..Self::default() };
+        }
+        let mut a = Self { haz_soft: 1.0, sheet_dn: uniform(rng, 0.0, 40.0), ..Self::default() };
+        if rng.random::<f64>() < SPANGLE_CHANCE {
+            let n = rng.random_range(12..=40usize);
+            a.grains = (0..n)
+                .map(|_| {
+                    let ang = uniform(rng, 0.0, PI);
+                    Grain {
+                        u: uniform(rng, 0.0, w as f64),
+                        v: uniform(rng, 0.0, h as f64),
+                        dn: uniform(rng, -14.0, 14.0),
+                        dir: (ang.cos(), ang.sin()),
+                        period: uniform(rng, 2.0, 5.0),
+                    }
+                })
+                .collect();
+            a.brush_dn = uniform(rng, 2.0, 7.0);
+        }
+        if rng.random::<f64>() < SOFT_HAZ_CHANCE {
+            a.haz_soft = uniform(rng, 2.0, 8.0);
+        }
+        if rng.random::<f64>() < DARK_FUSION_CHANCE {
+            a.dark_fusion = Some((uniform(rng, 10.0, 35.0), uniform(rng, 25.0, 60.0)));
+        }
+        a
+    }
+
+    /// The spangle at `(x, y)`: the nearest grain's offset and brushed texture.
+    fn spangle(&self, x: f64, y: f64) -> f64 {
+        let nearest = self.grains.iter().min_by(|a, b| {
+            let da = (a.u - x).powi(2) + (a.v - y).powi(2);
+            let db = (b.u - x).powi(2) + (b.v - y).powi(2);
+            da.total_cmp(&db)
+        });
+        nearest.map_or(0.0, |g| {
+            let s = (g.dir.0 * x + g.dir.1 * y) / g.period;
+            g.dn + self.brush_dn * (2.0 * PI * s).sin()
+        })
+    }
 }
 
 /// Draws and renders capture number `index` (its mode cycles through [`MODES`]).
@@ -279,20 +365,29 @@ pub fn simulate_nugget(rng: &mut ChaCha8Rng, camera: NuggetCamera, shift: u8, in
     let grain_sigma = 4.0;
     let edge_px = (0.006 * outer.a).max(0.8);
     let (sw, sc) = wrinkle_dir.sin_cos();
+    let look = Appearance::draw(rng, shift, w, h);
+    let haz_edge_px = edge_px * look.haz_soft;
+    let fusion_dn = match look.dark_fusion {
+        Some((depth, _)) => haz_dn - depth,
+        None => fusion_dn,
+    };
 
     let mut img = vec![0.0f32; w * h];
     for v in 0..h {
         for u in 0..w {
             let (x, y) = (u as f64, v as f64);
             // Sheet: spangled zinc coating.
-            let mut val = base + 22.0 * (tex.fractal(x / tex_cell, y / tex_cell, 3) - 0.5);
+            let mut val = base + look.sheet_dn + 22.0 * (tex.fractal(x / tex_cell, y / tex_cell, 3) - 0.5);
+            if !look.grains.is_empty() {
+                val += look.spangle(x, y);
+            }
             if wrinkle > 0.0 {
                 let s = (sc * x + sw * y) / wrinkle_period;
                 val += wrinkle * (2.0 * PI * s).sin() * (1.0 + 0.5 * (PI * s * 0.37).cos());
             }
             // Heat-affected zone, with its temper rings.
             let ro = outer.rho(x, y);
-            let haz = 1.0 / (1.0 + ((ro - 1.0) * outer.a / edge_px).exp());
+            let haz = 1.0 / (1.0 + ((ro - 1.0) * outer.a / haz_edge_px).exp());
             let haz_val = haz_dn
                 + 8.0 * (2.0 * PI * 2.5 * ro).cos()
                 + 10.0 * (tex.at(x / tex_cell * 2.0, y / tex_cell * 2.0) - 0.5);
@@ -308,7 +403,11 @@ pub fn simulate_nugget(rng: &mut ChaCha8Rng, camera: NuggetCamera, shift: u8, in
                 imprint += 1.0 / (1.0 + ((ri - 1.0) * inner.a / edge_px).exp());
             }
             imprint /= taps as f64;
-            let rim = 28.0 * (-((ri_min - 0.9) / 0.06).powi(2)).exp();
+            let rim = match look.dark_fusion {
+                // The ring light's reflection: a thin bright ring on the fusion zone's edge.
+                Some((_, glint)) => glint * (-((ri_min - 0.985) / 0.012).powi(2)).exp(),
+                None => 28.0 * (-((ri_min - 0.9) / 0.06).powi(2)).exp(),
+            };
             let fz = fusion_dn + rim - 18.0 * ri_min * ri_min + 5.0 * (2.0 * PI * 4.0 * ri_min).cos();
             val = val * (1.0 - imprint) + fz * imprint;
             img[v * w + u] = val as f32;
