@@ -259,6 +259,12 @@ fn spot(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write, progress: 
     let test1 = root.join("nugget-test-shift1");
     let r1 = crate::spot::evaluate_spot(&model, &test1, None, None, seed, progress)?;
     write!(out, "{}", crate::spot::summary(&r1)).map_err(&e)?;
+    writeln!(
+        out,
+        "  (shift 1 draws other cameras', ring lights' and coatings' looks that this shift-0 training set \
+         lacks: train on a station's own captures, or on both shifts; docs/RESULTS.md)"
+    )
+    .map_err(&e)?;
     writeln!(out, "report: {}", report.display()).map_err(&e)?;
     Ok(report)
 }
