@@ -24,7 +24,7 @@ const FLOOR_SHIFT1: f64 = 0.93;
 /// draws what another camera, ring light and coating give (spangled sheets,
 /// soft heat-affected zones, fusion zones darker than the zone around them
 /// with the ring light's glint on their edge); trained on the whole range,
-/// 350 + 350 captures, the ensemble classifies 140 unseen ones at 85.7 % (trained on shift 0 alone, 47.9 %).
+/// 350 + 350 captures, the ensemble classifies 140 unseen ones at 83.6 % (trained on shift 0 alone, 59.3 %).
 const GUARD_SHIFT1: f64 = 0.80;
 fn sim(dir: &Path, count: usize, seed: u64, shift: u8) -> TestResult {
     simulate(&SimRequest {
@@ -88,7 +88,7 @@ fn seven_modes_on_unseen_seeds_and_label_noise() -> TestResult {
 }
 
 #[test]
-#[ignore = "issue 19: other nugget appearances are at 85.7 % after training on the simulator's whole range, not yet 93 %; run with --ignored"]
+#[ignore = "issue 19: other nugget appearances are at 83.6 % after training on the simulator's whole range, not yet 93 %; run with --ignored"]
 fn other_appearances_are_classified_within_the_floor() -> TestResult {
     let tmp = TempDir::new("spot-appearances")?;
     let (train_dir, t1) = (tmp.path().join("train"), tmp.path().join("t1"));

@@ -19,6 +19,11 @@
 //! contour point to sub-pixel along rays of the first fit, and searches the
 //! inner contour in the largest inscribed rectangle (±a/√2, ±b/√2); it
 //! removes impulse noise (salt and pepper, dust) with a 3×3 median first.
+//! Where the fusion zone is darker than the heat-affected zone around it
+//! (another ring light or coating; the paper's is brighter), it looks for
+//! the fusion zone's edge as a step up instead of down (issue 19: on the
+//! simulator's shift-1 looks the inner axis more than 10 % off on 21 of 138
+//! nuggets instead of 54).
 //!
 //! The chain runs on the image reduced by an integer factor to at most
 //! [`NuggetParams::work_height`] rows (box average); ellipses are returned in
@@ -198,6 +203,8 @@ pub struct NuggetScratch {
     col_bottom: Vec<u32>,
     relief: relief::ReliefScratch,
     seed: seed::SeedScratch,
+    /// Levels sampled for [`fusion_is_darker`].
+    levels: Vec<f32>,
 }
 
 impl NuggetScratch {
@@ -512,6 +519,53 @@ fn paper_points(labels: &[u32], cw: usize, ch: usize, points: &mut Vec<[f64; 2]>
     }
 }
 
+/// Normalised radii (of the outer ellipse) of the fusion zone's core and of
+/// the heat-affected zone's band whose levels [`fusion_is_darker`] compares:
+/// the fusion zone's edge lies at 0.57–0.71 of the outer one (the zone is
+/// 1.4–1.75 times wider), so neither band reaches an edge.
+const CORE_RHO: f64 = 0.35;
+const HAZ_BAND_RHO: [f64; 2] = [0.78, 0.92];
+
+/// Whether the fusion zone is darker than the heat-affected zone around it
+/// (another ring light or coating; the paper's nuggets have it brighter):
+/// the median of the core against the median of the HAZ band, sampled every
+/// second pixel of the working image `img` (`w`×`h`).
+fn fusion_is_darker(img: &[f32], w: usize, h: usize, outer: &Ellipse, levels: &mut Vec<f32>) -> bool {
+    let reach = outer.a.max(outer.b);
+    let (u0, u1) =
+        ((outer.cx - reach).max(0.0) as usize, ((outer.cx + reach).max(0.0) as usize).min(w.saturating_sub(1)));
+    let (v0, v1) =
+        ((outer.cy - reach).max(0.0) as usize, ((outer.cy + reach).max(0.0) as usize).min(h.saturating_sub(1)));
+    // Ellipse::to_local, its sine and cosine taken once.
+    let (sn, cs) = outer.angle_deg.to_radians().sin_cos();
+    let rho2 = |u: usize, v: usize| {
+        let (du, dv) = (u as f64 - outer.cx, v as f64 - outer.cy);
+        let (x, y) = (cs * du + sn * dv, -sn * du + cs * dv);
+        (x / outer.a).powi(2) + (y / outer.b).powi(2)
+    };
+    let mut median_where = |keep: &dyn Fn(f64) -> bool| {
+        levels.clear();
+        for v in (v0..=v1).step_by(2) {
+            for u in (u0..=u1).step_by(2) {
+                if keep(rho2(u, v))
+                    && let Some(&p) = img.get(v * w + u)
+                {
+                    levels.push(p);
+                }
+            }
+        }
+        if levels.is_empty() {
+            return None;
+        }
+        let mid = levels.len() / 2;
+        levels.select_nth_unstable_by(mid, f32::total_cmp);
+        levels.get(mid).copied()
+    };
+    let core = median_where(&|r2| r2 < CORE_RHO * CORE_RHO);
+    let band = median_where(&|r2| r2 > HAZ_BAND_RHO[0] * HAZ_BAND_RHO[0] && r2 < HAZ_BAND_RHO[1] * HAZ_BAND_RHO[1]);
+    matches!((core, band), (Some(c), Some(b)) if c < b)
+}
+
 /// Measures one nugget capture without a scale (see [`measure_nugget_scaled`]).
 pub fn measure_nugget(img: &GrayImage, params: &NuggetParams, s: &mut NuggetScratch) -> Result<NuggetMeasurement> {
     measure_nugget_scaled(img, params, None, s)
@@ -669,6 +723,14 @@ pub fn measure_nugget_scaled(
         )));
     }
     // Inner contour: rays in the rectangle's frame, from the outer centre.
+    // The fusion zone's edge steps down into the heat-affected zone, or up
+    // where the zone is darker than its surround (robust method).
+    let fusion_step =
+        if params.method == NuggetMethod::Robust && fusion_is_darker(&s.smooth, w, h, &outer, &mut s.levels) {
+            Step::Brighter
+        } else {
+            Step::Darker
+        };
     let rect = inscribed_rectangle(&outer, params.method);
     let rect_limit = |p: &[f64; 2]| {
         let [x, y] = outer.to_local(p[0], p[1]);
@@ -683,7 +745,7 @@ pub fn measure_nugget_scaled(
         &outer,
         [0.12, 0.97],
         params.rays,
-        Step::Darker,
+        fusion_step,
         true,
         2,
         Some(&outer),
@@ -711,7 +773,7 @@ pub fn measure_nugget_scaled(
             &inner,
             [0.7, 1.3],
             params.rays,
-            Step::Darker,
+            fusion_step,
             false,
             2,
             Some(&outer),
