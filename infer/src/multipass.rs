@@ -44,15 +44,16 @@ pub fn light_index(name: &str) -> Option<usize> {
 }
 
 /// An 8-bit frame converted once on load (the captures are 8-bit files).
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default)]
 struct Frame8Buf {
     width: usize,
     height: usize,
     data: Vec<u8>,
 }
 
-/// A tracker over one stream.
-#[derive(Debug)]
+/// A tracker over one stream (a clone of a fresh one is another fresh one,
+/// its detector's ray table shared).
+#[derive(Debug, Clone)]
 pub struct MultipassTracker {
     detector: MultipassDetector,
     /// Last frames of each light: (sequence, path, 8-bit frame), oldest

@@ -26,6 +26,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use data::calib::load_calibration;
@@ -266,6 +267,7 @@ fn frames_of(dir: &Path) -> Result<Vec<std::result::Result<Frame, Record<FrameRe
 }
 
 /// The calibration of a stream and its ray table.
+#[derive(Debug)]
 struct Geometry {
     cal: Calibration,
     rays: RayTable,
@@ -317,15 +319,17 @@ const KEEP_PLANES: usize = 8;
 /// pairs a USLS frame with the planes already seen, the two newest before
 /// it extrapolated linearly in the frame number (what [`track_stream`] does
 /// at a stream's end), so that its result for frame *k* is the one
-/// [`track_stream`] gives frame *k* on the frames up to *k*.
+/// [`track_stream`] gives frame *k* on the frames up to *k*. A clone of a
+/// fresh stream is another fresh stream sharing its calibration and ray table.
+#[derive(Clone)]
 pub struct NarrowButtStream {
-    geometry: Geometry,
+    geometry: Arc<Geometry>,
     laser_params: CrossLaserParams,
     tracker: GrooveTracker,
     scratch: CrossLaserScratch,
     laser: CrossLaser,
     groove: Groove,
-    last_groove: Option<(Vec<Option<f64>>, f64)>,
+    band: Option<(Vec<Option<f64>>, f64)>,
     planes: BTreeMap<u64, (SurfacePlane, String)>,
 }
 
@@ -345,20 +349,15 @@ impl NarrowButtStream {
 
     fn with_geometry(geometry: Geometry, groove: GrooveParams, laser: CrossLaserParams) -> Result<Self> {
         Ok(Self {
-            geometry,
+            geometry: Arc::new(geometry),
             laser_params: laser,
             tracker: GrooveTracker::new(groove)?,
             scratch: CrossLaserScratch::new(),
             laser: CrossLaser::default(),
             groove: Groove::default(),
-            last_groove: None,
+            band: None,
             planes: BTreeMap::new(),
         })
-    }
-
-    /// The calibration's image size (width, height).
-    pub fn frame_size(&self) -> (u32, u32) {
-        (self.geometry.cal.camera.width, self.geometry.cal.camera.height)
     }
 
     /// The groove of the last USLS frame measured.
@@ -405,7 +404,7 @@ impl NarrowButtStream {
         let start = Instant::now();
         match light {
             Light::Laser => {
-                let band = self.last_groove.as_ref().map(|(c, hw)| GrooveBand { centres: c, half_width_px: *hw });
+                let band = self.band.as_ref().map(|(c, hw)| GrooveBand { centres: c, half_width_px: *hw });
                 let r = measure_cross_laser(
                     img,
                     &g.cal.laser_planes,
@@ -478,13 +477,13 @@ impl NarrowButtStream {
                     }),
                 );
                 let hw = gf.width_px.unwrap_or(0.0) / 2.0;
-                match &mut self.last_groove {
+                match &mut self.band {
                     Some((c, w)) => {
                         c.clear();
                         c.extend_from_slice(&groove.centres);
                         *w = hw;
                     }
-                    None => self.last_groove = Some((groove.centres.clone(), hw)),
+                    None => self.band = Some((groove.centres.clone(), hw)),
                 }
                 Measured { record, groove: Some(gf), drawable: true }
             }

@@ -272,10 +272,11 @@ impl Reconstructor {
     /// failed segmentation is recorded as skipped; a pose that is not a
     /// rotation is an error.
     pub fn push(&mut self, points: &[Option<[f64; 2]>], base_from_tool: &Pose) -> Result<()> {
-        let index = self.next;
-        check_pose_with(base_from_tool, || format!("profile {index}: robot pose"))?;
+        // The pose first: a bad one is not worth a segmentation.
+        self.check_pose(base_from_tool)?;
         let seg = self.segmenter.segment(points, &self.params.segmentation);
-        self.push_segmented(seg.as_ref(), base_from_tool)
+        self.add(seg.as_ref(), base_from_tool);
+        Ok(())
     }
 
     /// Adds the next profile by its segmentation's outcome (from
@@ -285,16 +286,9 @@ impl Reconstructor {
         seg: std::result::Result<&ProfileSegmentation, &features::FeatureError>,
         base_from_tool: &Pose,
     ) -> Result<()> {
-        match seg {
-            Ok(seg) => self.push_segmentation(seg, base_from_tool),
-            Err(e) => {
-                let index = self.next;
-                check_pose_with(base_from_tool, || format!("profile {index}: robot pose"))?;
-                self.skipped.push(Skipped { index, reason: format!("segmentation failed: {e}") });
-                self.next += 1;
-                Ok(())
-            }
-        }
+        self.check_pose(base_from_tool)?;
+        self.add(seg, base_from_tool);
+        Ok(())
     }
 
     /// The segmentation parameters.
@@ -304,12 +298,27 @@ impl Reconstructor {
 
     /// Adds the next profile's segmentation (already computed).
     pub fn push_segmentation(&mut self, seg: &ProfileSegmentation, base_from_tool: &Pose) -> Result<()> {
+        self.push_segmented(Ok(seg), base_from_tool)
+    }
+
+    /// The next profile's pose checked as a rotation, the error naming the profile.
+    fn check_pose(&self, base_from_tool: &Pose) -> Result<()> {
         let index = self.next;
-        check_pose_with(base_from_tool, || format!("profile {index}: robot pose"))?;
-        let plane = self.mount.base_from_plane(base_from_tool);
-        self.measures.push(map_segmentation(index, seg, &plane));
+        check_pose_with(base_from_tool, || format!("profile {index}: robot pose"))
+    }
+
+    /// Records the next profile (its pose checked): mapped into the base
+    /// frame, or skipped when its segmentation failed.
+    fn add(&mut self, seg: std::result::Result<&ProfileSegmentation, &features::FeatureError>, base_from_tool: &Pose) {
+        let index = self.next;
+        match seg {
+            Ok(seg) => {
+                let plane = self.mount.base_from_plane(base_from_tool);
+                self.measures.push(map_segmentation(index, seg, &plane));
+            }
+            Err(e) => self.skipped.push(Skipped { index, reason: format!("segmentation failed: {e}") }),
+        }
         self.next += 1;
-        Ok(())
     }
 
     /// Adds a profile that is known to be unusable (a missing file, a bad row).

@@ -94,6 +94,7 @@ pub struct StreamOutput {
     pub spent: Duration,
 }
 
+#[derive(Clone)]
 enum Tracker {
     NarrowButt(Box<NarrowButtStream>),
     Multipass(Box<MultipassTracker>),
@@ -115,7 +116,10 @@ struct Turns {
 /// One stream source: its turns and its streams.
 pub struct StreamSource {
     kind: SourceKind,
-    calibration: PathBuf,
+    /// A fresh stream, opened once: a new part's stream is a clone of it
+    /// (no calibration read or ray table built under the turns' lock, and
+    /// one ray table per source).
+    fresh: Tracker,
     next_turn: AtomicU64,
     state: Mutex<Turns>,
     turn: Condvar,
@@ -141,35 +145,26 @@ impl Drop for Turn<'_> {
 }
 
 impl StreamSource {
-    /// The source `s` of a stream kind, its calibration checked by opening one stream.
+    /// The source `s` of a stream kind, its calibration checked by opening its fresh stream.
     pub fn open(s: &SourceConfig) -> Result<Self> {
-        let calibration = s
-            .calibration
-            .clone()
-            .ok_or_else(|| StationError::Pipeline { source_name: s.name.clone(), message: "no calibration".into() })?;
-        let source = Self {
+        let fail = |message: String| StationError::Pipeline { source_name: s.name.clone(), message };
+        let calibration = s.calibration.as_deref().ok_or_else(|| fail("no calibration".into()))?;
+        let fresh = match s.kind {
+            SourceKind::NarrowButt => {
+                let o = StreamOptions::default();
+                NarrowButtStream::new(calibration, o.groove, o.laser).map(|s| Tracker::NarrowButt(Box::new(s)))
+            }
+            _ => MultipassTracker::new(calibration, features::multipass::MultipassParams::default())
+                .map(|t| Tracker::Multipass(Box::new(t))),
+        }
+        .map_err(|e| fail(e.to_string()))?;
+        Ok(Self {
             kind: s.kind,
-            calibration,
+            fresh,
             next_turn: AtomicU64::new(0),
             state: Mutex::new(Turns::default()),
             turn: Condvar::new(),
-        };
-        source.tracker().map_err(|message| StationError::Pipeline { source_name: s.name.clone(), message })?;
-        Ok(source)
-    }
-
-    fn tracker(&self) -> std::result::Result<Tracker, String> {
-        match self.kind {
-            SourceKind::NarrowButt => {
-                let o = StreamOptions::default();
-                NarrowButtStream::new(&self.calibration, o.groove, o.laser)
-                    .map(|s| Tracker::NarrowButt(Box::new(s)))
-                    .map_err(|e| e.to_string())
-            }
-            _ => MultipassTracker::new(&self.calibration, features::multipass::MultipassParams::default())
-                .map(|t| Tracker::Multipass(Box::new(t)))
-                .map_err(|e| e.to_string()),
-        }
+        })
     }
 
     /// Checks that a sidecar gives what a frame of this stream needs.
@@ -248,10 +243,7 @@ impl StreamSource {
         }
         let stream = match turns.streams.entry(key) {
             Entry::Occupied(e) => e.into_mut(),
-            Entry::Vacant(v) => match self.tracker() {
-                Ok(tracker) => v.insert(Stream { tracker, seen: VecDeque::new(), used: 0 }),
-                Err(e) => return Ok(failed(e)),
-            },
+            Entry::Vacant(v) => v.insert(Stream { tracker: self.fresh.clone(), seen: VecDeque::new(), used: 0 }),
         };
         stream.used = turns.clock;
         if stream.seen.contains(&sequence) {

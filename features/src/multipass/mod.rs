@@ -31,6 +31,7 @@ pub mod fusion;
 pub mod refine;
 pub mod structured;
 
+use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -307,13 +308,14 @@ impl SlsBranch {
     }
 }
 
-/// The detector of one calibration: plans, ray table and every buffer.
+/// The detector of one calibration: plans, ray table and every buffer (a
+/// clone shares the ray table).
 #[derive(Debug, Clone)]
 pub struct MultipassDetector {
     params: MultipassParams,
     width: usize,
     height: usize,
-    rays: RayTable,
+    rays: Arc<RayTable>,
     plane: LaserPlane,
     sign: f64,
     dls: DlsBranch,
@@ -388,7 +390,7 @@ impl MultipassDetector {
             params,
             width,
             height,
-            rays,
+            rays: Arc::new(rays),
             plane,
             sign,
             fused: Vec::with_capacity(64),

@@ -536,30 +536,19 @@ fn fusion_is_darker(img: &[f32], w: usize, h: usize, outer: &Ellipse, levels: &m
         ((outer.cx - reach).max(0.0) as usize, ((outer.cx + reach).max(0.0) as usize).min(w.saturating_sub(1)));
     let (v0, v1) =
         ((outer.cy - reach).max(0.0) as usize, ((outer.cy + reach).max(0.0) as usize).min(h.saturating_sub(1)));
-    // Ellipse::to_local, its sine and cosine taken once.
-    let (sn, cs) = outer.angle_deg.to_radians().sin_cos();
-    let rho2 = |u: usize, v: usize| {
-        let (du, dv) = (u as f64 - outer.cx, v as f64 - outer.cy);
-        let (x, y) = (cs * du + sn * dv, -sn * du + cs * dv);
-        (x / outer.a).powi(2) + (y / outer.b).powi(2)
-    };
+    let frame = relief::Frame::new(outer);
     let mut median_where = |keep: &dyn Fn(f64) -> bool| {
         levels.clear();
         for v in (v0..=v1).step_by(2) {
             for u in (u0..=u1).step_by(2) {
-                if keep(rho2(u, v))
+                if keep(frame.rho2(u as f64, v as f64))
                     && let Some(&p) = img.get(v * w + u)
                 {
                     levels.push(p);
                 }
             }
         }
-        if levels.is_empty() {
-            return None;
-        }
-        let mid = levels.len() / 2;
-        levels.select_nth_unstable_by(mid, f32::total_cmp);
-        levels.get(mid).copied()
+        (!levels.is_empty()).then(|| relief::median(levels))
     };
     let core = median_where(&|r2| r2 < CORE_RHO * CORE_RHO);
     let band = median_where(&|r2| r2 > HAZ_BAND_RHO[0] * HAZ_BAND_RHO[0] && r2 < HAZ_BAND_RHO[1] * HAZ_BAND_RHO[1]);

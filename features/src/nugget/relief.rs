@@ -114,7 +114,7 @@ fn blobs(mask: &mut [u8], bw: usize, bh: usize, stack: &mut Vec<usize>) -> Blobs
 
 /// An ellipse's frame with its sine and cosine computed once.
 #[derive(Clone, Copy)]
-struct Frame {
+pub(super) struct Frame {
     cx: f64,
     cy: f64,
     c: f64,
@@ -124,20 +124,20 @@ struct Frame {
 }
 
 impl Frame {
-    fn new(e: &Ellipse) -> Self {
+    pub(super) fn new(e: &Ellipse) -> Self {
         let (s, c) = e.angle_deg.to_radians().sin_cos();
         Self { cx: e.cx, cy: e.cy, c, s, ia: 1.0 / e.a, ib: 1.0 / e.b }
     }
 
     /// The squared normalised radius (no square root, for band tests).
-    fn rho2(&self, u: f64, v: f64) -> f64 {
+    pub(super) fn rho2(&self, u: f64, v: f64) -> f64 {
         let (du, dv) = (u - self.cx, v - self.cy);
         let (x, y) = ((self.c * du + self.s * dv) * self.ia, (-self.s * du + self.c * dv) * self.ib);
         x * x + y * y
     }
 }
 
-fn median(v: &mut [f32]) -> f32 {
+pub(super) fn median(v: &mut [f32]) -> f32 {
     if v.is_empty() {
         return 0.0;
     }
