@@ -32,8 +32,16 @@ pub const GRID_KNOTS: usize = 25;
 pub const MIN_KNOT_GAP_MM: f64 = 0.1;
 /// Robust: most knot candidates a scan evaluates before looking closer at the best.
 pub const SCAN_CANDIDATES: usize = 60;
-/// Robust: golden-section steps refining a knot or the crest.
-pub const GOLDEN_ITERS: usize = 20;
+/// Robust: most knot candidates a scan of the knot descent or the refinement
+/// evaluates before looking closer at the best (they start next to a knot
+/// already found, within a few grid steps or [`REFINE_RADIUS_MM`]).
+pub const NEAR_SCAN_CANDIDATES: usize = 20;
+/// Robust: golden-section steps refining a knot or the crest. The bracket is
+/// two sample pitches, so 8 steps leave 2 % of it (about 1 µm at 0.05 mm
+/// pitch), far below the stripe's noise (20 steps, and full scans near the
+/// knots, gave widths within 0.007 mm of these on 1,200 simulated profiles,
+/// at 40 % more hinge fits).
+pub const GOLDEN_ITERS: usize = 8;
 /// Robust: rounds of coordinate descent refining the two knots.
 pub const MAX_DESCENT_ROUNDS: usize = 4;
 /// Robust: the refined knots stay within this distance of the first ones, mm.
@@ -589,6 +597,11 @@ pub(super) fn minimize(cands: &[f64], lo: f64, hi: f64, f: &dyn Fn(f64) -> Optio
     minimize_scan_golden(cands, lo, hi, SCAN_CANDIDATES, GOLDEN_ITERS, f)
 }
 
+/// [`minimize`] with [`NEAR_SCAN_CANDIDATES`]: a scan near a knot already found.
+fn minimize_near(cands: &[f64], lo: f64, hi: f64, f: &dyn Fn(f64) -> Option<f64>) -> Option<(f64, f64)> {
+    minimize_scan_golden(cands, lo, hi, NEAR_SCAN_CANDIDATES, GOLDEN_ITERS, f)
+}
+
 /// The refined fit of one side.
 pub(super) struct Side {
     /// Weld toe (the last knot) on the model.
@@ -664,14 +677,14 @@ fn fit_window_in(
     for _ in 0..MAX_DESCENT_ROUNDS {
         let before = cur;
         let f1 = |t: f64| win.fit(w, Some(t), t2).map(|h| h.sse);
-        if let Some((t, v)) = minimize(win.xs, b1.0.max(lo), b1.1.min(t2 - MIN_KNOT_GAP_MM), &f1)
+        if let Some((t, v)) = minimize_near(win.xs, b1.0.max(lo), b1.1.min(t2 - MIN_KNOT_GAP_MM), &f1)
             && v < cur
         {
             (t1, cur) = (t, v);
         }
         let f2 = |t: f64| win.fit(w, Some(t1), t).map(|h| h.sse);
         let mut moved = false;
-        if let Some((t, v)) = minimize(win.xs, b2.0.max(t1 + MIN_KNOT_GAP_MM), b2.1.min(hi), &f2)
+        if let Some((t, v)) = minimize_near(win.xs, b2.0.max(t1 + MIN_KNOT_GAP_MM), b2.1.min(hi), &f2)
             && v < cur
         {
             (t2, cur, moved) = (t, v, true);
@@ -720,7 +733,7 @@ fn refine(win: &Window, w: &Weights, t1: Option<f64>, t2: f64, r: f64) -> Option
     let (lo, hi) = win.knot_range()?;
     let Some(mut t1) = t1 else {
         let f = |t: f64| win.fit(w, None, t).map(|h| h.sse);
-        let (t, _) = minimize(win.xs, (t2 - r).max(lo), (t2 + r).min(hi), &f)?;
+        let (t, _) = minimize_near(win.xs, (t2 - r).max(lo), (t2 + r).min(hi), &f)?;
         return win.fit(w, None, t);
     };
     let mut t2 = t2;
@@ -729,14 +742,14 @@ fn refine(win: &Window, w: &Weights, t1: Option<f64>, t2: f64, r: f64) -> Option
     for _ in 0..MAX_DESCENT_ROUNDS {
         let before = cur;
         let f1 = |t: f64| win.fit(w, Some(t), t2).map(|h| h.sse);
-        if let Some((t, v)) = minimize(win.xs, (c1 - r).max(lo), (c1 + r).min(t2 - MIN_KNOT_GAP_MM), &f1)
+        if let Some((t, v)) = minimize_near(win.xs, (c1 - r).max(lo), (c1 + r).min(t2 - MIN_KNOT_GAP_MM), &f1)
             && v < cur
         {
             (t1, cur) = (t, v);
         }
         let f2 = |t: f64| win.fit(w, Some(t1), t).map(|h| h.sse);
         let mut moved = false;
-        if let Some((t, v)) = minimize(win.xs, (c2 - r).max(t1 + MIN_KNOT_GAP_MM), (c2 + r).min(hi), &f2)
+        if let Some((t, v)) = minimize_near(win.xs, (c2 - r).max(t1 + MIN_KNOT_GAP_MM), (c2 + r).min(hi), &f2)
             && v < cur
         {
             (t2, cur, moved) = (t, v, true);

@@ -7,9 +7,12 @@
 //! the best median: with `L` residuals and `h = L/2`, at least `h + 1` below
 //! means the median is below (for even `L` the mean of two values below is
 //! below), at most `h − 1` means it is not, and exactly `h` (even `L` only)
-//! is settled by computing it. Counting is one vectorisable pass; the
-//! selection it replaces is several. And the tried pairs (every `stride`-th
-//! in the reference's order) are visited directly, not counted through.
+//! is settled by computing it. Counting is one vectorisable pass (the
+//! function is also compiled for AVX2 by the `multiversion` crate and picked
+//! at run time; no fused multiply-add, so both builds give the same values);
+//! the selection it replaces is several. And the tried
+//! pairs (every `stride`-th in the reference's order) are visited directly,
+//! not counted through.
 //!
 //! Contract: as [`crate::fit::fit_line_lmeds`] on finite points; a pair whose
 //! residuals contain a NaN has its median computed as there.
@@ -23,6 +26,7 @@ use crate::stats::median;
 
 /// [`crate::fit::fit_line_lmeds`] with a caller-kept residual buffer and the
 /// counting test (module doc).
+#[multiversion::multiversion(targets("x86_64+avx2"))]
 pub(super) fn lmeds_line(
     pts: &[[f64; 2]],
     max_pairs: usize,
