@@ -23,7 +23,15 @@ fn bench(c: &mut Criterion) {
     let base = std::env::temp_dir().join(format!("weldsight-bench-calib-{}", std::process::id()));
     for (shift, size) in [(0u8, "640x480"), (1, "1280x1024")] {
         let dir = base.join(size);
-        let req = TargetRequest { count: POSES, seed: 11, shift, laser: false, hand_eye: false, out: dir.clone() };
+        let req = TargetRequest {
+            count: POSES,
+            seed: 11,
+            shift,
+            laser: false,
+            cross: false,
+            hand_eye: false,
+            out: dir.clone(),
+        };
         if let Err(e) = simulate_targets(&req) {
             eprintln!("calib bench: simulating {size}: {e}");
             continue;

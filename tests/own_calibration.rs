@@ -70,8 +70,15 @@ fn beads_measured_with_the_own_calibration_are_as_accurate_as_with_the_true_one(
     let truth = load_calibration(&beads.join(CALIBRATION_FILE))?;
 
     let targets = tmp.join("targets");
-    let req =
-        TargetRequest { count: POSES, seed: seed + 1, shift: 0, laser: true, hand_eye: false, out: targets.clone() };
+    let req = TargetRequest {
+        count: POSES,
+        seed: seed + 1,
+        shift: 0,
+        laser: true,
+        cross: false,
+        hand_eye: false,
+        out: targets.clone(),
+    };
     simulate_targets_with(&req, &truth, DEPTH_MM)?;
     let camera_file = tmp.join("camera.toml");
     let camera = calibrate_dir(&CameraJob {
@@ -90,10 +97,12 @@ fn beads_measured_with_the_own_calibration_are_as_accurate_as_with_the_true_one(
             ..CalibInputs::new(&targets)
         },
         out: own_file.clone(),
+        cross: false,
         params: LaserCalibParams::default(),
     })?;
     let field = camera.judged.as_ref().ok_or("no error field")?;
-    let tri = laser.judged.ok_or("no triangulation error")?;
+    let plane = laser.planes.first().ok_or("no plane")?;
+    let tri = plane.judged.ok_or("no triangulation error")?;
     eprintln!(
         "camera: {} frames, rms {:.4} px, error field mean {:.4} max {:.4} px; laser: {} placements, \
          triangulation error mean {:.4} max {:.4} mm",
@@ -101,7 +110,7 @@ fn beads_measured_with_the_own_calibration_are_as_accurate_as_with_the_true_one(
         camera.rms_px,
         field.mean,
         field.max,
-        laser.placements.len(),
+        plane.placements.len(),
         tri.mean_mm,
         tri.max_mm
     );

@@ -100,6 +100,9 @@ pub struct SimArgs {
     /// Target sets: a laser frame per pose (the room dimmed, the stripe on the board).
     #[arg(long)]
     pub laser: bool,
+    /// Target sets with `--laser`: a cross-line laser, two sheets in each laser frame (two planes in the truth).
+    #[arg(long, requires = "laser")]
+    pub cross: bool,
     /// Target sets: the robot's pose (`robot_pose`) in each sidecar, for hand-eye calibration.
     #[arg(long)]
     pub hand_eye: bool,
@@ -133,8 +136,8 @@ impl SimArgs {
         let (count, seed, shift, out) = (self.count, self.seed, self.shift, self.out.clone());
         let scene = match self.kind {
             SimKind::Target => {
-                let (laser, hand_eye) = (self.laser, self.hand_eye);
-                return SimJob::Targets(TargetRequest { count, seed, shift, laser, hand_eye, out });
+                let (laser, cross, hand_eye) = (self.laser, self.cross, self.hand_eye);
+                return SimJob::Targets(TargetRequest { count, seed, shift, laser, cross, hand_eye, out });
             }
             SimKind::Sphere => return SimJob::Sphere(SphereRequest { count, seed, shift, out }),
             SimKind::Seam => {
@@ -184,7 +187,13 @@ mod tests {
     #[test]
     fn targets_seams_and_tracking_have_their_own_requests() -> Result<(), clap::Error> {
         let t = job(&["target", "--laser", "--count", "5", "--out", "t"])?;
-        assert!(matches!(t, SimJob::Targets(TargetRequest { laser: true, hand_eye: false, count: 5, .. })), "{t:?}");
+        assert!(
+            matches!(t, SimJob::Targets(TargetRequest { laser: true, cross: false, hand_eye: false, count: 5, .. })),
+            "{t:?}"
+        );
+        let t = job(&["target", "--laser", "--cross", "--out", "t"])?;
+        assert!(matches!(t, SimJob::Targets(TargetRequest { laser: true, cross: true, .. })), "{t:?}");
+        assert!(job(&["target", "--cross", "--out", "t"]).is_err(), "--cross without --laser was accepted");
         let s = job(&["seam", "--curved", "--shift", "1", "--out", "s"])?;
         assert!(matches!(s, SimJob::Seam(SeamRequest { curved: true, pose_noise: false, shift: 1, .. })), "{s:?}");
         assert!(matches!(job(&["tracking", "--out", "tr"])?, SimJob::Tracking));

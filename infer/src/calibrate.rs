@@ -335,6 +335,7 @@ mod tests {
             seed: 77,
             shift: 0,
             laser: false,
+            cross: false,
             hand_eye: false,
             out: dir.clone(),
         })?;

@@ -417,6 +417,7 @@ fn calibration(root: &Path, plan: &DemoPlan, seed: u64, out: &mut dyn Write) -> 
         seed: seed + 200,
         shift: 0,
         laser: false,
+        cross: false,
         hand_eye: false,
         out: dir.clone(),
     };

@@ -13,7 +13,11 @@
 //! vignetting, Gaussian optical blur, shot and read noise, 8-bit storage and
 //! JPEG for some frames. A laser frame of the same pose dims the room and
 //! draws the sheet's Gaussian section where it meets the board (weaker on
-//! the dark squares) and the table, speckled.
+//! the dark squares) and the table, speckled. With `--cross` the laser is a
+//! cross-line projector: a second sheet through the same crossing point,
+//! its stripe along the image's other axis, drawn in the same laser frame;
+//! the truth then has both planes (`line-u`, the stripe along the image's
+//! rows, and `line-v`, as the narrow-butt sensor names them).
 //!
 //! Shift 0: a 640×480 camera with moderate distortion; shift 1: a 1280×1024
 //! camera with strong barrel distortion (k1, k2 and k3), harsher light and
@@ -64,6 +68,8 @@ pub struct TargetRequest {
     pub shift: u8,
     /// Also a laser frame per pose, and the light plane in the truth.
     pub laser: bool,
+    /// With `laser`: a cross-line laser (two sheets in each laser frame, two planes in the truth).
+    pub cross: bool,
     /// Robot poses in the sidecars, and `tool_from_camera` in the truth.
     pub hand_eye: bool,
     /// Output directory (created).
@@ -99,6 +105,8 @@ impl TargetSummary {
 struct Rig {
     camera: Camera,
     plane: LaserPlane,
+    /// A cross laser's second sheet (its stripe along the image's columns).
+    second: Option<LaserPlane>,
     depth_mm: [f64; 2],
     tool_from_camera: Pose,
     base_from_target: Pose,
@@ -174,11 +182,11 @@ pub(super) fn draw_tool_from_camera<R: Rng>(rng: &mut R) -> Pose {
     }
 }
 
-fn draw_rig<R: Rng>(rng: &mut R, shift: u8) -> Rig {
+fn draw_rig<R: Rng>(rng: &mut R, shift: u8, cross: bool) -> Rig {
     let camera = draw_camera(rng, if shift == 0 { &CAMERA_SHIFT0 } else { &CAMERA_SHIFT1 });
     let depth_mm = if shift == 0 { [78.0, 125.0] } else { [75.0, 120.0] };
     let standoff = 0.5 * (depth_mm[0] + depth_mm[1]);
-    let (plane, _) = draw_rig_sheet(rng, standoff);
+    let (mut plane, through) = draw_rig_sheet(rng, standoff);
     let tool_from_camera = draw_tool_from_camera(rng);
     let base_from_target = Pose {
         rotation: Rotation3::from_euler_angles(
@@ -188,7 +196,30 @@ fn draw_rig<R: Rng>(rng: &mut R, shift: u8) -> Rig {
         ),
         translation: Vector3::new(uniform(rng, 500.0, 700.0), uniform(rng, -150.0, 150.0), uniform(rng, 0.0, 50.0)),
     };
-    Rig { camera, plane, depth_mm, tool_from_camera, base_from_target }
+    // Drawn last, so that a set without it draws as before.
+    let second = cross.then(|| {
+        plane.name = "line-u".into();
+        let mut p = draw_cross_sheet(rng, &through);
+        p.name = "line-v".into();
+        p
+    });
+    Rig { camera, plane, second, depth_mm, tool_from_camera, base_from_target }
+}
+
+/// A cross laser's second sheet through the first one's point `through`: its
+/// own incidence (25–35°) turned a quarter about the optical axis (±4°), so
+/// its stripe runs along the image's columns.
+fn draw_cross_sheet<R: Rng>(rng: &mut R, through: &Vec3) -> LaserPlane {
+    let incidence = uniform(rng, 25.0, 35.0).to_radians();
+    let roll = (90.0 + uniform(rng, -4.0, 4.0)).to_radians();
+    super::laser::sheet(incidence, roll, through)
+}
+
+impl Rig {
+    /// The light planes drawn in a laser frame.
+    fn planes(&self) -> impl Iterator<Item = &LaserPlane> {
+        std::iter::once(&self.plane).chain(self.second.as_ref())
+    }
 }
 
 /// The outer boundary of the checker (its outer squares), sampled, target frame.
@@ -282,13 +313,15 @@ fn draw_pose<R: Rng>(rng: &mut R, rig: &Rig, laser: bool) -> Option<Pose> {
         if !visible {
             continue;
         }
-        if laser {
-            // The sheet in target coordinates: (Rᵀn)·P = d − n·t on z = 0.
-            let m = rotation.inverse() * n_l;
-            let c = rig.plane.d_mm - n_l.dot(&pose.translation);
-            if chord_in_board(m.x, m.y, c) < 0.5 * (INNER_CORNERS[0] - 1) as f64 * SQUARE_MM {
-                continue;
-            }
+        // Each sheet in target coordinates: (Rᵀn)·P = d − n·t on z = 0.
+        let short = |pl: &LaserPlane| {
+            let n = pl.normal();
+            let m = rotation.inverse() * n;
+            let c = pl.d_mm - n.dot(&pose.translation);
+            chord_in_board(m.x, m.y, c) < 0.5 * (INNER_CORNERS[0] - 1) as f64 * SQUARE_MM
+        };
+        if laser && rig.planes().any(short) {
+            continue;
         }
         return Some(pose);
     }
@@ -397,7 +430,7 @@ fn render<R: Rng>(
     let speck = if laser { speckle(rng, w, h, 0.9) } else { Vec::new() };
     let n = pose.rotation * Vector3::z();
     let nt = n.dot(&pose.translation);
-    let n_l = rig.plane.normal();
+    let sheets: Vec<(Vec3, f64)> = rig.planes().map(|p| (p.normal(), p.d_mm)).collect();
     let diag2 = ((w * w + h * h) as f64) / 4.0;
     let mut img = vec![0.0f32; w * h];
     for v in 0..h {
@@ -449,13 +482,15 @@ fn render<R: Rng>(
             }
             if laser {
                 value *= look.room_dim;
-                let dist = n_l.dot(&point) - rig.plane.d_mm;
-                let sig = look.sheet_sigma_mm;
-                if dist.abs() < 5.0 * sig {
-                    let refl = if plate { 0.25 + 0.75 * light } else { 0.5 * albedo / 0.3 };
-                    let sp = f64::from(speck.get(i).copied().unwrap_or(1.0));
-                    let speckled = 1.0 - look.speckle_contrast + look.speckle_contrast * sp;
-                    value += look.laser_peak_dn * refl * (-dist * dist / (2.0 * sig * sig)).exp() * speckled;
+                for (n_l, d_l) in &sheets {
+                    let dist = n_l.dot(&point) - d_l;
+                    let sig = look.sheet_sigma_mm;
+                    if dist.abs() < 5.0 * sig {
+                        let refl = if plate { 0.25 + 0.75 * light } else { 0.5 * albedo / 0.3 };
+                        let sp = f64::from(speck.get(i).copied().unwrap_or(1.0));
+                        let speckled = 1.0 - look.speckle_contrast + look.speckle_contrast * sp;
+                        value += look.laser_peak_dn * refl * (-dist * dist / (2.0 * sig * sig)).exp() * speckled;
+                    }
                 }
             }
             img[i] = (value * vig) as f32;
@@ -532,12 +567,12 @@ fn write_pose(req: &TargetRequest, rig: &Rig, i: usize) -> Result<(PathBuf, Opti
 /// Simulates a target set: `target.toml`, the frames with their sidecars,
 /// and the truth in [`TRUTH_FILE`].
 pub fn simulate_targets(req: &TargetRequest) -> Result<TargetSummary> {
-    let rig = draw_rig(&mut rng_for(req.seed, 0), req.shift);
+    let rig = draw_rig(&mut rng_for(req.seed, 0), req.shift, req.cross && req.laser);
     simulate_with_rig(req, &rig)
 }
 
 /// [`simulate_targets`] seen by a given sensor: the camera and first light
-/// plane of `sensor` (the truth of another simulated set, such as a bead
+/// plane (with `cross`, the first two) of `sensor` (the truth of another simulated set, such as a bead
 /// set's `calib.toml`) instead of drawn ones, the board placed at depths
 /// `depth_mm` (mm from the camera centre, `0 < min < max`). Everything
 /// else (light, poses, hand-eye) is drawn from the seed as usual. This is
@@ -553,9 +588,15 @@ pub fn simulate_targets_with(req: &TargetRequest, sensor: &Calibration, depth_mm
             format!("depth_mm: expected 0 < min < max (mm), got [{}, {}]", depth_mm[0], depth_mm[1]),
         ));
     }
-    let mut rig = draw_rig(&mut rng_for(req.seed, 0), req.shift);
+    let mut rig = draw_rig(&mut rng_for(req.seed, 0), req.shift, false);
     rig.camera = sensor.camera.clone();
     rig.plane = plane;
+    if req.cross && req.laser {
+        let second = sensor.laser_planes.get(1).ok_or_else(|| {
+            DataError::dataset(&req.out, "a cross laser needs the sensor's 2 light planes; its calibration has 1")
+        })?;
+        rig.second = Some(second.clone());
+    }
     rig.depth_mm = depth_mm;
     simulate_with_rig(req, &rig)
 }
@@ -573,7 +614,7 @@ fn simulate_with_rig(req: &TargetRequest, rig: &Rig) -> Result<TargetSummary> {
     let truth = Calibration {
         mm_per_px: None,
         camera: rig.camera.clone(),
-        laser_planes: if req.laser { vec![rig.plane.clone()] } else { vec![] },
+        laser_planes: if req.laser { rig.planes().cloned().collect() } else { vec![] },
         tool_from_camera: req.hand_eye.then(|| rig.tool_from_camera.to_rigid()),
     };
     save_calibration(&truth, &req.out.join(TRUTH_FILE))?;
@@ -600,7 +641,15 @@ mod tests {
     #[test]
     fn simulated_corners_are_detected_where_the_truth_projects_them() -> TestResult {
         let out = std::env::temp_dir().join(format!("weldsight-target-sim-{}", std::process::id()));
-        let req = TargetRequest { count: 4, seed: 404, shift: 0, laser: true, hand_eye: true, out: out.clone() };
+        let req = TargetRequest {
+            count: 4,
+            seed: 404,
+            shift: 0,
+            laser: true,
+            cross: false,
+            hand_eye: true,
+            out: out.clone(),
+        };
         let sum = simulate_targets(&req)?;
         assert_eq!((sum.ambient.len(), sum.laser.len()), (4, 4));
         let (_, board) = load_target(&out.join(TARGET_FILE))?;
@@ -637,7 +686,8 @@ mod tests {
         use features::calib::error_field::expected_error_field;
         use features::calib::{RefineParams, calibrate_camera, error_field};
         let out = std::env::temp_dir().join(format!("weldsight-target-field-{seed}-{}", std::process::id()));
-        let req = TargetRequest { count: 20, seed, shift, laser: false, hand_eye: false, out: out.clone() };
+        let req =
+            TargetRequest { count: 20, seed, shift, laser: false, cross: false, hand_eye: false, out: out.clone() };
         let sum = simulate_targets(&req)?;
         let (_, board) = load_target(&out.join(TARGET_FILE))?;
         let frames = load_target_frames(&out)?;

@@ -10,8 +10,18 @@
 //! Robustness: the fit is repeated with points beyond [`LaserCalibParams::
 //! outlier_k`] robust sigmas (1.4826·MAD of the residuals) left out, so a
 //! speckle outlier or a reflection on a black square does not tilt the plane.
-//! One plane per calibration run: a cross laser's second line is not
-//! separated here yet.
+//!
+//! A cross laser ([`cross_stripe_points_on_target`], [`fit_cross_planes`]):
+//! each laser frame shows two stripes, found as the narrow-butt chain finds
+//! them (two Hough lines, sub-pixel points along each,
+//! [`crate::narrow_butt::cross_laser::find_cross_stripes`]); each line's
+//! points on the board belong to one plane, but which plane is not written
+//! on them. They are grouped first by the image direction (the line nearer
+//! the image's rows to `line-u`), then, since a tilted board turns the
+//! stripes in the image, by 3-D: both planes are fitted, each placement's
+//! pair of lines is given the way round whose points lie closer to the
+//! planes (median distance), and the planes are refitted until no
+//! placement changes.
 //!
 //! Uncertainty: from the residual sigma σ of the kept points and their
 //! spread, the standard deviation of the normal's direction (two in-plane
@@ -33,6 +43,7 @@ use super::{Checkerboard, Pose};
 use crate::camera::{Camera, LaserPlane, Vec3};
 use crate::fit::plane::principal_axes;
 use crate::image::GrayImage;
+use crate::narrow_butt::cross_laser::{CrossLaser, CrossLaserParams, CrossLaserScratch, find_cross_stripes};
 use crate::stats::{MAD_TO_SIGMA, median};
 use crate::stripe::centre::{RidgeParams, Stripe, StripeScratch, extract_stripe};
 use crate::{FeatureError, Result};
@@ -47,6 +58,19 @@ pub const DEFAULT_OUTLIER_K: f64 = 3.5;
 pub const DEFAULT_OUTLIER_ROUNDS: usize = 5;
 /// Default least stripe points on the board for a placement to count.
 pub const DEFAULT_MIN_POINTS_PER_POSE: usize = 20;
+/// A cross laser's frames are scanned for Hough votes every this many rows
+/// and columns (the narrow-butt default is 16 on a 1600×1200 frame; a
+/// stripe across half a VGA board crosses few of those).
+pub const CROSS_SCAN_STEP: usize = 4;
+/// Half-window (px) across a cross laser's stripe for its centroid (the
+/// narrow-butt default is 16 for its wider stripes; here a wide window takes
+/// in the board's light and dark squares beside the stripe).
+pub const CROSS_WINDOW_PX: usize = 6;
+/// Rounds of regrouping a cross laser's lines by their planes, at most.
+pub const CROSS_REGROUP_ROUNDS: usize = 10;
+/// The names of a cross laser's planes: the stripe nearer the image's rows
+/// first, as the narrow-butt sensor's calibration names them.
+pub const CROSS_PLANE_NAMES: [&str; 2] = ["line-u", "line-v"];
 /// Smallest ratio of the points' second to first in-plane spread (√λ) for a
 /// plane: below it the points of all placements lie nearly on one line
 /// (every placement at the same depth and tilt) and the plane's tilt about
@@ -66,6 +90,8 @@ pub struct LaserCalibParams {
     pub outlier_rounds: usize,
     /// Least stripe points on the board for a placement to count.
     pub min_points_per_pose: usize,
+    /// A cross laser's line finder (every row or column along a line: `point_step` 1).
+    pub cross: CrossLaserParams,
 }
 
 impl Default for LaserCalibParams {
@@ -76,6 +102,12 @@ impl Default for LaserCalibParams {
             outlier_k: DEFAULT_OUTLIER_K,
             outlier_rounds: DEFAULT_OUTLIER_ROUNDS,
             min_points_per_pose: DEFAULT_MIN_POINTS_PER_POSE,
+            cross: CrossLaserParams {
+                scan_step: CROSS_SCAN_STEP,
+                point_step: 1,
+                window_px: CROSS_WINDOW_PX,
+                ..CrossLaserParams::default()
+            },
         }
     }
 }
@@ -96,15 +128,20 @@ impl LaserCalibParams {
         if self.min_points_per_pose < 3 {
             return Err(FeatureError::param("min_points_per_pose", "expected at least 3 points"));
         }
-        Ok(())
+        self.cross.validate()
     }
 }
 
-/// Scratch of [`stripe_points_on_target`], reused across frames.
+/// Scratch of [`stripe_points_on_target`] and [`cross_stripe_points_on_target`], reused across frames.
 #[derive(Debug, Clone, Default)]
 pub struct LaserScratch {
     stripe: Stripe,
     scratch: StripeScratch,
+    cross: CrossLaserScratch,
+    lines: CrossLaser,
+    masked: Option<GrayImage>,
+    outline: Vec<[f64; 2]>,
+    crossings: Vec<f64>,
 }
 
 /// One stripe point: its pixel and its 3-D point on the target (camera frame).
@@ -132,33 +169,238 @@ pub fn stripe_points_on_target(
     params.validate()?;
     board.validate()?;
     out.clear();
-    let r = camera_from_target.rotation.matrix();
-    let normal: Vector3<f64> = r.column(2).into_owned();
-    let d = normal.dot(&camera_from_target.translation);
-    let margin = params.board_margin_squares * board.square_mm;
-    let [nx, ny] = board.inner_corners;
-    let x_max = (nx.saturating_sub(1)) as f64 * board.square_mm + margin;
-    let y_max = (ny.saturating_sub(1)) as f64 * board.square_mm + margin;
-    let target_from_camera = camera_from_target.inverse();
+    let on = OnBoard::new(board, camera_from_target, params);
     extract_stripe(img, &params.ridge, &mut scratch.scratch, &mut scratch.stripe)?;
     for (u, v) in scratch.stripe.centres.iter().enumerate() {
         let Some(v) = *v else { continue };
-        let Some(ray) = camera.ray(u as f64, v) else { continue };
-        let denom = normal.dot(&ray);
-        if denom.abs() < 1e-9 {
-            continue;
-        }
-        let t = d / denom;
-        if !(t > 0.0 && t.is_finite()) {
-            continue;
-        }
-        let point = ray * t;
-        let on_board = target_from_camera.apply(&point);
-        if on_board.x >= -margin && on_board.x <= x_max && on_board.y >= -margin && on_board.y <= y_max {
+        if let Some(point) = on.point(camera, u as f64, v) {
             out.push(StripePoint { pixel: [u as f64, v], point });
         }
     }
     Ok(())
+}
+
+/// The board's plane and extent (plus the margin) at one placement.
+struct OnBoard {
+    normal: Vector3<f64>,
+    d: f64,
+    target_from_camera: Pose,
+    margin: f64,
+    max: [f64; 2],
+}
+
+impl OnBoard {
+    fn new(board: &Checkerboard, camera_from_target: &Pose, params: &LaserCalibParams) -> Self {
+        let r = camera_from_target.rotation.matrix();
+        let normal: Vector3<f64> = r.column(2).into_owned();
+        let margin = params.board_margin_squares * board.square_mm;
+        let [nx, ny] = board.inner_corners;
+        Self {
+            normal,
+            d: normal.dot(&camera_from_target.translation),
+            target_from_camera: camera_from_target.inverse(),
+            margin,
+            max: [
+                (nx.saturating_sub(1)) as f64 * board.square_mm + margin,
+                (ny.saturating_sub(1)) as f64 * board.square_mm + margin,
+            ],
+        }
+    }
+
+    /// Pixel `(u, v)`'s ray met with the board's plane, when it meets it on the board.
+    fn point(&self, camera: &Camera, u: f64, v: f64) -> Option<Vec3> {
+        let ray = camera.ray(u, v)?;
+        let denom = self.normal.dot(&ray);
+        if denom.abs() < 1e-9 {
+            return None;
+        }
+        let t = self.d / denom;
+        if !(t > 0.0 && t.is_finite()) {
+            return None;
+        }
+        let point = ray * t;
+        let b = self.target_from_camera.apply(&point);
+        let m = self.margin;
+        (b.x >= -m && b.x <= self.max[0] && b.y >= -m && b.y <= self.max[1]).then_some(point)
+    }
+}
+
+/// A cross laser's two stripes on the board in one `laser` frame (see
+/// [`stripe_points_on_target`]): `out[k]` gets line `k`'s points, and the
+/// lines' image directions are returned (radians in [0, π): 0 along the
+/// image's rows). Which plane each line belongs to is for
+/// [`fit_cross_planes`] to find. Errors: fewer than two stripes found.
+pub fn cross_stripe_points_on_target(
+    img: &GrayImage,
+    camera: &Camera,
+    board: &Checkerboard,
+    camera_from_target: &Pose,
+    params: &LaserCalibParams,
+    scratch: &mut LaserScratch,
+    out: &mut [Vec<StripePoint>; 2],
+) -> Result<[f64; 2]> {
+    params.validate()?;
+    board.validate()?;
+    for o in out.iter_mut() {
+        o.clear();
+    }
+    let on = OnBoard::new(board, camera_from_target, params);
+    // Only the board votes: off it the stripes lie on the table behind, in
+    // segments that may be longer than the board's.
+    let masked = mask_to_board(img, camera, camera_from_target, &on, scratch)?;
+    let votes_on = if masked { scratch.masked.as_ref().unwrap_or(img) } else { img };
+    find_cross_stripes(votes_on, &params.cross, &mut scratch.cross, &mut scratch.lines)?;
+    let mut dirs = [0.0; 2];
+    for ((line, o), dir) in scratch.lines.lines.iter().zip(out.iter_mut()).zip(dirs.iter_mut()) {
+        *dir = (line.theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
+        o.extend(
+            line.points
+                .iter()
+                .filter_map(|&[u, v]| on.point(camera, u, v).map(|point| StripePoint { pixel: [u, v], point })),
+        );
+    }
+    Ok(dirs)
+}
+
+/// Points sampled along each side of the board's outline for [`mask_to_board`].
+const OUTLINE_SAMPLES: usize = 64;
+
+/// `img` with every pixel outside the board (plus the margin) set to 0, in
+/// `scratch`: the outline is projected (sampled along its sides, so that the
+/// distortion bends it as it bends the board) and filled row by row (even-odd
+/// rule at the pixel centres). `false` when part of the outline does not
+/// project (behind the camera): then nothing is masked.
+fn mask_to_board(
+    img: &GrayImage,
+    camera: &Camera,
+    camera_from_target: &Pose,
+    on: &OnBoard,
+    scratch: &mut LaserScratch,
+) -> Result<bool> {
+    let (w, h) = (img.width(), img.height());
+    let m = on.margin;
+    let corners = [[-m, -m], [on.max[0], -m], [on.max[0], on.max[1]], [-m, on.max[1]]];
+    scratch.outline.clear();
+    for (k, a) in corners.iter().enumerate() {
+        let b = corners.get((k + 1) % corners.len()).copied().unwrap_or(*a);
+        for i in 0..OUTLINE_SAMPLES {
+            let t = i as f64 / OUTLINE_SAMPLES as f64;
+            let p = Vector3::new(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), 0.0);
+            let Some((u, v)) = camera.project(&camera_from_target.apply(&p)) else { return Ok(false) };
+            scratch.outline.push([u, v]);
+        }
+    }
+    let masked = match &mut scratch.masked {
+        Some(m) if m.width() == w && m.height() == h => m,
+        slot => slot.insert(GrayImage::zeros(w, h)?),
+    };
+    let n = scratch.outline.len();
+    let (src, dst) = (img.data(), masked.data_mut());
+    for (v, (row_in, row_out)) in src.chunks_exact(w.max(1)).zip(dst.chunks_exact_mut(w.max(1))).enumerate() {
+        let y = v as f64;
+        scratch.crossings.clear();
+        for k in 0..n {
+            let (Some(a), Some(b)) = (scratch.outline.get(k), scratch.outline.get((k + 1) % n)) else { continue };
+            if (a[1] <= y) != (b[1] <= y) {
+                scratch.crossings.push(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
+            }
+        }
+        scratch.crossings.sort_by(f64::total_cmp);
+        row_out.fill(0);
+        for pair in scratch.crossings.chunks_exact(2) {
+            let (x0, x1) = (pair[0].ceil().max(0.0), pair[1].floor().min(w as f64 - 1.0));
+            if x1 >= x0 {
+                let (a, b) = (x0 as usize, x1 as usize);
+                if let (Some(o), Some(i)) = (row_out.get_mut(a..=b), row_in.get(a..=b)) {
+                    o.copy_from_slice(i);
+                }
+            }
+        }
+    }
+    Ok(true)
+}
+
+/// One light plane of a cross laser with the points it was fitted to.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrossPlane {
+    /// The fit (its plane named by [`CROSS_PLANE_NAMES`]); `kept` is over `points`.
+    pub fit: PlaneFit,
+    /// The points of the lines grouped to this plane, placement after placement.
+    pub points: Vec<Vec3>,
+    /// Per placement (its index in the input), the range of `points` from its line.
+    pub spans: Vec<PlacementSpan>,
+}
+
+/// A placement's index in the input and the range of a plane's points from its line.
+pub type PlacementSpan = (usize, std::ops::Range<usize>);
+
+/// The two planes of a cross laser (module doc) from each placement's two
+/// lines on the board, `lines[i]`, with their image directions `dirs[i]`
+/// (as [`cross_stripe_points_on_target`] gives them). Returns the plane of
+/// the stripes nearer the image's rows first (`line-u`), then `line-v`.
+/// Errors: fewer than 2 placements, or as [`fit_laser_plane`] for either plane.
+pub fn fit_cross_planes(
+    lines: &[[Vec<Vec3>; 2]],
+    dirs: &[[f64; 2]],
+    params: &LaserCalibParams,
+) -> Result<[CrossPlane; 2]> {
+    params.validate()?;
+    if lines.len() < 2 || dirs.len() != lines.len() {
+        return Err(FeatureError::not_found(
+            "cross-laser placements",
+            format!("{} placements with both stripes on the board; two planes need at least 2", lines.len()),
+        ));
+    }
+    // Nearer the rows: |sin| of the direction smaller.
+    let mut swapped: Vec<bool> = dirs.iter().map(|d| d[0].sin().abs() > d[1].sin().abs()).collect();
+    let mut planes = group_and_fit(lines, &swapped, params)?;
+    for _ in 0..CROSS_REGROUP_ROUNDS {
+        let mut changed = false;
+        for (pair, s) in lines.iter().zip(swapped.iter_mut()) {
+            let cost = |a: &[Vec3], b: &[Vec3]| {
+                median_distance(a, &planes[0].fit.plane) + median_distance(b, &planes[1].fit.plane)
+            };
+            let keep = cost(&pair[0], &pair[1]);
+            let swap = cost(&pair[1], &pair[0]);
+            let now = swap < keep;
+            changed |= now != *s;
+            *s = now;
+        }
+        if !changed {
+            break;
+        }
+        planes = group_and_fit(lines, &swapped, params)?;
+    }
+    Ok(planes)
+}
+
+/// Median distance of `points` to `plane` (infinite when there are none).
+fn median_distance(points: &[Vec3], plane: &LaserPlane) -> f64 {
+    let n = plane.normal();
+    let mut d: Vec<f64> = points.iter().map(|p| (n.dot(p) - plane.d_mm).abs()).collect();
+    median(&mut d).unwrap_or(f64::INFINITY)
+}
+
+/// The two planes fitted to the lines grouped by `swapped` (placement `i`'s
+/// line 0 to plane 1 where `swapped[i]`).
+fn group_and_fit(lines: &[[Vec<Vec3>; 2]], swapped: &[bool], params: &LaserCalibParams) -> Result<[CrossPlane; 2]> {
+    let mut groups: [(Vec<Vec3>, Vec<PlacementSpan>); 2] = Default::default();
+    for (i, (pair, &s)) in lines.iter().zip(swapped).enumerate() {
+        for (k, line) in pair.iter().enumerate() {
+            let g = &mut groups[usize::from((k == 1) != s)];
+            let from = g.0.len();
+            g.0.extend_from_slice(line);
+            g.1.push((i, from..g.0.len()));
+        }
+    }
+    let [(p0, s0), (p1, s1)] = groups;
+    let fit = |points: Vec<Vec3>, spans, name: &str| -> Result<CrossPlane> {
+        let mut fit = fit_laser_plane(&points, params)
+            .map_err(|e| FeatureError::degenerate("cross-laser plane", format!("{name}: {e}")))?;
+        fit.plane.name = name.into();
+        Ok(CrossPlane { fit, points, spans })
+    };
+    Ok([fit(p0, s0, CROSS_PLANE_NAMES[0])?, fit(p1, s1, CROSS_PLANE_NAMES[1])?])
 }
 
 /// A fitted light plane with its robust statistics and uncertainty.

@@ -265,16 +265,18 @@ impl GrooveBand<'_> {
     }
 }
 
-/// Measures a cross-laser frame into `out`: lines, points, plane. With
-/// `groove` (the neighbouring USLS frame's groove), stripe points whose
-/// window reaches the groove are left out: the groove cuts the stripe there
-/// and the centroid moves to the side that is left.
-pub fn measure_cross_laser(
+/// The two stripes of a cross-laser frame in the image, without a
+/// calibration (module doc): the two longest Hough lines, refitted, and their
+/// sub-pixel points at every [`CrossLaserParams::point_step`], the crossing
+/// skipped; with `robust`, truncated cross-sections dropped. This is what
+/// [`measure_cross_laser`] triangulates, and what a light-plane calibration
+/// (`calib::laser`) fits its two planes to. `out.lines` gets the two lines
+/// in the Hough's order (their `plane` 0 and 1, not yet matched to a
+/// calibration); `out.points` and `out.plane` are cleared. Fewer than two
+/// lines is an error.
+pub fn find_cross_stripes(
     img: &GrayImage,
-    planes: &[LaserPlane],
-    rays: &RayTable,
     p: &CrossLaserParams,
-    groove: Option<GrooveBand<'_>>,
     s: &mut CrossLaserScratch,
     out: &mut CrossLaser,
 ) -> Result<()> {
@@ -283,45 +285,21 @@ pub fn measure_cross_laser(
     s.spare_points.extend(out.lines.drain(..).map(|l| l.points));
     out.points.clear();
     out.plane = None;
-    if planes.len() < 2 {
-        return Err(FeatureError::calib(
-            "laser_planes",
-            format!("the cross-line laser needs 2 light planes, the calibration has {}", planes.len()),
-        ));
-    }
     let (w, h) = (img.width(), img.height());
-    if rays.width() != w || rays.height() != h {
-        return Err(FeatureError::Image {
-            width: w,
-            height: h,
-            problem: format!("the calibration's camera is {}x{}", rays.width(), rays.height()),
-        });
-    }
     let thr = (p.threshold * 65535.0) as u16;
     collect_votes(img, p, s);
     let lines = hough_two_lines(&s.votes, w, h, p.min_votes, MIN_CROSS_ANGLE_DEG, &mut s.hough);
-    for &(theta, rho, votes) in lines.iter().flatten() {
+    for (k, &(theta, rho, votes)) in lines.iter().flatten().enumerate() {
         let (theta, rho) = refine_line(&s.votes, (theta, rho));
         let mut points = s.spare_points.pop().unwrap_or_default();
         points.clear();
-        out.lines.push(StripeLine { theta, rho, votes, plane: 0, points });
+        out.lines.push(StripeLine { theta, rho, votes, plane: k, points });
     }
     if out.lines.len() < 2 {
         return Err(FeatureError::not_found(
             "cross-laser stripes",
             format!("found {} of the 2 stripes (a line needs {} Hough votes)", out.lines.len(), p.min_votes),
         ));
-    }
-    // Match lines to planes by direction.
-    let (d0, d1) = (stripe_direction(&planes[0]), stripe_direction(&planes[1]));
-    let dir = |l: &StripeLine| (l.theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
-    let (a, b) = (dir(&out.lines[0]), dir(&out.lines[1]));
-    if angle_diff(a, d0) + angle_diff(b, d1) <= angle_diff(a, d1) + angle_diff(b, d0) {
-        out.lines[0].plane = 0;
-        out.lines[1].plane = 1;
-    } else {
-        out.lines[0].plane = 1;
-        out.lines[1].plane = 0;
     }
     let other = [(out.lines[1].theta, out.lines[1].rho), (out.lines[0].theta, out.lines[0].rho)];
     for (k, line) in out.lines.iter_mut().enumerate() {
@@ -346,10 +324,58 @@ pub fn measure_cross_laser(
             let mut keep = s.widths.iter().map(|&wd| wd >= TRUNCATED_WIDTH * median);
             buf.retain(|_| keep.next().unwrap_or(false));
         }
-        if let Some(g) = groove {
-            buf.retain(|&[u, v]| !g.cuts(u, v, p.window_px as f64));
-        }
         line.points = buf;
+    }
+    Ok(())
+}
+
+/// Measures a cross-laser frame into `out`: lines, points, plane. With
+/// `groove` (the neighbouring USLS frame's groove), stripe points whose
+/// window reaches the groove are left out: the groove cuts the stripe there
+/// and the centroid moves to the side that is left.
+pub fn measure_cross_laser(
+    img: &GrayImage,
+    planes: &[LaserPlane],
+    rays: &RayTable,
+    p: &CrossLaserParams,
+    groove: Option<GrooveBand<'_>>,
+    s: &mut CrossLaserScratch,
+    out: &mut CrossLaser,
+) -> Result<()> {
+    p.validate()?;
+    s.spare_points.extend(out.lines.drain(..).map(|l| l.points));
+    out.points.clear();
+    out.plane = None;
+    if planes.len() < 2 {
+        return Err(FeatureError::calib(
+            "laser_planes",
+            format!("the cross-line laser needs 2 light planes, the calibration has {}", planes.len()),
+        ));
+    }
+    let (w, h) = (img.width(), img.height());
+    if rays.width() != w || rays.height() != h {
+        return Err(FeatureError::Image {
+            width: w,
+            height: h,
+            problem: format!("the calibration's camera is {}x{}", rays.width(), rays.height()),
+        });
+    }
+    find_cross_stripes(img, p, s, out)?;
+    // Match lines to planes by direction.
+    let (d0, d1) = (stripe_direction(&planes[0]), stripe_direction(&planes[1]));
+    let dir = |l: &StripeLine| (l.theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
+    let (a, b) = (dir(&out.lines[0]), dir(&out.lines[1]));
+    if angle_diff(a, d0) + angle_diff(b, d1) <= angle_diff(a, d1) + angle_diff(b, d0) {
+        out.lines[0].plane = 0;
+        out.lines[1].plane = 1;
+    } else {
+        out.lines[0].plane = 1;
+        out.lines[1].plane = 0;
+    }
+    for (k, line) in out.lines.iter_mut().enumerate() {
+        if let Some(g) = groove {
+            line.points.retain(|&[u, v]| !g.cuts(u, v, p.window_px as f64));
+        }
         if line.points.len() < MIN_POINTS_PER_LINE {
             return Err(FeatureError::not_found(
                 "cross-laser stripe points",

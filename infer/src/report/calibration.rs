@@ -21,7 +21,7 @@ use plotters::prelude::*;
 use crate::Result;
 use crate::calibrate::CameraReport;
 use crate::calibrate_hand_eye::HandEyeReport;
-use crate::calibrate_laser::LaserReport;
+use crate::calibrate_laser::{LaserReport, PlaneResult};
 use crate::report::esc;
 use crate::report::plot::{self, Axis, COLOURS, FONT, GREY, Legend, Mark, SIZE, Series, Ticks, fail, svg};
 
@@ -350,7 +350,7 @@ pub fn render_camera(r: &CameraReport) -> String {
 /// the fit's two in-plane axes), then the outliers, and the kept points'
 /// signed distances to the plane (mm).
 #[allow(clippy::type_complexity)]
-pub fn in_plane(r: &LaserReport) -> (Vec<(f64, f64)>, Vec<(f64, f64)>, Vec<f64>) {
+pub fn in_plane(r: &PlaneResult) -> (Vec<(f64, f64)>, Vec<(f64, f64)>, Vec<f64>) {
     let fit = &r.fit;
     let n = features::camera::Vec3::from(fit.plane.normal);
     let [a, b] = fit.axes.map(features::camera::Vec3::from);
@@ -404,68 +404,83 @@ fn residual_histogram(title: &str, values: &[f64]) -> String {
     })
 }
 
-/// The HTML page of a laser-plane calibration.
+/// The HTML page of a laser-plane calibration: the summary, then each
+/// plane's sections (a cross laser's two, their headings naming the plane).
 pub fn render_laser(r: &LaserReport) -> String {
     let mut h = page_head("weldsight: laser plane calibration");
     let [summary, rms, on_plane, residuals] = LASER_SECTIONS;
-    let f = &r.fit;
-    let p = &f.plane;
     let mut t = String::from("<table>");
     row(&mut t, "calibration written", r.out.display().to_string());
-    row(
-        &mut t,
-        "plane",
-        format!("normal [{:.6}, {:.6}, {:.6}], d {:.4} mm", p.normal[0], p.normal[1], p.normal[2], p.d_mm),
-    );
-    row(&mut t, "placements used / frames skipped", format!("{} / {}", r.placements.len(), r.skipped.len()));
-    row(&mut t, "points kept / rejected as outliers", format!("{} / {}", f.inliers, f.outliers));
-    row(&mut t, "RMS distance to the plane", format!("{:.4} mm", f.rms_mm));
-    row(&mut t, "uncertainty (1 σ)", format!("normal {:.4}°, d {:.4} mm", f.normal_std_deg, f.d_std_mm));
-    if let Some([mean, max]) = r.predicted_mm {
-        row(&mut t, "expected triangulation error", format!("mean {mean:.4} mm, max {max:.4} mm (1 σ)"));
-    }
-    row(&mut t, "working range (depth)", format!("{:.1}–{:.1} mm", r.z_range_mm[0], r.z_range_mm[1]));
-    if let Some(j) = &r.judged {
+    for pr in &r.planes {
+        let f = &pr.fit;
+        let p = &f.plane;
+        let name = |what: &str| if r.planes.len() > 1 { format!("{what} ({})", p.name) } else { what.to_string() };
         row(
             &mut t,
-            "triangulation error against the truth",
-            format!("mean {:.4} mm, max {:.4} mm", j.mean_mm, j.max_mm),
+            &name("plane"),
+            format!("normal [{:.6}, {:.6}, {:.6}], d {:.4} mm", p.normal[0], p.normal[1], p.normal[2], p.d_mm),
         );
+        row(&mut t, &name("placements used"), pr.placements.len().to_string());
+        row(&mut t, &name("points kept / rejected as outliers"), format!("{} / {}", f.inliers, f.outliers));
+        row(&mut t, &name("RMS distance to the plane"), format!("{:.4} mm", f.rms_mm));
+        row(&mut t, &name("uncertainty (1 σ)"), format!("normal {:.4}°, d {:.4} mm", f.normal_std_deg, f.d_std_mm));
+        if let Some([mean, max]) = pr.predicted_mm {
+            row(&mut t, &name("expected triangulation error"), format!("mean {mean:.4} mm, max {max:.4} mm (1 σ)"));
+        }
+        if let Some(j) = &pr.judged {
+            row(
+                &mut t,
+                &name("triangulation error against the truth"),
+                format!("mean {:.4} mm, max {:.4} mm", j.mean_mm, j.max_mm),
+            );
+        }
     }
+    row(&mut t, "frames skipped", r.skipped.len().to_string());
+    row(&mut t, "working range (depth)", format!("{:.1}–{:.1} mm", r.z_range_mm[0], r.z_range_mm[1]));
     row(&mut t, "time", format!("{:.2} s", r.total_s));
     t.push_str("</table>");
     skipped_list(&mut t, &r.skipped);
     let _ = write!(h, "<h2>{summary}</h2>{t}");
-    let names: Vec<String> = r.placements.iter().map(|p| p.pose.to_string()).collect();
-    let values = r.placements.iter().map(|p| Some(p.rms_mm)).collect();
-    let _ = write!(
-        h,
-        "<h2>{rms}</h2>{}",
-        rms_bars("RMS distance of each placement's kept points to the plane", "pose", &names, values, "mm")
-    );
-    let (inl, out, dist) = in_plane(r);
-    let all = || inl.iter().chain(&out);
-    let x = Axis::spanning("along the first in-plane axis (mm)", all().map(|p| p.0), Ticks::Number);
-    let y = Axis::spanning("along the second in-plane axis (mm)", all().map(|p| p.1), Ticks::Number);
-    let scatter = plot::xy_chart(
-        "Stripe points on the fitted plane",
-        (720, 460),
-        (&x, &y),
-        &[Series::new("kept", COLOURS[0], inl, Mark::Points), Series::new("outliers", COLOURS[5], out, Mark::Points)],
-        &[],
-        Legend::UpperRight,
-    );
-    let _ = write!(
-        h,
-        "<h2>{on_plane}</h2><p>Each placement's stripe is one line of points; the lines should spread over the \
-         area the sensor measures in (mm from the kept points' centroid).</p>{scatter}"
-    );
-    let _ = write!(
-        h,
-        "<h2>{residuals}</h2><p>Signed distance of each kept point to the plane (mm), {} points.</p>{}",
-        dist.len(),
-        residual_histogram("Distances of the kept stripe points to the plane", &dist)
-    );
+    for pr in &r.planes {
+        let heading =
+            |what: &str| if r.planes.len() > 1 { format!("{what}: {}", pr.fit.plane.name) } else { what.to_string() };
+        let names: Vec<String> = pr.placements.iter().map(|p| p.pose.to_string()).collect();
+        let values = pr.placements.iter().map(|p| Some(p.rms_mm)).collect();
+        let _ = write!(
+            h,
+            "<h2>{}</h2>{}",
+            heading(rms),
+            rms_bars("RMS distance of each placement's kept points to the plane", "pose", &names, values, "mm")
+        );
+        let (inl, out, dist) = in_plane(pr);
+        let all = || inl.iter().chain(&out);
+        let x = Axis::spanning("along the first in-plane axis (mm)", all().map(|p| p.0), Ticks::Number);
+        let y = Axis::spanning("along the second in-plane axis (mm)", all().map(|p| p.1), Ticks::Number);
+        let scatter = plot::xy_chart(
+            "Stripe points on the fitted plane",
+            (720, 460),
+            (&x, &y),
+            &[
+                Series::new("kept", COLOURS[0], inl, Mark::Points),
+                Series::new("outliers", COLOURS[5], out, Mark::Points),
+            ],
+            &[],
+            Legend::UpperRight,
+        );
+        let _ = write!(
+            h,
+            "<h2>{}</h2><p>Each placement's stripe is one line of points; the lines should spread over the \
+             area the sensor measures in (mm from the kept points' centroid).</p>{scatter}",
+            heading(on_plane)
+        );
+        let _ = write!(
+            h,
+            "<h2>{}</h2><p>Signed distance of each kept point to the plane (mm), {} points.</p>{}",
+            heading(residuals),
+            dist.len(),
+            residual_histogram("Distances of the kept stripe points to the plane", &dist)
+        );
+    }
     h.push_str("</body></html>\n");
     h
 }
