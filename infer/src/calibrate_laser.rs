@@ -105,6 +105,9 @@ pub struct LaserReport {
     pub planes: Vec<PlaneResult>,
     /// Frames left out, with why.
     pub skipped: Vec<Skipped>,
+    /// What the user should know about the result (a cross-line laser
+    /// calibrated as one plane).
+    pub warnings: Vec<String>,
     /// The working range: depths of the target placements (mm).
     pub z_range_mm: [f64; 2],
     /// Wall time (s).
@@ -160,6 +163,8 @@ pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
     let mut stripe: Vec<StripePoint> = Vec::new();
     let mut cross: [Vec<StripePoint>; 2] = Default::default();
     let mut used: Vec<Used> = Vec::new();
+    // Single-plane runs: frames that show two stripes on the board.
+    let mut crossed = 0usize;
     for frame in frames.iter().filter(|f| !f.is_ambient()) {
         let Some(number) = frame.sidecar.pose else {
             skipped.push(Skipped { frame: frame.name(), why: "a laser frame without a `pose` number".into() });
@@ -230,6 +235,10 @@ pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
                 lines: [points_of(&stripe), Vec::new()],
                 dirs: [0.0; 2],
             });
+            // A second stripe on the board: a cross-line laser calibrated as one plane.
+            let two = cross_stripe_points_on_target(&img, &camera, &board, pose, &job.params, &mut scratch, &mut cross)
+                .is_ok_and(|_| cross.iter().all(|l| l.len() >= job.params.min_points_per_pose));
+            crossed += usize::from(two);
         }
     }
     if used.len() < 2 {
@@ -282,7 +291,22 @@ pub fn calibrate_laser_dir(job: &LaserJob) -> Result<LaserReport> {
     };
     calibration.laser_planes = planes.iter().map(|p| p.fit.plane.clone()).collect();
     save_calibration(&calibration, &job.out)?;
-    Ok(LaserReport { out: job.out.clone(), planes, skipped, z_range_mm, total_s: start.elapsed().as_secs_f64() })
+    let mut warnings = Vec::new();
+    if !job.cross && crossed >= 2 && 2 * crossed >= used.len() {
+        warnings.push(format!(
+            "{crossed} of the {} laser frames used show two stripes on the board: a cross-line laser? Only one plane \
+             was fitted (the stripe nearer the image's rows; the other's points are outliers); --cross fits both",
+            used.len()
+        ));
+    }
+    Ok(LaserReport {
+        out: job.out.clone(),
+        planes,
+        skipped,
+        warnings,
+        z_range_mm,
+        total_s: start.elapsed().as_secs_f64(),
+    })
 }
 
 /// A placement used: its laser frame, its pose number, its line(s) of
@@ -416,6 +440,7 @@ impl LaserReport {
             o.insert("out".into(), self.out.display().to_string().into());
             o.insert("planes".into(), self.planes.iter().map(PlaneResult::json).collect());
             o.insert("skipped".into(), serde_json::json!(self.skipped));
+            o.insert("warnings".into(), serde_json::json!(self.warnings));
             o.insert("z_range_mm".into(), serde_json::json!(self.z_range_mm));
             o.insert("total_s".into(), serde_json::json!(self.total_s));
         }
@@ -430,6 +455,9 @@ impl LaserReport {
         }
         for k in &self.skipped {
             let _ = writeln!(s, "skipped {}: {}", k.frame, k.why);
+        }
+        for w in &self.warnings {
+            let _ = writeln!(s, "warning: {w}");
         }
         let _ = writeln!(s, "wrote {} ({:.2} s)", self.out.display(), self.total_s);
         s
@@ -482,6 +510,7 @@ mod tests {
             let report = calibrate_laser_dir(&job)?;
             eprintln!("{}", report.table());
             let [plane] = report.planes.as_slice() else { return Err("not one plane".into()) };
+            assert!(report.warnings.is_empty(), "seed {seed}: {:?}", report.warnings);
             let judged = plane.judged.ok_or("no judgement")?;
             assert!(plane.placements.len() >= 6, "seed {seed}: {:?}", report.skipped);
             assert!(judged.mean_mm <= 0.01 && judged.max_mm <= 0.05, "seed {seed}: {judged:?}");
@@ -539,6 +568,12 @@ mod tests {
             let written = load_calibration(&job.out)?;
             let names: Vec<&str> = written.laser_planes.iter().map(|p| p.name.as_str()).collect();
             assert_eq!(names, ["line-u", "line-v"]);
+            assert!(report.warnings.is_empty(), "seed {seed}: {:?}", report.warnings);
+            // The same frames as one plane: fitted, and the user is told why it is only one.
+            let single = calibrate_laser_dir(&LaserJob { cross: false, ..job.clone() })?;
+            assert_eq!(single.planes.len(), 1);
+            let w = single.warnings.join(" ");
+            assert!(w.contains("two stripes") && w.contains("--cross"), "seed {seed}: {w:?}");
             let _ = std::fs::remove_dir_all(&dir);
         }
         Ok(())

@@ -438,6 +438,9 @@ pub fn render_laser(r: &LaserReport) -> String {
     row(&mut t, "frames skipped", r.skipped.len().to_string());
     row(&mut t, "working range (depth)", format!("{:.1}–{:.1} mm", r.z_range_mm[0], r.z_range_mm[1]));
     row(&mut t, "time", format!("{:.2} s", r.total_s));
+    for w in &r.warnings {
+        row(&mut t, "warning", w.clone());
+    }
     t.push_str("</table>");
     skipped_list(&mut t, &r.skipped);
     let _ = write!(h, "<h2>{summary}</h2>{t}");
