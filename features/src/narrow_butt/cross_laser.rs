@@ -168,6 +168,16 @@ pub struct CrossLaser {
     pub plane: Option<SurfacePlane>,
 }
 
+impl CrossLaser {
+    /// Empties the result, its lines' point buffers kept in `s` for the
+    /// next lines (no allocation per frame).
+    fn clear_into(&mut self, s: &mut CrossLaserScratch) {
+        s.spare_points.extend(self.lines.drain(..).map(|l| l.points));
+        self.points.clear();
+        self.plane = None;
+    }
+}
+
 /// Buffers of [`measure_cross_laser`].
 #[derive(Debug, Clone, Default)]
 pub struct CrossLaserScratch {
@@ -281,10 +291,7 @@ pub fn find_cross_stripes(
     out: &mut CrossLaser,
 ) -> Result<()> {
     p.validate()?;
-    // The lines' point buffers are kept for the next lines: no allocation per frame.
-    s.spare_points.extend(out.lines.drain(..).map(|l| l.points));
-    out.points.clear();
-    out.plane = None;
+    out.clear_into(s);
     let (w, h) = (img.width(), img.height());
     let thr = (p.threshold * 65535.0) as u16;
     collect_votes(img, p, s);
@@ -343,9 +350,7 @@ pub fn measure_cross_laser(
     out: &mut CrossLaser,
 ) -> Result<()> {
     p.validate()?;
-    s.spare_points.extend(out.lines.drain(..).map(|l| l.points));
-    out.points.clear();
-    out.plane = None;
+    out.clear_into(s);
     if planes.len() < 2 {
         return Err(FeatureError::calib(
             "laser_planes",
