@@ -252,7 +252,7 @@ pub fn cross_stripe_points_on_target(
     find_cross_stripes(votes_on, &params.cross, &mut scratch.cross, &mut scratch.lines)?;
     let mut dirs = [0.0; 2];
     for ((line, o), dir) in scratch.lines.lines.iter().zip(out.iter_mut()).zip(dirs.iter_mut()) {
-        *dir = (line.theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
+        *dir = line.direction();
         o.extend(
             line.points
                 .iter()
@@ -345,7 +345,13 @@ pub fn fit_cross_planes(
     params: &LaserCalibParams,
 ) -> Result<[CrossPlane; 2]> {
     params.validate()?;
-    if lines.len() < 2 || dirs.len() != lines.len() {
+    if dirs.len() != lines.len() {
+        return Err(FeatureError::param(
+            "dirs",
+            format!("expected one pair of line directions per placement ({}), got {}", lines.len(), dirs.len()),
+        ));
+    }
+    if lines.len() < 2 {
         return Err(FeatureError::not_found(
             "cross-laser placements",
             format!("{} placements with both stripes on the board; two planes need at least 2", lines.len()),

@@ -168,6 +168,14 @@ pub struct CrossLaser {
     pub plane: Option<SurfacePlane>,
 }
 
+impl StripeLine {
+    /// The stripe's direction in the image (radians in [0, π), 0 along the
+    /// rows): the normal angle θ turned a quarter.
+    pub fn direction(&self) -> f64 {
+        (self.theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI)
+    }
+}
+
 impl CrossLaser {
     /// Empties the result, its lines' point buffers kept in `s` for the
     /// next lines (no allocation per frame).
@@ -368,8 +376,7 @@ pub fn measure_cross_laser(
     find_cross_stripes(img, p, s, out)?;
     // Match lines to planes by direction.
     let (d0, d1) = (stripe_direction(&planes[0]), stripe_direction(&planes[1]));
-    let dir = |l: &StripeLine| (l.theta + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI);
-    let (a, b) = (dir(&out.lines[0]), dir(&out.lines[1]));
+    let (a, b) = (out.lines[0].direction(), out.lines[1].direction());
     if angle_diff(a, d0) + angle_diff(b, d1) <= angle_diff(a, d1) + angle_diff(b, d0) {
         out.lines[0].plane = 0;
         out.lines[1].plane = 1;
