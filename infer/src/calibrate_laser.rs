@@ -601,6 +601,10 @@ mod tests {
         let e = calibrate_laser_dir(&job).err().map(|e| e.to_string()).unwrap_or_default();
         assert!(e.contains("0 laser frame(s)") && e.contains("at least 2 placements"), "{e}");
         assert!(!job.out.exists(), "nothing is written on an error");
+        let cross = LaserJob { cross: true, ..job.clone() };
+        let e = calibrate_laser_dir(&cross).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("0 laser frame(s) with the stripes") && e.contains("at least 2 placements"), "{e}");
+        assert!(!cross.out.exists(), "nothing is written on an error");
         let mut no_calib = job;
         no_calib.inputs.calib = None;
         let e = calibrate_laser_dir(&no_calib).err().map(|e| e.to_string()).unwrap_or_default();
