@@ -16,12 +16,14 @@
 //! them (two Hough lines, sub-pixel points along each,
 //! [`crate::narrow_butt::cross_laser::find_cross_stripes`]); each line's
 //! points on the board belong to one plane, but which plane is not written
-//! on them. They are grouped first by the image direction (the line nearer
-//! the image's rows to `line-u`), then, since a tilted board turns the
-//! stripes in the image, by 3-D: both planes are fitted, each placement's
-//! pair of lines is given the way round whose points lie closer to the
-//! planes (median distance), and the planes are refitted until no
-//! placement changes.
+//! on them. They are grouped by 3-D, since a tilted board turns the stripes
+//! in the image: lines on one plane are coplanar, lines on the two planes are
+//! skew, so each placement is turned the way its lines are coplanar with a
+//! reference placement's, and the image direction only names the groups
+//! (the one whose lines mostly lie nearer the image's rows is `line-u`).
+//! Then both planes are fitted, each placement's pair of lines is given the
+//! way round whose points lie closer to the planes (median distance), and
+//! the planes are refitted until no placement changes.
 //!
 //! Uncertainty: from the residual sigma σ of the kept points and their
 //! spread, the standard deviation of the normal's direction (two in-plane
@@ -357,8 +359,7 @@ pub fn fit_cross_planes(
             format!("{} placements with both stripes on the board; two planes need at least 2", lines.len()),
         ));
     }
-    // Nearer the rows: |sin| of the direction smaller.
-    let mut swapped: Vec<bool> = dirs.iter().map(|d| d[0].sin().abs() > d[1].sin().abs()).collect();
+    let mut swapped = orient_by_coplanarity(lines, dirs);
     let mut planes = group_and_fit(lines, &swapped, params)?;
     for _ in 0..CROSS_REGROUP_ROUNDS {
         let mut changed = false;
@@ -378,6 +379,39 @@ pub fn fit_cross_planes(
         planes = group_and_fit(lines, &swapped, params)?;
     }
     Ok(planes)
+}
+
+/// Each placement's way round (`true`: its line 0 goes to plane 1), before
+/// any plane is fitted. Two lines on one plane are coplanar; lines on the two
+/// planes are skew unless they happen to meet on the planes' intersection.
+/// So every placement is turned the way its lines are coplanar with those
+/// of a reference placement (the one whose shorter line has the most
+/// points): the smaller sum of the two unions' out-of-plane variances.
+/// Then the whole assignment is turned so that most placements give
+/// `line-u` the line nearer the image's rows (smaller |sin| of its
+/// direction): the image direction names the planes, the 3-D geometry
+/// groups them, since a tilted board can turn a stripe in the image.
+fn orient_by_coplanarity(lines: &[[Vec<Vec3>; 2]], dirs: &[[f64; 2]]) -> Vec<bool> {
+    let off_plane = |a: &[Vec3], b: &[Vec3]| {
+        principal_axes(a.iter().chain(b.iter())).map_or(f64::INFINITY, |(_, vals, _)| vals[0].max(0.0))
+    };
+    let reference = lines.iter().enumerate().max_by_key(|(_, l)| l[0].len().min(l[1].len())).map(|(i, _)| i);
+    let mut swapped: Vec<bool> = match reference.and_then(|r| lines.get(r)) {
+        Some([r0, r1]) => lines
+            .iter()
+            .map(|[a, b]| off_plane(r0, b) + off_plane(r1, a) < off_plane(r0, a) + off_plane(r1, b))
+            .collect(),
+        None => vec![false; lines.len()],
+    };
+    // Nearer the rows: |sin| of the direction smaller.
+    let by_image = dirs.iter().map(|d| d[0].sin().abs() > d[1].sin().abs());
+    let agree = swapped.iter().zip(by_image).filter(|(s, i)| **s == *i).count();
+    if 2 * agree < swapped.len() {
+        for s in &mut swapped {
+            *s = !*s;
+        }
+    }
+    swapped
 }
 
 /// Median distance of `points` to `plane` (infinite when there are none).
@@ -726,6 +760,46 @@ mod tests {
             }
         }
         assert!(within >= trials * 85 / 100, "{within} of {trials} within 2 sigma");
+        Ok(())
+    }
+
+    /// Two known planes, nine placements each with one line on either; the
+    /// image directions of three placements are given the wrong way round
+    /// (as a tilted board turns the stripes): the 3-D regrouping puts every
+    /// line on its own plane and the planes come out exact and named.
+    #[test]
+    fn cross_lines_given_the_wrong_way_round_are_regrouped_by_their_planes() -> Result<()> {
+        let planes = [
+            LaserPlane { name: "a".into(), normal: [0.0, -0.866_025_403_784_438_6, 0.5], d_mm: 50.0 },
+            LaserPlane { name: "b".into(), normal: [0.866_025_403_784_438_6, 0.0, 0.5], d_mm: 55.0 },
+        ];
+        let line = |p: &LaserPlane, off: f64| -> Vec<Vec3> {
+            let n = p.normal();
+            let e1 = n.cross(&Vector3::z()).normalize();
+            let e2 = n.cross(&e1).normalize();
+            (0..40).map(|i| n * p.d_mm + e2 * off + e1 * (-20.0 + i as f64)).collect()
+        };
+        let (mut lines, mut dirs) = (Vec::new(), Vec::new());
+        for i in 0..9 {
+            let off = -16.0 + 4.0 * i as f64;
+            lines.push([line(&planes[0], off), line(&planes[1], -off)]);
+            let wrong = i % 3 == 0;
+            dirs.push(if wrong { [1.5, 0.1] } else { [0.1, 1.5] });
+        }
+        let fitted = fit_cross_planes(&lines, &dirs, &LaserCalibParams::default())?;
+        for (f, t) in fitted.iter().zip(&planes) {
+            let angle = f.fit.plane.normal().angle(&t.normal()).to_degrees();
+            assert!(angle < 1e-6 && (f.fit.plane.d_mm - t.d_mm).abs() < 1e-6, "{:?} against {t:?}", f.fit.plane);
+            assert_eq!(f.spans.len(), 9);
+        }
+        let names: Vec<&str> = fitted.iter().map(|f| f.fit.plane.name.as_str()).collect();
+        assert_eq!(names, CROSS_PLANE_NAMES);
+        // Bad input is named.
+        let p = LaserCalibParams::default();
+        let e = fit_cross_planes(&lines[..1], &dirs[..1], &p).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("at least 2"), "{e}");
+        let e = fit_cross_planes(&lines, &dirs[..3], &p).err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(e.contains("dirs") && e.contains("per placement"), "{e}");
         Ok(())
     }
 
